@@ -18,12 +18,12 @@ from ._errors import VeilError
 
 __all__ = [
     "as_float_image",
+    "channels_last",
     "check_choice",
     "check_finite",
     "check_int",
     "check_orders",
     "check_scalar",
-    "channels_last",
     "from_float",
     "restore_dtype",
 ]
