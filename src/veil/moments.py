@@ -1,0 +1,427 @@
+"""Image moments and the 2-D Mellin transform (SPEC §1), one pass over the pixels.
+
+Every quantity here is a sum ``Σ_i Σ_j a(x_j) b(y_i) f(i, j)`` that factors into a function of
+the column and a function of the row, so a whole table of them is two matrix products
+``Y · F · Xᵀ`` with Vandermonde matrices ``X[a, j] = u_j**a`` and ``Y[b, i] = w_i**b``. A batch
+``(..., H, W)`` is the same product with a batched ``matmul``.
+
+Conventions (SPEC §0)
+---------------------
+* pixel ``(row i, column j)`` sits at ``x = j + 0.5``, ``y = i + 0.5`` (origin at the top-left
+  corner of the image, y downward);
+* ``m[..., p, q]``: ``p`` is the power of ``x`` (the column), ``q`` the power of ``y`` (the row);
+* before powers are taken the coordinates are centred (at the centroid for central and complex
+  moments) and divided by ``L = max(H, W)`` in float64, so every base is in ``[-1, 1]``: order 16
+  is accurate to ~1e-13 relative and order 40 on a 4096 × 4096 image neither overflows nor
+  underflows. Results are rescaled by ``L**(p+q)`` back to pixel units unless
+  ``normalized=True``.
+
+**Overflow of pixel-unit results.** ``L**(p+q)`` leaves the float64 range for large images and
+orders (``4096**80 ≈ 1e289``; ``8192**80`` overflows): such entries come back as ``±inf``
+(silently, by design: the normalized values are always finite). Use ``normalized=True`` for
+high orders; every ratio invariant of :mod:`veil.invariants` works in normalized units because
+the factor ``L**(...)`` cancels exactly.
+
+Relation to scikit-image
+------------------------
+``skimage.measure.moments_central(image, order)`` returns ``M[r, c]`` with ``r`` the power of
+the *row* coordinate (y) and ``c`` of the column (x): it is the **transpose** of ours,
+``central_moments(image)[p, q] == skimage.measure.moments_central(image)[q, p]``. Central moments
+do not depend on the ``+0.5`` offset; raw moments do (scikit-image uses ``x = j``). With
+``center=None`` scikit-image computes raw moments in pixel units and converts them with the
+binomial formula, which loses most digits at order ≳ 10; veil centres first.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from scipy.special import comb
+
+from ._errors import VeilError
+from ._validate import as_float_image, channels_last, check_int, check_scalar
+
+__all__ = [
+    "central_moments",
+    "complex_moments",
+    "geometric_moments",
+    "mellin_transform",
+]
+
+# Highest order accepted; far beyond any use, it only stops absurd memory requests.
+MAX_ORDER = 256
+# Mass below this fraction of Σ|f| counts as "no mass": the centroid is undefined.
+_MASS_TOL = 1e-12
+
+
+# --------------------------------------------------------------------------------------------
+# internals shared with veil.invariants
+# --------------------------------------------------------------------------------------------
+
+def _prepare(image: Any, channel_axis: int | None, name: str = "image"
+             ) -> tuple[np.ndarray, tuple[int, ...]]:
+    """Validate and return ``(F, lead)``: F is float64 ``(N, H, W)``, ``lead`` the leading shape.
+
+    With ``channel_axis`` the channel axis is moved just before the two image axes, so it
+    ends up just before the two moment axes of the result (contract of SPEC §6).
+    """
+    arr = as_float_image(image, name, min_ndim=2)
+    if channel_axis is not None:
+        if arr.ndim < 3:
+            raise VeilError(f"channel_axis={channel_axis} needs {name} with at least 3 "
+                            f"dimensions, got shape {arr.shape}")
+        arr = np.moveaxis(channels_last(arr, channel_axis, name), -1, -3)
+    lead = arr.shape[:-2]
+    H, W = arr.shape[-2:]
+    return np.ascontiguousarray(arr.reshape((-1, H, W))), lead
+
+
+def _powers(base: np.ndarray, order: int) -> np.ndarray:
+    """Vandermonde matrix ``V[..., a, k] = base[..., k] ** a`` for ``a = 0..order``.
+
+    Built by cumulative products (one rounding per power, relative error ≤ a·eps).
+    """
+    out = np.empty((*base.shape[:-1], order + 1, base.shape[-1]))
+    out[..., 0, :] = 1.0
+    if order >= 1:
+        out[..., 1:, :] = base[..., None, :]
+        np.cumprod(out[..., 1:, :], axis=-2, out=out[..., 1:, :])
+    return out
+
+
+def _table(F: np.ndarray, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """``m[n, p, q] = Σ_ij X[n?, p, j] Y[n?, q, i] F[n, i, j]`` as two matrix products.
+
+    ``X`` is ``(P, W)`` (shared by the batch) or ``(N, P, W)``; ``Y`` likewise.
+    """
+    N, H, W = F.shape
+    if X.ndim == 2:
+        # One large GEMM for the whole batch: (N·H, W) @ (W, P).
+        T = (F.reshape(N * H, W) @ X.T).reshape(N, H, X.shape[0])
+    else:
+        T = np.matmul(F, np.swapaxes(X, -1, -2))
+    M = np.matmul(Y, T)  # (N, Q, P): rows are powers of y
+    return np.swapaxes(M, -1, -2)
+
+
+def _grid(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Pixel-centre coordinates ``x = j + 0.5``, ``y = i + 0.5`` and ``L = max(H, W)``."""
+    _, H, W = F.shape
+    return np.arange(W) + 0.5, np.arange(H) + 0.5, float(max(H, W))
+
+
+def _centroid(F: np.ndarray, name: str = "image") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(m00, xc, yc)`` per image in pixel units; VeilError when an image has no mass."""
+    x, y, _ = _grid(F)
+    cols = F.sum(axis=-2)
+    rows = F.sum(axis=-1)
+    m00 = cols.sum(axis=-1)
+    absmass = np.abs(F).sum(axis=(-2, -1)) if F.min() < 0 else m00
+    bad = ~(np.abs(m00) > _MASS_TOL * absmass) | (absmass == 0)
+    if np.any(bad):
+        idx = int(np.flatnonzero(bad)[0])
+        raise VeilError(f"{name} has no mass (sum of intensities m00 = {m00[idx]!r} in image "
+                        f"{idx} of the batch): the centroid and central moments are undefined; "
+                        "give an image with a non-zero total intensity")
+    return m00, (cols @ x) / m00, (rows @ y) / m00
+
+
+def _central_coords(F: np.ndarray, name: str = "image"
+                    ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Centred, normalized coordinates ``u (N, W)``, ``w (N, H)``, ``L`` and ``m00``."""
+    x, y, L = _grid(F)
+    m00, xc, yc = _centroid(F, name)
+    u = (x[None, :] - xc[:, None]) / L
+    w = (y[None, :] - yc[:, None]) / L
+    return u, w, L, m00
+
+
+def _central_normalized(F: np.ndarray, order: int, name: str = "image"
+                        ) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """Normalized central moments ``(N, order+1, order+1)``, ``L`` and ``u``, ``w``."""
+    u, w, L, _ = _central_coords(F, name)
+    mu = _table(F, _powers(u, order), _powers(w, order))
+    return mu, L, u, w
+
+
+def _to_pixel_units(m: np.ndarray, L: float) -> np.ndarray:
+    """Multiply ``m[..., p, q]`` by ``L**(p+q)`` (in two steps, so fewer spurious overflows)."""
+    K = m.shape[-1]
+    d = np.add.outer(np.arange(m.shape[-2]), np.arange(K))
+    half = d // 2
+    with np.errstate(over="ignore", invalid="ignore"):
+        return m * np.power(L, half) * np.power(L, d - half)
+
+
+@functools.lru_cache(maxsize=64)
+def _complex_matrices(order: int) -> tuple[np.ndarray, ...]:
+    """``A[d][p, a]``: ``c_{p, d-p} = Σ_a A[d][p, a] μ_{a, d-a}`` (binomial expansion).
+
+    ``(X + iY)^p (X − iY)^q = Σ_k Σ_l C(p,k) C(q,l) i^{p−k} (−i)^{q−l} X^{k+l} Y^{d−k−l}``.
+    """
+    mats = []
+    for d in range(2 * order + 1):
+        A = np.zeros((d + 1, d + 1), dtype=complex)
+        for p in range(max(0, d - order), min(order, d) + 1):
+            q = d - p
+            P = comb(p, np.arange(p + 1), exact=False) * (1j ** (p - np.arange(p + 1)))
+            Q = comb(q, np.arange(q + 1), exact=False) * ((-1j) ** (q - np.arange(q + 1)))
+            A[p] = np.convolve(P, Q)
+        mats.append(A)
+    return tuple(mats)
+
+
+def _complex_from_central(mu: np.ndarray, order: int) -> np.ndarray:
+    """Complex moments ``c[..., p, q]`` (p, q ≤ order) from central ``μ`` up to ``2·order``."""
+    out = np.zeros((*mu.shape[:-2], order + 1, order + 1), dtype=complex)
+    mats = _complex_matrices(order)
+    for d in range(2 * order + 1):
+        a = np.arange(d + 1)
+        diag = mu[..., a, d - a]  # μ_{a, d−a}, a = x-power
+        lo, hi = max(0, d - order), min(order, d)
+        p = np.arange(lo, hi + 1)
+        out[..., p, d - p] = diag @ mats[d][lo:hi + 1].T
+    return out
+
+
+def _check_order(order: Any) -> int:
+    return check_int(order, "order", minimum=0, maximum=MAX_ORDER)
+
+
+def _finish(m: np.ndarray, lead: tuple[int, ...]) -> np.ndarray:
+    return m.reshape((*lead, *m.shape[-2:]))
+
+
+# --------------------------------------------------------------------------------------------
+# public API
+# --------------------------------------------------------------------------------------------
+
+def geometric_moments(image: Any, order: int = 3, *, channel_axis: int | None = None,
+                      normalized: bool = False) -> np.ndarray:
+    """Geometric (raw) moments ``m_pq = Σ_i Σ_j x^p y^q f(i, j)`` for ``p, q ≤ order``.
+
+    SPEC §1 (thesis eq. 1.14 in the discrete form), with ``x = j + 0.5``, ``y = i + 0.5``.
+
+    Parameters
+    ----------
+    image : array_like
+        ``(H, W)`` image or ``(..., H, W)`` batch. Integer images are scaled to [0, 1].
+    order : int, optional
+        Highest power of each coordinate (``0 ≤ order ≤ 256``).
+    channel_axis : int, optional
+        Axis of colour channels; it is moved just before the two moment axes.
+    normalized : bool, optional
+        If true, moments in the coordinates ``x / L``, ``y / L`` with ``L = max(H, W)``
+        (always finite); otherwise pixel units (may overflow to ``inf`` at very high orders).
+
+    Returns
+    -------
+    ndarray
+        float64 ``(..., order+1, order+1)``, ``m[..., p, q]`` with p the power of x (column).
+
+    Raises
+    ------
+    VeilError
+        Bad image (not numeric, fewer than 2 axes, empty, NaN/Inf) or a bad ``order``.
+
+    Notes
+    -----
+    Raw moments depend on the ``+0.5`` pixel-centre convention: scikit-image's
+    ``moments(image)[q, p]`` uses ``x = j`` and is transposed relative to this array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil.moments import geometric_moments
+    >>> img = np.zeros((4, 5)); img[1, 3] = 2.0
+    >>> m = geometric_moments(img, order=1)
+    >>> m[0, 0], m[1, 0], m[0, 1]   # mass, Σ x f = 2·3.5, Σ y f = 2·1.5
+    (2.0, 7.0, 3.0)
+    """
+    order = _check_order(order)
+    F, lead = _prepare(image, channel_axis)
+    x, y, L = _grid(F)
+    m = _table(F, _powers(x / L, order), _powers(y / L, order))
+    if not normalized:
+        m = _to_pixel_units(m, L)
+    return _finish(m, lead)
+
+
+def central_moments(image: Any, order: int = 3, *, channel_axis: int | None = None,
+                    normalized: bool = False) -> np.ndarray:
+    """Central moments ``μ_pq = Σ Σ (x − x_c)^p (y − y_c)^q f`` for ``p, q ≤ order``.
+
+    SPEC §1 (thesis eq. 1.12). The centroid ``(x_c, y_c) = (m10/m00, m01/m00)`` is computed
+    first; the coordinates are then centred and divided by ``L`` *before* the powers, which is
+    what makes high orders accurate (see the module notes).
+
+    Parameters
+    ----------
+    image : array_like
+        ``(H, W)`` image or ``(..., H, W)`` batch. Integer images are scaled to [0, 1].
+    order : int, optional
+        Highest power of each coordinate (``0 ≤ order ≤ 256``).
+    channel_axis : int, optional
+        Axis of colour channels; it is moved just before the two moment axes.
+    normalized : bool, optional
+        Moments in coordinates divided by ``L = max(H, W)`` instead of pixel units.
+
+    Returns
+    -------
+    ndarray
+        float64 ``(..., order+1, order+1)``, ``μ[..., p, q]``, p the power of x (column).
+        ``central_moments(img)[p, q] == skimage.measure.moments_central(img)[q, p]``.
+
+    Raises
+    ------
+    VeilError
+        Bad image or order, or an image with no mass (``m00 = 0``: no centroid).
+
+    References
+    ----------
+    .. [1] M.-K. Hu, "Visual pattern recognition by moment invariants", IRE Trans. Inf.
+       Theory 8(2), 1962.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil.moments import central_moments
+    >>> img = np.zeros((5, 5)); img[2, 1] = img[2, 3] = 1.0
+    >>> mu = central_moments(img, order=2)
+    >>> mu[2, 0], mu[0, 2], mu[1, 0]   # the two pixels are ±1 px from the centroid in x
+    (2.0, 0.0, 0.0)
+    """
+    order = _check_order(order)
+    F, lead = _prepare(image, channel_axis)
+    mu, L, _, _ = _central_normalized(F, order)
+    if not normalized:
+        mu = _to_pixel_units(mu, L)
+    return _finish(mu, lead)
+
+
+def complex_moments(image: Any, order: int = 3, *, channel_axis: int | None = None,
+                    normalized: bool = False) -> np.ndarray:
+    """Central complex moments ``c_pq = Σ Σ (X + iY)^p (X − iY)^q f`` for ``p, q ≤ order``.
+
+    SPEC §1 (thesis eqs. 1.27–1.28), with ``X = x − x_c``, ``Y = y − y_c``; in polar form
+    ``c_pq = Σ r^(p+q) e^{i(p−q)θ} f`` and ``c_qp = conj(c_pq)`` for a real image.
+
+    ``z^p z̄^q`` does not factor into a function of x times one of y, so the moments are
+    obtained from the central moments ``μ_ab`` of total order ``a + b = p + q`` (computed in
+    the same one-pass product, up to ``2·order``) by the exact binomial expansion. Its rounding
+    error is at most about ``2^((p+q)/2)·eps`` relative to ``Σ r^(p+q)|f|``: ~1e-11 at
+    ``p + q = 32``, so complex moments are less accurate than central ones at high orders.
+
+    Parameters
+    ----------
+    image : array_like
+        ``(H, W)`` image or ``(..., H, W)`` batch.
+    order : int, optional
+        Highest power ``p`` and ``q`` (``0 ≤ order ≤ 128``).
+    channel_axis : int, optional
+        Axis of colour channels; it is moved just before the two moment axes.
+    normalized : bool, optional
+        Moments in coordinates divided by ``L = max(H, W)`` instead of pixel units.
+
+    Returns
+    -------
+    ndarray
+        complex128 ``(..., order+1, order+1)``, ``c[..., p, q]``.
+
+    Raises
+    ------
+    VeilError
+        Bad image or order, or an image with no mass (no centroid).
+
+    References
+    ----------
+    .. [1] Y. S. Abu-Mostafa and D. Psaltis, "Recognitive aspects of moment invariants",
+       IEEE PAMI 6(6), 1984.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil.moments import complex_moments
+    >>> img = np.zeros((5, 5)); img[2, 1] = img[2, 3] = 1.0
+    >>> c = complex_moments(img, order=2)
+    >>> complex(c[2, 0]), complex(c[1, 1])   # z = ±1: Σ z² f = 2, Σ |z|² f = 2
+    ((2+0j), (2+0j))
+    """
+    order = check_int(order, "order", minimum=0, maximum=MAX_ORDER // 2)
+    F, lead = _prepare(image, channel_axis)
+    mu, L, _, _ = _central_normalized(F, 2 * order)
+    c = _complex_from_central(mu, order)
+    if not normalized:
+        c = _to_pixel_units(c, L)
+    return _finish(c, lead)
+
+
+def mellin_transform(image: Any, s: Any, v: Any, *, channel_axis: int | None = None,
+                     normalized: bool = False) -> np.ndarray:
+    """2-D Mellin transform ``M(s, v) = Σ Σ x^(s−1) y^(v−1) f`` for real orders.
+
+    SPEC §1 (thesis eq. 1.1, discretised at pixel centres ``x = j + 0.5 > 0``, so negative
+    exponents are allowed). For integers ``s, v ≥ 1``, ``M(s, v) = m_{s−1, v−1}``.
+
+    Parameters
+    ----------
+    image : array_like
+        ``(H, W)`` image or ``(..., H, W)`` batch.
+    s, v : float or array_like
+        Real orders, broadcastable against each other (complex orders are not supported).
+    channel_axis : int, optional
+        Axis of colour channels; it is moved just before the order axes.
+    normalized : bool, optional
+        Transform in coordinates ``x / L``, ``y / L`` (``L = max(H, W)``), i.e.
+        ``M / L^(s+v−2)``, instead of pixel units.
+
+    Returns
+    -------
+    ndarray
+        float64 ``(..., *np.broadcast(s, v).shape)``.
+
+    Raises
+    ------
+    VeilError
+        Bad image, or orders that are not finite real numbers.
+
+    Warnings
+    --------
+    The Mellin transform is taken about the image origin (its top-left corner): it changes
+    when the object moves or the image is padded.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil.moments import mellin_transform
+    >>> img = np.zeros((4, 4)); img[0, 1] = 1.0     # one pixel at x = 1.5, y = 0.5
+    >>> float(mellin_transform(img, 3, 2))          # 1.5² · 0.5
+    1.125
+    """
+    F, lead = _prepare(image, channel_axis)
+    sv = []
+    for name, val in (("s", s), ("v", v)):
+        a = np.asarray(val)
+        if a.dtype.kind not in "biuf" or a.size == 0:
+            raise VeilError(f"{name} must be a real number or a non-empty array of real "
+                            f"numbers, got {val!r}")
+        if a.ndim == 0:
+            check_scalar(a, name)
+        elif not np.all(np.isfinite(a)):
+            raise VeilError(f"{name} contains non-finite orders; accepted: finite real numbers")
+        sv.append(a.astype(float))
+    s_arr, v_arr = np.broadcast_arrays(*sv)
+    shape = s_arr.shape
+    su, si = np.unique(s_arr.ravel(), return_inverse=True)
+    vu, vi = np.unique(v_arr.ravel(), return_inverse=True)
+    x, y, L = _grid(F)
+    X = (x[None, :] / L) ** (su[:, None] - 1.0)
+    Y = (y[None, :] / L) ** (vu[:, None] - 1.0)
+    T = _table(F, X, Y)  # (N, len(su), len(vu))
+    out = T[:, si, vi]
+    if not normalized:
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = out * L ** (s_arr.ravel() + v_arr.ravel() - 2.0)
+    return out.reshape((*lead, *shape))
