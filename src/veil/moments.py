@@ -237,8 +237,8 @@ def geometric_moments(image: Any, order: int = 3, *, channel_axis: int | None = 
     >>> from veil.moments import geometric_moments
     >>> img = np.zeros((4, 5)); img[1, 3] = 2.0
     >>> m = geometric_moments(img, order=1)
-    >>> m[0, 0], m[1, 0], m[0, 1]   # mass, Σ x f = 2·3.5, Σ y f = 2·1.5
-    (2.0, 7.0, 3.0)
+    >>> m[[0, 1, 0], [0, 0, 1]]   # mass, Σ x f = 2·3.5, Σ y f = 2·1.5
+    array([2., 7., 3.])
     """
     order = _check_order(order)
     F, lead = _prepare(image, channel_axis)
@@ -290,8 +290,8 @@ def central_moments(image: Any, order: int = 3, *, channel_axis: int | None = No
     >>> from veil.moments import central_moments
     >>> img = np.zeros((5, 5)); img[2, 1] = img[2, 3] = 1.0
     >>> mu = central_moments(img, order=2)
-    >>> mu[2, 0], mu[0, 2], mu[1, 0]   # the two pixels are ±1 px from the centroid in x
-    (2.0, 0.0, 0.0)
+    >>> mu[[2, 0, 1], [0, 2, 0]].round(12)   # the two pixels are ±1 px from the centroid in x
+    array([2., 0., 0.])
     """
     order = _check_order(order)
     F, lead = _prepare(image, channel_axis)
@@ -346,8 +346,8 @@ def complex_moments(image: Any, order: int = 3, *, channel_axis: int | None = No
     >>> from veil.moments import complex_moments
     >>> img = np.zeros((5, 5)); img[2, 1] = img[2, 3] = 1.0
     >>> c = complex_moments(img, order=2)
-    >>> complex(c[2, 0]), complex(c[1, 1])   # z = ±1: Σ z² f = 2, Σ |z|² f = 2
-    ((2+0j), (2+0j))
+    >>> c[[2, 1], [0, 1]].round(12)   # z = ±1: Σ z² f = 2, Σ |z|² f = 2
+    array([2.+0.j, 2.+0.j])
     """
     order = check_int(order, "order", minimum=0, maximum=MAX_ORDER // 2)
     F, lead = _prepare(image, channel_axis)
