@@ -1,0 +1,838 @@
+"""The HTML report behind ``veil report`` and ``veil demo`` (SPEC §6).
+
+:func:`build_report` regenerates the thesis's figures and tables from the library itself and
+writes them as a static folder that any browser opens offline::
+
+    DIR/index.html        one page, inline CSS, no script, relative links only
+    DIR/assets/*.png      figures (matplotlib, Agg) and image panels
+    DIR/assets/*.csv      the numbers behind each figure and table
+    DIR/report.json       machine-readable summary: sections, timings, failures
+
+The page is a list of independent sections (APSF profiles against the Monte Carlo oracle,
+the media gallery, restorations beside the dark channel prior, two-image estimation, the
+invariance report, timings). Each section renders from the public API only; a section
+whose module is missing, or whose computation fails, is replaced by a visible
+"section unavailable: <reason>" note and a :class:`ReportWarning` — the rest of the
+report is still written. Inputs that cannot be read are listed, one line each, and the
+report is written for the others.
+
+What the report is *not*: a benchmark. The sizes are small so that the whole run takes a
+couple of minutes (``quick=True``: seconds); every number on the page is measured on the
+images and sizes stated next to it, on whatever machine ran the report.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import importlib
+import io
+import json
+import os
+import platform
+import re
+import sys
+import time
+import traceback
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from . import __version__
+from ._errors import VeilError
+
+__all__ = [
+    "SECTIONS",
+    "ReportResult",
+    "ReportWarning",
+    "SectionResult",
+    "build_report",
+]
+
+#: Longest side (pixels) images are resized to before processing: full and quick runs.
+WORK_SIZE = 256
+QUICK_WORK_SIZE = 96
+
+
+class ReportWarning(UserWarning):
+    """A report section could not be rendered (module missing or computation failed)."""
+
+
+class _Unavailable(Exception):
+    """Raised inside a section when an API it needs is not there."""
+
+
+@dataclass(frozen=True)
+class SectionResult:
+    """How one section of the report went.
+
+    ``status`` is ``"ok"``, ``"unavailable"`` (a module or function it needs is missing)
+    or ``"failed"`` (it raised); ``reason`` says why for the last two.
+    """
+
+    key: str
+    title: str
+    status: str
+    reason: str = ""
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class ReportResult:
+    """What :func:`build_report` wrote and what went wrong.
+
+    Attributes
+    ----------
+    out_dir, index : Path
+        The report folder and its ``index.html``.
+    images : tuple of str
+        Names of the images the report was made for.
+    failed : tuple of (str, str)
+        ``(input, reason)`` for every input that could not be read.
+    sections : tuple of SectionResult
+        One per section, in page order.
+    timings : dict
+        Seconds per stage (``"inputs"``, each section key, ``"total"``).
+    """
+
+    out_dir: Path
+    index: Path
+    images: tuple[str, ...]
+    failed: tuple[tuple[str, str], ...]
+    sections: tuple[SectionResult, ...]
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when every input was read and every section rendered."""
+        return not self.failed and all(s.status == "ok" for s in self.sections)
+
+
+# --------------------------------------------------------------------------------------
+# inputs
+
+
+@dataclass
+class _Input:
+    name: str
+    image: np.ndarray            # float64 (H, W, 3) in [0, 1], resized to the work size
+    source: str                  # where it came from, for captions
+    depth: np.ndarray | None = None   # metres, same (H, W); None = no real depth
+    depth_note: str = ""
+
+
+def _slug(text: str) -> str:
+    s = re.sub(r"[^A-Za-z0-9_-]+", "-", text).strip("-").lower()
+    return s or "image"
+
+
+def _as_rgb_float(image: Any, name: str) -> np.ndarray:
+    from ._validate import as_float_image
+
+    arr = as_float_image(image, name, min_ndim=2, max_ndim=3)
+    if arr.ndim == 3:
+        if arr.shape[-1] == 4:
+            arr = arr[..., :3]
+        elif arr.shape[-1] == 1:
+            arr = arr[..., 0]
+        elif arr.shape[-1] != 3:
+            raise VeilError(f"{name} has {arr.shape[-1]} channels; the report accepts "
+                            "gray, RGB or RGBA images")
+    if arr.ndim == 2:
+        arr = np.repeat(arr[..., None], 3, axis=-1)
+    if min(arr.shape[:2]) < 8:
+        raise VeilError(f"{name} is {arr.shape[1]}x{arr.shape[0]} pixels; the report needs "
+                        "at least 8 pixels on each side")
+    return np.clip(arr, 0.0, 1.0)
+
+
+def _fit(image: np.ndarray, size: int, depth: np.ndarray | None = None
+         ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Resize so that the longest side is ``size`` (never enlarges)."""
+    from skimage.transform import resize
+
+    h, w = image.shape[:2]
+    scale = size / max(h, w)
+    if scale >= 1.0:
+        return image, depth
+    shape = (max(8, round(h * scale)), max(8, round(w * scale)))
+    out = resize(image, (*shape, image.shape[2]), anti_aliasing=True, order=1)
+    if depth is not None:
+        # nearest neighbour: invalid depths (inf) must not be smeared into valid ones
+        depth = resize(depth, shape, order=0, anti_aliasing=False, preserve_range=True)
+    return np.clip(out, 0.0, 1.0), depth
+
+
+def _expand(paths: Iterable[Any]) -> Iterable[tuple[str, Any]]:
+    """Yield ``(label, path-or-array)``; folders give their (non-hidden) files, sorted."""
+    for k, item in enumerate(paths):
+        if isinstance(item, np.ndarray):
+            yield f"array{k}", item
+            continue
+        p = Path(item)
+        if p.is_dir() and p.suffix.lower() not in _image_suffixes():
+            entries = sorted(q for q in p.iterdir() if not q.name.startswith("."))
+            files = [q for q in entries
+                     if q.is_file() or q.suffix.lower() in _image_suffixes()]
+            if not files:
+                yield str(p), VeilError(f"{p}: folder holds no files")
+            for q in files:
+                yield str(q), q
+        else:
+            yield str(p), p
+
+
+def _image_suffixes() -> tuple[str, ...]:
+    from .io import IMAGE_SUFFIXES
+
+    return IMAGE_SUFFIXES
+
+
+def _read_inputs(images: Any, size: int
+                 ) -> tuple[list[_Input], list[tuple[str, str]]]:
+    from .io import read_image
+
+    good: list[_Input] = []
+    failed: list[tuple[str, str]] = []
+    names: set[str] = set()
+
+    def unique(stem: str) -> str:
+        base = _slug(stem)
+        name, k = base, 2
+        while name in names:
+            name, k = f"{base}-{k}", k + 1
+        names.add(name)
+        return name
+
+    if isinstance(images, Mapping):
+        items: list[tuple[str, Any]] = [(str(k), v) for k, v in images.items()]
+        named = True
+    else:
+        if isinstance(images, (str, os.PathLike, np.ndarray)):
+            images = [images]
+        items = list(_expand(images))
+        named = False
+    for label, item in items:
+        try:
+            if isinstance(item, Exception):
+                raise item
+            if isinstance(item, np.ndarray):
+                arr, source, stem = item, "array given to build_report", label
+            elif named and not isinstance(item, (str, os.PathLike)):
+                arr, source, stem = np.asarray(item), "array given to build_report", label
+            else:
+                p = Path(item)
+                suffix = p.suffix.lower()
+                if p.is_file() and suffix not in _image_suffixes():
+                    raise VeilError(f"{p}: not an image file (suffix {suffix or 'none'!r}; "
+                                    f"accepted: {', '.join(_image_suffixes())})")
+                arr = read_image(p)
+                source, stem = str(p), (label if named else p.stem)
+            rgb = _as_rgb_float(arr, label)
+            rgb, _ = _fit(rgb, size)
+            good.append(_Input(unique(stem), rgb, source))
+        except VeilError as exc:
+            msg = str(exc)
+            failed.append((label, msg if msg.startswith(label) else f"{label}: {msg}"))
+    return good, failed
+
+
+def _default_inputs(size: int, quick: bool) -> tuple[list[_Input], list[str]]:
+    """The bundled images: the motorcycle with its real depth, and a few scikit-image
+    images with a synthetic ground-plane depth. Returns the inputs and notes."""
+    notes: list[str] = []
+    out: list[_Input] = []
+    try:
+        from . import data as vdata
+
+        img, depth = vdata.motorcycle()
+        rgb, depth = _fit(_as_rgb_float(img, "motorcycle"), size, np.asarray(depth, float))
+        out.append(_Input("motorcycle", rgb, "skimage.data.stereo_motorcycle() "
+                          "(Middlebury 2014), depth from its disparity", depth,
+                          "real depth (Middlebury disparity)"))
+        bundled = vdata.images()
+    except (ImportError, AttributeError) as exc:
+        notes.append(f"veil.data is not available ({exc}); using scikit-image directly, "
+                     "without the motorcycle's depth")
+        import skimage.data as sd
+
+        bundled = {"astronaut": sd.astronaut(), "coffee": sd.coffee()}
+    wanted = ["coffee"] if quick else ["astronaut", "coffee"]
+    for name in wanted:
+        if name in bundled:
+            rgb, _ = _fit(_as_rgb_float(bundled[name], name), size)
+            out.append(_Input(name, rgb, f"skimage.data.{name}()"))
+    return out, notes
+
+
+def _add_synthetic_depth(inputs: list[_Input]) -> str:
+    """Give inputs without depth a ground-plane depth (documented on the page)."""
+    try:
+        from . import data as vdata
+
+        make = vdata.ground_plane_depth
+    except (ImportError, AttributeError):
+        make = None
+    for inp in inputs:
+        if inp.depth is not None:
+            continue
+        shape = inp.image.shape[:2]
+        if make is not None:
+            inp.depth = np.asarray(make(shape), dtype=float)
+            inp.depth_note = "synthetic ground-plane depth (veil.data.ground_plane_depth)"
+        else:
+            # a linear ramp from 10 m (bottom) to 100 m (top) as a stand-in
+            rows = np.linspace(100.0, 10.0, shape[0])[:, None]
+            inp.depth = np.broadcast_to(rows, shape).copy()
+            inp.depth_note = "synthetic depth ramp 10-100 m (bottom to top)"
+    return ""
+
+
+# --------------------------------------------------------------------------------------
+# the writing context
+
+
+class _Ctx:
+    """Where a section writes its files, and the helpers it uses to do so."""
+
+    def __init__(self, out: Path, quick: bool, progress: bool, inputs: list[_Input]):
+        self.out = out
+        self.assets = out / "assets"
+        self.quick = quick
+        self.progress = progress
+        self.inputs = inputs
+        self.summary: dict[str, Any] = {}
+        self.timings: dict[str, float] = {}
+        self._written: set[str] = set()
+
+    # -- files -------------------------------------------------------------------------
+    def _path(self, name: str) -> Path:
+        if name in self._written:
+            raise RuntimeError(f"report asset {name} written twice")
+        self._written.add(name)
+        return self.assets / name
+
+    def rel(self, path: Path) -> str:
+        return path.relative_to(self.out).as_posix()
+
+    def save_png(self, name: str, image: np.ndarray) -> str:
+        """Write an image panel (float in [0, 1] or uint8) and return its relative URL."""
+        from .io import write_image
+
+        arr = np.asarray(image)
+        if arr.dtype != np.uint8:
+            arr = np.clip(np.rint(np.nan_to_num(arr, nan=0.0) * 255.0), 0, 255)
+            arr = arr.astype(np.uint8)
+        path = write_image(self._path(name), arr, overwrite=True)
+        return self.rel(path)
+
+    def save_figure(self, name: str, fig: Any) -> str:
+        from .io import atomic_write
+
+        path = atomic_write(self._path(name),
+                            lambda tmp: fig.savefig(tmp, format="png", dpi=100),
+                            overwrite=True)
+        return self.rel(path)
+
+    def save_text(self, name: str, text: str) -> str:
+        from .io import atomic_write
+
+        def writer(tmp: str) -> None:
+            Path(tmp).write_text(text, encoding="utf-8")
+
+        return self.rel(atomic_write(self._path(name), writer, overwrite=True))
+
+    def save_csv(self, name: str, rows: Sequence[Mapping[str, Any]]) -> str:
+        buf = io.StringIO()
+        if rows:
+            keys: list[str] = []
+            for r in rows:
+                keys += [k for k in r if k not in keys]
+            w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+            w.writeheader()
+            w.writerows(rows)
+        return self.save_text(name, buf.getvalue())
+
+    def bar(self, items: Iterable[Any], desc: str, total: int | None = None) -> Iterable[Any]:
+        from tqdm.auto import tqdm
+
+        return tqdm(items, desc=f"  {desc}", total=total, disable=not self.progress,
+                    file=sys.stderr, leave=False, dynamic_ncols=True)
+
+
+def _figure(width: float = 7.0, height: float = 4.0) -> Any:
+    """A matplotlib Figure on the Agg canvas, without touching pyplot's global state."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _need(module: str, *names: str) -> Any:
+    """Import ``veil.<module>`` and check it has ``names``; else :class:`_Unavailable`."""
+    full = f"veil.{module}"
+    try:
+        mod = importlib.import_module(full)
+    except ModuleNotFoundError as exc:
+        if exc.name and (exc.name == full or full.startswith(exc.name + ".")):
+            raise _Unavailable(f"{full} is not available yet") from None
+        raise _Unavailable(f"{full} could not be imported ({exc})") from None
+    missing = [n for n in names if not hasattr(mod, n)]
+    if missing:
+        raise _Unavailable(f"{full} has no {', '.join(missing)} yet")
+    return mod
+
+
+# --------------------------------------------------------------------------------------
+# HTML helpers (plain strings, everything user-provided goes through html.escape)
+
+
+def h(text: Any) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _fmt(value: Any, digits: int = 4) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if not np.isfinite(v):
+            return "—" if np.isnan(v) else ("∞" if v > 0 else "−∞")
+        if v != 0 and (abs(v) >= 1e5 or abs(v) < 10 ** (-digits + 1)):
+            return f"{v:.{digits - 1}e}"
+        return f"{v:.{digits}g}"
+    if value is None:
+        return "—"
+    return str(value)
+
+
+def _table(rows: Sequence[Mapping[str, Any]], caption: str = "",
+           columns: Sequence[str] | None = None, cls: str = "") -> str:
+    if not rows:
+        return f'<p class="empty">{h(caption)}: no rows</p>'
+    cols = list(columns or rows[0].keys())
+    head = "".join(f"<th>{h(c)}</th>" for c in cols)
+    body = "\n".join(
+        "<tr>" + "".join(f"<td>{h(_fmt(r.get(c)))}</td>" for c in cols) + "</tr>"
+        for r in rows)
+    cap = f"<caption>{h(caption)}</caption>" if caption else ""
+    klass = f' class="{h(cls)}"' if cls else ""
+    return (f'<div class="tablewrap"><table{klass}>{cap}<thead><tr>{head}</tr></thead>'
+            f"<tbody>\n{body}\n</tbody></table></div>")
+
+
+def _img(src: str, alt: str, caption: str = "", width: int | None = None) -> str:
+    w = f' style="max-width:{width}px"' if width else ""
+    cap = f"<figcaption>{caption}</figcaption>" if caption else ""
+    return (f'<figure class="fig"{w}><img src="{h(src)}" alt="{h(alt)}" loading="eager">'
+            f"{cap}</figure>")
+
+
+def _link(src: str, text: str) -> str:
+    return f'<a href="{h(src)}">{h(text)}</a>'
+
+
+def _note(text: str, cls: str = "note") -> str:
+    return f'<p class="{cls}">{text}</p>'
+
+
+# --------------------------------------------------------------------------------------
+# sections: each takes the context and returns its HTML body
+
+
+def _section_inputs(ctx: _Ctx) -> str:
+    parts = []
+    for inp in ctx.inputs:
+        src = ctx.save_png(f"input_{inp.name}.png", inp.image)
+        h_, w_ = inp.image.shape[:2]
+        cap = f"<b>{h(inp.name)}</b> — {h(inp.source)}; processed at {w_}×{h_} px"
+        if inp.depth is not None:
+            cap += f"; {h(inp.depth_note)}"
+        parts.append(_img(src, inp.name, cap, width=280))
+    gallery = f'<div class="gallery">{"".join(parts)}</div>'
+    depth = [inp for inp in ctx.inputs if inp.depth is not None]
+    figs = ""
+    if depth:
+        fig = _figure(3.2 * len(depth), 2.8)
+        axes = fig.subplots(1, len(depth), squeeze=False)[0]
+        for ax, inp in zip(axes, depth):
+            d = np.where(np.isfinite(inp.depth), inp.depth, np.nan)
+            im = ax.imshow(d, cmap="viridis")
+            ax.set_title(inp.name, fontsize=9)
+            ax.set_xlabel("column (px)")
+            ax.set_ylabel("row (px)")
+            fig.colorbar(im, ax=ax, label="depth (m)", shrink=0.85)
+        figs = _img(ctx.save_figure("depth_maps.png", fig), "depth maps",
+                    "Depth maps used by the depth-aware media (metres; blank = invalid "
+                    "disparity).")
+    return gallery + figs
+
+
+def _section_descriptors(ctx: _Ctx) -> str:
+    mod = _need("_demo_table", "descriptor_table")
+    table = mod.descriptor_table()
+    if hasattr(table, "to_dict"):  # a DataFrame
+        rows = table.to_dict("records")
+        ctx.save_csv("descriptor_table.csv", rows)
+        return _table(rows, "Invariant descriptors (veil._demo_table)")
+    text = str(table)
+    ctx.save_text("descriptor_table.txt", text)
+    return (f"<pre>{h(text)}</pre>"
+            + _note("The table printed by <code>veil demo</code> "
+                    "(veil._demo_table.descriptor_table())."))
+
+
+def _section_apsf(ctx: _Ctx) -> str:
+    apsf = _need("apsf", "nn_apsf", "ggd_apsf", "calibrated_apsf", "monte_carlo")
+    cases = [(1.5, 0.8), (3.0, 0.9)] if ctx.quick else [(1.2, 0.75), (2.0, 0.85),
+                                                         (4.0, 0.9)]
+    photons = 20_000 if ctx.quick else 200_000
+    theta = np.linspace(0.002, np.deg2rad(40.0), 200)
+    fig = _figure(4.0 * len(cases), 3.4)
+    axes = fig.subplots(1, len(cases), squeeze=False)[0]
+    rows: list[dict[str, Any]] = []
+    for ax, (T, q) in zip(axes, ctx.bar(cases, "APSF profiles")):
+        curves = {
+            "Narasimhan–Nayar series": apsf.nn_apsf(theta, T, q),
+            "thesis GGD": apsf.ggd_apsf(theta, T, q),
+            "calibrated GGD": apsf.calibrated_apsf(theta, T, q),
+        }
+        mc = apsf.monte_carlo(T, q, photons=photons, seed=0)
+        deg = np.rad2deg(theta)
+        for label, y in curves.items():
+            y = np.asarray(y, float)
+            y = y / np.trapezoid(y * np.sin(theta), theta)
+            ax.semilogy(deg, y, label=label)
+            for t, v in zip(theta[::10], y[::10]):
+                rows.append({"T": T, "q": q, "model": label, "theta_rad": t, "value": v})
+        ax.set_title(f"T = {T:g}, q = {q:g}", fontsize=10)
+        ax.set_xlabel("angle from the source θ (degrees)")
+        ax.set_ylabel("scattered radiance (normalized, sr⁻¹)")
+        ax.grid(True, which="both", alpha=0.3)
+        del mc
+    axes[0].legend(fontsize=8)
+    src = ctx.save_figure("apsf_profiles.png", fig)
+    csv_ = ctx.save_csv("apsf_profiles.csv", rows)
+    return _img(src, "APSF profiles", "APSF profiles.") + _note(_link(csv_, "data (CSV)"))
+
+
+def _section_media(ctx: _Ctx) -> str:
+    raise _Unavailable("not written yet")
+
+
+def _section_weather(ctx: _Ctx) -> str:
+    raise _Unavailable("not written yet")
+
+
+def _section_restoration(ctx: _Ctx) -> str:
+    raise _Unavailable("not written yet")
+
+
+def _section_estimation(ctx: _Ctx) -> str:
+    raise _Unavailable("not written yet")
+
+
+def _section_invariance(ctx: _Ctx) -> str:
+    raise _Unavailable("not written yet")
+
+
+#: The report's sections in page order: ``(key, title, function)``.
+SECTIONS: tuple[tuple[str, str, Callable[[_Ctx], str]], ...] = (
+    ("inputs", "Images", _section_inputs),
+    ("apsf", "Atmospheric point spread function against the Monte Carlo oracle",
+     _section_apsf),
+    ("media", "Participating media on the images", _section_media),
+    ("weather", "Weather and night glow (multiple-scattering APSF)", _section_weather),
+    ("restoration", "Restoration beside the dark channel prior", _section_restoration),
+    ("estimation", "Weather from two images", _section_estimation),
+    ("descriptors", "Invariant descriptors", _section_descriptors),
+    ("invariance", "Invariance report and retrieval", _section_invariance),
+)
+
+
+# --------------------------------------------------------------------------------------
+# page
+
+
+_CSS = """
+body{font:15px/1.45 system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0;
+color:#1d2125;background:#fafbfc}
+header{background:#22313f;color:#fff;padding:18px 28px}
+header h1{margin:0 0 4px;font-size:24px}header p{margin:0;opacity:.85}
+nav{padding:10px 28px;background:#e8edf2;font-size:14px}
+nav a{margin-right:14px;color:#22313f}
+main{padding:8px 28px 40px;max-width:1400px}
+section{background:#fff;border:1px solid #dde3e9;border-radius:6px;margin:18px 0;
+padding:6px 18px 14px}
+h2{font-size:19px;border-bottom:1px solid #e3e7eb;padding-bottom:4px}
+h3{font-size:16px;margin:16px 0 6px}
+.gallery{display:flex;flex-wrap:wrap;gap:10px;align-items:flex-start}
+figure.fig{margin:6px 0;display:inline-block;vertical-align:top}
+figure.fig img{max-width:100%;height:auto;border:1px solid #ccd3da;display:block}
+figcaption{font-size:13px;color:#4a545e;margin-top:3px;max-width:720px}
+.tablewrap{overflow-x:auto;margin:8px 0}
+table{border-collapse:collapse;font-size:13px;font-variant-numeric:tabular-nums}
+caption{text-align:left;font-weight:600;padding:4px 0;color:#33404c}
+th,td{border:1px solid #d5dbe1;padding:3px 8px;text-align:right}
+th{background:#eef2f6}td:first-child,th:first-child{text-align:left}
+tbody tr:nth-child(even){background:#f7f9fb}
+.unavailable{background:#fff4e0;border-left:4px solid #e0a030;padding:8px 12px}
+.failed{background:#fdecea;border-left:4px solid #d9534f;padding:8px 12px}
+.note{color:#4a545e;font-size:13px}
+.problems li{font-family:ui-monospace,monospace;font-size:13px}
+pre{background:#f3f5f7;padding:10px;overflow-x:auto;font-size:12px}
+footer{padding:10px 28px;color:#6a747e;font-size:12px}
+"""
+
+
+def _page(ctx: _Ctx, sections: list[tuple[str, str, str, SectionResult]],
+          failed: Sequence[tuple[str, str]], notes: Sequence[str], quick: bool) -> str:
+    nav = "".join(f'<a href="#{key}">{h(title)}</a>' for key, title, _, _ in sections)
+    body = []
+    if failed or notes:
+        items = "".join(f"<li>{h(msg)}</li>" for _, msg in failed)
+        block = ""
+        if failed:
+            block += (f"<p>{len(failed)} input(s) could not be used; the report covers the "
+                      f"others.</p><ul class=\"problems\">{items}</ul>")
+        block += "".join(_note(h(n)) for n in notes)
+        body.append(f'<section id="problems"><h2>Problems with the inputs</h2>{block}'
+                    "</section>")
+    for key, title, content, res in sections:
+        body.append(f'<section id="{h(key)}"><h2>{h(title)}</h2>\n{content}\n'
+                    f'<p class="note">section time: {res.seconds:.2f} s</p></section>')
+    mode = "quick mode (small sizes)" if quick else "full mode"
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S %Z")
+    return f"""<!doctype html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>veil report</title>
+<style>{_CSS}</style>
+</head>
+<body>
+<header><h1>veil report</h1>
+<p>Vision through participating media — the thesis's figures and tables regenerated by
+veil {h(__version__)}; {h(mode)}; {len(ctx.inputs)} image(s); {h(stamp)}.</p></header>
+<nav>{nav}<a href="report.json">report.json</a></nav>
+<main>
+{"".join(body)}
+</main>
+<footer>Static page: no script, no network; every figure and table has its data in
+<code>assets/</code>. Python {h(platform.python_version())} on {h(platform.machine())}.
+</footer>
+</body>
+</html>
+"""
+
+
+def _section_timings(ctx: _Ctx, results: Sequence[SectionResult], t_inputs: float,
+                     total: float) -> str:
+    rows = [{"stage": "reading inputs", "status": "ok", "seconds": round(t_inputs, 3)}]
+    rows += [{"stage": r.title, "status": r.status, "seconds": round(r.seconds, 3)}
+             for r in results]
+    rows.append({"stage": "total (before writing the page)", "status": "",
+                 "seconds": round(total, 3)})
+    csv_ = ctx.save_csv("timings.csv", rows)
+    fig = _figure(7.0, 0.35 * len(rows) + 1.0)
+    ax = fig.subplots()
+    names = [r["stage"] for r in rows[:-1]][::-1]
+    secs = [r["seconds"] for r in rows[:-1]][::-1]
+    ax.barh(names, secs, color="#4c78a8")
+    ax.set_xlabel("wall-clock time (s)")
+    ax.tick_params(axis="y", labelsize=8)
+    src = ctx.save_figure("timings.png", fig)
+    return (_table(rows, "Wall-clock time of each stage (this run, this machine)")
+            + _img(src, "timings", "Time per stage of this run (seconds, wall clock; the "
+                   "machine may have been shared).")
+            + _note(_link(csv_, "data (CSV)")))
+
+
+def _run_section(ctx: _Ctx, key: str, title: str, fn: Callable[[_Ctx], str]
+                 ) -> tuple[str, SectionResult]:
+    t0 = time.perf_counter()
+    try:
+        content = fn(ctx)
+        status, reason = "ok", ""
+    except _Unavailable as exc:
+        status, reason = "unavailable", str(exc)
+        content = _note(f"section unavailable: {h(reason)}", "unavailable")
+    except Exception as exc:  # a bug in a module must not take the whole report down
+        status = "failed"
+        reason = f"{type(exc).__name__}: {exc}"
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        content = _note(f"section unavailable: it failed with {h(reason)} "
+                        f"({h(Path(where.filename).name)}:{where.lineno})", "failed")
+    dt = time.perf_counter() - t0
+    if status != "ok":
+        warnings.warn(f"report section {key!r} {status}: {reason}", ReportWarning,
+                      stacklevel=3)
+    return content, SectionResult(key, title, status, reason, dt)
+
+
+def build_report(
+    images: Any = None,
+    out_dir: str | os.PathLike = "out/report",
+    *,
+    quick: bool = False,
+    progress: bool = True,
+    overwrite: bool = False,
+    sections: Sequence[str] | None = None,
+    log: TextIO | None = None,
+) -> ReportResult:
+    """Write the HTML report of veil's models on a set of images.
+
+    Parameters
+    ----------
+    images : None, sequence of paths / folders / arrays, or mapping name → array
+        ``None`` uses the bundled images (the Middlebury motorcycle with its real depth,
+        and scikit-image's astronaut and coffee with a synthetic ground-plane depth).
+        A folder contributes its files (not its sub-folders), sorted by name. Images are
+        read with :func:`veil.io.read_image`, converted to RGB float in [0, 1] and
+        resized so that their longest side is 256 px (96 px with ``quick``).
+    out_dir : path
+        The report folder; created if needed. ``out_dir/index.html`` is the page.
+    quick : bool
+        Small sizes everywhere (images, photon counts, invariance database): seconds
+        instead of minutes, for tests and previews.
+    progress : bool
+        Show a tqdm progress bar for the sections and inside the long ones (stderr).
+    overwrite : bool
+        Replace an existing report in ``out_dir``.
+    sections : sequence of str, optional
+        Keys of :data:`SECTIONS` to render (default: all); the timings close the page.
+    log : file, optional
+        Where each input problem is reported, one line each (default ``sys.stderr``).
+
+    Returns
+    -------
+    ReportResult
+        Paths, the images used, the inputs that failed and how each section went.
+
+    Raises
+    ------
+    VeilError
+        ``out_dir`` holds a report and ``overwrite`` is false, ``sections`` names an
+        unknown section, or none of the given inputs could be read.
+
+    Warns
+    -----
+    ReportWarning
+        For each section that is unavailable or failed (the page says so too).
+
+    Notes
+    -----
+    Input problems (missing, non-image, unreadable or unusable files) are not fatal:
+    each is written as one line to ``log`` and listed at the top of the page, and the
+    report covers the other images. Only when nothing at all can be read is it an error.
+
+    Examples
+    --------
+    >>> import tempfile, warnings, numpy as np
+    >>> from veil.report import build_report
+    >>> img = np.random.default_rng(0).random((32, 32))
+    >>> with tempfile.TemporaryDirectory() as d, warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore")
+    ...     res = build_report({"noise": img}, d, quick=True, progress=False,
+    ...                        sections=["inputs"])
+    ...     (res.index.name, res.images, res.failed)
+    ('index.html', ('noise',), ())
+    """
+    t_start = time.perf_counter()
+    log = sys.stderr if log is None else log
+    out = Path(out_dir)
+    keys = [k for k, _, _ in SECTIONS]
+    chosen = keys if sections is None else list(sections)
+    unknown = [k for k in chosen if k not in keys]
+    if unknown:
+        raise VeilError(f"sections: unknown {', '.join(map(repr, unknown))}; "
+                        f"accepted: {', '.join(keys)}")
+    index = out / "index.html"
+    if out.exists() and not out.is_dir():
+        raise VeilError(f"{out}: exists and is not a folder")
+    if not overwrite and (index.exists() or (out / "assets").exists()):
+        raise VeilError(f"{out}: already holds a report; pass overwrite=True "
+                        "(--overwrite) to replace it")
+
+    size = QUICK_WORK_SIZE if quick else WORK_SIZE
+    notes: list[str] = []
+    t0 = time.perf_counter()
+    if images is None:
+        inputs, notes = _default_inputs(size, quick)
+        failed: list[tuple[str, str]] = []
+    else:
+        inputs, failed = _read_inputs(images, size)
+    for _, msg in failed:
+        print(f"veil report: {msg}", file=log)
+    if not inputs:
+        raise VeilError(f"none of the {len(failed)} input(s) could be read; no report "
+                        "written")
+    _add_synthetic_depth(inputs)
+    t_inputs = time.perf_counter() - t0
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "assets").mkdir(exist_ok=True)
+    ctx = _Ctx(out, quick, progress, inputs)
+
+    from tqdm.auto import tqdm
+
+    rendered: list[tuple[str, str, str, SectionResult]] = []
+    todo = [s for s in SECTIONS if s[0] in chosen]
+    with tqdm(todo, desc="veil report", disable=not progress, file=sys.stderr,
+              unit="section", dynamic_ncols=True) as bar:
+        for key, title, fn in bar:
+            bar.set_postfix_str(key)
+            content, res = _run_section(ctx, key, title, fn)
+            rendered.append((key, title, content, res))
+    results = [r for *_, r in rendered]
+    total = time.perf_counter() - t_start
+    content, tres = _run_section(
+        ctx, "timings", "Timings",
+        lambda c: _section_timings(c, results, t_inputs, total))
+    rendered.append(("timings", "Timings", content, tres))
+    results.append(tres)
+
+    timings = {"inputs": t_inputs, **{r.key: r.seconds for r in results}}
+    timings["total"] = time.perf_counter() - t_start
+    summary = {
+        "veil_version": __version__,
+        "quick": quick,
+        "images": [{"name": i.name, "source": i.source, "shape": list(i.image.shape),
+                    "depth": i.depth_note or None} for i in inputs],
+        "failed": [{"input": a, "reason": b} for a, b in failed],
+        "notes": notes,
+        "sections": [{"key": r.key, "title": r.title, "status": r.status,
+                      "reason": r.reason, "seconds": round(r.seconds, 4)} for r in results],
+        "timings_s": {k: round(v, 4) for k, v in timings.items()},
+        "results": ctx.summary,
+    }
+    from .io import atomic_write
+
+    atomic_write(out / "report.json",
+                 lambda tmp: Path(tmp).write_text(
+                     json.dumps(summary, indent=2, default=_json_default), encoding="utf-8"),
+                 overwrite=True)
+    page = _page(ctx, rendered, failed, notes, quick)
+    atomic_write(index, lambda tmp: Path(tmp).write_text(page, encoding="utf-8"),
+                 overwrite=True)
+    return ReportResult(out, index, tuple(i.name for i in inputs), tuple(failed),
+                        tuple(results), timings)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    return str(obj)

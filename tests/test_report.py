@@ -1,0 +1,162 @@
+"""Tests of veil.report and the `veil report` command (issue 7)."""
+
+from __future__ import annotations
+
+import json
+import re
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from veil import VeilError
+from veil.cli import main
+from veil.io import write_image
+from veil.report import SECTIONS, ReportWarning, build_report
+
+
+def _scene(h: int = 40, w: int = 56, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:h, 0:w]
+    base = np.stack([xx / w, yy / h, 0.5 + 0.4 * np.cos(xx / 5.0)], axis=-1)
+    return (np.clip(base + 0.05 * rng.standard_normal(base.shape), 0, 1) * 255
+            ).astype(np.uint8)
+
+
+@pytest.fixture
+def messy_folder(tmp_path: Path) -> Path:
+    """Two good images, a text file, a truncated PNG, an empty JPEG and a folder named
+    like an image (tests run as root, where chmod 000 does not stop reads)."""
+    d = tmp_path / "in"
+    d.mkdir()
+    write_image(d / "a_good.png", _scene())
+    write_image(d / "b_gray.png", _scene(seed=1)[..., 0])
+    (d / "notes.txt").write_text("not an image\n")
+    full = (d / "a_good.png").read_bytes()
+    (d / "truncated.png").write_bytes(full[: len(full) // 3])
+    (d / "empty.jpg").write_bytes(b"")
+    (d / "folder.png").mkdir()
+    (d / ".hidden.png").write_bytes(b"ignored: hidden files are skipped")
+    return d
+
+
+def test_cli_reports_each_problem_on_one_line_and_writes_the_rest(
+        messy_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "rep"
+    # only the cheap sections: this test is about inputs, not the science
+    import veil.report as rep
+
+    monkeypatch.setattr(rep, "SECTIONS", tuple(s for s in SECTIONS if s[0] == "inputs"))
+    rc = main(["report", str(messy_folder), "--out", str(out), "--quick"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    problems = [ln for ln in captured.err.splitlines() if ln.startswith("veil report: ")
+                and "warning" not in ln]
+    bad = ["notes.txt", "truncated.png", "empty.jpg", "folder.png"]
+    for name in bad:
+        lines = [ln for ln in problems if name in ln]
+        assert len(lines) == 1, (name, problems)
+    assert len(problems) == len(bad), problems
+    assert ".hidden" not in captured.err
+    assert (out / "index.html").is_file()
+    assert str(out / "index.html") in captured.out
+    page = (out / "index.html").read_text(encoding="utf-8")
+    for name in bad:
+        assert name in page  # listed in the page's problem section too
+    summary = json.loads((out / "report.json").read_text())
+    assert [i["name"] for i in summary["images"]] == ["a_good", "b_gray"]
+    assert len(summary["failed"]) == 4
+    assert (out / "assets" / "input_a_good.png").is_file()
+    assert (out / "assets" / "input_b_gray.png").is_file()
+
+
+def test_cli_fails_only_when_nothing_can_be_read(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    d = tmp_path / "bad"
+    d.mkdir()
+    (d / "x.txt").write_text("x")
+    (d / "y.png").write_bytes(b"\x89PNG\r\n\x1a\nnope")
+    out = tmp_path / "rep"
+    rc = main(["report", str(d), str(tmp_path / "missing.png"), "--out", str(out),
+               "--quick"])
+    err = capsys.readouterr().err
+    assert rc != 0
+    assert len([ln for ln in err.splitlines() if ln.strip()]) == 4, err  # 3 + the verdict
+    assert "x.txt" in err and "y.png" in err and "missing.png" in err
+    assert "none of the 3 input(s)" in err
+    assert not (out / "index.html").exists()
+
+
+def test_refuses_to_overwrite_without_flag(tmp_path: Path) -> None:
+    img = {"s": _scene()}
+    out = tmp_path / "r"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ReportWarning)
+        build_report(img, out, quick=True, progress=False, sections=["inputs"])
+        with pytest.raises(VeilError, match="overwrite"):
+            build_report(img, out, quick=True, progress=False, sections=["inputs"])
+        res = build_report(img, out, quick=True, progress=False, sections=["inputs"],
+                           overwrite=True)
+    assert res.index.is_file()
+    assert main(["report", "--out", str(out), "--quick"]) != 0
+
+
+def test_unknown_section_and_bad_arrays(tmp_path: Path) -> None:
+    with pytest.raises(VeilError, match="sections"):
+        build_report({"s": _scene()}, tmp_path / "a", sections=["nope"], progress=False)
+    with pytest.raises(VeilError, match="none of"):
+        build_report({"nan": np.full((20, 20), np.nan)}, tmp_path / "b", progress=False,
+                     log=open(tmp_path / "log.txt", "w"))
+    assert "nan" in (tmp_path / "log.txt").read_text()
+
+
+def test_missing_module_gives_visible_note_and_warning(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch
+                                                       ) -> None:
+    import veil.report as rep
+
+    def broken(ctx: object) -> str:
+        raise ZeroDivisionError("boom")
+
+    def absent(ctx: object) -> str:
+        return rep._need("no_such_module_xyz", "f") and ""
+
+    monkeypatch.setattr(rep, "SECTIONS", (
+        ("inputs", "Images", rep._section_inputs),
+        ("absent", "Absent", absent),
+        ("broken", "Broken", broken),
+    ))
+    with pytest.warns(ReportWarning) as rec:
+        res = rep.build_report({"s": _scene()}, tmp_path / "r", quick=True, progress=False)
+    msgs = [str(w.message) for w in rec]
+    assert any("absent" in m and "unavailable" in m for m in msgs)
+    assert any("broken" in m and "ZeroDivisionError" in m for m in msgs)
+    status = {s.key: s.status for s in res.sections}
+    assert status == {"inputs": "ok", "absent": "unavailable", "broken": "failed",
+                      "timings": "ok"}
+    assert not res.ok
+    page = res.index.read_text(encoding="utf-8")
+    assert page.count("section unavailable:") == 2
+    assert "veil.no_such_module_xyz is not available yet" in page
+
+
+def test_page_is_static_and_links_resolve(tmp_path: Path) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ReportWarning)
+        res = build_report({"a <b>": _scene(), "b": _scene(seed=3)[..., 1]}, tmp_path / "r",
+                           quick=True, progress=False)
+    page = res.index.read_text(encoding="utf-8")
+    assert "<script" not in page
+    assert "a <b>" not in page  # names are escaped (and slugged for file names)
+    assert not re.search(r"(src|href)=\"(https?:|//|/)", page)
+    refs = re.findall(r'(?:src|href)="([^"#][^"]*)"', page)
+    assert refs
+    for ref in refs:
+        assert (res.out_dir / ref).is_file(), ref
+    keys = [s.key for s in res.sections]
+    assert keys == [k for k, _, _ in SECTIONS] + ["timings"]
+    failed = [s for s in res.sections if s.status == "failed"]
+    assert not failed, failed  # unavailable is allowed while modules land; bugs are not
+    assert set(res.timings) >= {"inputs", "total"}
