@@ -1,0 +1,1579 @@
+"""Batch jobs over image collections and huge images, on one machine or a Dask cluster.
+
+Two kinds of scale (issue 8, SPEC §6):
+
+- **Many images** — :func:`run` applies a job (``"simulate"``, ``"restore"``, ``"describe"``
+  or one registered with :func:`register_job`) to a folder, a glob, a list file or a list of
+  paths. It runs in-process (``scheduler="serial"``), on a Dask ``LocalCluster`` sized to the
+  machine (the default: one single-threaded worker *process* per core), or on an existing
+  Dask cluster (``scheduler="tcp://HOST:PORT"``). Dask does the scheduling
+  (``Client.map`` / ``as_completed``); this module only plans the work and keeps the books.
+- **Huge images** — :func:`simulate_chunked`, :func:`restore_chunked` and the generic
+  :func:`map_chunked` process an image larger than memory with :mod:`dask.array`
+  (``map_overlap`` with an overlap equal to the kernel radius), reading from and writing to
+  Zarr, tiled TIFF or ``.npy``.
+
+Book-keeping rules (no data lost, nothing done twice):
+
+- Outputs are written atomically (:func:`veil.io.write_image`: temporary name, then rename).
+- A JSON-lines manifest (``manifest.jsonl`` in the output folder) gets one record per image as
+  results arrive, written, flushed and fsync'ed by the client process only (workers never
+  write to it). Before work starts, every image about to be processed gets a ``"pending"``
+  record, so a later run knows which existing outputs are its own half-finished work.
+- A re-run skips an image whose latest record is ``"done"`` with the same job and parameters
+  and whose output still has the recorded SHA-256; everything else is done again.
+- A failed image is recorded with its error and counted in :class:`BatchResult`; the command
+  line exits non-zero when any failed. Nothing is skipped silently.
+- An image whose worker process died is recomputed elsewhere (Dask reschedules the tasks of a
+  lost worker; :func:`run` resubmits once more if the scheduler gives up on it).
+
+Per-image parameters are fixed values, random draws (:class:`Uniform`, :class:`LogUniform`,
+:class:`Choice`) made with a seed derived from ``(seed, relative path)`` — so an image gets
+the same parameters whatever the scheduling order, the worker count or the other inputs —
+or rows of a CSV file with a ``path`` column (which override both).
+
+See ``docs/scale.md`` for cluster set-up and the settings that matter.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import glob as _glob
+import hashlib
+import importlib
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import io as vio
+from ._errors import VeilError
+from ._validate import check_choice, check_int, check_scalar
+
+__all__ = [
+    "BatchResult",
+    "Choice",
+    "Job",
+    "LogUniform",
+    "Uniform",
+    "collect_inputs",
+    "image_params",
+    "image_seed",
+    "jobs",
+    "map_chunked",
+    "read_manifest",
+    "register_job",
+    "restore_chunked",
+    "run",
+    "simulate_chunked",
+]
+
+MANIFEST_NAME = "manifest.jsonl"
+TABLE_NAME = "features.parquet"
+PARTS_DIR = "parts"
+
+# Exceptions from a task that are about the machinery, not the image: resubmit those.
+_MAX_RESUBMITS = 2
+
+
+# --------------------------------------------------------------------------------------------
+# Parameter distributions
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Uniform:
+    """A parameter drawn uniformly from ``[low, high]`` for each image.
+
+    Examples
+    --------
+    >>> Uniform(20, 200).sample(np.random.default_rng(0))
+    134.6...
+    """
+
+    low: float
+    high: float
+
+    def __post_init__(self) -> None:
+        lo = check_scalar(self.low, "Uniform low")
+        check_scalar(self.high, "Uniform high", low=lo)
+
+    def sample(self, rng: np.random.Generator) -> float:
+        return float(rng.uniform(self.low, self.high))
+
+
+@dataclass(frozen=True)
+class LogUniform:
+    """A positive parameter whose logarithm is uniform on ``[log low, log high]``.
+
+    Examples
+    --------
+    >>> 20 <= LogUniform(20, 200).sample(np.random.default_rng(0)) <= 200
+    True
+    """
+
+    low: float
+    high: float
+
+    def __post_init__(self) -> None:
+        lo = check_scalar(self.low, "LogUniform low", low=0, low_open=True)
+        check_scalar(self.high, "LogUniform high", low=lo)
+
+    def sample(self, rng: np.random.Generator) -> float:
+        return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A parameter drawn (with equal probabilities) from a list of values.
+
+    Examples
+    --------
+    >>> Choice(("fog", "haze")).sample(np.random.default_rng(0)) in ("fog", "haze")
+    True
+    """
+
+    values: tuple[Any, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.values) == 0:
+            raise VeilError("Choice values is empty; give at least one value")
+        object.__setattr__(self, "values", tuple(self.values))
+
+    def sample(self, rng: np.random.Generator) -> Any:
+        return _plain(self.values[int(rng.integers(len(self.values)))])
+
+
+_DISTRIBUTIONS = (Uniform, LogUniform, Choice)
+
+
+def _plain(value: Any) -> Any:
+    """NumPy scalars → Python scalars (JSON-able, and equal after a JSON round trip)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def image_seed(seed: int, relpath: str) -> np.random.SeedSequence:
+    """The random stream of one image: a function of ``(seed, relative path)`` only.
+
+    The relative path is hashed (SHA-256) into the entropy of a
+    :class:`numpy.random.SeedSequence`, so draws do not depend on the order in which images
+    are listed or processed.
+
+    Examples
+    --------
+    >>> a = image_seed(0, "a/b.png").generate_state(1)[0]
+    >>> b = image_seed(0, "a/b.png").generate_state(1)[0]
+    >>> bool(a == b), bool(a == image_seed(1, "a/b.png").generate_state(1)[0])
+    (True, False)
+    """
+    seed = check_int(seed, "seed", minimum=0)
+    digest = hashlib.sha256(Path(relpath).as_posix().encode("utf-8")).digest()
+    return np.random.SeedSequence([seed, int.from_bytes(digest[:16], "little")])
+
+
+def image_params(params: Mapping[str, Any] | None, seed: int, relpath: str) -> dict[str, Any]:
+    """Resolve the parameters of one image: fixed values kept, distributions sampled.
+
+    Parameters
+    ----------
+    params : mapping or None
+        Name → fixed value, or a :class:`Uniform` / :class:`LogUniform` / :class:`Choice`.
+    seed : int
+        The batch seed (non-negative).
+    relpath : str
+        The image's path relative to the input root (the second half of its seed).
+
+    Returns
+    -------
+    dict
+        Name → value, JSON-serialisable for plain values.
+
+    Examples
+    --------
+    >>> p = {"medium": "fog", "visibility": Uniform(20, 200)}
+    >>> image_params(p, 0, "x.png") == image_params(p, 0, "x.png")
+    True
+    >>> image_params(p, 0, "x.png")["medium"]
+    'fog'
+    """
+    out: dict[str, Any] = {}
+    if not params:
+        return out
+    rng = np.random.default_rng(image_seed(seed, relpath))
+    # Sorted names: the draws do not depend on the order of the mapping either.
+    for name in sorted(params):
+        value = params[name]
+        out[name] = value.sample(rng) if isinstance(value, _DISTRIBUTIONS) else _plain(value)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Jobs
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Job:
+    """A named unit of work that :func:`run` applies to every image.
+
+    Attributes
+    ----------
+    name : str
+        The name used in :func:`run` and ``veil batch NAME``.
+    func : callable or str
+        ``kind="image"``: ``func(image, **params) -> image`` (an image array in the file's
+        dtype in, an image array out). ``kind="table"``: ``func(images, **params) -> (N, F)``
+        (a list of images, or an ``(N, H, W)`` array when they share a shape; one feature
+        row per image; a :class:`pandas.DataFrame` names its columns). A string
+        ``"module:attribute"`` is imported on the worker when the job runs, so a missing
+        module fails that job only.
+    kind : {"image", "table"}
+        One output image per input, or one row of a Parquet table per input.
+    chunk_size : int
+        Images per Dask task (large for cheap table jobs, to amortise task overhead).
+    as_gray : bool
+        Read inputs as luminance (float64 in [0, 1]) instead of in their native dtype.
+    seeded : bool
+        Pass ``seed=`` (an integer derived from the batch seed and the image path) to
+        ``func``, for jobs with randomness of their own.
+    description : str
+        One line for ``--help`` and :func:`jobs`.
+    """
+
+    name: str
+    func: Callable[..., Any] | str
+    kind: str = "image"
+    chunk_size: int = 1
+    as_gray: bool = False
+    seeded: bool = False
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        check_choice(self.kind, "kind", ("image", "table"))
+        check_int(self.chunk_size, "chunk_size", minimum=1)
+        if not (callable(self.func) or (isinstance(self.func, str) and ":" in self.func)):
+            raise VeilError(f"func must be a callable or 'module:attribute', got {self.func!r}")
+
+
+_JOBS: dict[str, Job] = {}
+
+
+def register_job(name: str, func: Callable[..., Any] | str, *, kind: str = "image",
+                 chunk_size: int | None = None, as_gray: bool = False, seeded: bool = False,
+                 description: str = "", replace: bool = False) -> Job:
+    """Register a custom job for :func:`run` (and ``veil batch`` in the same process).
+
+    Parameters
+    ----------
+    name : str
+        Job name; must not shadow a built-in or earlier job unless ``replace=True``.
+    func : callable or str
+        See :class:`Job`. A callable is shipped to the workers by pickling (cloudpickle), so
+        it must be importable there by module name, or defined in ``__main__``; a string
+        ``"package.module:function"`` is imported on the worker.
+    kind, chunk_size, as_gray, seeded, description
+        See :class:`Job`; ``chunk_size`` defaults to 1 image per task for image jobs and 256
+        for table jobs.
+
+    Returns
+    -------
+    Job
+        The registered job.
+
+    Raises
+    ------
+    VeilError
+        Empty or taken name, bad ``kind`` or ``func``.
+
+    Examples
+    --------
+    >>> job = register_job("invert_demo", lambda im: 255 - im, replace=True)
+    >>> job.kind, "invert_demo" in jobs()
+    ('image', True)
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise VeilError(f"name must be a non-empty string, got {name!r}")
+    if name in _JOBS and not replace:
+        raise VeilError(f"job {name!r} is already registered; pass replace=True to replace it")
+    if chunk_size is None:
+        chunk_size = 256 if kind == "table" else 1
+    job = Job(name, func, kind=kind, chunk_size=chunk_size, as_gray=as_gray, seeded=seeded,
+              description=description)
+    _JOBS[name] = job
+    return job
+
+
+def jobs() -> dict[str, Job]:
+    """The registered jobs, name → :class:`Job` (built-ins first).
+
+    Examples
+    --------
+    >>> [name for name in ("simulate", "restore", "describe") if name in jobs()]
+    ['simulate', 'restore', 'describe']
+    """
+    return dict(_JOBS)
+
+
+def _resolve(func: Callable[..., Any] | str) -> Callable[..., Any]:
+    if callable(func):
+        return func
+    module, _, attr = func.partition(":")
+    try:
+        obj: Any = importlib.import_module(module)
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+    except (ImportError, AttributeError) as exc:
+        raise VeilError(f"job function {func!r} is not available ({type(exc).__name__}: "
+                        f"{exc})") from None
+    return obj
+
+
+# Parameters of simulate.medium / restore.medium; every other parameter of a medium job goes
+# to media.preset(name, **overrides) (e.g. visibility=).
+_MEDIUM_CALL_ARGS = ("depth", "layers")
+
+
+def _split_medium(params: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+    from . import media
+
+    params = dict(params)
+    name = params.pop("medium")
+    call = {k: params.pop(k) for k in _MEDIUM_CALL_ARGS if k in params}
+    return media.preset(name, **params), call
+
+
+def simulate_image(image: np.ndarray, **params: Any) -> np.ndarray:
+    """The ``"simulate"`` job on one image.
+
+    With ``medium=NAME`` (a :func:`veil.media.preset` name; other parameters such as
+    ``visibility=`` override the preset, ``depth=`` / ``layers=`` go to the simulation):
+    :func:`veil.simulate.medium`. Otherwise ``T=`` and ``q=`` (plus any keyword of
+    :func:`veil.simulate.weather`): :func:`veil.simulate.weather`.
+
+    Raises
+    ------
+    VeilError
+        Neither ``medium`` nor ``T`` and ``q`` given, or bad values (from the simulation).
+    """
+    from . import simulate
+
+    if "medium" in params:
+        medium, call = _split_medium(params)
+        return simulate.medium(image, medium, **call)
+    if "T" not in params or "q" not in params:
+        raise VeilError("simulate needs medium=NAME, or T= and q= (weather); got "
+                        + (", ".join(sorted(params)) or "no parameters"))
+    params = dict(params)
+    return simulate.weather(image, params.pop("T"), params.pop("q"), **params)
+
+
+def restore_image(image: np.ndarray, **params: Any) -> np.ndarray:
+    """The ``"restore"`` job on one image.
+
+    With ``medium=NAME`` (see :func:`simulate_image`): :func:`veil.restore.medium`, whose
+    ``.image`` is kept. Otherwise ``T=`` and ``q=``: :func:`veil.restore.unweather`.
+
+    Raises
+    ------
+    VeilError
+        Neither ``medium`` nor ``T`` and ``q`` given, or bad values (from the restoration).
+    """
+    from . import restore
+
+    if "medium" in params:
+        medium, call = _split_medium(params)
+        result = restore.medium(image, medium, **call)
+        return getattr(result, "image", result)
+    if "T" not in params or "q" not in params:
+        raise VeilError("restore needs medium=NAME, or T= and q= (weather); got "
+                        + (", ".join(sorted(params)) or "no parameters"))
+    params = dict(params)
+    result = restore.unweather(image, params.pop("T"), params.pop("q"), **params)
+    return getattr(result, "image", result)
+
+
+def describe_images(images: Sequence[np.ndarray] | np.ndarray, *, family: str = "mellin",
+                    orders: Any = None, n: int = 1) -> np.ndarray:
+    """The ``"describe"`` job on a chunk of images: :func:`veil.matching.describe`.
+
+    ``images`` is a list of 2-D arrays or, when they share a shape, an ``(N, H, W)`` array,
+    which lets the batched moments engine compute all of them at once.
+    """
+    from . import matching
+
+    if isinstance(orders, list):
+        orders = [tuple(o) if isinstance(o, list) else o for o in orders]
+    descriptor = matching.Descriptor(family, orders=orders, n=n)
+    return np.asarray(matching.describe(images, descriptor), dtype=np.float64)
+
+
+register_job("simulate", "veil.batch:simulate_image",
+             description="simulate a medium (medium=NAME) or weather (T=, q=) on each image")
+register_job("restore", "veil.batch:restore_image",
+             description="restore each image (medium=NAME, or T=, q=)")
+register_job("describe", "veil.batch:describe_images", kind="table", chunk_size=256,
+             as_gray=True, description="invariant descriptors of each image into a Parquet "
+             "table (family=, orders=, n=)")
+
+
+# --------------------------------------------------------------------------------------------
+# Inputs
+# --------------------------------------------------------------------------------------------
+
+_GLOB_CHARS = set("*?[")
+
+
+def _is_image(path: Path) -> bool:
+    return path.suffix.lower() in vio.IMAGE_SUFFIXES and not path.name.startswith(".")
+
+
+def collect_inputs(inputs: str | os.PathLike | Sequence[str | os.PathLike],
+                   ) -> tuple[Path, list[Path]]:
+    """List the input images and the root their relative paths are taken from.
+
+    Parameters
+    ----------
+    inputs : str, path-like or sequence of them
+        A folder (searched recursively for the suffixes in :data:`veil.io.IMAGE_SUFFIXES`;
+        hidden files are skipped), a glob pattern (``"photos/**/*.jpg"``), a list file (any
+        other suffix: one path per line, relative to the list file's folder; blank lines and
+        ``#`` comments ignored), a single image, or a sequence of image paths.
+
+    Returns
+    -------
+    root : Path
+        The folder relative paths are measured from (the folder itself, the glob's fixed
+        prefix, the list file's folder, or the common folder of the paths).
+    files : list of Path
+        Absolute paths, sorted, without duplicates. Listed files need not exist: a missing
+        one fails in the batch (and is reported) instead of stopping it.
+
+    Raises
+    ------
+    VeilError
+        Nothing found, or a missing folder, list file or pattern.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> for name in ("a.png", "sub/b.png", "notes.txt"):
+    ...     (d / name).parent.mkdir(exist_ok=True); (d / name).touch()
+    >>> root, files = collect_inputs(d)
+    >>> [f.relative_to(root).as_posix() for f in files]
+    ['a.png', 'sub/b.png']
+    """
+    if isinstance(inputs, (str, os.PathLike)):
+        text = os.fspath(inputs)
+        path = Path(text).expanduser()
+        if path.is_dir():
+            root = path.resolve()
+            files = [p for p in root.rglob("*") if p.is_file() and _is_image(p)
+                     and not any(part.startswith(".") for part in p.relative_to(root).parts)]
+            if not files:
+                raise VeilError(f"inputs {text!r}: no images in that folder (accepted "
+                                "suffixes: " + ", ".join(vio.IMAGE_SUFFIXES) + ")")
+            return root, sorted(files)
+        if _GLOB_CHARS & set(text):
+            files = [Path(p).resolve() for p in _glob.glob(text, recursive=True)]
+            files = [p for p in files if p.is_file() and _is_image(p)]
+            if not files:
+                raise VeilError(f"inputs {text!r}: the pattern matches no image files")
+            parts = Path(text).parts
+            fixed = [p for p in parts[:next(i for i, p in enumerate(parts)
+                                            if _GLOB_CHARS & set(p))]]
+            root = Path(*fixed).resolve() if fixed else Path.cwd().resolve()
+            return root, sorted(set(files))
+        if not path.exists():
+            raise VeilError(f"inputs {text!r}: no such file, folder or pattern")
+        if path.suffix.lower() in vio.IMAGE_SUFFIXES:
+            path = path.resolve()
+            return path.parent, [path]
+        base = path.resolve().parent
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise VeilError(f"inputs {text!r}: not a readable list file ({exc})") from None
+        entries = [ln.strip() for ln in lines]
+        listed = [Path(e).expanduser() for e in entries if e and not e.startswith("#")]
+        if not listed:
+            raise VeilError(f"inputs {text!r}: the list file names no images")
+        files = sorted({(p if p.is_absolute() else base / p).resolve() for p in listed})
+        return _common_root(files), files
+    try:
+        seq = [Path(os.fspath(p)).expanduser().resolve() for p in inputs]
+    except TypeError:
+        raise VeilError("inputs must be a folder, a glob, a list file or a sequence of paths, "
+                        f"got {type(inputs).__name__}") from None
+    if not seq:
+        raise VeilError("inputs is an empty list; give at least one image path")
+    files = sorted(set(seq))
+    return _common_root(files), files
+
+
+def _common_root(files: Sequence[Path]) -> Path:
+    return Path(os.path.commonpath([str(f.parent) for f in files]))
+
+
+def _read_params_csv(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
+    import pandas as pd
+
+    p = Path(path)
+    if not p.is_file():
+        raise VeilError(f"params CSV {p}: no such file")
+    try:
+        df = pd.read_csv(p)
+    except Exception as exc:
+        raise VeilError(f"params CSV {p}: not a readable CSV ({type(exc).__name__}: {exc})"
+                        ) from None
+    if "path" not in df.columns:
+        raise VeilError(f"params CSV {p}: needs a 'path' column; found "
+                        + ", ".join(map(str, df.columns)))
+    if df["path"].duplicated().any():
+        dup = df["path"][df["path"].duplicated()].iloc[0]
+        raise VeilError(f"params CSV {p}: path {dup!r} appears more than once")
+    rows: dict[str, dict[str, Any]] = {}
+    for rec in df.to_dict("records"):
+        key = str(rec.pop("path"))
+        # An empty cell means "use the batch value": drop NaN.
+        rows[key] = {k: _plain(v) for k, v in rec.items()
+                     if not (isinstance(v, float) and math.isnan(v))}
+    return rows
+
+
+# --------------------------------------------------------------------------------------------
+# Manifest
+# --------------------------------------------------------------------------------------------
+
+def read_manifest(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
+    """The latest record of each input in a manifest (``manifest.jsonl``).
+
+    A last line cut short by a crash is ignored (it never completed).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The manifest file, or the output folder that holds it.
+
+    Returns
+    -------
+    dict
+        Input (relative path) → its latest record (``input``, ``output``, ``job``,
+        ``params``, ``status``, ``checksum``, ``error``, ``seconds``, ...).
+
+    Raises
+    ------
+    VeilError
+        A damaged line other than the last one (the manifest was edited or corrupted).
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / MANIFEST_NAME
+    latest: dict[str, dict[str, Any]] = {}
+    if not p.exists():
+        return latest
+    lines = p.read_text(encoding="utf-8").splitlines()
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            if i == len(lines) - 1:
+                break  # an interrupted write
+            raise VeilError(f"manifest {p}: line {i + 1} is not valid JSON; the manifest is "
+                            "damaged (move it away to start afresh)") from None
+        latest[rec["input"]] = rec
+    return latest
+
+
+class _Manifest:
+    """Append-only JSON-lines writer; one instance, in the client process."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fh = open(path, "a", encoding="utf-8")
+        # A previous run killed mid-line leaves a fragment: end it so records stay one a line.
+        if self._fh.tell() > 0:
+            with open(path, "rb") as fh:
+                fh.seek(-1, os.SEEK_END)
+                if fh.read(1) != b"\n":
+                    self._fh.write("\n")
+
+    def write(self, records: Iterable[dict[str, Any]]) -> None:
+        for rec in records:
+            self._fh.write(json.dumps(rec, sort_keys=True, allow_nan=False) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+# --------------------------------------------------------------------------------------------
+# Tasks (run on the workers; they never raise for a bad image, they report it)
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Item:
+    input: str            # relative path (the manifest key)
+    src: str              # absolute input path
+    dst: str              # absolute output path ("" for table jobs)
+    params: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+
+
+def _error_text(exc: BaseException) -> str:
+    text = str(exc).strip().replace("\n", " ")
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _call(func: Callable[..., Any], job: Job, data: Any, item: _Item) -> Any:
+    kwargs = dict(item.params)
+    if job.seeded:
+        kwargs["seed"] = item.seed
+    return func(data, **kwargs)
+
+
+def _image_task(job: Job, items: list[_Item]) -> list[dict[str, Any]]:
+    records = []
+    try:
+        func = _resolve(job.func)
+    except VeilError as exc:
+        func, missing = None, exc
+    for it in items:
+        t0 = time.perf_counter()
+        rec: dict[str, Any] = {"input": it.input, "output": None, "job": job.name,
+                               "params": it.params, "checksum": None, "error": None}
+        try:
+            if func is None:
+                raise missing
+            image = vio.read_image(it.src, as_gray=job.as_gray)
+            result = _call(func, job, image, it)
+            Path(it.dst).parent.mkdir(parents=True, exist_ok=True)
+            # The client has already decided this output is ours to (re)write.
+            vio.write_image(it.dst, np.asarray(result), overwrite=True)
+            rec["checksum"] = sha256_file(it.dst)
+            rec["status"] = "done"
+        except Exception as exc:  # one bad image must not stop the others
+            rec["status"] = "failed"
+            rec["error"] = _error_text(exc)
+        rec["seconds"] = round(time.perf_counter() - t0, 6)
+        rec["worker"] = _worker_name()
+        records.append(rec)
+    return records
+
+
+def _table_task(job: Job, items: list[_Item]) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    records: list[dict[str, Any]] = []
+    good: list[tuple[_Item, np.ndarray]] = []
+    for it in items:
+        try:
+            good.append((it, vio.read_image(it.src, as_gray=job.as_gray)))
+        except Exception as exc:
+            records.append(_table_failure(job, it, exc))
+    features = None
+    columns: list[str] | None = None
+    try:
+        func = _resolve(job.func)
+    except VeilError as exc:
+        records += [_table_failure(job, it, exc) for it, _ in good]
+        good = []
+    if good:
+        try:
+            batch_input: Any = [im for _, im in good]
+            if len({im.shape for im in batch_input}) == 1:
+                batch_input = np.stack(batch_input)  # one call of the batched engine
+            # A table job's parameters are the same for the whole chunk (checked by run()).
+            features, columns = _as_table(_call(func, job, batch_input, good[0][0]), len(good))
+        except Exception:
+            # Find the culprit(s): redo one by one, so a bad image fails alone.
+            rows, ok = [], []
+            for it, im in good:
+                try:
+                    f, columns = _as_table(_call(func, job, [im], it), 1)
+                    rows.append(f[0])
+                    ok.append((it, im))
+                except Exception as exc:
+                    records.append(_table_failure(job, it, exc))
+            good = ok
+            features = np.asarray(rows, dtype=np.float64) if rows else None
+    per_image = (time.perf_counter() - t0) / max(len(items), 1)
+    for it, _ in good:
+        records.append({"input": it.input, "output": None, "job": job.name,
+                        "params": it.params, "status": "done", "checksum": None,
+                        "error": None})
+    for rec in records:
+        rec["seconds"] = round(per_image, 6)
+        rec["worker"] = _worker_name()
+    return {"records": records, "paths": [it.input for it, _ in good],
+            "features": features, "columns": columns}
+
+
+def _table_failure(job: Job, it: _Item, exc: BaseException) -> dict[str, Any]:
+    return {"input": it.input, "output": None, "job": job.name, "params": it.params,
+            "status": "failed", "checksum": None, "error": _error_text(exc)}
+
+
+def _as_table(result: Any, n: int) -> tuple[np.ndarray, list[str]]:
+    columns = None
+    if hasattr(result, "columns") and hasattr(result, "to_numpy"):
+        columns = [str(c) for c in result.columns]
+        result = result.to_numpy()
+    arr = np.asarray(result, dtype=np.float64)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[0] != n:
+        raise VeilError(f"a table job must return one feature row per image ({n}), got "
+                        f"shape {arr.shape}")
+    return arr, columns or [f"f{i}" for i in range(arr.shape[1])]
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except Exception:
+        return f"pid{os.getpid()}"
+
+
+# --------------------------------------------------------------------------------------------
+# Executors: serial, or Dask (client.map + as_completed)
+# --------------------------------------------------------------------------------------------
+
+class _Serial:
+    name = "serial"
+    workers = 1
+
+    def map_unordered(self, func: Callable[..., Any], job: Job, chunks: list[list[_Item]],
+                      ) -> Iterator[tuple[list[_Item], Any]]:
+        for chunk in chunks:
+            yield chunk, func(job, chunk)
+
+    def close(self) -> None:
+        pass
+
+
+class _Dask:
+    def __init__(self, client: Any, owned: list[Any]) -> None:
+        self.client = client
+        self._owned = owned
+        self.name = str(getattr(client, "scheduler", None) and client.scheduler.address)
+        try:
+            self.workers = max(1, sum(client.nthreads().values()))
+        except Exception:
+            self.workers = 1
+
+    def map_unordered(self, func: Callable[..., Any], job: Job, chunks: list[list[_Item]],
+                      ) -> Iterator[tuple[list[_Item], Any]]:
+        from distributed import as_completed
+
+        if not chunks:
+            return
+        tag = uuid.uuid4().hex[:8]
+        keys = [f"veil-{job.name}-{tag}-{i}" for i in range(len(chunks))]
+        futures = self.client.map(func, [job] * len(chunks), chunks, key=keys, pure=False)
+        chunk_of = {f.key: c for f, c in zip(futures, chunks)}
+        tries = dict.fromkeys(chunk_of, 0)
+        ac = as_completed(futures)
+        del futures
+        for fut in ac:
+            chunk = chunk_of.pop(fut.key)
+            if fut.status == "finished":
+                result = fut.result()
+                fut.release()
+                yield chunk, result
+                continue
+            # The task itself never raises for a bad image, so an error here is the machinery
+            # (KilledWorker after repeated worker deaths, a lost connection): resubmit.
+            exc = fut.exception() if fut.status == "error" else RuntimeError(fut.status)
+            n = tries.pop(fut.key) + 1
+            fut.release()
+            if n <= _MAX_RESUBMITS:
+                key = f"{fut.key}-retry{n}"
+                new = self.client.submit(func, job, chunk, key=key, pure=False)
+                chunk_of[key], tries[key] = chunk, n
+                ac.add(new)
+            else:
+                yield chunk, exc
+
+    def close(self) -> None:
+        for obj in self._owned:
+            with contextlib.suppress(Exception):
+                obj.close()
+
+
+def _executor(scheduler: Any, workers: int | None) -> _Serial | _Dask:
+    if scheduler == "serial":
+        return _Serial()
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None and not isinstance(scheduler, str):
+        if isinstance(scheduler, Client):
+            return _Dask(scheduler, owned=[])
+        raise VeilError(f"scheduler must be None, 'serial', 'threads', 'processes', "
+                        f"'tcp://HOST:PORT' or a distributed.Client, got {scheduler!r}")
+    if isinstance(scheduler, str) and "://" in scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except Exception as exc:
+            raise VeilError(f"scheduler={scheduler!r}: cannot connect to a Dask scheduler "
+                            f"there ({_error_text(exc)})") from None
+        return _Dask(client, owned=[client])
+    if scheduler not in (None, "processes", "threads"):
+        raise VeilError(f"scheduler={scheduler!r} is not accepted; choose None, 'serial', "
+                        "'threads', 'processes', 'tcp://HOST:PORT' or a distributed.Client")
+    n = (os.cpu_count() or 1) if workers is None else check_int(workers, "workers", minimum=1)
+    if scheduler == "threads":
+        cluster = LocalCluster(n_workers=1, threads_per_worker=n, processes=False,
+                               dashboard_address=None)
+    else:
+        # One single-threaded process per core: no GIL contention, and NumPy's BLAS/OpenMP
+        # pools pinned to 1 thread (Dask's nanny sets OMP/MKL/OPENBLAS_NUM_THREADS=1).
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    client = Client(cluster)
+    return _Dask(client, owned=[client, cluster])
+
+
+# --------------------------------------------------------------------------------------------
+# run()
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class BatchResult:
+    """What a :func:`run` did.
+
+    Attributes
+    ----------
+    job : str
+        The job name.
+    done, skipped, failed : int
+        Images processed now, skipped (already complete and verified), failed.
+    failures : tuple of (str, str)
+        ``(input, error)`` for every failed image, in input order.
+    manifest : Path
+        The manifest file (JSON lines).
+    table : Path or None
+        The Parquet table of a table job (``describe``).
+    seconds : float
+        Wall time of the processing phase.
+    throughput : float
+        ``done / seconds`` (images per second; 0 when nothing was done).
+    scheduler : str
+        Where it ran (``"serial"`` or the Dask scheduler's address).
+    """
+
+    job: str
+    done: int
+    skipped: int
+    failed: int
+    failures: tuple[tuple[str, str], ...]
+    manifest: Path
+    table: Path | None
+    seconds: float
+    throughput: float
+    scheduler: str
+
+    @property
+    def ok(self) -> bool:
+        """True when no image failed."""
+        return self.failed == 0
+
+    def summary(self) -> str:
+        """One line: counts, throughput, where the manifest is."""
+        text = (f"{self.job}: {self.done} done, {self.skipped} skipped, {self.failed} failed "
+                f"in {self.seconds:.1f} s ({self.throughput:.1f} images/s); manifest "
+                f"{self.manifest}")
+        return text + (f"; table {self.table}" if self.table else "")
+
+
+def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
+        outputs: str | os.PathLike, *, params: Mapping[str, Any] | str | os.PathLike | None
+        = None, params_csv: str | os.PathLike | None = None, seed: int = 0,
+        scheduler: Any = None, workers: int | None = None, overwrite: bool = False,
+        progress: bool = True, chunk_size: int | None = None, suffix: str | None = None,
+        ) -> BatchResult:
+    """Apply a job to a collection of images, serially or on Dask, keeping a manifest.
+
+    Parameters
+    ----------
+    job : str
+        ``"simulate"``, ``"restore"``, ``"describe"`` or a name given to
+        :func:`register_job`.
+    inputs : str, path-like or sequence
+        A folder (recursive), a glob, a list file or a list of paths (see
+        :func:`collect_inputs`).
+    outputs : str or path-like
+        Output folder (created if needed). Image jobs write each result at the input's
+        relative path; table jobs write ``features.parquet`` (a ``path`` column plus one
+        column per feature) and keep their chunks in ``parts/``. Both write
+        ``manifest.jsonl``.
+    params : mapping, or path of a CSV, optional
+        Job parameters: name → fixed value or :class:`Uniform` / :class:`LogUniform` /
+        :class:`Choice` (sampled per image, see :func:`image_params`). A string or path is
+        read as ``params_csv``.
+    params_csv : str or path-like, optional
+        A CSV with a ``path`` column (relative to the input root, or as listed) and one
+        column per parameter; its values override ``params`` for that image (an empty cell
+        keeps the batch value). Every row must match an input.
+    seed : int
+        Batch seed for sampled parameters (and for ``seeded`` jobs).
+    scheduler : None, "serial", "threads", "processes", "tcp://HOST:PORT" or Client
+        ``None`` / ``"processes"``: a Dask ``LocalCluster`` of ``workers`` single-threaded
+        processes (default: one per core), closed at the end. ``"threads"``: one process,
+        ``workers`` threads (only for jobs that release the GIL). ``"serial"``: in this
+        process, no Dask. An address or a ``distributed.Client``: that cluster (not closed).
+    workers : int, optional
+        Local worker count (ignored with an existing cluster).
+    overwrite : bool
+        Redo every image and replace existing outputs. Without it, complete and verified
+        outputs are skipped, and an existing file that the manifest does not know fails.
+    progress : bool
+        Show a tqdm progress bar (rate and ETA) on stderr.
+    chunk_size : int, optional
+        Images per task (default: the job's ``chunk_size``).
+    suffix : str, optional
+        Output suffix for image jobs (e.g. ``".png"``); default: the input's.
+
+    Returns
+    -------
+    BatchResult
+        Counts, failures with their errors, manifest and table paths, throughput.
+
+    Raises
+    ------
+    VeilError
+        Unknown job, no inputs, bad parameters, outputs inside the inputs' paths, or a
+        sampled / CSV parameter for a table job (whose parameters must be fixed).
+
+    Notes
+    -----
+    An image is *skipped* when its latest manifest record is ``"done"`` for the same job and
+    parameters and its output (or its table part) still has the recorded SHA-256. An output
+    recorded for *other* parameters fails with an error naming ``overwrite``. Results are
+    bit-for-bit the same whatever the scheduler, since each image is processed by the same
+    deterministic function with parameters fixed before scheduling.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np
+    >>> from veil.io import write_image
+    >>> src, dst = pathlib.Path(tempfile.mkdtemp()), pathlib.Path(tempfile.mkdtemp())
+    >>> for i in range(3):
+    ...     _ = write_image(src / f"im{i}.png", np.full((4, 4), 10 * i, np.uint8))
+    >>> _ = register_job("invert_demo", lambda im: 255 - im, replace=True)
+    >>> r = run("invert_demo", src, dst, scheduler="serial", progress=False)
+    >>> r.done, r.failed
+    (3, 0)
+    >>> run("invert_demo", src, dst, scheduler="serial", progress=False).skipped
+    3
+    """
+    if not isinstance(job, str) or job not in _JOBS:
+        raise VeilError(f"job={job!r} is not registered; choose one of "
+                        + ", ".join(repr(j) for j in _JOBS))
+    spec = _JOBS[job]
+    seed = check_int(seed, "seed", minimum=0)
+    if isinstance(params, (str, os.PathLike)):
+        params, params_csv = None, params if params_csv is None else params_csv
+    if params is not None and not isinstance(params, Mapping):
+        raise VeilError(f"params must be a mapping or a CSV path, got {type(params).__name__}")
+    chunk = spec.chunk_size if chunk_size is None else check_int(chunk_size, "chunk_size",
+                                                                 minimum=1)
+    if suffix is not None and (not isinstance(suffix, str)
+                               or suffix.lower() not in vio.IMAGE_SUFFIXES):
+        raise VeilError(f"suffix={suffix!r} is not accepted; choose one of "
+                        + ", ".join(vio.IMAGE_SUFFIXES))
+
+    root, files = collect_inputs(inputs)
+    out_dir = Path(outputs).expanduser().resolve()
+    if out_dir == root or out_dir in root.parents:
+        raise VeilError(f"outputs {out_dir} contains the inputs ({root}); choose a folder "
+                        "outside the input tree")
+    # Outputs inside the input folder would be picked up by a later run: leave them out.
+    files = [f for f in files if out_dir not in f.parents]
+    if not files:
+        raise VeilError("no inputs left outside the output folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    csv_rows = _read_params_csv(params_csv) if params_csv is not None else {}
+    if spec.kind == "table" and (csv_rows or any(isinstance(v, _DISTRIBUTIONS)
+                                                 for v in (params or {}).values())):
+        raise VeilError(f"job {job!r} builds one table: its parameters must be fixed values "
+                        "(no ranges, choices or params CSV)")
+
+    items = _plan(spec, root, files, out_dir, params, csv_rows, seed, suffix)
+    manifest_path = out_dir / MANIFEST_NAME
+    previous = read_manifest(manifest_path)
+    table_path = out_dir / TABLE_NAME if spec.kind == "table" else None
+    if table_path is not None and table_path.exists() and not previous and not overwrite:
+        raise VeilError(f"{table_path}: already exists and no manifest records it; pass "
+                        "overwrite=True (--overwrite) to replace it")
+
+    todo, skipped, conflicts = _triage(spec, items, previous, out_dir, overwrite)
+    failures: list[tuple[str, str]] = []
+    manifest = _Manifest(manifest_path)
+    t0 = time.perf_counter()
+    done = 0
+    name = "serial"
+    try:
+        now = time.time()
+        if conflicts:
+            recs = [{"input": it.input, "output": _out_rel(it, out_dir), "job": spec.name,
+                     "params": it.params, "status": "failed", "checksum": None,
+                     "error": err, "seconds": 0.0, "time": now} for it, err in conflicts]
+            manifest.write(recs)
+            failures += [(it.input, err) for it, err in conflicts]
+        manifest.write({"input": it.input, "output": _out_rel(it, out_dir), "job": spec.name,
+                        "params": it.params, "status": "pending", "checksum": None,
+                        "error": None, "time": now} for it in todo)
+        chunks = _chunks(spec, todo, chunk)
+        if chunks:
+            executor = _executor(scheduler, workers)
+            name = executor.name
+            bar = _progress(len(todo), spec.name, progress)
+            try:
+                task = _image_task if spec.kind == "image" else _table_task
+                for chunk_items, result in executor.map_unordered(task, spec, chunks):
+                    recs = _records(spec, chunk_items, result, out_dir)
+                    manifest.write(recs)
+                    for rec in recs:
+                        if rec["status"] == "done":
+                            done += 1
+                        else:
+                            failures.append((rec["input"], rec["error"]))
+                    bar.update(len(recs))
+            finally:
+                bar.close()
+                executor.close()
+    finally:
+        manifest.close()
+    seconds = time.perf_counter() - t0
+    if table_path is not None:
+        _assemble_table(out_dir, table_path)
+    order = {it.input: i for i, it in enumerate(items)}
+    failures.sort(key=lambda f: order.get(f[0], len(order)))
+    return BatchResult(job=spec.name, done=done, skipped=len(skipped), failed=len(failures),
+                       failures=tuple(failures), manifest=manifest_path, table=table_path,
+                       seconds=seconds, throughput=done / seconds if done and seconds else 0.0,
+                       scheduler=name)
+
+
+def _plan(spec: Job, root: Path, files: list[Path], out_dir: Path,
+          params: Mapping[str, Any] | None, csv_rows: dict[str, dict[str, Any]], seed: int,
+          suffix: str | None) -> list[_Item]:
+    by_key: dict[str, str] = {}
+    rels = []
+    for f in files:
+        rel = f.relative_to(root).as_posix()
+        rels.append(rel)
+        by_key[rel] = rel
+        by_key[str(f)] = rel
+    rows: dict[str, dict[str, Any]] = {}
+    unknown = []
+    for key, row in csv_rows.items():
+        k = key if key in by_key else Path(key).expanduser().as_posix()
+        if k not in by_key:
+            k = str(Path(key).expanduser().resolve())
+        if k in by_key:
+            rows[by_key[k]] = row
+        else:
+            unknown.append(key)
+    if unknown:
+        raise VeilError(f"params CSV names {len(unknown)} path(s) that are not inputs, e.g. "
+                        f"{unknown[0]!r} (paths are relative to {root}, or absolute)")
+    items = []
+    for f, rel in zip(files, rels):
+        p = image_params(params, seed, rel)
+        p.update(rows.get(rel, {}))
+        img_seed = int(image_seed(seed, rel).generate_state(1, np.uint32)[0]) if spec.seeded \
+            else 0
+        if spec.kind == "image":
+            out_rel = Path(rel).with_suffix(suffix) if suffix else Path(rel)
+            dst = str(out_dir / out_rel)
+        else:
+            dst = ""
+        items.append(_Item(rel, str(f), dst, p, img_seed))
+    try:
+        for it in items:
+            json.dumps(it.params, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise VeilError(f"params must be JSON-serialisable numbers, strings or lists "
+                        f"(they are recorded in the manifest): {exc}") from None
+    return items
+
+
+def _out_rel(it: _Item, out_dir: Path) -> str | None:
+    return Path(it.dst).relative_to(out_dir).as_posix() if it.dst else None
+
+
+def _same(a: Any, b: Any) -> bool:
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def _triage(spec: Job, items: list[_Item], previous: dict[str, dict[str, Any]],
+            out_dir: Path, overwrite: bool,
+            ) -> tuple[list[_Item], list[_Item], list[tuple[_Item, str]]]:
+    todo, skipped, conflicts = [], [], []
+    part_sums: dict[str, str | None] = {}
+    for it in items:
+        rec = previous.get(it.input)
+        if overwrite:
+            todo.append(it)
+            continue
+        if rec is None:
+            if it.dst and Path(it.dst).exists():
+                conflicts.append((it, f"{it.dst}: already exists and the manifest does not "
+                                      "record it; pass overwrite=True (--overwrite) to "
+                                      "replace it"))
+            else:
+                todo.append(it)
+            continue
+        same = rec.get("job") == spec.name and _same(rec.get("params"), it.params)
+        if rec.get("status") == "done" and not same:
+            conflicts.append((it, f"{it.input}: done earlier with job {rec.get('job')!r} and "
+                                  f"params {rec.get('params')}; pass overwrite=True "
+                                  "(--overwrite) to redo it with the new ones"))
+            continue
+        if rec.get("status") == "done" and _verified(rec, it, out_dir, part_sums):
+            skipped.append(it)
+        else:
+            todo.append(it)  # pending / failed / corrupted: ours to redo
+    return todo, skipped, conflicts
+
+
+def _verified(rec: dict[str, Any], it: _Item, out_dir: Path,
+              part_sums: dict[str, str | None]) -> bool:
+    target = out_dir / (rec.get("part") or rec.get("output") or "")
+    if target == out_dir or not rec.get("checksum"):
+        return False
+    key = str(target)
+    if key not in part_sums:
+        part_sums[key] = sha256_file(target) if target.is_file() else None
+    return part_sums[key] == rec["checksum"]
+
+
+def _chunks(spec: Job, todo: list[_Item], size: int) -> list[list[_Item]]:
+    return [todo[i:i + size] for i in range(0, len(todo), size)]
+
+
+def _records(spec: Job, chunk: list[_Item], result: Any, out_dir: Path,
+             ) -> list[dict[str, Any]]:
+    now = time.time()
+    if isinstance(result, BaseException):  # the machinery gave up on this chunk
+        err = _error_text(result)
+        return [{"input": it.input, "output": _out_rel(it, out_dir), "job": spec.name,
+                 "params": it.params, "status": "failed", "checksum": None,
+                 "error": f"task lost: {err}", "seconds": None, "time": now} for it in chunk]
+    if spec.kind == "image":
+        by_input = {it.input: it for it in chunk}
+        for rec in result:
+            rec["output"] = _out_rel(by_input[rec["input"]], out_dir)
+            rec["time"] = now
+        return list(result)
+    records = result["records"]
+    if result["paths"]:
+        part = _write_part(out_dir, result["paths"], result["features"], result["columns"])
+        checksum = sha256_file(out_dir / part)
+        for rec in records:
+            if rec["status"] == "done":
+                rec["part"], rec["checksum"] = part, checksum
+    for rec in records:
+        rec["time"] = now
+    return records
+
+
+def _write_part(out_dir: Path, paths: list[str], features: np.ndarray,
+                columns: list[str]) -> str:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    parts = out_dir / PARTS_DIR
+    parts.mkdir(exist_ok=True)
+    rel = f"{PARTS_DIR}/part-{uuid.uuid4().hex}.parquet"
+    cols = {"path": pa.array(paths, pa.string())}
+    for j, c in enumerate(columns):
+        cols[c] = pa.array(features[:, j], pa.float64())
+    vio.atomic_write(out_dir / rel, lambda tmp: pq.write_table(pa.table(cols), tmp))
+    return rel
+
+
+def _assemble_table(out_dir: Path, table_path: Path) -> None:
+    """One Parquet table from the parts that hold each input's latest done record."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    latest = read_manifest(out_dir / MANIFEST_NAME)
+    by_part: dict[str, list[str]] = {}
+    for rec in latest.values():
+        if rec.get("status") == "done" and rec.get("part"):
+            by_part.setdefault(rec["part"], []).append(rec["input"])
+    tables = []
+    for part, inputs in sorted(by_part.items()):
+        t = pq.read_table(out_dir / part)
+        tables.append(t.filter(pc.is_in(t["path"], value_set=pa.array(inputs, pa.string()))))
+    if tables:
+        table = pa.concat_tables(tables, promote_options="default")
+        table = table.sort_by("path")
+    else:
+        table = pa.table({"path": pa.array([], pa.string())})
+    vio.atomic_write(table_path, lambda tmp: pq.write_table(table, tmp), overwrite=True)
+
+
+def _progress(total: int, desc: str, enabled: bool) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="img", disable=not enabled, file=sys.stderr,
+                dynamic_ncols=True, smoothing=0.1)
+
+
+# --------------------------------------------------------------------------------------------
+# Huge images: dask.array with overlap
+# --------------------------------------------------------------------------------------------
+
+_CHUNKED_SUFFIXES = (".zarr", ".tif", ".tiff", ".npy")
+
+
+def _open_chunked(src: str | os.PathLike | np.ndarray, chunks: int) -> Any:
+    import dask.array as da
+
+    if isinstance(src, np.ndarray):
+        arr = da.from_array(src, chunks=_chunk_spec(src.shape, chunks))
+        return arr, None
+    p = Path(src)
+    if not p.exists():
+        raise VeilError(f"{p}: no such file or Zarr store")
+    suffix = p.suffix.lower()
+    if suffix == ".zarr":
+        import zarr
+
+        z = zarr.open_array(str(p), mode="r")
+        return da.from_zarr(z).rechunk(_chunk_spec(z.shape, chunks)), None
+    if suffix in (".tif", ".tiff"):
+        import tifffile
+        import zarr
+
+        store = tifffile.imread(str(p), aszarr=True)
+        z = zarr.open_array(store, mode="r")
+        return da.from_zarr(z).rechunk(_chunk_spec(z.shape, chunks)), store
+    if suffix == ".npy":
+        m = np.load(p, mmap_mode="r")
+        return da.from_array(m, chunks=_chunk_spec(m.shape, chunks)), None
+    raise VeilError(f"{p}: chunked images must be .zarr, .tif/.tiff or .npy, got {suffix!r}")
+
+
+def _chunk_spec(shape: tuple[int, ...], chunks: int) -> tuple[int, ...]:
+    if len(shape) not in (2, 3):
+        raise VeilError(f"a chunked image must be (H, W) or (H, W, C), got shape {shape}")
+    return (chunks, chunks) + ((shape[2],) if len(shape) == 3 else ())
+
+
+def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | None,
+                func: Callable[[np.ndarray], np.ndarray], *, radius: int,
+                chunks: int = 2048, boundary: str = "symmetric", overwrite: bool = False,
+                scheduler: Any = None, tile: int = 256) -> Path | np.ndarray:
+    """Apply a local image operation to an image larger than memory, tile by tile.
+
+    Each chunk is extended by ``radius`` pixels of its neighbours
+    (:func:`dask.array.map_overlap`), processed by ``func``, and cropped back. When the
+    result at a pixel depends only on input pixels within ``radius`` (a convolution with a
+    kernel of that radius), the output equals ``func`` on the whole image up to
+    floating-point rounding — whatever ``func`` does at its own array borders, since those
+    pixels are cropped away. At the true image edges the image is first padded by ``radius``
+    with :func:`numpy.pad` mode ``boundary``; choose the mode ``func`` itself uses at its
+    borders (``"symmetric"`` = SciPy's ``mode="reflect"``, ``d c b a | a b c d``), and the
+    edge pixels match too.
+
+    Parameters
+    ----------
+    src : str, path-like or ndarray
+        ``.zarr`` store (zarr 3), ``.tif``/``.tiff`` (tiled or not; read through
+        ``tifffile``'s Zarr interface, without loading it), ``.npy`` (memory-mapped), or an
+        array.
+    dst : str, path-like or None
+        ``.zarr``, ``.tif``/``.tiff`` (tiled, ``tile`` × ``tile``) or ``.npy``, written
+        atomically (to a temporary name, then renamed); ``None`` returns the array (small
+        images only — for tests).
+    func : callable
+        ``func(block) -> block`` of the same shape; its dtype sets the output's.
+    radius : int
+        Reach of ``func`` in pixels (kernel radius); the overlap depth.
+    chunks : int
+        Chunk side in pixels (the memory per task is about ``(chunks + 2 radius)²`` pixels
+        times the working copies ``func`` makes).
+    boundary : str
+        :func:`numpy.pad` mode at the true image edges: ``"symmetric"``, ``"reflect"``,
+        ``"edge"``, ``"wrap"`` or ``"constant"`` (zeros).
+    overwrite : bool
+        Replace an existing ``dst``.
+    scheduler : None, str or distributed.Client
+        Dask scheduler for the computation (``None``: Dask's default threads, or the active
+        ``distributed`` client).
+    tile : int
+        Tile side of a TIFF output.
+
+    Returns
+    -------
+    Path or ndarray
+        ``dst``, or the result when ``dst`` is None.
+
+    Raises
+    ------
+    VeilError
+        Unknown format, existing ``dst`` without ``overwrite``, bad ``radius`` / ``chunks``.
+
+    Examples
+    --------
+    >>> from scipy import ndimage
+    >>> im = np.random.default_rng(0).random((50, 40))
+    >>> box = lambda b: ndimage.uniform_filter(b, 5, mode="reflect")
+    >>> out = map_chunked(im, None, box, radius=2, chunks=16)
+    >>> bool(np.allclose(out, box(im)))
+    True
+    """
+    import dask.array as da
+
+    radius = check_int(radius, "radius", minimum=0)
+    chunks = check_int(chunks, "chunks", minimum=max(16, radius))
+    check_choice(boundary, "boundary", ("symmetric", "reflect", "edge", "wrap", "constant"))
+    target = None if dst is None else Path(dst)
+    if target is not None:
+        if target.suffix.lower() not in _CHUNKED_SUFFIXES:
+            raise VeilError(f"{target}: chunked outputs must be .zarr, .tif/.tiff or .npy")
+        if target.exists() and not overwrite:
+            raise VeilError(f"{target}: already exists; pass overwrite=True (--overwrite) to "
+                            "replace it")
+    arr, store = _open_chunked(src, chunks)
+    try:
+        h, w = arr.shape[:2]
+        if radius > 0:
+            pad = [(radius, radius), (radius, radius)] + [(0, 0)] * (arr.ndim - 2)
+            padded = da.pad(arr, pad, mode=boundary)
+            # Chunks of the padded array: interior chunks of `chunks` plus the padding glued to
+            # the outer ones, so no chunk is thinner than the overlap.
+            spec = tuple(_pad_chunks(n, chunks, radius) for n in (h, w))
+            padded = padded.rechunk(spec + ((arr.shape[2],) if arr.ndim == 3 else ()))
+            depth = {0: radius, 1: radius} | ({2: 0} if arr.ndim == 3 else {})
+            meta = func(np.zeros((1, 1, *arr.shape[2:]), arr.dtype))
+            out = padded.map_overlap(func, depth=depth, boundary="none", dtype=meta.dtype,
+                                     meta=np.empty((0,) * arr.ndim, meta.dtype))
+            out = out[radius:radius + h, radius:radius + w]
+        else:
+            meta = func(np.zeros((1, 1, *arr.shape[2:]), arr.dtype))
+            out = arr.map_blocks(func, dtype=meta.dtype)
+        out = out.rechunk(_chunk_spec(out.shape, chunks))
+        with _dask_scheduler(scheduler) as compute_kw:
+            if target is None:
+                return np.asarray(out.compute(**compute_kw))
+            _store_chunked(out, target, tile, overwrite, compute_kw)
+            return target
+    finally:
+        if store is not None:
+            store.close()
+
+
+def _pad_chunks(n: int, chunks: int, radius: int) -> tuple[int, ...]:
+    sizes = [chunks] * (n // chunks) + ([n % chunks] if n % chunks else [])
+    if len(sizes) > 1 and sizes[-1] < radius:
+        sizes[-2] += sizes.pop()
+    sizes[0] += radius
+    sizes[-1] += radius
+    return tuple(sizes)
+
+
+@contextlib.contextmanager
+def _dask_scheduler(scheduler: Any) -> Iterator[dict[str, Any]]:
+    if scheduler is None or scheduler in ("threads", "processes", "synchronous"):
+        yield {} if scheduler is None else {"scheduler": scheduler}
+        return
+    if scheduler == "serial":
+        yield {"scheduler": "synchronous"}
+        return
+    from distributed import Client
+
+    if isinstance(scheduler, Client):
+        yield {"scheduler": scheduler}
+        return
+    if isinstance(scheduler, str) and "://" in scheduler:
+        client = Client(scheduler, timeout="20s")
+        try:
+            yield {"scheduler": client}
+        finally:
+            client.close()
+        return
+    raise VeilError(f"scheduler={scheduler!r} is not accepted; choose None, 'serial', "
+                    "'threads', 'tcp://HOST:PORT' or a distributed.Client")
+
+
+def _store_chunked(out: Any, target: Path, tile: int, overwrite: bool,
+                   compute_kw: dict[str, Any]) -> None:
+    suffix = target.suffix.lower()
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.exists():
+        raise VeilError(f"{target}: folder {parent} does not exist")
+    if suffix == ".zarr":
+        import zarr
+
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=parent))
+        try:
+            store = tmp / "data.zarr"
+            z = zarr.create_array(str(store), shape=out.shape, dtype=out.dtype,
+                                  chunks=tuple(c[0] for c in out.chunks))
+            out.store(z, lock=False, **compute_kw)
+            if target.exists():
+                shutil.rmtree(target)
+            os.replace(store, target)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return
+    if suffix == ".npy":
+        def write_npy(tmp: str) -> None:
+            m = np.lib.format.open_memmap(tmp, mode="w+", dtype=out.dtype, shape=out.shape)
+            out.store(m, lock=True, **compute_kw)
+            m.flush()
+            del m
+
+        vio.atomic_write(target, write_npy, overwrite=overwrite)
+        return
+    import tifffile
+
+    tile = check_int(tile, "tile", minimum=16)
+    tile -= tile % 16  # TIFF tiles are multiples of 16
+    h, w = out.shape[:2]
+
+    def tiles() -> Iterator[np.ndarray]:
+        # One band of tile rows in memory at a time, in the order TIFF stores tiles.
+        for r0 in range(0, h, tile):
+            band = np.asarray(out[r0:r0 + tile].compute(**compute_kw))
+            for c0 in range(0, w, tile):
+                t = band[:, c0:c0 + tile]
+                if t.shape[:2] != (tile, tile):
+                    full = np.zeros((tile, tile, *t.shape[2:]), t.dtype)
+                    full[:t.shape[0], :t.shape[1]] = t
+                    t = full
+                yield t
+
+    def write_tif(tmp: str) -> None:
+        tifffile.imwrite(tmp, tiles(), shape=out.shape, dtype=out.dtype, tile=(tile, tile),
+                         photometric="rgb" if out.ndim == 3 and out.shape[2] in (3, 4)
+                         else "minisblack", bigtiff=out.nbytes > 2**31)
+
+    vio.atomic_write(target, write_tif, overwrite=overwrite)
+
+
+def kernel_radius(T: float, q: float, **kernel_kw: Any) -> int:
+    """Radius in pixels of the weather kernel :func:`veil.apsf.kernel` builds for (T, q).
+
+    The overlap that makes tiled simulation exact (see :func:`map_chunked`).
+    """
+    from . import apsf
+
+    k = apsf.kernel(T, q, include_direct=True, **kernel_kw)
+    return int(max(k.shape) // 2)
+
+
+_KERNEL_KW = ("model", "pixel_angle", "pixel_scale", "form", "energy", "max_size")
+
+
+def simulate_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | None, *,
+                     T: float, q: float, chunks: int = 2048, overwrite: bool = False,
+                     scheduler: Any = None, **params: Any) -> Path | np.ndarray:
+    """:func:`veil.simulate.weather` on an image larger than memory (Zarr / tiled TIFF).
+
+    The overlap is the radius of the weather kernel (:func:`kernel_radius`), so the result
+    equals ``simulate.weather`` of the whole image up to rounding (see :func:`map_chunked`);
+    the image edges use the same symmetric (SciPy ``"reflect"``) padding as
+    :func:`veil.simulate.convolve`.
+
+    Parameters
+    ----------
+    src, dst
+        See :func:`map_chunked`.
+    T, q : float
+        Optical thickness and forward-scattering parameter (SPEC §4).
+    chunks, overwrite, scheduler
+        See :func:`map_chunked`.
+    **params
+        Further keywords of :func:`veil.simulate.weather` (``model``, ``pixel_angle``, ...).
+
+    Returns
+    -------
+    Path or ndarray
+        ``dst``, or the result when ``dst`` is None.
+    """
+    from . import simulate
+
+    kernel_kw = {k: v for k, v in params.items() if k in _KERNEL_KW}
+    radius = kernel_radius(T, q, **kernel_kw)
+
+    def block(b: np.ndarray) -> np.ndarray:
+        return simulate.weather(b, T, q, **params)
+
+    return map_chunked(src, dst, block, radius=radius, chunks=chunks, boundary="symmetric",
+                       overwrite=overwrite, scheduler=scheduler)
+
+
+def restore_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | None, *,
+                    T: float, q: float, chunks: int = 2048, depth: int | None = None,
+                    overwrite: bool = False, scheduler: Any = None, **params: Any,
+                    ) -> Path | np.ndarray:
+    """:func:`veil.restore.unweather` on an image larger than memory (Zarr / tiled TIFF).
+
+    Warnings
+    --------
+    Deconvolution is not a local operation: a Wiener or regularized inverse filter reaches
+    beyond the kernel radius (its impulse response decays but never ends), and each
+    Richardson–Lucy iteration widens the reach by one radius. The tiled result therefore
+    matches the whole-image restoration only approximately; the default overlap of four
+    kernel radii (``depth``) keeps the difference small on the images tested (see the tests
+    and ``docs/scale.md``). Increase ``depth`` for a closer match.
+
+    Parameters
+    ----------
+    src, dst, chunks, overwrite, scheduler
+        See :func:`map_chunked`.
+    T, q : float
+        Weather parameters of the image.
+    depth : int, optional
+        Overlap in pixels (default: 4 × the kernel radius).
+    **params
+        Further keywords of :func:`veil.restore.unweather`.
+    """
+    from . import restore
+
+    kernel_kw = {k: v for k, v in params.items() if k in _KERNEL_KW}
+    radius = 4 * kernel_radius(T, q, **kernel_kw) if depth is None else check_int(
+        depth, "depth", minimum=0)
+
+    def block(b: np.ndarray) -> np.ndarray:
+        result = restore.unweather(b, T, q, **params)
+        return getattr(result, "image", result)
+
+    return map_chunked(src, dst, block, radius=radius, chunks=max(chunks, radius),
+                       boundary="symmetric", overwrite=overwrite, scheduler=scheduler)
