@@ -231,7 +231,7 @@ def _read_inputs(images: Any, size: int
                     raise VeilError(f"{p}: not an image file (suffix {suffix or 'none'!r}; "
                                     f"accepted: {', '.join(_image_suffixes())})")
                 arr = read_image(p)
-                source, stem = str(p), (label if named else p.stem)
+                source, stem = p.name, (label if named else p.stem)
             rgb = _as_rgb_float(arr, label)
             rgb, _ = _fit(rgb, size)
             good.append(_Input(unique(stem), rgb, source))
@@ -249,19 +249,21 @@ def _default_inputs(size: int, quick: bool) -> tuple[list[_Input], list[str]]:
     try:
         from . import data as vdata
 
-        img, depth = vdata.motorcycle()
+        img, depth = vdata.motorcycle(fill_invalid=True)
         rgb, depth = _fit(_as_rgb_float(img, "motorcycle"), size, np.asarray(depth, float))
         out.append(_Input("motorcycle", rgb, "skimage.data.stereo_motorcycle() "
-                          "(Middlebury 2014), depth from its disparity", depth,
-                          "real depth (Middlebury disparity)"))
-        bundled = vdata.images()
+                          "(Middlebury 2014)", depth,
+                          "real depth from the Middlebury disparity (2.1–5.0 m; the 7 % "
+                          "of pixels without disparity take their nearest valid depth)"))
+        wanted = ["coffee"] if quick else ["astronaut", "coffee"]
+        bundled = vdata.images(wanted)
     except (ImportError, AttributeError) as exc:
         notes.append(f"veil.data is not available ({exc}); using scikit-image directly, "
                      "without the motorcycle's depth")
         import skimage.data as sd
 
         bundled = {"astronaut": sd.astronaut(), "coffee": sd.coffee()}
-    wanted = ["coffee"] if quick else ["astronaut", "coffee"]
+        wanted = ["coffee"] if quick else ["astronaut", "coffee"]
     for name in wanted:
         if name in bundled:
             rgb, _ = _fit(_as_rgb_float(bundled[name], name), size)
@@ -283,7 +285,9 @@ def _add_synthetic_depth(inputs: list[_Input]) -> str:
         shape = inp.image.shape[:2]
         if make is not None:
             inp.depth = np.asarray(make(shape), dtype=float)
-            inp.depth_note = "synthetic ground-plane depth (veil.data.ground_plane_depth)"
+            inp.depth_note = ("synthetic depth: a flat ground seen from 1.5 m, horizon at 40 % "
+                              "of the height, sky infinitely far "
+                              "(veil.data.ground_plane_depth)")
         else:
             # a linear ramp from 10 m (bottom) to 100 m (top) as a stand-in
             rows = np.linspace(100.0, 10.0, shape[0])[:, None]
@@ -430,9 +434,17 @@ def _table(rows: Sequence[Mapping[str, Any]], caption: str = "",
 
 
 def _img(src: str, alt: str, caption: str = "", width: int | None = None) -> str:
+    """A figure; ``caption`` is HTML (escape what comes from users before passing it)."""
     w = f' style="max-width:{width}px"' if width else ""
     cap = f"<figcaption>{caption}</figcaption>" if caption else ""
     return (f'<figure class="fig"{w}><img src="{h(src)}" alt="{h(alt)}" loading="eager">'
+            f"{cap}</figure>")
+
+
+def _panel(src: str, alt: str, caption: str = "") -> str:
+    """An image panel shown at a common width (small quick-mode images are enlarged)."""
+    cap = f"<figcaption>{caption}</figcaption>" if caption else ""
+    return (f'<figure class="panel"><img src="{h(src)}" alt="{h(alt)}" loading="eager">'
             f"{cap}</figure>")
 
 
@@ -456,8 +468,8 @@ def _section_inputs(ctx: _Ctx) -> str:
         cap = f"<b>{h(inp.name)}</b> — {h(inp.source)}; processed at {w_}×{h_} px"
         if inp.depth is not None:
             cap += f"; {h(inp.depth_note)}"
-        parts.append(_img(src, inp.name, cap, width=280))
-    gallery = f'<div class="gallery">{"".join(parts)}</div>'
+        parts.append(_panel(src, inp.name, cap))
+    gallery = f'<div class="grid">{"".join(parts)}</div>'
     depth = [inp for inp in ctx.inputs if inp.depth is not None]
     figs = ""
     if depth:
@@ -577,6 +589,10 @@ h3{font-size:16px;margin:16px 0 6px}
 .gallery{display:flex;flex-wrap:wrap;gap:10px;align-items:flex-start}
 figure.fig{margin:6px 0;display:inline-block;vertical-align:top}
 figure.fig img{max-width:100%;height:auto;border:1px solid #ccd3da;display:block}
+figure.panel{margin:0;width:200px;display:inline-block;vertical-align:top}
+figure.panel img{width:200px;height:auto;border:1px solid #ccd3da;display:block}
+figure.panel figcaption{font-size:12px}
+.grid{display:flex;flex-wrap:wrap;gap:8px;margin:6px 0 14px}
 figcaption{font-size:13px;color:#4a545e;margin-top:3px;max-width:720px}
 .tablewrap{overflow-x:auto;margin:8px 0}
 table{border-collapse:collapse;font-size:13px;font-variant-numeric:tabular-nums}
@@ -617,6 +633,7 @@ def _page(ctx: _Ctx, sections: list[tuple[str, str, str, SectionResult]],
 <meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <title>veil report</title>
+<link rel="icon" href="data:,">
 <style>{_CSS}</style>
 </head>
 <body>
