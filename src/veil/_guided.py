@@ -71,7 +71,7 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float, *
     mean_i = _box(guide, r)
     cov_ip = _box(guide * src[..., None], r) - mean_i * mean_p[..., None]
     c = guide.shape[-1]
-    sigma = np.empty(guide.shape[:2] + (c, c))
+    sigma = np.empty((*guide.shape[:2], c, c))
     for m in range(c):
         for n in range(m, c):
             v = _box(guide[..., m] * guide[..., n], r) - mean_i[..., m] * mean_i[..., n]

@@ -44,7 +44,7 @@ class Camera:
     cx: float
     cy: float
 
-    def __iter__(self):  # noqa: D105 - tuple-like unpacking
+    def __iter__(self):  # tuple-like unpacking: fx, fy, cx, cy = camera
         return iter((self.fx, self.fy, self.cx, self.cy))
 
 
