@@ -406,19 +406,25 @@ def restore_image(image: np.ndarray, **params: Any) -> np.ndarray:
     return getattr(result, "image", result)
 
 
-def describe_images(images: Sequence[np.ndarray] | np.ndarray, *, family: str = "mellin",
-                    orders: Any = None, n: int = 1) -> np.ndarray:
+def describe_images(images: Sequence[np.ndarray] | np.ndarray, *, family: str = "central",
+                    orders: Any = None, n: int = 1) -> Any:
     """The ``"describe"`` job on a chunk of images: :func:`veil.matching.describe`.
 
     ``images`` is a list of 2-D arrays or, when they share a shape, an ``(N, H, W)`` array,
-    which lets the batched moments engine compute all of them at once.
+    which lets the batched moments engine compute all of them at once. Returns a
+    :class:`pandas.DataFrame` whose columns are the descriptor's ``feature_names``
+    (``"P(6,3)"``, ...). ``family`` defaults to ``"central"``, like
+    :func:`veil.matching.describe`.
     """
     from . import matching
 
     if isinstance(orders, list):
         orders = [tuple(o) if isinstance(o, list) else o for o in orders]
+    import pandas as pd
+
     descriptor = matching.Descriptor(family, orders=orders, n=n)
-    return np.asarray(matching.describe(images, descriptor), dtype=np.float64)
+    features = np.asarray(matching.describe(images, descriptor), dtype=np.float64)
+    return pd.DataFrame(features, columns=list(descriptor.feature_names))
 
 
 register_job("simulate", "veil.batch:simulate_image",

@@ -1,0 +1,124 @@
+"""``veil batch``: a job over a whole collection of images, locally or on a Dask cluster."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import click
+
+EXAMPLES = """\b
+Examples:
+  veil batch simulate photos/ --out foggy/ --medium fog --workers 2
+  veil batch simulate photos/ --out foggy/ --medium fog --visibility 20:200 --seed 1
+  veil batch simulate 'photos/**/*.jpg' --out glow/ --T 2 --q 0.9
+  veil batch restore foggy/ --out clear/ --medium fog --params per_image.csv
+  veil batch describe list.txt --out features/ --family central
+  veil batch simulate photos/ --out foggy/ --medium fog --scheduler tcp://10.0.0.5:8786
+
+\b
+INPUTS: a folder (recursive), a quoted glob, a list file (one path per line) or image
+files. A value LO:HI (e.g. --visibility 20:200) is drawn uniformly per image with a seed
+from (--seed, the image's relative path): the same whatever the scheduling. --params CSV:
+a 'path' column plus one column per parameter, overriding the options per image.
+Results go to --out with the inputs' relative paths, plus manifest.jsonl (input, output,
+parameters, sha256, status, error, seconds); describe writes features.parquet. A re-run
+skips images already done and verified; failed images are listed and the exit status
+is non-zero when any failed.
+"""
+
+
+def _value(text: str) -> Any:
+    """A command-line value: number, JSON (lists), or the string itself."""
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    if text[:1] in "[{":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError:
+            pass
+    return text
+
+
+def _param(name: str, text: str) -> Any:
+    """``LO:HI`` → a per-image uniform draw; ``log:LO:HI`` → log-uniform; else a value."""
+    from .._errors import VeilError
+    from ..batch import LogUniform, Uniform
+
+    parts = text.split(":")
+    if len(parts) in (2, 3) and (len(parts) == 2 or parts[0] == "log"):
+        lo, hi = (_value(p) for p in parts[-2:])
+        if all(isinstance(v, (int, float)) for v in (lo, hi)):
+            return LogUniform(lo, hi) if len(parts) == 3 else Uniform(lo, hi)
+        if len(parts) == 3:
+            raise VeilError(f"--{name} {text!r}: log:LO:HI needs two numbers")
+    return _value(text)
+
+
+@click.command(epilog=EXAMPLES)
+@click.argument("job")
+@click.argument("inputs", nargs=-1, required=True)
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False),
+              help="Output folder (created if needed).")
+@click.option("--medium", help="Medium preset for simulate/restore (fog, haze, underwater, ...).")
+@click.option("--visibility", help="Visibility in metres (a value or LO:HI) for the medium.")
+@click.option("--T", "T", help="Optical thickness (a value or LO:HI), without --medium.")
+@click.option("--q", "q", help="Forward-scattering parameter (a value or LO:HI).")
+@click.option("--family", help="Descriptor family for describe (central, mellin, hu, ...).")
+@click.option("--param", "extra", multiple=True, metavar="NAME=VALUE",
+              help="Any other job parameter (VALUE may be LO:HI or log:LO:HI); repeatable.")
+@click.option("--params", "params_csv", type=click.Path(dir_okay=False),
+              help="CSV of per-image parameters (a 'path' column).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the per-image draws.")
+@click.option("--workers", type=click.IntRange(min=1),
+              help="Local worker processes (default: one per core).")
+@click.option("--scheduler", help="'tcp://HOST:PORT' of a Dask scheduler, or serial / threads.")
+@click.option("--overwrite", is_flag=True, help="Redo every image and replace outputs.")
+@click.option("--progress/--no-progress", default=None,
+              help="Progress bar on stderr (default: when stderr is a terminal).")
+def batch(job: str, inputs: tuple[str, ...], out: str, medium: str | None,
+          visibility: str | None, T: str | None, q: str | None, family: str | None,
+          extra: tuple[str, ...], params_csv: str | None, seed: int, workers: int | None,
+          scheduler: str | None, overwrite: bool, progress: bool | None) -> None:
+    """Run JOB (simulate, restore or describe) on every image of INPUTS.
+
+    Runs on a local pool of worker processes (one per core) unless --scheduler names an
+    existing Dask cluster; see docs/scale.md.
+    """
+    import sys
+
+    from .._errors import VeilError
+    from ..batch import jobs, run
+
+    if job not in jobs():
+        raise VeilError(f"unknown job {job!r}; choose one of " + ", ".join(jobs()))
+    params: dict[str, Any] = {}
+    for name, text in (("medium", medium), ("visibility", visibility), ("T", T), ("q", q),
+                       ("family", family)):
+        if text is not None:
+            params[name] = _param(name, text)
+    for item in extra:
+        name, sep, text = item.partition("=")
+        if not sep or not name:
+            raise VeilError(f"--param {item!r}: expected NAME=VALUE")
+        params[name.strip()] = _param(name.strip(), text.strip())
+    if progress is None:
+        progress = sys.stderr.isatty()
+    source: Any = inputs[0] if len(inputs) == 1 else list(inputs)
+    result = run(job, source, out, params=params, params_csv=params_csv, seed=seed,
+                 scheduler=scheduler, workers=workers, overwrite=overwrite,
+                 progress=progress)
+    for path, error in result.failures:
+        click.echo(f"veil batch: failed: {path}: {error}", err=True)
+    click.echo(result.summary())
+    if result.failed:
+        raise click.ClickException(f"{result.failed} image(s) failed (listed above and in "
+                                   f"{result.manifest})")
+
+
+def register(group: click.Group) -> None:
+    group.add_command(batch)
