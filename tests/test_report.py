@@ -151,7 +151,7 @@ def test_page_is_static_and_links_resolve(tmp_path: Path) -> None:
     assert "<script" not in page
     assert "a <b>" not in page  # names are escaped (and slugged for file names)
     assert not re.search(r"(src|href)=\"(https?:|//|/)", page)
-    refs = re.findall(r'(?:src|href)="([^"#][^"]*)"', page)
+    refs = re.findall(r'(?:src|href)="(?!data:)([^"#][^"]*)"', page)
     assert refs
     for ref in refs:
         assert (res.out_dir / ref).is_file(), ref

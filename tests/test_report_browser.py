@@ -240,5 +240,5 @@ def test_report_in_headless_chromium(tmp_path: Path) -> None:
 
     html_text = index.read_text(encoding="utf-8")
     assert "http://" not in html_text and "https://" not in html_text
-    for ref in re.findall(r'(?:src|href)="([^"#][^"]*)"', html_text):
+    for ref in re.findall(r'(?:src|href)="(?!data:)([^"#][^"]*)"', html_text):
         assert (out / ref).is_file(), f"dangling link {ref}"

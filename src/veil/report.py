@@ -70,8 +70,9 @@ class _Unavailable(Exception):
 class SectionResult:
     """How one section of the report went.
 
-    ``status`` is ``"ok"``, ``"unavailable"`` (a module or function it needs is missing)
-    or ``"failed"`` (it raised); ``reason`` says why for the last two.
+    ``status`` is ``"ok"``, ``"partial"`` (some of its parts are missing),
+    ``"unavailable"`` (a module or function it needs is missing) or ``"failed"`` (it, or
+    one of its parts, raised); ``reason`` says why for all but the first.
     """
 
     key: str
@@ -310,8 +311,11 @@ class _Ctx:
         self.progress = progress
         self.inputs = inputs
         self.summary: dict[str, Any] = {}
+        self.partial: list[str] = []      # sub-sections of the current section not shown
+        self.sub_failed = False
         self.timings: dict[str, float] = {}
         self._written: set[str] = set()
+        self.input_src: dict[str, str] = {}
 
     # -- files -------------------------------------------------------------------------
     def _path(self, name: str) -> Path:
@@ -463,7 +467,7 @@ def _note(text: str, cls: str = "note") -> str:
 def _section_inputs(ctx: _Ctx) -> str:
     parts = []
     for inp in ctx.inputs:
-        src = ctx.save_png(f"input_{inp.name}.png", inp.image)
+        src = ctx.input_src[inp.name]
         h_, w_ = inp.image.shape[:2]
         cap = f"<b>{h(inp.name)}</b> — {h(inp.source)}; processed at {w_}×{h_} px"
         if inp.depth is not None:
@@ -540,8 +544,137 @@ def _section_media(ctx: _Ctx) -> str:
     raise _Unavailable("not written yet")
 
 
+def _sub(ctx: _Ctx, title: str, fn: Callable[[], str]) -> str:
+    """A sub-section: rendered, or a visible note if what it needs is missing or fails.
+
+    The section stays "ok" when at least one sub-section renders; the others are recorded
+    in ``ctx.partial`` (the section's status becomes "partial" and a warning is issued).
+    """
+    head = f"<h3>{h(title)}</h3>" if title else ""
+    try:
+        return head + fn()
+    except _Unavailable as exc:
+        ctx.partial.append(f"{title}: {exc}")
+        return head + _note(f"section unavailable: {h(exc)}", "unavailable")
+    except Exception as exc:
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        reason = f"{type(exc).__name__}: {exc}"
+        ctx.partial.append(f"{title}: failed with {reason}")
+        ctx.sub_failed = True
+        return head + _note(f"section unavailable: it failed with {h(reason)} "
+                            f"({h(Path(where.filename).name)}:{where.lineno})", "failed")
+
+
+def _metrics(ref: np.ndarray, img: np.ndarray) -> dict[str, float]:
+    """PSNR (dB) and SSIM against the ground truth, images in [0, 1]."""
+    from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+    ref = np.asarray(ref, float)
+    img = np.clip(np.asarray(img, float), 0.0, 1.0)
+    kw: dict[str, Any] = {"data_range": 1.0}
+    if ref.ndim == 3:
+        kw["channel_axis"] = -1
+    win = min(7, *[d if d % 2 else d - 1 for d in ref.shape[:2]])
+    return {"psnr_db": float(peak_signal_noise_ratio(ref, img, data_range=1.0)),
+            "ssim": float(structural_similarity(ref, img, win_size=win, **kw))}
+
+
+def _to_unit(img: Any) -> np.ndarray:
+    from ._validate import as_float_image
+
+    return np.clip(as_float_image(img, "image"), 0.0, 1.0)
+
+
 def _section_weather(ctx: _Ctx) -> str:
-    raise _Unavailable("not written yet")
+    apsf = _need("apsf", "WEATHER")
+    sim = _need("simulate", "weather", "glow")
+    inp = ctx.inputs[0]
+    names = [n for n in ("haze", "mist", "fog", "rain") if n in apsf.WEATHER]
+    Ts = (1.5, 3.0) if ctx.quick else (1.5, 3.0, 5.0)
+    parts = []
+
+    def gallery() -> str:
+        panels = [_panel(ctx.input_src[inp.name], "clear", "clear")]
+        rows = []
+        jobs = [(n, T) for n in names for T in Ts]
+        for n, T in ctx.bar(jobs, "weather"):
+            q = float(apsf.WEATHER[n].q)
+            out = _to_unit(sim.weather(inp.image, T, q))
+            src = ctx.save_png(f"weather_{inp.name}_{n}_T{T:g}.png", out)
+            panels.append(_panel(src, f"{n} T={T:g}",
+                                 f"{h(n)}: T = {T:g}, q = {q:g}"))
+            rows.append({"image": inp.name, "weather": n, "T": T, "q": q,
+                         **_metrics(inp.image, out)})
+        csv_ = ctx.save_csv("weather.csv", rows)
+        ctx.summary["weather"] = rows
+        return (f'<div class="grid">{"".join(panels)}</div>'
+                + _note("<code>veil.simulate.weather(image, T, q)</code>: the "
+                        "energy-conserving image-formation kernel (direct part "
+                        "e<sup>−T</sup> as a delta, scattered part as the calibrated "
+                        "glow), no airlight — the thesis's night-vision setting. q is the "
+                        "weather class's typical Henyey–Greenstein parameter. "
+                        "Default pixel angle of <code>veil.apsf</code>. "
+                        + _link(csv_, "PSNR / SSIM against the clear image (CSV)")))
+
+    def kernels() -> str:
+        k_fn = getattr(sim, "weather_kernel", None)
+        if k_fn is None:
+            raise _Unavailable("veil.simulate has no weather_kernel yet")
+        fig = _figure(7.0, 3.4)
+        ax = fig.subplots()
+        rows = []
+        for n in names:
+            q = float(apsf.WEATHER[n].q)
+            for T in (Ts[0], Ts[-1]):
+                k = np.asarray(k_fn(T, q, include_direct=False), float)
+                c = k.shape[0] // 2
+                prof = k[c, c:]
+                r = np.arange(prof.size)
+                ax.semilogy(r[prof > 0], prof[prof > 0], label=f"{n}, T={T:g}")
+                rows += [{"weather": n, "T": T, "q": q, "offset_px": int(i),
+                          "value": float(v)} for i, v in zip(r, prof)]
+        ax.set_xlabel("offset from the source (pixels)")
+        ax.set_ylabel("glow kernel weight (per pixel)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+        src = ctx.save_figure("weather_kernels.png", fig)
+        csv_ = ctx.save_csv("weather_kernels.csv", rows)
+        return _img(src, "glow kernels",
+                    "Central row of the glow (scattered-light) kernel, each summing to 1 "
+                    "over the image plane, for each weather class at the smallest and "
+                    "largest T shown. " + _link(csv_, "data (CSV)"))
+
+    def night() -> str:
+        # a night scene: the image darkened, with three lamps of known intensity
+        dark = inp.image * 0.12
+        hgt, wid = dark.shape[:2]
+        lamps = np.array([[hgt * 0.3, wid * 0.25, 1.0], [hgt * 0.5, wid * 0.6, 1.0],
+                          [hgt * 0.35, wid * 0.85, 1.0]])
+        lamps[:, :2] = np.rint(lamps[:, :2])
+        base = dark.copy()
+        for r_, c_, v in lamps:
+            base[int(r_), int(c_)] = v
+        panels = [_panel(ctx.save_png(f"night_{inp.name}_clear.png", base), "night",
+                         "night scene, clear air (three point lamps)")]
+        gain = 60.0
+        for n in [n for n in ("haze", "fog") if n in apsf.WEATHER]:
+            q = float(apsf.WEATHER[n].q)
+            out = _to_unit(sim.glow(base, Ts[-1], q, lights=lamps[:, :2].astype(int),
+                                    gain=gain))
+            src = ctx.save_png(f"night_{inp.name}_{n}.png", out)
+            panels.append(_panel(src, f"glow {n}",
+                                 f"{h(n)}: T = {Ts[-1]:g}, q = {q:g}, lamp gain {gain:g}"))
+        return (f'<div class="grid">{"".join(panels)}</div>'
+                + _note("<code>veil.simulate.glow</code>: only the lamps are spread "
+                        "(their energy is conserved), the dark scene is left as it is. The "
+                        "gain stands for lamps far brighter than a pixel can hold."))
+
+    parts.append(_sub(ctx, "Weather on a clear image", gallery))
+    parts.append(_sub(ctx, "Glow kernels", kernels))
+    parts.append(_sub(ctx, "Night glow around lamps", night))
+    if len(ctx.partial) == len(parts):
+        raise _Unavailable("; ".join(ctx.partial))
+    return "".join(parts)
 
 
 def _section_restoration(ctx: _Ctx) -> str:
@@ -677,9 +810,13 @@ def _section_timings(ctx: _Ctx, results: Sequence[SectionResult], t_inputs: floa
 def _run_section(ctx: _Ctx, key: str, title: str, fn: Callable[[_Ctx], str]
                  ) -> tuple[str, SectionResult]:
     t0 = time.perf_counter()
+    ctx.partial, ctx.sub_failed = [], False
     try:
         content = fn(ctx)
         status, reason = "ok", ""
+        if ctx.partial:
+            status = "failed" if ctx.sub_failed else "partial"
+            reason = "; ".join(ctx.partial)
     except _Unavailable as exc:
         status, reason = "unavailable", str(exc)
         content = _note(f"section unavailable: {h(reason)}", "unavailable")
@@ -799,6 +936,8 @@ def build_report(
     out.mkdir(parents=True, exist_ok=True)
     (out / "assets").mkdir(exist_ok=True)
     ctx = _Ctx(out, quick, progress, inputs)
+    for inp in inputs:  # every section may show the clear images
+        ctx.input_src[inp.name] = ctx.save_png(f"input_{inp.name}.png", inp.image)
 
     from tqdm.auto import tqdm
 
