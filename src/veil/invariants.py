@@ -85,6 +85,7 @@ from .moments import (
     _prepare,
     _table,
     _to_pixel_units,
+    _zero_first_order,
 )
 
 __all__ = [
@@ -166,6 +167,7 @@ class _Pack:
 def _pack(F: np.ndarray, order: int) -> _Pack:
     u, w, L, m00 = _central_coords(F)
     mu = _table(F, _powers(u, order), _powers(w, order))
+    _zero_first_order(mu)
     A = np.abs(F) if F.min() < 0 else F
     cols, rows = A.sum(axis=-2), A.sum(axis=-1)
     ex = np.einsum("naw,nw->na", _powers(np.abs(u), 2 * order), cols)

@@ -143,7 +143,15 @@ def _central_normalized(F: np.ndarray, order: int, name: str = "image"
     """Normalized central moments ``(N, order+1, order+1)``, ``L`` and ``u``, ``w``."""
     u, w, L, _ = _central_coords(F, name)
     mu = _table(F, _powers(u, order), _powers(w, order))
+    _zero_first_order(mu)
     return mu, L, u, w
+
+
+def _zero_first_order(mu: np.ndarray) -> None:
+    """μ10 = μ01 = 0 by definition of the centroid; store exact zeros, not rounding noise."""
+    if mu.shape[-1] > 1:
+        mu[..., 1, 0] = 0.0
+        mu[..., 0, 1] = 0.0
 
 
 def _to_pixel_units(m: np.ndarray, L: float) -> np.ndarray:
