@@ -159,4 +159,4 @@ def test_page_is_static_and_links_resolve(tmp_path: Path) -> None:
     assert keys == [k for k, _, _ in SECTIONS] + ["timings"]
     failed = [s for s in res.sections if s.status == "failed"]
     assert not failed, failed  # unavailable is allowed while modules land; bugs are not
-    assert set(res.timings) >= {"inputs", "total"}
+    assert set(res.timings) >= {"reading_inputs", "inputs", "total"}

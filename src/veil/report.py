@@ -97,7 +97,7 @@ class ReportResult:
     sections : tuple of SectionResult
         One per section, in page order.
     timings : dict
-        Seconds per stage (``"inputs"``, each section key, ``"total"``).
+        Seconds per stage (``"reading_inputs"``, each section key, ``"total"``).
     """
 
     out_dir: Path
@@ -685,8 +685,103 @@ def _section_estimation(ctx: _Ctx) -> str:
     raise _Unavailable("not written yet")
 
 
+_DEG_ORDER = ("contrast", "translation", "scaling", "anisotropic_scaling", "stretching",
+              "rotation", "gaussian_blur", "pillbox_blur", "noise", "combination")
+
+
 def _section_invariance(ctx: _Ctx) -> str:
-    raise _Unavailable("not written yet")
+    exp = _need("experiments", "invariance_report", "bundled_images")
+    # The quick configuration: few, small images, one degraded query per image and
+    # strength. Enough to show which family stays put and which does not; coarse top-1.
+    if ctx.quick:
+        names, size, repeats = list(exp.DEFAULT_IMAGE_NAMES[:6]), 48, 1
+    else:
+        names, size, repeats = list(exp.DEFAULT_IMAGE_NAMES), 96, 2
+    images = exp.bundled_images(names, size=size)
+    df = exp.invariance_report(images, repeats=repeats, seed=0)
+    records = df.to_dict("records")
+    csv_ = ctx.save_csv("invariance_report.csv", records)
+    ctx.summary["invariance"] = {"images": names, "size": size, "repeats": repeats,
+                                 "rows": len(records)}
+    fams = list(dict.fromkeys(df["family"]))
+    degs = [d for d in _DEG_ORDER if d in set(df["degradation"])]
+    degs += [d for d in dict.fromkeys(df["degradation"]) if d not in degs]
+
+    def pivot(col: str, agg: str) -> list[dict[str, Any]]:
+        rows = []
+        for f in fams:
+            sub = df[df["family"] == f]
+            row: dict[str, Any] = {"family": f}
+            for d in degs:
+                vals = sub[sub["degradation"] == d].sort_values("strength")[col]
+                if len(vals):
+                    v = vals.mean() if agg == "mean" else vals.iloc[-1]
+                    row[d] = bool(v) if vals.dtype == bool else float(v)
+            rows.append(row)
+        return rows
+
+    top1 = pivot("top1", "mean")
+    dev = pivot("median_rel_deviation", "last")
+    html_ = _table(top1, "Top-1 retrieval accuracy, mean over the three strengths "
+                   "(rows: descriptor family; columns: degradation)")
+    html_ += _table(dev, "Median relative deviation of the features at the strongest "
+                    "degradation (0 = unchanged)")
+    if "exact" in df:
+        html_ += _table(pivot("exact", "last"),
+                        "Exactly invariant in the continuous domain (theory, SPEC §2)? "
+                        "Measured deviations above are on the pixel grid")
+    if "variance_ratio" in df:
+        html_ += _table(pivot("variance_ratio", "mean"),
+                        "Between/within-class variance ratio (thesis eqs. 1.34–1.35), mean "
+                        "over strengths: larger separates the images better")
+
+    # retrieval accuracy against the strength, one panel per degradation
+    ncol = 5
+    nrow = -(-len(degs) // ncol)
+    fig = _figure(2.7 * ncol, 2.3 * nrow + 0.6)
+    axes = np.atleast_1d(fig.subplots(nrow, ncol, squeeze=False)).ravel()
+    for ax, d in zip(axes, degs):
+        sub = df[df["degradation"] == d]
+        for f in fams:
+            ff = sub[sub["family"] == f].sort_values("strength")
+            ax.plot(ff["strength"], ff["top1"], marker="o", ms=3, label=f)
+        ax.set_title(d.replace("_", " "), fontsize=9)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_xlabel(_STRENGTH_UNITS.get(d, "strength"), fontsize=8)
+        ax.set_ylabel("top-1 accuracy", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(True, alpha=0.3)
+    for ax in axes[len(degs):]:
+        ax.set_visible(False)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(fams), fontsize=8)
+    src = ctx.save_figure("retrieval_accuracy.png", fig)
+    html_ += _img(src, "retrieval accuracy",
+                  f"Top-1 retrieval accuracy of a degraded query against a database of "
+                  f"{len(names)} bundled scikit-image images ({size} px, gray, embedded in "
+                  f"a common zero canvas), {repeats} degraded quer"
+                  f"{'y' if repeats == 1 else 'ies'} per image and strength: each step is "
+                  f"1/{len(names) * repeats}. "
+                  "<code>veil.experiments.invariance_report</code>.")
+    reg = getattr(exp, "DEGRADATIONS", {})
+    drows = [{"degradation": d,
+              "strengths": ", ".join(f"{v:g}" for v in sorted(set(
+                  df[df["degradation"] == d]["strength"]))),
+              "what": getattr(reg.get(d), "description", "")} for d in degs]
+    html_ += _table(drows, "Degradations and their strengths")
+    html_ += _note(_link(csv_, "all records (CSV)") + " — columns as documented in "
+                   "<code>veil.experiments.invariance_report</code>.")
+    return html_
+
+
+#: x-axis labels of the degradation strengths in the retrieval plot.
+_STRENGTH_UNITS = {
+    "contrast": "contrast factor η", "translation": "shift (px)",
+    "scaling": "scale factor r", "anisotropic_scaling": "scale factor r",
+    "stretching": "stretch factor r", "rotation": "angle (rad)",
+    "gaussian_blur": "σ (px)", "pillbox_blur": "radius (px)", "noise": "noise σ",
+    "combination": "level",
+}
 
 
 #: The report's sections in page order: ``(key, title, function)``.
@@ -957,7 +1052,7 @@ def build_report(
     rendered.append(("timings", "Timings", content, tres))
     results.append(tres)
 
-    timings = {"inputs": t_inputs, **{r.key: r.seconds for r in results}}
+    timings = {"reading_inputs": t_inputs, **{r.key: r.seconds for r in results}}
     timings["total"] = time.perf_counter() - t_start
     summary = {
         "veil_version": __version__,
