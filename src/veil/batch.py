@@ -612,13 +612,14 @@ class _Manifest:
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        # A previous run killed in the middle of a line left an incomplete record (which
+        # read_manifest ignores): cut it off, so that every line stays one whole record.
+        if path.exists() and path.stat().st_size > 0:
+            with open(path, "rb+") as fh:
+                data = fh.read()
+                if not data.endswith(b"\n"):
+                    fh.truncate(data.rfind(b"\n") + 1)
         self._fh = open(path, "a", encoding="utf-8")
-        # A previous run killed mid-line leaves a fragment: end it so records stay one a line.
-        if self._fh.tell() > 0:
-            with open(path, "rb") as fh:
-                fh.seek(-1, os.SEEK_END)
-                if fh.read(1) != b"\n":
-                    self._fh.write("\n")
 
     def write(self, records: Iterable[dict[str, Any]]) -> None:
         for rec in records:
@@ -1266,32 +1267,83 @@ def _progress(total: int, desc: str, enabled: bool) -> Any:
 _CHUNKED_SUFFIXES = (".zarr", ".tif", ".tiff", ".npy")
 
 
+class _ChunkFile:
+    """A picklable, lazily opened view of a chunked image file (a path, not a handle).
+
+    Every read / write opens the file, so that a task graph holding it can travel to Dask
+    worker processes (open TIFF and Zarr handles hold locks that do not pickle). On a
+    cluster the path must be on a file system every worker sees.
+    """
+
+    def __init__(self, path: str, kind: str, shape: tuple[int, ...], dtype: Any) -> None:
+        self.path, self.kind = path, kind
+        self.shape, self.dtype, self.ndim = tuple(shape), np.dtype(dtype), len(shape)
+
+    def _open(self, mode: str) -> Any:
+        if self.kind == "zarr":
+            import zarr
+
+            return contextlib.nullcontext(zarr.open_array(self.path, mode=mode))
+        if self.kind == "npy":
+            return contextlib.nullcontext(np.load(self.path, mmap_mode=mode))
+        import tifffile
+        import zarr
+
+        store = tifffile.imread(self.path, aszarr=True)
+        return _closing(zarr.open_array(store, mode="r"), store)
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        with self._open("r") as a:
+            return np.asarray(a[key])
+
+    def __setitem__(self, key: Any, value: np.ndarray) -> None:
+        with self._open("r+") as a:
+            a[key] = value
+            if self.kind == "npy":
+                a.flush()
+
+
+@contextlib.contextmanager
+def _closing(arr: Any, store: Any) -> Iterator[Any]:
+    try:
+        yield arr
+    finally:
+        store.close()
+
+
 def _open_chunked(src: str | os.PathLike | np.ndarray, chunks: int) -> Any:
     import dask.array as da
 
     if isinstance(src, np.ndarray):
-        arr = da.from_array(src, chunks=_chunk_spec(src.shape, chunks))
-        return arr, None
+        return da.from_array(src, chunks=_chunk_spec(src.shape, chunks))
     p = Path(src)
     if not p.exists():
         raise VeilError(f"{p}: no such file or Zarr store")
     suffix = p.suffix.lower()
-    if suffix == ".zarr":
-        import zarr
+    try:
+        if suffix == ".zarr":
+            import zarr
 
-        z = zarr.open_array(str(p), mode="r")
-        return da.from_zarr(z).rechunk(_chunk_spec(z.shape, chunks)), None
-    if suffix in (".tif", ".tiff"):
-        import tifffile
-        import zarr
+            z = zarr.open_array(str(p), mode="r")
+            view = _ChunkFile(str(p), "zarr", z.shape, z.dtype)
+        elif suffix in (".tif", ".tiff"):
+            import tifffile
 
-        store = tifffile.imread(str(p), aszarr=True)
-        z = zarr.open_array(store, mode="r")
-        return da.from_zarr(z).rechunk(_chunk_spec(z.shape, chunks)), store
-    if suffix == ".npy":
-        m = np.load(p, mmap_mode="r")
-        return da.from_array(m, chunks=_chunk_spec(m.shape, chunks)), None
-    raise VeilError(f"{p}: chunked images must be .zarr, .tif/.tiff or .npy, got {suffix!r}")
+            with tifffile.TiffFile(str(p)) as tif:
+                series = tif.series[0]
+                view = _ChunkFile(str(p), "tiff", series.shape, series.dtype)
+        elif suffix == ".npy":
+            m = np.load(p, mmap_mode="r")
+            view = _ChunkFile(str(p), "npy", m.shape, m.dtype)
+        else:
+            raise VeilError(f"{p}: chunked images must be .zarr, .tif/.tiff or .npy, got "
+                            f"{suffix!r}")
+    except VeilError:
+        raise
+    except Exception as exc:
+        raise VeilError(f"{p}: not a readable chunked image ({_error_text(exc)})") from None
+    return da.from_array(view, chunks=_chunk_spec(view.shape, chunks), lock=False,
+                         asarray=True, meta=np.empty((0,) * view.ndim, view.dtype))
 
 
 def _chunk_spec(shape: tuple[int, ...], chunks: int) -> tuple[int, ...]:
@@ -1302,8 +1354,9 @@ def _chunk_spec(shape: tuple[int, ...], chunks: int) -> tuple[int, ...]:
 
 def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | None,
                 func: Callable[[np.ndarray], np.ndarray], *, radius: int,
-                chunks: int = 2048, boundary: str = "symmetric", overwrite: bool = False,
-                scheduler: Any = None, tile: int = 256) -> Path | np.ndarray:
+                chunks: int = 2048, boundary: str = "symmetric", dtype: Any = None,
+                overwrite: bool = False, scheduler: Any = None, tile: int = 256,
+                ) -> Path | np.ndarray:
     """Apply a local image operation to an image larger than memory, tile by tile.
 
     Each chunk is extended by ``radius`` pixels of its neighbours
@@ -1327,7 +1380,7 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
         atomically (to a temporary name, then renamed); ``None`` returns the array (small
         images only — for tests).
     func : callable
-        ``func(block) -> block`` of the same shape; its dtype sets the output's.
+        ``func(block) -> block`` of the same shape.
     radius : int
         Reach of ``func`` in pixels (kernel radius); the overlap depth.
     chunks : int
@@ -1336,6 +1389,8 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     boundary : str
         :func:`numpy.pad` mode at the true image edges: ``"symmetric"``, ``"reflect"``,
         ``"edge"``, ``"wrap"`` or ``"constant"`` (zeros).
+    dtype : dtype, optional
+        dtype of the result (default: the input's, as for veil's simulations).
     overwrite : bool
         Replace an existing ``dst``.
     scheduler : None, str or distributed.Client
@@ -1375,33 +1430,39 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
         if target.exists() and not overwrite:
             raise VeilError(f"{target}: already exists; pass overwrite=True (--overwrite) to "
                             "replace it")
-    arr, store = _open_chunked(src, chunks)
-    try:
-        h, w = arr.shape[:2]
-        if radius > 0:
-            pad = [(radius, radius), (radius, radius)] + [(0, 0)] * (arr.ndim - 2)
-            padded = da.pad(arr, pad, mode=boundary)
-            # Chunks of the padded array: interior chunks of `chunks` plus the padding glued to
-            # the outer ones, so no chunk is thinner than the overlap.
-            spec = tuple(_pad_chunks(n, chunks, radius) for n in (h, w))
-            padded = padded.rechunk(spec + ((arr.shape[2],) if arr.ndim == 3 else ()))
-            depth = {0: radius, 1: radius} | ({2: 0} if arr.ndim == 3 else {})
-            meta = func(np.zeros((1, 1, *arr.shape[2:]), arr.dtype))
-            out = padded.map_overlap(func, depth=depth, boundary="none", dtype=meta.dtype,
-                                     meta=np.empty((0,) * arr.ndim, meta.dtype))
-            out = out[radius:radius + h, radius:radius + w]
-        else:
-            meta = func(np.zeros((1, 1, *arr.shape[2:]), arr.dtype))
-            out = arr.map_blocks(func, dtype=meta.dtype)
-        out = out.rechunk(_chunk_spec(out.shape, chunks))
-        with _dask_scheduler(scheduler) as compute_kw:
-            if target is None:
-                return np.asarray(out.compute(**compute_kw))
-            _store_chunked(out, target, tile, overwrite, compute_kw)
-            return target
-    finally:
-        if store is not None:
-            store.close()
+    arr = _open_chunked(src, chunks)
+    out_dtype = arr.dtype if dtype is None else np.dtype(dtype)
+    h, w = arr.shape[:2]
+    if radius > 0:
+        pad = [(radius, radius), (radius, radius)] + [(0, 0)] * (arr.ndim - 2)
+        padded = da.pad(arr, pad, mode=boundary)
+        # Chunks of the padded array: interior chunks of `chunks` plus the padding glued to
+        # the outer ones, so no chunk is thinner than the overlap.
+        spec = tuple(_pad_chunks(n, chunks, radius) for n in (h, w))
+        padded = padded.rechunk(spec + ((arr.shape[2],) if arr.ndim == 3 else ()))
+        depth = {0: radius, 1: radius} | ({2: 0} if arr.ndim == 3 else {})
+        out = padded.map_overlap(_Cast(func, out_dtype), depth=depth, boundary="none",
+                                 dtype=out_dtype, meta=np.empty((0,) * arr.ndim, out_dtype))
+        out = out[radius:radius + h, radius:radius + w]
+    else:
+        out = arr.map_blocks(_Cast(func, out_dtype), dtype=out_dtype,
+                             meta=np.empty((0,) * arr.ndim, out_dtype))
+    out = out.rechunk(_chunk_spec(out.shape, chunks))
+    with _dask_scheduler(scheduler) as compute_kw:
+        if target is None:
+            return np.asarray(out.compute(**compute_kw))
+        _store_chunked(out, target, tile, overwrite, compute_kw)
+        return target
+
+
+class _Cast:
+    """``func`` with its result cast to a fixed dtype (picklable, unlike a lambda)."""
+
+    def __init__(self, func: Callable[[np.ndarray], np.ndarray], dtype: Any) -> None:
+        self.func, self.dtype = func, np.dtype(dtype)
+
+    def __call__(self, block: np.ndarray) -> np.ndarray:
+        return np.asarray(self.func(block)).astype(self.dtype, copy=False)
 
 
 def _pad_chunks(n: int, chunks: int, radius: int) -> tuple[int, ...]:
@@ -1449,9 +1510,11 @@ def _store_chunked(out: Any, target: Path, tile: int, overwrite: bool,
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=parent))
         try:
             store = tmp / "data.zarr"
-            z = zarr.create_array(str(store), shape=out.shape, dtype=out.dtype,
-                                  chunks=tuple(c[0] for c in out.chunks))
-            out.store(z, lock=False, **compute_kw)
+            zarr.create_array(str(store), shape=out.shape, dtype=out.dtype,
+                              chunks=tuple(c[0] for c in out.chunks))
+            # Blocks align with the Zarr chunks: disjoint writes, no lock needed.
+            out.store(_ChunkFile(str(store), "zarr", out.shape, out.dtype), lock=False,
+                      **compute_kw)
             if target.exists():
                 shutil.rmtree(target)
             os.replace(store, target)
@@ -1461,9 +1524,8 @@ def _store_chunked(out: Any, target: Path, tile: int, overwrite: bool,
     if suffix == ".npy":
         def write_npy(tmp: str) -> None:
             m = np.lib.format.open_memmap(tmp, mode="w+", dtype=out.dtype, shape=out.shape)
-            out.store(m, lock=True, **compute_kw)
-            m.flush()
-            del m
+            del m  # the header and the file size are set; blocks are written by the tasks
+            out.store(_ChunkFile(tmp, "npy", out.shape, out.dtype), lock=False, **compute_kw)
 
         vio.atomic_write(target, write_npy, overwrite=overwrite)
         return
