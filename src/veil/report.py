@@ -124,6 +124,8 @@ class _Input:
     source: str                  # where it came from, for captions
     depth: np.ndarray | None = None   # metres, same (H, W); None = no real depth
     depth_note: str = ""
+    camera: tuple[float, float, float, float] | None = None  # (fx, fy, cx, cy), pixels
+    bundled: bool = False             # a bundled image (the clear scene is known)
 
 
 def _slug(text: str) -> str:
@@ -251,11 +253,19 @@ def _default_inputs(size: int, quick: bool) -> tuple[list[_Input], list[str]]:
         from . import data as vdata
 
         img, depth = vdata.motorcycle(fill_invalid=True)
-        rgb, depth = _fit(_as_rgb_float(img, "motorcycle"), size, np.asarray(depth, float))
+        rgb0 = _as_rgb_float(img, "motorcycle")
+        rgb, depth = _fit(rgb0, size, np.asarray(depth, float))
+        cam = None
+        if hasattr(vdata, "MOTORCYCLE_CAMERA"):
+            # intrinsics scale with the image (pixel centres: c' = (c + 0.5) s - 0.5)
+            sy, sx = rgb.shape[0] / rgb0.shape[0], rgb.shape[1] / rgb0.shape[1]
+            fx, fy, cx, cy = tuple(vdata.MOTORCYCLE_CAMERA)
+            cam = (fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5)
         out.append(_Input("motorcycle", rgb, "skimage.data.stereo_motorcycle() "
                           "(Middlebury 2014)", depth,
                           "real depth from the Middlebury disparity (2.1–5.0 m; the 7 % "
-                          "of pixels without disparity take their nearest valid depth)"))
+                          "of pixels without disparity take their nearest valid depth)",
+                          cam, True))
         wanted = ["coffee"] if quick else ["astronaut", "coffee"]
         bundled = vdata.images(wanted)
     except (ImportError, AttributeError) as exc:
@@ -268,7 +278,7 @@ def _default_inputs(size: int, quick: bool) -> tuple[list[_Input], list[str]]:
     for name in wanted:
         if name in bundled:
             rgb, _ = _fit(_as_rgb_float(bundled[name], name), size)
-            out.append(_Input(name, rgb, f"skimage.data.{name}()"))
+            out.append(_Input(name, rgb, f"skimage.data.{name}()", bundled=True))
     return out, notes
 
 
@@ -540,8 +550,106 @@ def _section_apsf(ctx: _Ctx) -> str:
     return _img(src, "APSF profiles", "APSF profiles.") + _note(_link(csv_, "data (CSV)"))
 
 
+#: Median scene distance (m) at which the atmospheric presets are shown (see _scene_depth).
+ATMOSPHERE_DISTANCE = 150.0
+
+
+def _scene_depth(inp: _Input, med: Any) -> tuple[np.ndarray, str]:
+    """The depth a medium is shown at, and a caption.
+
+    Water, misty glass and the lens are shown at the image's own depth. The atmosphere's
+    extinction is of the order of 1e-3 to 1e-2 per metre, invisible over the 2–5 m of the
+    motorcycle scene: atmospheric presets are shown with the depth scaled so that the
+    median finite depth is :data:`ATMOSPHERE_DISTANCE` (the same scene, farther away).
+    """
+    d = np.asarray(inp.depth, float)
+    if getattr(med, "kind", "") != "atmosphere":
+        return d, "own depth"
+    finite = d[np.isfinite(d)]
+    med_d = float(np.median(finite)) if finite.size else 1.0
+    k = ATMOSPHERE_DISTANCE / med_d
+    return d * k, f"depth ×{k:.3g} (median {ATMOSPHERE_DISTANCE:g} m)"
+
+
+def _distinct_presets(media: Any) -> list[tuple[str, Any, list[str]]]:
+    """(name, medium, aliases) for the presets, aliases (same parameters) merged."""
+    import dataclasses
+
+    seen: dict[tuple, int] = {}
+    out: list[tuple[str, Any, list[str]]] = []
+    for name, med in media.PRESETS.items():
+        try:
+            key = tuple((f.name, repr(getattr(med, f.name))) for f in dataclasses.fields(med)
+                        if f.name != "name")
+        except TypeError:
+            key = (name,)
+        if key in seen:
+            out[seen[key]][2].append(name)
+            continue
+        seen[key] = len(out)
+        out.append((name, med, []))
+    return out
+
+
+def _medium_row(name: str, med: Any, aliases: Sequence[str]) -> dict[str, Any]:
+    def trip(v: Any) -> str:
+        if v is None:
+            return "—"
+        return " / ".join(_fmt(float(x), 3) for x in v)
+
+    beta = getattr(med, "beta", None)
+    row: dict[str, Any] = {"preset": name, "kind": getattr(med, "kind", ""),
+                           "β R/G/B (1/m)": trip(beta),
+                           "β backscatter (1/m)": trip(getattr(med, "beta_backscatter", None)),
+                           "T (layer)": trip(getattr(med, "thickness", None)),
+                           "q": getattr(med, "q", None),
+                           "ambient R/G/B": trip(getattr(med, "ambient", None)),
+                           "illumination": trip(getattr(med, "illumination", None))}
+    if getattr(med, "kind", "") == "atmosphere" and beta:
+        g = float(beta[len(beta) // 2])
+        row["visibility (m, ε=0.02)"] = 3.912 / g if g > 0 else float("inf")
+    row["aliases"] = ", ".join(aliases) or "—"
+    return row
+
+
 def _section_media(ctx: _Ctx) -> str:
-    raise _Unavailable("not written yet")
+    media = _need("media", "PRESETS")
+    sim = _need("simulate", "medium")
+    presets = _distinct_presets(media)
+    layers = 4 if ctx.quick else 8
+    rows = [_medium_row(n, m, a) for n, m, a in presets]
+    csv_p = ctx.save_csv("media_presets.csv", rows)
+    parts = [_table(rows, "The media presets (veil.media.PRESETS; aliases with identical "
+                    "parameters merged)")]
+    metrics = []
+    jobs = [(inp, p) for inp in ctx.inputs for p in presets]
+    panels: dict[str, list[str]] = {inp.name: [_panel(ctx.input_src[inp.name], "clear",
+                                                      "clear")] for inp in ctx.inputs}
+    for inp, (name, med, _) in ctx.bar(jobs, "media gallery", total=len(jobs)):
+        depth, how = _scene_depth(inp, med)
+        out = _to_unit(sim.medium(inp.image, med, depth, layers=layers, camera=inp.camera))
+        src = ctx.save_png(f"medium_{inp.name}_{_slug(name)}.png", out)
+        panels[inp.name].append(_panel(src, f"{inp.name} {name}",
+                                       f"<b>{h(name)}</b> — {h(how)}"))
+        metrics.append({"image": inp.name, "preset": name, "depth": how,
+                        "mean_rgb": " / ".join(f"{v:.3f}" for v in out.mean(axis=(0, 1))),
+                        **_metrics(inp.image, out)})
+    for inp in ctx.inputs:
+        parts.append(f"<h3>{h(inp.name)}</h3><p class=\"note\">{h(inp.depth_note)}</p>"
+                     f'<div class="grid">{"".join(panels[inp.name])}</div>')
+    csv_m = ctx.save_csv("media_gallery.csv", metrics)
+    ctx.summary["media"] = {"presets": [n for n, _, _ in presets], "layers": layers}
+    parts.append(_note(
+        f"<code>veil.simulate.medium(image, medium, depth, layers={layers})</code>: per "
+        "channel, the direct signal attenuated by exp(−βℓ), the veiling light "
+        "L(1 − exp(−β<sup>B</sup>ℓ)) and the multiple-scattered glow of the APSF, with "
+        "depth layers for the depth-varying kernel (SPEC §5). Atmospheric presets are "
+        f"shown with the scene placed farther away (median depth {ATMOSPHERE_DISTANCE:g} m; "
+        "their extinction is invisible over a few metres); water, misty glass and the "
+        "lens at the image's own depth. "
+        + _link(csv_p, "presets (CSV)") + " · "
+        + _link(csv_m, "PSNR / SSIM of each rendering against the clear image (CSV)")))
+    return "".join(parts)
 
 
 def _sub(ctx: _Ctx, title: str, fn: Callable[[], str]) -> str:
@@ -677,12 +785,178 @@ def _section_weather(ctx: _Ctx) -> str:
     return "".join(parts)
 
 
+def _noisy(img: np.ndarray, sigma: float, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.clip(img + sigma * rng.standard_normal(img.shape), 0.0, 1.0)
+
+
 def _section_restoration(ctx: _Ctx) -> str:
-    raise _Unavailable("not written yet")
+    sigma = 0.005   # sensor noise added to every degraded image (σ, image units)
+
+    def deconvolution() -> str:
+        sim = _need("simulate", "weather")
+        rest = _need("restore", "unweather")
+        inp = ctx.inputs[0]
+        cases = [(1.5, 0.85)] if ctx.quick else [(1.5, 0.85), (3.0, 0.9)]
+        rows, panels = [], []
+        for T, q in ctx.bar(cases, "deconvolution"):
+            g = _noisy(_to_unit(sim.weather(inp.image, T, q)), sigma, 1)
+            outs = {"degraded": g,
+                    "Wiener": _to_unit(rest.unweather(g, T, q, method="wiener")),
+                    "Richardson–Lucy": _to_unit(rest.unweather(
+                        g, T, q, method="richardson_lucy", iterations=20 if ctx.quick else 40))}
+            for label, img in outs.items():
+                src = ctx.save_png(f"deconv_{inp.name}_T{T:g}_{_slug(label)}.png", img)
+                m = _metrics(inp.image, img)
+                panels.append(_panel(src, label, f"{h(label)}, T = {T:g}, q = {q:g}: "
+                                     f"{m['psnr_db']:.2f} dB, SSIM {m['ssim']:.3f}"))
+                rows.append({"image": inp.name, "T": T, "q": q, "result": label, **m})
+        csv_ = ctx.save_csv("restoration_deconvolution.csv", rows)
+        ctx.summary["deconvolution"] = rows
+        return (_table(rows, "Deconvolution with the known APSF: PSNR (dB) and SSIM "
+                       "against the clear image")
+                + f'<div class="grid">{"".join(panels)}</div>'
+                + _note(f"<code>veil.restore.unweather(g, T, q)</code> on "
+                        f"<code>veil.simulate.weather(f, T, q)</code> plus Gaussian noise "
+                        f"σ = {sigma:g}. " + _link(csv_, "data (CSV)")))
+
+    def media_restoration() -> str:
+        media = _need("media", "preset")
+        sim = _need("simulate", "medium")
+        rest = _need("restore", "medium", "dark_channel")
+        names = ["fog", "underwater"] if not ctx.quick else ["fog"]
+        rows, blocks = [], []
+        jobs = [(inp, n) for inp in ctx.inputs for n in names if inp.depth is not None]
+        for inp, n in ctx.bar(jobs, "restoration"):
+            med = media.preset(n)
+            depth, how = _scene_depth(inp, med)
+            g = _noisy(_to_unit(sim.medium(inp.image, med, depth, camera=inp.camera)),
+                       sigma, 2)
+            outs: dict[str, np.ndarray] = {"degraded": g}
+            known = rest.medium(g, med, depth)
+            outs["veil, known medium + depth"] = _to_unit(getattr(known, "image", known))
+            try:
+                blind = rest.medium(g)
+                outs["veil, blind"] = _to_unit(getattr(blind, "image", blind))
+            except (TypeError, VeilError) as exc:
+                ctx.summary.setdefault("notes", []).append(
+                    f"restore.medium without a medium: {exc}")
+            dcp = rest.dark_channel(g)
+            outs["dark channel prior"] = _to_unit(getattr(dcp, "image", dcp[0]
+                                                          if isinstance(dcp, tuple) else dcp))
+            panels = []
+            for label, img in outs.items():
+                src = ctx.save_png(f"restore_{inp.name}_{_slug(n)}_{_slug(label)}.png", img)
+                m = _metrics(inp.image, img)
+                panels.append(_panel(src, label, f"{h(label)}: {m['psnr_db']:.2f} dB, "
+                                     f"SSIM {m['ssim']:.3f}"))
+                rows.append({"image": inp.name, "medium": n, "depth": how, "result": label,
+                             **m})
+            blocks.append(f"<p><b>{h(inp.name)}</b> in <b>{h(n)}</b> ({h(how)})</p>"
+                          f'<div class="grid">{"".join(panels)}</div>')
+        csv_ = ctx.save_csv("restoration_media.csv", rows)
+        ctx.summary["media_restoration"] = rows
+        return (_table(rows, "Media restoration against the dark channel prior: PSNR (dB) "
+                       "and SSIM against the clear image")
+                + "".join(blocks)
+                + _note("<code>veil.restore.medium</code> (with the true medium and depth, "
+                        "and blind) beside <code>veil.restore.dark_channel</code> (He, Sun & "
+                        "Tang), on <code>veil.simulate.medium</code> renderings plus noise "
+                        f"σ = {sigma:g}. The clear image is the ground truth. "
+                        + _link(csv_, "data (CSV)")))
+
+    def as_given() -> str:
+        rest = _need("restore", "dark_channel")
+        user = [inp for inp in ctx.inputs if not inp.bundled]
+        if not user:
+            return _note("Only bundled images in this report: see above for restorations "
+                         "with ground truth.")
+        panels = []
+        for inp in ctx.bar(user, "as given"):
+            dcp = rest.dark_channel(inp.image)
+            img = _to_unit(getattr(dcp, "image", dcp[0] if isinstance(dcp, tuple) else dcp))
+            panels.append(_panel(ctx.input_src[inp.name], inp.name, f"{h(inp.name)}"))
+            panels.append(_panel(ctx.save_png(f"asgiven_{inp.name}_dcp.png", img),
+                                 f"{inp.name} dark channel", "dark channel prior"))
+        return (f'<div class="grid">{"".join(panels)}</div>'
+                + _note("Your images as given, dehazed with the dark channel prior "
+                        "(no ground truth: judge by eye)."))
+
+    parts = [_sub(ctx, "Deconvolution of the APSF (thesis ch. 2)", deconvolution),
+             _sub(ctx, "Media: veil against the dark channel prior (thesis ch. 3)",
+                  media_restoration),
+             _sub(ctx, "Your images, as given", as_given)]
+    if len(ctx.partial) == len(parts):
+        raise _Unavailable("; ".join(ctx.partial))
+    return "".join(parts)
+
+
+def _scalar_fields(obj: Any) -> dict[str, Any]:
+    """The scalar fields of a (frozen) dataclass result, for a table row."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(obj):
+        items = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+    else:
+        items = dict(vars(obj))
+    return {k: v for k, v in items.items()
+            if isinstance(v, (int, float, str, bool, np.generic, type(None)))}
 
 
 def _section_estimation(ctx: _Ctx) -> str:
-    raise _Unavailable("not written yet")
+    sim = _need("simulate", "weather")
+    est = _need("estimate", "from_pair")
+    inp = ctx.inputs[0]
+    from .io import to_gray
+
+    f = to_gray(inp.image)
+    pairs = [((1.5, 0.8), (3.0, 0.8)), ((2.0, 0.9), (4.0, 0.9))]
+    if not ctx.quick:
+        pairs += [((1.5, 0.75), (2.5, 0.85)), ((3.0, 0.85), (5.0, 0.9))]
+    rows = []
+    for k, ((T1, q1), (T2, q2)) in enumerate(ctx.bar(pairs, "estimation")):
+        g1 = _noisy(_to_unit(sim.weather(f, T1, q1)), 0.002, 10 + k)
+        g2 = _noisy(_to_unit(sim.weather(f, T2, q2)), 0.002, 20 + k)
+        t0 = time.perf_counter()
+        r = est.from_pair(g1, g2)
+        dt = time.perf_counter() - t0
+        row: dict[str, Any] = {"true T1": T1, "true q1": q1, "true T2": T2, "true q2": q2}
+        row.update({f"est {k_}": v for k_, v in _scalar_fields(r).items()})
+        row["seconds"] = dt
+        rows.append(row)
+    csv_ = ctx.save_csv("estimation.csv", rows)
+    ctx.summary["estimation"] = rows
+    html_ = _table(rows, f"Two-image estimation on {inp.name} (gray): true and estimated "
+                   "weather parameters")
+    keys = [("T1", "true T1"), ("T2", "true T2"), ("q1", "true q1"), ("q2", "true q2")]
+    have = [(k, t) for k, t in keys if f"est {k}" in rows[0]]
+    if have:
+        fig = _figure(8.0, 3.4)
+        axT, axq = fig.subplots(1, 2)
+        for k, t in have:
+            ax = axT if k.startswith("T") else axq
+            x = [r[t] for r in rows]
+            y = [float(r[f"est {k}"]) if r[f"est {k}"] is not None else np.nan for r in rows]
+            err = [r.get(f"est {k}_std", r.get(f"est {k}_err", r.get(f"est sigma_{k}")))
+                   for r in rows]
+            if all(e is not None for e in err):
+                ax.errorbar(x, y, yerr=[float(e) for e in err], fmt="o", label=k, capsize=3)
+            else:
+                ax.plot(x, y, "o", label=k)
+        for ax, lab, lim in ((axT, "optical thickness T", (0, 6)),
+                             (axq, "forward-scattering q", (0.6, 1.0))):
+            ax.plot(lim, lim, "k--", lw=0.8, label="ideal")
+            ax.set_xlabel(f"true {lab}")
+            ax.set_ylabel(f"estimated {lab}")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8)
+        html_ += _img(ctx.save_figure("estimation.png", fig), "estimation",
+                      "Estimated against true parameters (dashed: perfect estimate).")
+    html_ += _note("<code>veil.estimate.from_pair(g1, g2)</code> on two renderings of the "
+                   "same scene, <code>veil.simulate.weather(f, T, q)</code> plus noise "
+                   "σ = 0.002; the clear scene is never given to the estimator. "
+                   + _link(csv_, "data (CSV)"))
+    return html_
 
 
 _DEG_ORDER = ("contrast", "translation", "scaling", "anisotropic_scaling", "stretching",
