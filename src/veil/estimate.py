@@ -1,3 +1,408 @@
 """Estimation of medium parameters from images (SPEC §4 application 2)."""
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from . import _validate
+from ._errors import VeilError
+
+# ---------------------------------------------------------------------------------------------
+# Two-image estimation of the weather (weather developer; SPEC §4 application 2).
+# ---------------------------------------------------------------------------------------------
+
+#: Methods accepted by :func:`from_pair`.
+PAIR_METHODS = ("fourier", "mellin")
+#: Mellin orders (s, v) used by the thesis-style variant (real orders, pixel units).
+MELLIN_PAIR_ORDERS = ((1.5, 1.5), (2.0, 2.0), (2.5, 2.5), (3.0, 3.0), (2.0, 3.0), (1.5, 3.0),
+                      (3.5, 3.5), (4.0, 4.0))
+
+
+@dataclass(frozen=True)
+class PairEstimate:
+    """Weather parameters of two images of one scene, estimated together.
+
+    Attributes
+    ----------
+    T1, q1, T2, q2 : float
+        Optical thickness and forward-scattering parameter of image 1 and image 2 (NaN when
+        the pair says nothing, e.g. identical conditions).
+    T1_se, q1_se, T2_se, q2_se : float
+        Standard errors from the Jacobian at the solution (``inf`` when undetermined).
+    residual : float
+        RMS of the noise-weighted residuals at the solution (about 1 when the model explains
+        the pair down to the noise).
+    determined : bool
+        Whether the pair determines all four numbers.
+    reason : str
+        Why not (empty when determined).
+    method : str
+        ``"fourier"`` or ``"mellin"``.
+    n_bands : int
+        Number of frequency bands (Fourier) or Mellin orders used.
+    """
+
+    T1: float
+    q1: float
+    T2: float
+    q2: float
+    T1_se: float
+    q1_se: float
+    T2_se: float
+    q2_se: float
+    residual: float
+    determined: bool
+    reason: str
+    method: str
+    n_bands: int
+
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (for JSON / CSV)."""
+        return dict(asdict(self))
+
+
+def _check_pair(g1: Any, g2: Any, channel_axis: int | None) -> tuple[np.ndarray, np.ndarray]:
+    from .simulate import _check_image
+
+    a = _check_image(g1, channel_axis, "g1")
+    b = _check_image(g2, channel_axis, "g2")
+    if a.shape != b.shape:
+        raise VeilError(f"g1 and g2 must have the same shape (a registered pair), got "
+                        f"{a.shape} and {b.shape}")
+    if min(a.shape[:2]) < 16:
+        raise VeilError(f"g1 and g2 must be at least 16x16 pixels, got {a.shape[:2]}")
+    for arr, name in ((a, "g1"), (b, "g2")):
+        if np.ptp(arr) == 0:
+            raise VeilError(f"{name} is constant; a pair of constant images carries no "
+                            "information about the blur")
+        if arr.min() < 0:
+            raise VeilError(f"{name} has negative values; images are non-negative "
+                            "intensities (no ambient-light removal is done here)")
+    return a, b
+
+
+def _registration(a: np.ndarray, b: np.ndarray) -> tuple[float, tuple[int, int]]:
+    """Normalized cross-correlation at zero shift and the phase-correlation peak offset."""
+    ga = a if a.ndim == 2 else a.mean(axis=-1)
+    gb = b if b.ndim == 2 else b.mean(axis=-1)
+    da, db = ga - ga.mean(), gb - gb.mean()
+    ncc = float((da * db).sum() / np.sqrt((da**2).sum() * (db**2).sum()))
+    fa, fb = np.fft.rfft2(da), np.fft.rfft2(db)
+    cross = fa * np.conj(fb)
+    cross /= np.maximum(np.abs(cross), 1e-30)
+    corr = np.fft.irfft2(cross, s=ga.shape)
+    i, j = np.unravel_index(int(np.argmax(corr)), corr.shape)
+    h, w = ga.shape
+    return ncc, (int(i if i <= h // 2 else i - h), int(j if j <= w // 2 else j - w))
+
+
+def _kernel_fn(model: Any, pixel_angle: float | None, pixel_scale: float | None,
+               form: str, max_size: int | None) -> Callable[[float, float], np.ndarray]:
+    if callable(model):
+        return lambda T, q: np.asarray(model(T, q), dtype=np.float64)
+    from .simulate import weather_kernel
+
+    return lambda T, q: weather_kernel(T, q, model=model, pixel_angle=pixel_angle,
+                                       pixel_scale=pixel_scale, form=form,
+                                       include_direct=True, max_size=max_size)
+
+
+def _fourier_data(a: np.ndarray, b: np.ndarray, sigma1: float, sigma2: float):
+    """Band-wise ratio R_b = sum G1 G2 / (sum G2^2 - n sigma2^2) of DCT spectra."""
+    from .restore import _radial_bins
+    from .simulate import _dct_forward
+
+    s1 = _dct_forward(a.astype(np.float64), -1)
+    s2 = _dct_forward(b.astype(np.float64), -1)
+    idx, nb = _radial_bins(a.shape[:2])
+    flat = idx.ravel()
+    nc = s1.shape[0]
+    counts = np.bincount(flat, minlength=nb).astype(np.float64) * nc
+    p2 = (s2**2).sum(axis=0)
+    s12 = np.bincount(flat, weights=(s1 * s2).sum(axis=0).ravel(), minlength=nb)
+    s22 = np.bincount(flat, weights=p2.ravel(), minlength=nb)
+    s11 = np.bincount(flat, weights=(s1**2).sum(axis=0).ravel(), minlength=nb)
+    n2 = counts * sigma2**2
+    n1 = counts * sigma1**2
+    # Bands whose signal power is well above the noise in both images (the debiased
+    # denominator stays positive); DC (band 0) is excluded: means are normalized.
+    use = (counts > 0) & (s22 > 4.0 * n2 + 1e-300) & (s11 > 4.0 * n1 + 1e-300)
+    use[0] = False
+    ratio = np.zeros(nb)
+    ratio[use] = s12[use] / (s22[use] - n2[use])
+    var = np.full(nb, np.inf)
+    var[use] = (sigma1**2 + ratio[use] ** 2 * sigma2**2) / (s22[use] - n2[use])
+    var = np.maximum(var, 1e-12 * ratio**2 + 1e-300)  # noiseless: do not divide by zero
+    raw = np.zeros(nb)
+    raw[use] = s12[use] / s22[use]
+    return idx, p2, use, ratio, var, raw
+
+
+def _solve(residual_fn: Callable[[np.ndarray], np.ndarray], starts: list[np.ndarray],
+           lo: np.ndarray, hi: np.ndarray):
+    from scipy.optimize import least_squares
+
+    best = None
+    for x0 in starts:
+        x0 = np.clip(x0, lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
+        res = least_squares(residual_fn, x0, bounds=(lo, hi), x_scale=np.array(
+            [1.0, 0.05, 1.0, 0.05]), diff_step=1e-4, max_nfev=80, method="trf")
+        if best is None or res.cost < best.cost:
+            best = res
+    return best
+
+
+def _uncertainty(res, m: int) -> tuple[np.ndarray, bool, str]:
+    scale = np.array([1.0, 0.05, 1.0, 0.05])  # typical magnitudes of changes in T and q
+    jac = np.asarray(res.jac) * scale
+    sv = np.linalg.svd(jac, compute_uv=False)
+    dof = max(m - 4, 1)
+    s2 = max(2.0 * res.cost / dof, 1e-300)
+    if sv[0] == 0 or sv[-1] < 1e-6 * sv[0]:
+        _, _, vt = np.linalg.svd(jac)
+        v = vt[-1] * scale
+        v = v / np.abs(v).max()
+        combo = ", ".join(f"{c:+.2f}·{n}" for c, n in zip(v, ("T1", "q1", "T2", "q2")))
+        return (np.full(4, np.inf), False,
+                f"the pair does not determine all four parameters: the data are "
+                f"insensitive to the direction ({combo}) (Jacobian singular values "
+                f"{sv[-1]:.2g} / {sv[0]:.2g})")
+    cov = np.linalg.pinv(jac.T @ jac) * s2
+    se = np.sqrt(np.maximum(np.diag(cov), 0)) * scale
+    return se, True, ""
+
+
+def from_pair(
+    g1: Any,
+    g2: Any,
+    *,
+    model: Any = "calibrated",
+    method: str = "fourier",
+    pixel_angle: float | None = None,
+    pixel_scale: float | None = None,
+    form: str = "radial",
+    max_size: int | None = None,
+    T_range: tuple[float, float] = (0.3, 6.0),
+    q_range: tuple[float, float] = (0.5, 0.98),
+    noise: tuple[float, float] | None = None,
+    channel_axis: int | None = -1,
+    min_ncc: float = 0.3,
+) -> PairEstimate:
+    """Estimate both images' weather (T, q) from two registered images of one scene.
+
+    SPEC §4 application 2 (thesis §2.3.2): ``g1 = f * h1``, ``g2 = f * h2`` with ``f``
+    unknown. In the DCT basis (reflect borders, symmetric kernels; see
+    :func:`veil.simulate.dct_eigenvalues`) ``G_i = λ_i F`` exactly, so the scene cancels
+    in the ratio ``G1 / G2 = λ1 / λ2``.
+
+    ``method="fourier"`` (default, correct for ordinary convolution): radial frequency bands
+    ``b`` give ``R_b = Σ G1 G2 / (Σ G2² − n_b σ2²)`` (noise-debiased), and the model band
+    value is ``Σ_b (λ1/λ2) G2² / Σ_b G2²`` — identical to ``R_b`` for noiseless data, so no
+    binning bias. Residuals are weighted by their noise variance
+    ``(σ1² + R_b² σ2²) / Σ_b G2²`` (bands with power below 4× the noise are dropped) and
+    :func:`scipy.optimize.least_squares` fits ``(T1, q1, T2, q2)`` within the ranges from a
+    few starts.
+
+    ``method="mellin"``: the thesis's variant, which assumes ``M(f * h) = M(f) M(h)``
+    (thesis eq. 1.3) and fits ``M(g1)(s, v) / M(g2)(s, v) = M(h1)(s, v) / M(h2)(s, v)``
+    over :data:`MELLIN_PAIR_ORDERS`, the kernels' Mellin transforms taken over their positive
+    quadrant. That identity holds for Mellin convolution, not for ordinary convolution, so
+    this variant is biased; it is offered to reproduce the thesis and measured in
+    ``docs/weather.md``.
+
+    Identifiability: the data fix only the ratio ``λ1/λ2``. When the two conditions are the
+    same the ratio is 1 for every ``(T, q)`` (nothing is determined); when the
+    ratio is insensitive to some combination of the parameters the Jacobian is (nearly)
+    singular. Both are reported with ``determined=False`` and a ``reason``; standard errors
+    come from the Jacobian, ``cov = s² (JᵀJ)⁻¹``.
+
+    Parameters
+    ----------
+    g1, g2 : (H, W) or (H, W, C) array_like
+        The registered pair, same shape, non-negative intensities (at least 16×16). Their
+        means are equalized first (an exposure difference cancels).
+    model : str or callable
+        Kernel model of :func:`veil.apsf.kernel`, or a function ``(T, q) -> kernel`` (odd,
+        symmetric, summing to one).
+    method : {"fourier", "mellin"}
+    pixel_angle, pixel_scale, form, max_size
+        Passed to :func:`veil.apsf.kernel`.
+    T_range, q_range : (float, float)
+        Search ranges.
+    noise : (float, float) or None
+        Noise σ of each image (float units); ``None``: :func:`veil.restore.estimate_noise`.
+    channel_axis : int or None
+        Colour axis of 3-D images (channels are used together).
+    min_ncc : float
+        Refuse pairs whose normalized cross-correlation is below this.
+
+    Returns
+    -------
+    PairEstimate
+
+    Raises
+    ------
+    VeilError
+        Mismatched shapes, non-finite or negative values, constant images, an unregistered
+        pair (phase-correlation peak away from zero shift, or correlation below
+        ``min_ncc``), bad ranges or method.
+
+    Notes
+    -----
+    Weak points: real image pairs also differ by airlight (not modelled here — subtract it
+    first) and by noise; the kernels must be resolved (T and q that give a glow narrower
+    than a pixel are not identifiable); the Mellin variant is biased by construction.
+
+    References
+    ----------
+    The thesis, chapter 2, §2.3.2 (cooperative and simultaneous estimation of visual cues).
+    S. A. Martucci, IEEE Trans. Signal Processing 42(5), 1994 (DCT diagonalization).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil.simulate import convolve
+    >>> def ggd(T, q):  # a toy symmetric kernel family: delta + Gaussian glow
+    ...     x = np.arange(-15, 16)
+    ...     g = np.exp(-0.5 * (x / (8 * (1 - q))) ** 2)
+    ...     k = np.outer(g, g) / np.outer(g, g).sum() * (1 - np.exp(-T))
+    ...     k[15, 15] += np.exp(-T)
+    ...     return k
+    >>> f = np.random.default_rng(0).random((64, 64))
+    >>> est = from_pair(convolve(f, ggd(2.0, 0.8)), convolve(f, ggd(1.0, 0.7)), model=ggd)
+    >>> round(est.T1, 2), round(est.q1, 2), round(est.T2, 2), round(est.q2, 2)
+    (2.0, 0.8, 1.0, 0.7)
+    """
+    _validate.check_choice(method, "method", PAIR_METHODS)
+    t_lo = _validate.check_scalar(T_range[0], "T_range[0]", low=0.0, low_open=True)
+    t_hi = _validate.check_scalar(T_range[1], "T_range[1]", low=t_lo, low_open=True)
+    q_lo = _validate.check_scalar(q_range[0], "q_range[0]", low=0.0, high=1.0, low_open=True)
+    q_hi = _validate.check_scalar(q_range[1], "q_range[1]", low=q_lo, high=1.0,
+                                  low_open=True, high_open=True)
+    min_ncc = _validate.check_scalar(min_ncc, "min_ncc", low=-1.0, high=1.0)
+    a, b = _check_pair(g1, g2, channel_axis)
+    ncc, shift = _registration(a, b)
+    if ncc < min_ncc or shift != (0, 0):
+        raise VeilError(f"g1 and g2 do not look like a registered pair of one scene "
+                        f"(normalized cross-correlation {ncc:.2f}, needs >= {min_ncc:g}; "
+                        f"phase-correlation offset {shift}, needs (0, 0)); register them "
+                        "first")
+    b = b * (a.mean() / b.mean())
+    kfn = _kernel_fn(model, pixel_angle, pixel_scale, form, max_size)
+    lo = np.array([t_lo, q_lo, t_lo, q_lo])
+    hi = np.array([t_hi, q_hi, t_hi, q_hi])
+    if noise is None:
+        from .restore import _noise_floor, estimate_noise
+
+        floor = max(_noise_floor(g1), _noise_floor(g2))
+        sig1 = max(float(estimate_noise(a, channel_axis=-1)), floor)
+        sig2 = max(float(estimate_noise(b, channel_axis=-1)), floor)
+    else:
+        sig1 = _validate.check_scalar(noise[0], "noise[0]", low=0.0)
+        sig2 = _validate.check_scalar(noise[1], "noise[1]", low=0.0)
+    tm, qm = 0.5 * (t_lo + t_hi), 0.5 * (q_lo + q_hi)
+    if method == "fourier":
+        return _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm)
+    return _fit_mellin(a, b, kfn, lo, hi, sig1, sig2, tm, qm)
+
+
+def _undetermined(reason: str, method: str, n: int, residual: float = float("nan"),
+                  x: np.ndarray | None = None) -> PairEstimate:
+    v = np.full(4, np.nan) if x is None else x
+    return PairEstimate(*map(float, v), *([float("inf")] * 4), residual=residual,
+                        determined=False, reason=reason, method=method, n_bands=n)
+
+
+def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm) -> PairEstimate:
+    from .simulate import dct_eigenvalues
+
+    idx, p2, use, ratio, var, raw_ratio = _fourier_data(a, b, sig1, sig2)
+    bands = np.flatnonzero(use)
+    m = bands.size
+    if m < 6:
+        return _undetermined(f"only {m} frequency bands have signal above the noise "
+                             "(need >= 6): the images are too flat or too noisy",
+                             "fourier", m)
+    wts = 1.0 / np.sqrt(var[bands])
+    # Identical conditions: R = 1 explains the data down to the noise — with the debiased
+    # ratio (independent noise) or the raw one (the same noise in both, e.g. a copy).
+    chi_one = min(float(np.mean(((ratio[bands] - 1.0) * wts) ** 2)),
+                  float(np.mean(((raw_ratio[bands] - 1.0) * wts) ** 2)))
+    if chi_one < 4.0:
+        return _undetermined("the two images are equally degraded (their spectral ratio is 1 "
+                             f"within the noise, chi2/band {chi_one:.2g}): identical "
+                             "conditions determine neither (T, q)", "fourier", m)
+    flat = idx.ravel()
+    nb = int(idx.max()) + 1
+    p2f = p2.ravel()
+    den = np.bincount(flat, weights=p2f, minlength=nb)[bands]
+    shape = a.shape[:2]
+
+    def resid(x: np.ndarray) -> np.ndarray:
+        l1 = dct_eigenvalues(kfn(x[0], x[1]), shape).ravel()
+        l2 = dct_eigenvalues(kfn(x[2], x[3]), shape).ravel()
+        rr = l1 / np.where(np.abs(l2) < 1e-9, 1e-9, l2)
+        model_b = np.bincount(flat, weights=rr * p2f, minlength=nb)[bands] / den
+        return (model_b - ratio[bands]) * wts
+
+    # The high-frequency plateau is about w1 / w2: below 1 means image 1 is more degraded.
+    hf = float(np.median(ratio[bands[-max(3, m // 4):]]))
+    t_small, t_big = lo[0] + 0.25 * (hi[0] - lo[0]), lo[0] + 0.55 * (hi[0] - lo[0])
+    pairs = [(t_big, t_small), (t_big, t_small * 0.6 + lo[0] * 0.4)] if hf < 1 else \
+        [(t_small, t_big), (t_small * 0.6 + lo[0] * 0.4, t_big)]
+    starts = [np.array([t1, q, t2, q]) for t1, t2 in pairs for q in (qm, lo[1] + 0.8 * (
+        hi[1] - lo[1]))]
+    res = _solve(resid, starts, lo, hi)
+    se, ok, reason = _uncertainty(res, m)
+    x = res.x
+    return PairEstimate(*map(float, x), *map(float, se),
+                        residual=float(np.sqrt(2 * res.cost / m)), determined=ok,
+                        reason=reason, method="fourier", n_bands=m)
+
+
+def _kernel_mellin(k: np.ndarray, orders: np.ndarray) -> np.ndarray:
+    c0, c1 = k.shape[0] // 2, k.shape[1] // 2
+    quad = k[c0:, c1:]
+    y = np.arange(quad.shape[0]) + 0.5
+    x = np.arange(quad.shape[1]) + 0.5
+    return np.array([(y[:, None] ** (v - 1) * x[None, :] ** (s - 1) * quad).sum()
+                     for s, v in orders])
+
+
+def _fit_mellin(a, b, kfn, lo, hi, sig1, sig2, tm, qm) -> PairEstimate:
+    from .moments import mellin_transform
+
+    orders = np.array(MELLIN_PAIR_ORDERS)
+    ga = a if a.ndim == 2 else a.mean(axis=-1)
+    gb = b if b.ndim == 2 else b.mean(axis=-1)
+    m1 = mellin_transform(ga, orders[:, 0], orders[:, 1])
+    m2 = mellin_transform(gb, orders[:, 0], orders[:, 1])
+    data = np.log(m1 / m2)
+    # Noise of a Mellin sum: sigma^2 * sum of squared weights, relative to the value.
+    hh, ww = ga.shape
+    yy = (np.arange(hh) + 0.5)[:, None]
+    xx = (np.arange(ww) + 0.5)[None, :]
+    rel = np.array([np.sqrt(((xx ** (s - 1)) ** 2).sum() * ((yy ** (v - 1)) ** 2).sum())
+                    for s, v in orders])
+    sd = np.sqrt((sig1 * rel / m1) ** 2 + (sig2 * rel / m2) ** 2) + 1e-9 * np.abs(data) \
+        + 1e-12
+    n = orders.shape[0]
+    # No early exit for "equal transforms": under ordinary convolution the Mellin ratio of
+    # the images is close to 1 for any pair (the identity it relies on does not hold), and
+    # the fit below is what the thesis's method returns.
+
+    def resid(x: np.ndarray) -> np.ndarray:
+        k1 = _kernel_mellin(kfn(x[0], x[1]), orders)
+        k2 = _kernel_mellin(kfn(x[2], x[3]), orders)
+        return (np.log(k1 / k2) - data) / sd
+
+    starts = [np.array(s) for s in ((tm * 1.3, qm, tm * 0.6, qm), (tm * 0.6, qm, tm * 1.3, qm))]
+    res = _solve(resid, starts, lo, hi)
+    se, ok, reason = _uncertainty(res, n)
+    return PairEstimate(*map(float, res.x), *map(float, se),
+                        residual=float(np.sqrt(2 * res.cost / n)), determined=ok,
+                        reason=reason, method="mellin", n_bands=n)
