@@ -575,7 +575,9 @@ def blur_invariants(image: Any, orders: Any = DEFAULT_BLUR_ORDERS, *,
 
     For ``p + q`` odd, ``C(p,q) = μ_pq − (1/μ00) Σ_{n=0..p} Σ_{m=0..q, 0<n+m<p+q} C(p,n) C(q,m)
     C(p−n, q−m) μ_nm`` (binomials, then the invariant, recursively); ``C(p, q) = 0`` for
-    ``p + q`` even (returned as exact zeros). SPEC §2.
+    ``p + q`` even (returned as exact zeros). SPEC §2. Values below ``ZERO_TOL`` times their
+    Cauchy–Schwarz bound (rounding noise, e.g. odd orders of a symmetric object) are returned as
+    exact zeros too.
 
     Parameters
     ----------
@@ -633,9 +635,13 @@ def blur_invariants(image: Any, orders: Any = DEFAULT_BLUR_ORDERS, *,
     F, lead = _prepare(image, channel_axis)
     pmax, qmax = int(o[:, 0].max()), int(o[:, 1].max())
     pk = _pack(F, max(pmax, qmax))
-    C = _to_pixel_units(_flusser(pk, pmax, qmax), pk.L)
+    Cn = _flusser(pk, pmax, qmax)
     p, q = o[:, 0], o[:, 1]
-    val = C[:, p, q]
+    # values at rounding-noise level become exact zeros (module notes: zero convention)
+    Cn = np.where(np.abs(Cn[:, p, q]) > ZERO_TOL * pk.mu_bound(p, q), Cn[:, p, q], 0.0)
+    d = p + q
+    with np.errstate(over="ignore", invalid="ignore"):
+        val = Cn * np.power(pk.L, d // 2) * np.power(pk.L, d - d // 2)
     m00 = pk.m00[:, None]
     with np.errstate(over="ignore", invalid="ignore"):
         if mode == "contrast":
@@ -830,8 +836,9 @@ def all_invariants(image: Any, max_order: int = 16, *, n: int = 1,
     out["hu"] = (np.zeros((0, 2), dtype=int), _hu(_to_pixel_units(pk.mu[:, :4, :4], pk.L)))
     C = _flusser(pk, kmax, kmax)
     Cpx = _to_pixel_units(C[:, :N_ + 1, :N_ + 1], pk.L) / pk.m00[:, None, None]
-    out["blur"] = (odd, Cpx[:, odd[:, 0], odd[:, 1]])
-    out["blur_ratio"] = (odd, _blur_ratio(pk, C, odd[:, 0], odd[:, 1]))
     p, q = odd[:, 0], odd[:, 1]
+    keep = np.abs(C[:, p, q]) > ZERO_TOL * pk.mu_bound(p, q)
+    out["blur"] = (odd, np.where(keep, Cpx[:, p, q], 0.0))
+    out["blur_ratio"] = (odd, _blur_ratio(pk, C, p, q))
     out["blur_combined"] = (odd, _blur_ratio(pk, C, p, q) * _blur_ratio(pk, C, q + n, p + n))
     return {name: (o, _out(v, lead)) for name, (o, v) in out.items()}
