@@ -1,0 +1,137 @@
+"""Calibrate the generalized-Gaussian APSF against the photon Monte Carlo oracle (SPEC §4).
+
+Runs :func:`veil.apsf.monte_carlo` over a grid of (T, q), fits a radial generalized Gaussian in
+angle (p, σ in radians) to each scattered-radiance profile within 40° by minimizing the
+normalized L1 distance, records the scattered fraction within several cones, and writes
+``src/veil/data/apsf_calibration.json``. Hold-out points between the grid nodes (not used for
+fitting) validate the interpolation. The raw profiles go to ``benchmarks/out/apsf_runs.json``
+for ``benchmarks/apsf_report.py``, which writes ``docs/apsf.md`` and the figure.
+
+Usage::
+
+    python benchmarks/calibrate_apsf.py                   # full grid, ~15 min on 2 cores
+    python benchmarks/calibrate_apsf.py --quick           # provisional 3x3 grid, ~1 min
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from scipy import optimize
+
+import veil
+from veil import apsf
+
+ROOT = Path(__file__).resolve().parents[1]
+CONES_DEG = [5, 10, 20, 30, 40, 60, 90, 120, 180]
+HOLDOUT = [(1.25, 0.725), (2.8, 0.825), (4.3, 0.875), (6.5, 0.925), (1.8, 0.93), (3.9, 0.74)]
+
+
+def ggd_shape(p: float, A: float):
+    return lambda t: np.exp(-((t / A) ** p))
+
+
+def fit_ggd(res: apsf.MonteCarloResult) -> tuple[float, float, float]:
+    """(p, σ, L1) minimizing the normalized L1 distance within 40°."""
+    m = res.within()
+    e = res.edges[: m.sum() + 1]
+    w = res.solid_angle[m]
+    ref = res.radiance[m]
+
+    def l1(x: np.ndarray) -> float:
+        p, s = math.exp(x[0]), math.exp(x[1])
+        if not (0.02 < p < 20 and 1e-7 < s < 50):
+            return 10.0
+        A = apsf.GGDParams(p, s).A
+        return apsf.profile_l1(apsf.bin_average(ggd_shape(p, A), e), ref, w)
+
+    best = None
+    for p0 in (0.2, 0.35, 0.6, 1.0):
+        for s0 in (0.05, 0.2, 1.0):
+            r = optimize.minimize(l1, [math.log(p0), math.log(s0)], method="Nelder-Mead",
+                                  options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 600})
+            if best is None or r.fun < best.fun:
+                best = r
+    return math.exp(best.x[0]), math.exp(best.x[1]), float(best.fun)
+
+
+def run_point(args: tuple[float, float, int, int]) -> dict:
+    T, q, photons, seed = args
+    t0 = time.time()
+    res = apsf.monte_carlo(T, q, photons=photons, seed=seed)
+    p, s, l1 = fit_ggd(res)
+    fr = [res.fraction_within(math.radians(c)) for c in CONES_DEG]
+    out = {"T": T, "q": q, "photons": photons, "seed": seed, "p": p, "sigma": s, "l1_fit": l1,
+           "fraction": [f for f, _ in fr], "fraction_error": [e for _, e in fr],
+           "seconds": time.time() - t0, "result": res.to_dict()}
+    print(f"T={T:.3f} q={q:.3f} p={p:.3f} sigma={s:.4f} L1={l1:.4f} "
+          f"sf40={fr[4][0]:.3f} {out['seconds']:.0f}s", flush=True)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="provisional 3x3 grid, few photons")
+    ap.add_argument("--photons", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=20261213)
+    ap.add_argument("--workers", type=int, default=2)
+    ns = ap.parse_args(argv)
+    if ns.quick:
+        Tg = [1.0, 2.8, 8.0]
+        qg = [0.7, 0.85, 0.95]
+        photons = ns.photons or 20_000
+        holdout: list[tuple[float, float]] = []
+    else:
+        Tg = [float(round(v, 4)) for v in np.geomspace(1.0, 8.0, 6)]
+        qg = [0.7, 0.75, 0.8, 0.85, 0.9, 0.95]
+        photons = ns.photons or 250_000
+        holdout = HOLDOUT
+    jobs = [(T, q, photons, ns.seed + 1000 * i + j) for i, T in enumerate(Tg)
+            for j, q in enumerate(qg)]
+    jobs += [(T, q, photons, ns.seed + 99_000 + i) for i, (T, q) in enumerate(holdout)]
+    t0 = time.time()
+    with ProcessPoolExecutor(max_workers=ns.workers) as ex:
+        runs = list(ex.map(run_point, jobs))
+    grid = runs[: len(Tg) * len(qg)]
+    hold = runs[len(Tg) * len(qg):]
+
+    def table(key: str):
+        return [[grid[i * len(qg) + j][key] for j in range(len(qg))] for i in range(len(Tg))]
+
+    frac = [[grid[i * len(qg) + j]["fraction"] for j in range(len(qg))] for i in range(len(Tg))]
+    data = {
+        "description": "Generalized-Gaussian fits (radial, in angle) to the photon Monte Carlo "
+                       "oracle veil.apsf.monte_carlo; p and sigma (radians) per (T, q); "
+                       "scattered fraction within each cone relative to the clear-air "
+                       "irradiance 1/(4 pi d^2). Interpolated bicubically in (log T, q).",
+        "provisional": bool(ns.quick),
+        "veil_version": veil.__version__,
+        "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "photons": photons, "seed": ns.seed,
+        "fit": "minimize normalized L1 within 40 deg over (log p, log sigma), Nelder-Mead",
+        "T": Tg, "q": qg, "p": table("p"), "sigma": table("sigma"), "l1_fit": table("l1_fit"),
+        "cone_deg": CONES_DEG, "fraction": frac,
+        "seconds_total": time.time() - t0,
+    }
+    path = Path(apsf.CALIBRATION_FILE)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    tmp.replace(path)
+    out = ROOT / "benchmarks" / "out"
+    out.mkdir(exist_ok=True)
+    (out / "apsf_runs.json").write_text(json.dumps({"grid": grid, "holdout": hold,
+                                                    "calibration": data}) + "\n")
+    print(f"wrote {path} ({time.time() - t0:.0f}s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
