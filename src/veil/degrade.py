@@ -133,17 +133,18 @@ def _check_pad(pad: Any) -> Pad:
     return check_int(pad, "pad", minimum=0)
 
 
-def _grow_pad(work: np.ndarray, reach: int, pad: Pad) -> np.ndarray:
-    """Pad so that a kernel of half-width ``reach`` keeps all the mass in the frame."""
+def _grow_pad(work: np.ndarray, reach: int | tuple[int, int], pad: Pad) -> np.ndarray:
+    """Pad so that a kernel of half-widths ``reach`` (rows, cols) keeps all the mass."""
     if pad != "auto":
         return _pad_sides(work, pad, pad, pad, pad)  # type: ignore[arg-type]
+    ry, rx = (reach, reach) if isinstance(reach, int) else reach
     box = _support(work)
     if box is None:
         return work
     h, w = work.shape[:2]
     i0, i1, j0, j1 = box
-    return _pad_sides(work, max(0, reach - i0), max(0, reach - (h - 1 - i1)),
-                      max(0, reach - j0), max(0, reach - (w - 1 - j1)))
+    return _pad_sides(work, max(0, ry - i0), max(0, ry - (h - 1 - i1)),
+                      max(0, rx - j0), max(0, rx - (w - 1 - j1)))
 
 
 def _center_xy(center: Any, h: int, w: int) -> tuple[float, float] | None:
@@ -184,11 +185,16 @@ def _affine(work: np.ndarray, a: np.ndarray, *, center: Any, pad: Pad, order: in
             ys = np.array([i0, i0, i1 + 1.0, i1 + 1.0])
             p = a @ (np.stack([xs, ys]) - cxy[:, None]) + cxy[:, None]
             p += np.asarray(shift, dtype=float)[:, None]
-            # keep one pixel of zero margin for the interpolation footprint
-            need_l = max(0, math.ceil(1.0 - p[0].min()))
-            need_r = max(0, math.ceil(p[0].max() - (w - 1.0)))
-            need_t = max(0, math.ceil(1.0 - p[1].min()))
-            need_b = max(0, math.ceil(p[1].max() - (h - 1.0)))
+            # one pixel of zero margin for the interpolation footprint, except where the
+            # content already touched the frame and does not move further out
+            lo_x, hi_x = min(j0, 1.0), max(j1 + 1.0, w - 1.0)
+            lo_y, hi_y = min(i0, 1.0), max(i1 + 1.0, h - 1.0)
+            # (content moving out gets that pixel; content staying put needs nothing)
+            def need(over: float) -> int:
+                return math.ceil(over) + 1 if over > 1e-9 else 0
+
+            need_l, need_r = need(lo_x - p[0].min()), need(p[0].max() - hi_x)
+            need_t, need_b = need(lo_y - p[1].min()), need(p[1].max() - hi_y)
             if c is None:  # symmetric: the frame centre stays the content's centre
                 top = bottom = max(need_t, need_b)
                 left = right = max(need_l, need_r)
@@ -218,7 +224,7 @@ def _affine(work: np.ndarray, a: np.ndarray, *, center: Any, pad: Pad, order: in
     out = np.empty_like(work)
     for k in range(work.shape[-1]):
         ndimage.affine_transform(work[..., k], m, offset=offset, order=order,
-                                 mode="constant", cval=0.0, output=out[..., k], prefilter=True)
+                                 mode="grid-constant", cval=0.0, output=out[..., k], prefilter=True)
     return out
 
 
@@ -386,7 +392,7 @@ def translate(image: Any, dy: float, dx: float, *, pad: Pad = "auto", order: int
         src = work[max(0, -iy):h - max(0, iy), max(0, -ix):w - max(0, ix)]
         out[max(0, iy):max(0, iy) + src.shape[0], max(0, ix):max(0, ix) + src.shape[1]] = src
         return finish(out)
-    out = ndimage.shift(work, (dy, dx, 0.0), order=order, mode="constant", cval=0.0)
+    out = ndimage.shift(work, (dy, dx, 0.0), order=order, mode="grid-constant", cval=0.0)
     return finish(out)
 
 
@@ -582,7 +588,7 @@ def blur(image: Any, kernel: Any, *, pad: Pad = "auto",
                         f"got shape {k.shape}")
     pad = _check_pad(pad)
     work, finish = _prepare(image, channel_axis)
-    work = _grow_pad(work, max(k.shape) // 2, pad)
+    work = _grow_pad(work, (k.shape[0] // 2, k.shape[1] // 2), pad)
     if k.size == 1:
         return finish(work * k[0, 0])
     out = signal.fftconvolve(work, k[..., None], mode="same", axes=(0, 1))
@@ -725,7 +731,7 @@ def pillbox_blur(image: Any, radius: float, *, pad: Pad = "auto",
 # --------------------------------------------------------------------------------------------
 def add_noise(image: Any, sigma: float | None = None, *, snr_db: float | None = None,
               seed: int | np.random.Generator | None = None, clip: bool = False,
-              channel_axis: int | None = None) -> np.ndarray:
+              where: Any = None, channel_axis: int | None = None) -> np.ndarray:
     """Add white Gaussian noise of standard deviation ``sigma`` (or at ``snr_db``).
 
     Parameters
@@ -743,6 +749,10 @@ def add_noise(image: Any, sigma: float | None = None, *, snr_db: float | None = 
         Random seed or generator (results are reproducible for a given seed).
     clip : bool
         Clip negative results to 0 (the noise is otherwise zero-mean and unclipped).
+    where : array_like of bool, optional
+        ``(H, W)`` mask of the pixels that get noise (default: all). Use it to model a sensor
+        that covers only the image frame, not the zero background an image is embedded in
+        (the SNR's signal power is then taken over the masked pixels).
     channel_axis : int, optional
         Channel axis of a colour image.
 
@@ -772,17 +782,28 @@ def add_noise(image: Any, sigma: float | None = None, *, snr_db: float | None = 
     if (sigma is None) == (snr_db is None):
         raise VeilError("give exactly one of sigma or snr_db")
     work, finish = _prepare(image, channel_axis)
+    mask = None
+    if where is not None:
+        mask = np.asarray(where)
+        if mask.dtype != bool or mask.shape != work.shape[:2]:
+            raise VeilError(f"where must be a boolean mask of shape {work.shape[:2]}, got "
+                            f"{mask.dtype} {mask.shape}")
+        if not mask.any():
+            raise VeilError("where selects no pixel; give a mask with at least one True")
     if sigma is not None:
         s = check_scalar(sigma, "sigma", low=0.0, high=1e6)
     else:
         snr = check_scalar(snr_db, "snr_db", low=-60.0, high=200.0)
-        power = float(np.mean(work**2))
+        power = float(np.mean(work**2 if mask is None else work[mask] ** 2))
         if power == 0:
             raise VeilError("snr_db needs a non-zero image (its mean power is 0); "
                             "give sigma instead")
         s = math.sqrt(power / 10.0 ** (snr / 10.0))
     rng = np.random.default_rng(seed)
-    out = work + rng.normal(0.0, s, size=work.shape) if s > 0 else work.copy()
+    noise = rng.normal(0.0, s, size=work.shape) if s > 0 else np.zeros_like(work)
+    if mask is not None:
+        noise *= mask[..., None]
+    out = work + noise
     if clip:
         np.maximum(out, 0.0, out=out)
     return finish(out)
