@@ -1,0 +1,193 @@
+"""Benchmark of the moment engine and invariant families against scikit-image (issue #2).
+
+Prints a markdown table (medians of repeated runs, all in one process); with ``--write`` also
+writes it to ``docs/performance.md``.
+
+    .venv/bin/python benchmarks/bench_moments.py [--repeats 7] [--write]
+
+(a) every invariant family at every order s, v ≤ 16 on a 1024 × 1024 float64 image
+    (``veil.invariants.all_invariants``) vs ``skimage.measure.moments_central(img, order=16)``;
+(b) a batch of 64 images of 256 × 256: ``central_moments(batch, 16)`` and the full invariant
+    table vs a Python loop of scikit-image calls;
+(c) Flusser–Suk C(p, q) for every p, q ≤ 16 with p + q odd on the 1024 × 1024 image;
+(d) precision of the order-16 central moments against an exact rational reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+import skimage
+import skimage.measure as skm
+from skimage import data
+from skimage.transform import resize
+
+import veil
+from veil import invariants as inv
+from veil.moments import central_moments
+
+
+def median_time(func, repeats):
+    func()  # warm-up (caches, allocator)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        func()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def exact_central(img_u8: np.ndarray, order: int):
+    """Exact central moments (fractions) of ``img / 255`` and the bounds Σ|X^p Y^q| f."""
+    H, W = img_u8.shape
+    f = [[Fraction(int(v), 255) for v in row] for row in img_u8]
+    xs = [Fraction(2 * j + 1, 2) for j in range(W)]
+    ys = [Fraction(2 * i + 1, 2) for i in range(H)]
+    m00 = sum(sum(r) for r in f)
+    xc = sum(sum(r[j] for r in f) * xs[j] for j in range(W)) / m00
+    yc = sum(sum(f[i]) * ys[i] for i in range(H)) / m00
+    X = [[(x - xc) ** p for x in xs] for p in range(order + 1)]
+    Y = [[(y - yc) ** q for y in ys] for q in range(order + 1)]
+    S = [[sum(f[i][j] * X[p][j] for j in range(W)) for p in range(order + 1)] for i in range(H)]
+    Sa = [[sum(f[i][j] * abs(X[p][j]) for j in range(W)) for p in range(order + 1)]
+          for i in range(H)]
+    mu = [[sum(Y[q][i] * S[i][p] for i in range(H)) for q in range(order + 1)]
+          for p in range(order + 1)]
+    bound = [[sum(abs(Y[q][i]) * Sa[i][p] for i in range(H)) for q in range(order + 1)]
+             for p in range(order + 1)]
+    return mu, bound
+
+
+def max_rel_error(approx: np.ndarray, exact, bound) -> float:
+    n = approx.shape[0]
+    return max(float(abs(Fraction(float(approx[p, q])) - exact[p][q]) / bound[p][q])
+               for p in range(n) for q in range(n))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7, help="timed runs per case (median)")
+    ap.add_argument("--write", action="store_true", help="write docs/performance.md")
+    args = ap.parse_args(argv)
+    R = max(5, args.repeats)
+
+    big = resize(data.camera() / 255.0, (1024, 1024), anti_aliasing=True)
+    big = np.ascontiguousarray(big, dtype=np.float64)
+    rng = np.random.default_rng(0)
+    small = resize(data.camera() / 255.0, (256, 256), anti_aliasing=True)
+    batch = np.clip(small[None] * rng.uniform(0.5, 1.5, (64, 1, 1))
+                    + 0.05 * rng.standard_normal((64, 256, 256)), 0, None)
+    odd16 = [(p, q) for p in range(17) for q in range(17) if (p + q) % 2 == 1]
+
+    rows = []
+
+    def add(case, what, t, peer_what, t_peer, target):
+        speed = t_peer / t if t_peer else float("nan")
+        rows.append((case, what, t, peer_what, t_peer, speed, target))
+
+    # (a) -----------------------------------------------------------------------------------
+    t_sk = median_time(lambda: skm.moments_central(big, order=16), R)
+    t_all = median_time(lambda: inv.all_invariants(big, 16), R)
+    add("(a) 1024², s, v ≤ 16", "all_invariants: k, P, B, Z, Hu, C, E1 (all orders)", t_all,
+        "skimage moments_central(order=16)", t_sk, "veil ≤ skimage")
+
+    def separate():
+        o = [(s, v) for s in range(17) for v in range(17)]
+        inv.mellin_invariant(big, [(s, v) for s, v in o if s and v])
+        inv.central_invariant(big, o)
+        inv.combined_invariant(big, o)
+        inv.complex_invariant(big, o)
+        inv.hu_invariants(big)
+        inv.blur_invariants(big, odd16)
+        inv.blur_ratio_invariant(big, odd16)
+        inv.blur_combined_invariant(big, odd16)
+
+    t_sep = median_time(separate, R)
+    add("(a) 1024², s, v ≤ 16", "the 8 family functions called one by one", t_sep,
+        "skimage moments_central(order=16)", t_sk, "(informative)")
+    t_cm = median_time(lambda: central_moments(big, 16), R)
+    add("(a) 1024², order 16", "central_moments(order=16)", t_cm,
+        "skimage moments_central(order=16)", t_sk, "(informative)")
+
+    # (b) -----------------------------------------------------------------------------------
+    t_loop = median_time(lambda: [skm.moments_central(im, order=16) for im in batch], R)
+    t_b = median_time(lambda: central_moments(batch, 16), R)
+    add("(b) 64 × 256²", "central_moments(batch, 16)", t_b,
+        "loop of skimage moments_central(order=16)", t_loop, "≥ 5× faster")
+    t_ball = median_time(lambda: inv.all_invariants(batch, 16), R)
+    add("(b) 64 × 256²", "all_invariants(batch, 16)", t_ball,
+        "loop of skimage moments_central(order=16)", t_loop, "(informative)")
+
+    # (c) -----------------------------------------------------------------------------------
+    t_c = median_time(lambda: inv.blur_invariants(big, odd16), R)
+    add("(c) 1024²", f"blur_invariants: all {len(odd16)} C(p,q), p, q ≤ 16", t_c,
+        "skimage moments_central(order=16)", t_sk, "(informative)")
+
+    # (d) -----------------------------------------------------------------------------------
+    img_u8 = (resize(data.camera(), (48, 48), anti_aliasing=True, preserve_range=True)
+              .round().astype(np.uint8))
+    exact, bound = exact_central(img_u8, 16)
+    img = img_u8 / 255.0
+    e_veil = max_rel_error(central_moments(img, 16), exact, bound)
+    e_sk = max_rel_error(skm.moments_central(img, order=16).T, exact, bound)
+    e_skc = max_rel_error(skm.moments_central(img, center=skm.centroid(img), order=16).T,
+                          exact, bound)
+
+    header = ["case", "veil", "time (ms)", "peer", "peer time (ms)", "speed-up", "target"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for case, what, t, pw, tp, sp, target in rows:
+        lines.append(f"| {case} | {what} | {1e3 * t:.1f} | {pw} | {1e3 * tp:.1f} | "
+                     f"{sp:.1f}× | {target} |")
+    prec = [
+        "| method (48 × 48 camera, order 16) | max error / Σ\\|X^p Y^q\\| f |",
+        "|---|---|",
+        f"| veil central_moments | {e_veil:.1e} |",
+        f"| skimage moments_central(center=None) | {e_sk:.1e} |",
+        f"| skimage moments_central(center=centroid) | {e_skc:.1e} |",
+        f"| ratio skimage(center=None) / veil | {e_sk / e_veil:.1e} (target ≥ 1e3) |",
+    ]
+    env = (f"Python {platform.python_version()}, NumPy {np.__version__}, scikit-image "
+           f"{skimage.__version__}, veil {veil.__version__}; {os.cpu_count()} CPU(s); "
+           f"medians of {R} runs after one warm-up, all in one process.")
+    table = "\n".join(lines) + "\n\n" + "\n".join(prec) + "\n\n" + env + "\n"
+    print(table)
+    if args.write:
+        path = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
+        path.write_text(PREAMBLE + table + POSTSCRIPT, encoding="utf-8")
+        print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+PREAMBLE = """# Performance of the moment engine
+
+Generated by `benchmarks/bench_moments.py --write` (issue #2). **The machine has 2 cores and was
+shared by several other developers' jobs during the run**, so absolute times are noisy; the
+medians of repeated runs in one process are comparable with each other.
+
+Targets: (a) the whole invariant table in no more time than scikit-image takes for its
+order-16 central moments alone; (b) the batch at least 5× faster than a loop of scikit-image
+calls; (d) order-16 precision at least 1000× better than `moments_central(center=None)`.
+
+"""
+
+POSTSCRIPT = """
+Notes. veil computes each table as two matrix products with Vandermonde matrices of centred,
+L-normalized coordinates (SPEC §1); `all_invariants` does one geometric pass (for k) and one
+central pass up to order 2·(16 + 1) = 34 (needed by the complex moments of Z), then derives
+every family from those tables. scikit-image with `center=None` converts raw moments in pixel
+units to central ones by the binomial formula, which cancels catastrophically at high orders;
+with an explicit centre it is accurate but needs the centroid first. The precision reference is
+exact rational arithmetic (`fractions.Fraction`) on a 48 × 48 uint8 image.
+"""
+
+
+if __name__ == "__main__":
+    sys.exit(main())
