@@ -390,10 +390,43 @@ def test_map_chunked_files(tmp_path, suffix):
 
 
 def test_simulate_chunked_equals_simulate_weather(tmp_path):
-    simulate = pytest.importorskip("veil.simulate")
-    if not hasattr(simulate, "weather"):
-        pytest.skip("veil.simulate.weather has not landed")
-    image = np.random.default_rng(3).random((96, 80))
-    whole = simulate.weather(image, 2.0, 0.9)
-    tiled = batch.simulate_chunked(image, None, T=2.0, q=0.9, chunks=32)
-    np.testing.assert_allclose(tiled, whole, rtol=0, atol=1e-6)
+    import tifffile
+
+    from veil import simulate
+
+    kw = {"pixel_angle": 0.02}  # a kernel of radius 32: small enough for a test image
+    assert batch.kernel_radius(2.0, 0.9, **kw) == 32
+    image = np.random.default_rng(3).random((150, 130))
+    whole = simulate.weather(image, 2.0, 0.9, precision="double", **kw)
+    tiled = batch.simulate_chunked(image, None, T=2.0, q=0.9, chunks=48, precision="double",
+                                   **kw)
+    np.testing.assert_allclose(tiled, whole, rtol=0, atol=1e-12)
+    # uint8 colour through a tiled TIFF: the same bytes as the in-memory simulation (away
+    # from rounding ties, which float rounding differences of ~1e-16 cannot reach here).
+    rgb = (np.random.default_rng(4).random((120, 100, 3)) * 255).astype(np.uint8)
+    src = tmp_path / "in.tif"
+    tifffile.imwrite(src, rgb, tile=(32, 32), photometric="rgb")
+    out = batch.simulate_chunked(src, tmp_path / "out.tif", T=2.0, q=0.9, chunks=48,
+                                 precision="double", **kw)
+    got = tifffile.imread(out)
+    ref = simulate.weather(rgb, 2.0, 0.9, precision="double", **kw)
+    assert got.dtype == np.uint8 and np.abs(got.astype(int) - ref).max() <= 1
+    assert np.mean(got != ref) < 1e-3
+
+
+def test_restore_chunked_approximates_whole_image_restoration():
+    from veil import restore, simulate
+
+    kw = {"pixel_angle": 0.02}
+    f = np.random.default_rng(5).random((160, 140))
+    g = simulate.weather(f, 1.5, 0.9, precision="double", **kw)
+    whole = restore.unweather(g, 1.5, 0.9, balance=1e-3, precision="double", **kw)
+    errs = []
+    for depth in (32, 128):
+        tiled = batch.restore_chunked(g, None, T=1.5, q=0.9, balance=1e-3, depth=depth,
+                                      chunks=48, precision="double", **kw)
+        errs.append(np.abs(tiled - whole).max())
+    # Deconvolution is not local: the match improves with the overlap and is close at 4 radii.
+    assert errs[1] < errs[0] and errs[1] < 1e-9
+    with pytest.raises(VeilError, match="balance"):
+        batch.restore_chunked(g, None, T=1.5, q=0.9, balance=0, **kw)

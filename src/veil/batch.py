@@ -356,6 +356,20 @@ def _split_medium(params: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
     return media.preset(name, **params), call
 
 
+def _fft_threads() -> int:
+    """FFT threads for a job: the worker's own thread count on Dask, all cores otherwise.
+
+    scipy.fft's ``workers=-1`` inside each of N single-threaded worker processes would run
+    N × cores threads on the machine's cores (oversubscription).
+    """
+    try:
+        from distributed import get_worker
+
+        return max(1, int(get_worker().state.nthreads))
+    except Exception:
+        return -1
+
+
 def simulate_image(image: np.ndarray, **params: Any) -> np.ndarray:
     """The ``"simulate"`` job on one image.
 
@@ -378,6 +392,7 @@ def simulate_image(image: np.ndarray, **params: Any) -> np.ndarray:
         raise VeilError("simulate needs medium=NAME, or T= and q= (weather); got "
                         + (", ".join(sorted(params)) or "no parameters"))
     params = dict(params)
+    params.setdefault("workers", _fft_threads())
     return simulate.weather(image, params.pop("T"), params.pop("q"), **params)
 
 
@@ -402,6 +417,7 @@ def restore_image(image: np.ndarray, **params: Any) -> np.ndarray:
         raise VeilError("restore needs medium=NAME, or T= and q= (weather); got "
                         + (", ".join(sorted(params)) or "no parameters"))
     params = dict(params)
+    params.setdefault("workers", _fft_threads())
     result = restore.unweather(image, params.pop("T"), params.pop("q"), **params)
     return getattr(result, "image", result)
 
@@ -1468,7 +1484,8 @@ class _Cast:
 def _pad_chunks(n: int, chunks: int, radius: int) -> tuple[int, ...]:
     sizes = [chunks] * (n // chunks) + ([n % chunks] if n % chunks else [])
     if len(sizes) > 1 and sizes[-1] < radius:
-        sizes[-2] += sizes.pop()
+        last = sizes.pop()
+        sizes[-1] += last
     sizes[0] += radius
     sizes[-1] += radius
     return tuple(sizes)
@@ -1556,13 +1573,14 @@ def _store_chunked(out: Any, target: Path, tile: int, overwrite: bool,
 
 
 def kernel_radius(T: float, q: float, **kernel_kw: Any) -> int:
-    """Radius in pixels of the weather kernel :func:`veil.apsf.kernel` builds for (T, q).
+    """Radius in pixels of the weather kernel of (T, q) (:func:`veil.simulate.weather_kernel`).
 
-    The overlap that makes tiled simulation exact (see :func:`map_chunked`).
+    The overlap that makes tiled simulation exact (see :func:`map_chunked`). Keywords:
+    those of :func:`veil.simulate.weather_kernel` (``model``, ``pixel_angle``, ...).
     """
-    from . import apsf
+    from . import simulate
 
-    k = apsf.kernel(T, q, include_direct=True, **kernel_kw)
+    k = simulate.weather_kernel(T, q, include_direct=True, **kernel_kw)
     return int(max(k.shape) // 2)
 
 
@@ -1599,6 +1617,7 @@ def simulate_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike
 
     kernel_kw = {k: v for k, v in params.items() if k in _KERNEL_KW}
     radius = kernel_radius(T, q, **kernel_kw)
+    params.setdefault("workers", 1)  # Dask runs the tiles in parallel already
 
     def block(b: np.ndarray) -> np.ndarray:
         return simulate.weather(b, T, q, **params)
@@ -1608,19 +1627,24 @@ def simulate_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike
 
 
 def restore_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | None, *,
-                    T: float, q: float, chunks: int = 2048, depth: int | None = None,
-                    overwrite: bool = False, scheduler: Any = None, **params: Any,
-                    ) -> Path | np.ndarray:
+                    T: float, q: float, balance: float = 1e-3, chunks: int = 2048,
+                    depth: int | None = None, overwrite: bool = False, scheduler: Any = None,
+                    **params: Any) -> Path | np.ndarray:
     """:func:`veil.restore.unweather` on an image larger than memory (Zarr / tiled TIFF).
+
+    Each tile is restored with a Wiener (or Tikhonov) filter of *fixed* ``balance``, extended
+    by ``depth`` pixels of its neighbours, and cropped back (:func:`map_chunked`).
 
     Warnings
     --------
-    Deconvolution is not a local operation: a Wiener or regularized inverse filter reaches
-    beyond the kernel radius (its impulse response decays but never ends), and each
-    Richardson–Lucy iteration widens the reach by one radius. The tiled result therefore
-    matches the whole-image restoration only approximately; the default overlap of four
-    kernel radii (``depth``) keeps the difference small on the images tested (see the tests
-    and ``docs/scale.md``). Increase ``depth`` for a closer match.
+    Deconvolution is not a local operation: the inverse filter's impulse response decays but
+    never ends (the slower, the smaller the direct part ``e^{−T}`` and ``balance``), so the
+    tiled result matches the whole-image :func:`veil.restore.unweather` with the same
+    ``balance`` only approximately, and the difference shrinks as ``depth`` grows (measured in
+    ``docs/scale.md`` and the tests). The default Wiener filter of :func:`unweather`
+    (``balance=None``) estimates the signal spectrum from the whole image, which a tile
+    cannot see: here ``balance`` must be a number. Richardson–Lucy would need an overlap of
+    one kernel radius per iteration and is not offered.
 
     Parameters
     ----------
@@ -1628,20 +1652,38 @@ def restore_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike 
         See :func:`map_chunked`.
     T, q : float
         Weather parameters of the image.
+    balance : float
+        Regularization of the Wiener filter ``λ / (λ² + balance)`` (> 0).
     depth : int, optional
         Overlap in pixels (default: 4 × the kernel radius).
     **params
-        Further keywords of :func:`veil.restore.unweather`.
+        Further keywords of :func:`veil.restore.unweather` (``model``, ``pixel_angle``,
+        ``method="tikhonov"``, ...).
+
+    Returns
+    -------
+    Path or ndarray
+        ``dst``, or the result when ``dst`` is None.
     """
     from . import restore
 
+    balance = check_scalar(balance, "balance", low=0.0, low_open=True)
+    method = params.pop("method", "wiener")
+    check_choice(method, "method", ("wiener", "tikhonov"))
     kernel_kw = {k: v for k, v in params.items() if k in _KERNEL_KW}
     radius = 4 * kernel_radius(T, q, **kernel_kw) if depth is None else check_int(
         depth, "depth", minimum=0)
-
-    def block(b: np.ndarray) -> np.ndarray:
-        result = restore.unweather(b, T, q, **params)
-        return getattr(result, "image", result)
-
+    params.setdefault("workers", 1)
+    block = _Restore(restore.unweather, T, q, dict(params, method=method, balance=balance))
     return map_chunked(src, dst, block, radius=radius, chunks=max(chunks, radius),
                        boundary="symmetric", overwrite=overwrite, scheduler=scheduler)
+
+
+class _Restore:
+    def __init__(self, func: Callable[..., Any], T: float, q: float,
+                 params: dict[str, Any]) -> None:
+        self.func, self.T, self.q, self.params = func, T, q, params
+
+    def __call__(self, block: np.ndarray) -> np.ndarray:
+        result = self.func(block, self.T, self.q, **self.params)
+        return np.asarray(getattr(result, "image", result))
