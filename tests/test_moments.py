@@ -200,6 +200,25 @@ def test_order_40_on_4096_image_no_overflow_no_precision_loss():
                                          abs=1e-13 * float(bound * mpmath.mpf(4096) ** (p + q)))
 
 
+def test_complex_order_16_against_mpmath():
+    # binomial expansion from central moments: worst case grows like 2^((p+q)/2)·eps, measured
+    # far better; pin < 1e-13 of Σ r^(p+q) f (the scale of its rounding error)
+    img = _image(12, 12, 12)
+    c = complex_moments(img, 16)
+    mpmath.mp.dps = 34
+    vals = [(mpmath.mpf(float(img[i, j])), mpmath.mpf(j) + 0.5, mpmath.mpf(i) + 0.5)
+            for i in range(12) for j in range(12)]
+    m00 = mpmath.fsum(v for v, _, _ in vals)
+    xc = mpmath.fsum(v * x for v, x, _ in vals) / m00
+    yc = mpmath.fsum(v * y for v, _, y in vals) / m00
+    for p, q in [(16, 16), (16, 0), (15, 14), (3, 16)]:
+        terms = [v * mpmath.mpc(x - xc, y - yc) ** p * mpmath.mpc(x - xc, yc - y) ** q
+                 for v, x, y in vals]
+        exact = mpmath.fsum(terms)
+        bound = mpmath.fsum(abs(t) for t in terms)
+        assert abs(mpmath.mpc(c[p, q].real, c[p, q].imag) - exact) / bound < 1e-13
+
+
 def test_pixel_units_overflow_to_inf_silently_normalized_stays_finite():
     img = np.ones((1, 8192))
     with warnings.catch_warnings():
