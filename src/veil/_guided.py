@@ -25,16 +25,39 @@ def _box(x: np.ndarray, r: int) -> np.ndarray:
     return ndimage.uniform_filter(x, size=size, mode="nearest")
 
 
-def _resize(x: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    # Bilinear resampling with pixel centres aligned (x = j + 0.5 convention).
-    zy, zx = shape[0] / x.shape[0], shape[1] / x.shape[1]
-    iy = (np.arange(shape[0]) + 0.5) / zy - 0.5
-    ix = (np.arange(shape[1]) + 0.5) / zx - 0.5
-    coords = np.meshgrid(iy, ix, indexing="ij")
-    if x.ndim == 2:
-        return ndimage.map_coordinates(x, coords, order=1, mode="nearest")
-    return np.stack([ndimage.map_coordinates(x[..., c], coords, order=1, mode="nearest")
-                     for c in range(x.shape[-1])], axis=-1)
+def _down(x: np.ndarray, s: int) -> np.ndarray:
+    # Block means over s x s (pixel centres stay aligned: coarse centre at (k + 0.5)·s).
+    from .simulate import _downsample
+
+    out = _downsample(x if x.ndim == 3 else x[..., None], s).astype(np.float64)
+    return out if x.ndim == 3 else out[..., 0]
+
+
+def _up(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
+    # Bilinear interpolation back to the full grid.
+    from .simulate import _upsample
+
+    out = _upsample(x if x.ndim == 3 else x[..., None], shape, s).astype(np.float64)
+    return out if x.ndim == 3 else out[..., 0]
+
+
+def _solve3(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    # Symmetric 3x3 systems per pixel by the adjugate (Cramer): several times faster than
+    # np.linalg.solve on millions of tiny systems; Σ + εI is positive definite.
+    a, b, c = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    d, e, f = m[..., 1, 1], m[..., 1, 2], m[..., 2, 2]
+    i00 = d * f - e * e
+    i01 = c * e - b * f
+    i02 = b * e - c * d
+    i11 = a * f - c * c
+    i12 = b * c - a * e
+    i22 = a * d - b * b
+    det = a * i00 + b * i01 + c * i02
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out = np.stack([i00 * x + i01 * y + i02 * z,
+                    i01 * x + i11 * y + i12 * z,
+                    i02 * x + i12 * y + i22 * z], axis=-1)
+    return out / det[..., None]
 
 
 def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float, *,
@@ -51,9 +74,8 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float, *
     full_guide = guide
     shape = src.shape
     if subsample > 1:
-        small = (max(1, round(shape[0] / subsample)), max(1, round(shape[1] / subsample)))
-        guide = _resize(guide, small)
-        src = _resize(src, small)
+        guide = _down(guide, subsample)
+        src = _down(src, subsample)
         radius = max(1, round(radius / subsample))
     r = int(radius)
     mean_p = _box(src, r)
@@ -65,7 +87,7 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float, *
         b = mean_p - a * mean_i
         mean_a, mean_b = _box(a, r), _box(b, r)
         if subsample > 1:
-            mean_a, mean_b = _resize(mean_a, shape), _resize(mean_b, shape)
+            mean_a, mean_b = _up(mean_a, shape, subsample), _up(mean_b, shape, subsample)
         return mean_a * full_guide + mean_b
     # Colour guide: a is a 3-vector per pixel, (Σ + εU)^{-1} cov(I, p)  (eq. 19).
     mean_i = _box(guide, r)
@@ -78,9 +100,12 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float, *
             sigma[..., m, n] = v
             sigma[..., n, m] = v
     sigma += eps * np.eye(c)
-    a = np.linalg.solve(sigma, cov_ip[..., None])[..., 0]
+    if c == 3:
+        a = _solve3(sigma, cov_ip)
+    else:
+        a = np.linalg.solve(sigma, cov_ip[..., None])[..., 0]
     b = mean_p - np.einsum("...c,...c->...", a, mean_i)
     mean_a, mean_b = _box(a, r), _box(b, r)
     if subsample > 1:
-        mean_a, mean_b = _resize(mean_a, shape), _resize(mean_b, shape)
+        mean_a, mean_b = _up(mean_a, shape, subsample), _up(mean_b, shape, subsample)
     return np.einsum("...c,...c->...", mean_a, full_guide) + mean_b

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import math
 from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
@@ -766,11 +767,11 @@ def _zoom_about(arr: np.ndarray, m: float, centre: tuple[float, float],
 
 
 def _auto_scale(shape: tuple[int, int]) -> int:
-    # Coarse glow grid of at most ~2^17 pixels (1080p -> 4): the glow kernels are tens to
-    # hundreds of pixels wide, so a 4x4 block is far below their scale (measured in
-    # docs/media.md); small images keep full resolution.
+    # Coarse glow grid of at most ~2^15 pixels (1080p -> 8, 741x500 -> 4): the glow kernels
+    # span hundreds of pixels (40° at 1 mrad/px), so the block is far below their scale
+    # (the error is measured in docs/media.md); small images keep full resolution.
     s = 1
-    while shape[0] * shape[1] / (s * s) > 2 ** 17 and min(shape) / (2 * s) >= 32:
+    while shape[0] * shape[1] / (s * s) > 2 ** 15 and min(shape) / (2 * s) >= 32:
         s *= 2
     return s
 
@@ -794,27 +795,69 @@ def _downsample(x: np.ndarray, s: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=32)
-def _interp_matrix(n: int, nc: int, s: int) -> np.ndarray:
-    # Linear interpolation from the coarse grid (centres at (k + 0.5)·s) to full pixels.
+def _interp_taps(n: int, nc: int, s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # Linear interpolation from the coarse grid (centres at (k + 0.5)·s) to full pixels:
+    # the two coarse neighbours of every full pixel and the weight of the second.
     pos = np.clip((np.arange(n) + 0.5) / s - 0.5, 0.0, nc - 1.0)
-    lo = np.minimum(np.floor(pos).astype(int), max(nc - 2, 0))
-    frac = pos - lo
-    m = np.zeros((n, nc), np.float32)
-    m[np.arange(n), lo] += (1.0 - frac).astype(np.float32)
-    if nc > 1:
-        m[np.arange(n), lo + 1] += frac.astype(np.float32)
-    else:
-        m[:, 0] = 1.0
-    m.setflags(write=False)
-    return m
+    lo = np.minimum(np.floor(pos).astype(np.intp), max(nc - 2, 0))
+    hi = np.minimum(lo + 1, nc - 1)
+    frac = (pos - lo).astype(np.float32)
+    for a in (lo, hi, frac):
+        a.setflags(write=False)
+    return lo, hi, frac
 
 
 def _upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
     if s == 1:
         return x
-    ry = _interp_matrix(shape[0], x.shape[0], s)
-    rx = _interp_matrix(shape[1], x.shape[1], s)
-    return np.einsum("ik,klc,jl->ijc", ry, x.astype(np.float32), rx, optimize=True)
+    x = x.astype(np.float32, copy=False)
+    lo, hi, fr = _interp_taps(shape[0], x.shape[0], s)
+    a = x[lo]
+    x = a + fr[:, None, None] * (x[hi] - a)
+    lo, hi, fr = _interp_taps(shape[1], x.shape[1], s)
+    a = x[:, lo]
+    return a + fr[None, :, None] * (x[:, hi] - a)
+
+
+@functools.lru_cache(maxsize=1)
+def _calibrated_range() -> tuple[tuple[float, float], tuple[float, float]]:
+    from . import apsf
+
+    tab = apsf.calibration_table()
+    return (min(tab["T"]), max(tab["T"])), (min(tab["q"]), max(tab["q"]))
+
+
+@functools.lru_cache(maxsize=4096)
+def _energy_weights(T: float, q: float) -> tuple[float, float]:
+    """``(exp(−T), S)`` from :func:`veil.apsf.energy_weights`, extended beyond its grid.
+
+    Outside the calibrated (T, q) grid of the APSF: q is clamped to the grid; below the
+    smallest T the scattered fraction follows single scattering, ``S ∝ 1 − exp(−T)``, from
+    the grid's first value; above the largest it is extrapolated log-linearly in T with the
+    grid's last slope (never growing). The kernel shape is that of the nearest grid T.
+    """
+    from . import apsf
+
+    if T <= 0.0:
+        return 1.0, 0.0
+    (lo, hi), (qlo, qhi) = _calibrated_range()
+    qc = min(max(q, qlo), qhi)
+    direct = math.exp(-T)
+    if T < lo:
+        s_lo = apsf.energy_weights(lo, qc)[1]
+        return direct, s_lo * (1.0 - direct) / (1.0 - math.exp(-lo))
+    if T > hi:
+        s_hi = apsf.energy_weights(hi, qc)[1]
+        s_in = apsf.energy_weights(0.8 * hi, qc)[1]
+        slope = min(0.0, math.log(max(s_hi, 1e-300) / max(s_in, 1e-300)) / (0.2 * hi))
+        return direct, s_hi * math.exp(slope * (T - hi))
+    return direct, apsf.energy_weights(T, qc)[1]
+
+
+def _kernel_Tq(T: float, q: float) -> tuple[float, float]:
+    # The (T, q) at which the glow kernel's shape is taken (nearest calibrated point).
+    (lo, hi), (qlo, qhi) = _calibrated_range()
+    return min(max(T, lo), hi), min(max(q, qlo), qhi)
 
 
 @functools.lru_cache(maxsize=48)
@@ -895,9 +938,10 @@ class _Glow:
                 t = float(T_nodes[k, c])
                 if not np.isfinite(t) or t <= 1e-9:
                     continue  # no scattering at T = 0
-                self.S[k, c] = float(apsf.energy_weights(t, q)[1])
+                self.S[k, c] = _energy_weights(t, float(q))[1]
+                tk, qk = _kernel_Tq(t, float(q))
                 self.eig[k, c] = self.S[k, c] * _glow_eigen(
-                    round(t, 12), float(q), str(model), float(pa * scale), self.coarse)
+                    round(tk, 12), qk, str(model), float(pa * scale), self.coarse)
         # Layer index k0 and fraction a of every pixel (ℓ between nodes k0 and k0 + 1);
         # the sky goes to a dummy layer K that is dropped.
         ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), shape)
@@ -1122,15 +1166,13 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict, ell: np.ndarray | float, lay
 
 def _medium_constant(f: np.ndarray, med: Any, p: dict, scale: int) -> np.ndarray:
     # Thin layer of constant optical thickness (misty glass) or a lens.
-    from . import apsf
-
     h, w, _ = f.shape
     T = p["thickness"]
     t = np.exp(-T)
     glow_op = _Glow(1.0, (h, w), T[None, :], np.array([1.0]), med.q, med.model,
                     med.pixel_angle, scale)
     if med.kind == "lens":
-        S = np.array([apsf.energy_weights(float(x), med.q)[1] if x > 0 else 0.0 for x in T])
+        S = np.array([_energy_weights(float(x), float(med.q))[1] for x in T])
         wdir = t / (t + S)
         spread = glow_op.apply(f) / np.where(S > 0, S, 1.0)  # h * f (unit-weight glow)
         blurred = wdir * f + (1.0 - wdir) * spread
