@@ -101,7 +101,11 @@ def _table(F: np.ndarray, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
         # One large GEMM for the whole batch: (N·H, W) @ (W, P).
         T = (F.reshape(N * H, W) @ X.T).reshape(N, H, X.shape[0])
     else:
-        T = np.matmul(F, np.swapaxes(X, -1, -2))
+        # Per-image coordinates. np.matmul on a stack with a transposed operand does not reach
+        # BLAS efficiently (measured 5-25x slower); one GEMM per image does.
+        T = np.empty((N, H, X.shape[-2]))
+        for n in range(N):
+            np.dot(F[n], X[n].T, out=T[n])
     M = np.matmul(Y, T)  # (N, Q, P): rows are powers of y
     return np.swapaxes(M, -1, -2)
 
