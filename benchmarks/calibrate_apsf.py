@@ -11,6 +11,7 @@ Usage::
 
     python benchmarks/calibrate_apsf.py                   # full grid, ~15 min on 2 cores
     python benchmarks/calibrate_apsf.py --quick           # provisional 3x3 grid, ~1 min
+    python benchmarks/calibrate_apsf.py --reference       # tests/data/mc_reference.json
 """
 
 from __future__ import annotations
@@ -77,13 +78,37 @@ def run_point(args: tuple[float, float, int, int]) -> dict:
     return out
 
 
+REFERENCE = {"T": 2.0, "q": 0.85, "photons": 400_000, "seed": 1,
+             "edges_deg": [0, 2, 5, 10, 20, 40, 90, 180]}
+
+
+def write_reference() -> None:
+    """The stored "larger run" the unit test compares a quick oracle run with."""
+    ref = REFERENCE
+    t0 = time.time()
+    res = apsf.monte_carlo(ref["T"], ref["q"], photons=ref["photons"], seed=ref["seed"],
+                           bins=np.radians(ref["edges_deg"]))
+    d = res.to_dict()
+    d.update(veil_version=veil.__version__, seconds=time.time() - t0,
+             date=_dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"))
+    path = ROOT / "tests" / "data" / "mc_reference.json"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(d, indent=1) + "\n", encoding="utf-8")
+    print(f"wrote {path} ({d['seconds']:.0f}s)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="provisional 3x3 grid, few photons")
     ap.add_argument("--photons", type=int, default=None)
     ap.add_argument("--seed", type=int, default=20261213)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--reference", action="store_true",
+                    help="only write tests/data/mc_reference.json")
     ns = ap.parse_args(argv)
+    if ns.reference:
+        write_reference()
+        return 0
     if ns.quick:
         Tg = [1.0, 2.8, 8.0]
         qg = [0.7, 0.85, 0.95]

@@ -1024,28 +1024,30 @@ def _ray_nee(x: np.ndarray, y: np.ndarray, z: np.ndarray, dx: np.ndarray, dy: np
     """
     rx, ry, rz = x, y, z - T
     s0 = -(rx * dx + ry * dy + rz * dz)               # foot of the perpendicular
-    b = np.sqrt(np.maximum(rx * rx + ry * ry + rz * rz - s0 * s0, 1e-300))
+    b2 = np.maximum(rx * rx + ry * ry + rz * rz - s0 * s0, 0.0)
+    # Equiangular variable φ for the (softened) kernel 1/(b² + (s − s0)² + soft²):
+    # s − s0 = b_eff tan φ and ds / (r² + soft²) = dφ / b_eff.
+    b_eff = np.sqrt(np.maximum(b2 + soft * soft, 1e-300))
     smax = 40.0                                        # e^{-40}: the rest is negligible
-    pa = np.arctan2(-s0, b)
-    pb = np.arctan2(smax - s0, b)
-    ga, gb = pa + np.pi / 2, pb + np.pi / 2            # γ = φ + π/2 along the ray
+    pa = np.arctan2(-s0, b_eff)
+    pb = np.arctan2(smax - s0, b_eff)
+    ga, gb = pa + np.pi / 2, pb + np.pi / 2            # ≈ the scattering angle γ along the ray
     a = (1.0 - q) / math.sqrt(q)                       # HG ≈ (a² + γ²)^{-3/2} near γ = 0
     Ga, Gb = ga / np.sqrt(a * a + ga * ga), gb / np.sqrt(a * a + gb * gb)
     n = x.size
     u = rng.random(n)
     pick = rng.random(n) < 0.5
     uu = Ga + (Gb - Ga) * u
-    g_peak = a * uu / np.sqrt(1.0 - uu * uu)
-    ph = np.where(pick, pa + (pb - pa) * u, g_peak - np.pi / 2)
+    g_peak = a * uu / np.sqrt(np.maximum(1.0 - uu * uu, 1e-300))
+    ph = np.clip(np.where(pick, pa + (pb - pa) * u, g_peak - np.pi / 2), pa, pb)
     gam = ph + np.pi / 2
     dens = 0.5 / (pb - pa) + 0.5 * a * a / (a * a + gam * gam) ** 1.5 / np.maximum(Gb - Ga,
                                                                                      1e-300)
-    s = s0 + b * np.tan(ph)
-    r = b / np.cos(ph)
-    val = np.exp(-s - r) * _hg_mu(-np.sin(ph), q) / (4.0 * np.pi * b * dens)
-    if soft:
-        val *= r * r / (r * r + soft * soft)
-    return val
+    ds = b_eff * np.tan(ph)                            # s − s0
+    s = s0 + ds
+    r = np.sqrt(b2 + ds * ds)
+    mu = np.where(r > 0, -ds / np.maximum(r, 1e-300), 1.0)   # cos γ
+    return np.exp(-s - r) * _hg_mu(mu, q) / (4.0 * np.pi * b_eff * dens)
 
 
 def _hg_scatter(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, q: float,
@@ -1067,7 +1069,9 @@ def _hg_scatter(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, q: float,
         sg = np.sign(dz[polar])
         nx[polar], ny[polar], nz[polar] = st[polar] * cp[polar], st[polar] * sp[polar], \
             sg * mu[polar]
-    return nx, ny, nz
+    # Renormalize: rounding in the rotation would otherwise accumulate over many orders.
+    inv = 1.0 / np.sqrt(nx * nx + ny * ny + nz * nz)
+    return nx * inv, ny * inv, nz * inv
 
 
 def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0, *,
@@ -1106,7 +1110,8 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
         photon count and ``chunk``.
     bins : array_like, optional
         Increasing bin edges in radians from 0 to at most π. Default: 0–40° in 0.25°–2.5°
-        steps and 40°–180° in 7 wide bins; 80 % of the photons go to the bins within 40°.
+        steps and 40°–180° in 7 wide bins. 80 % of the photons go to the bins within 40°, in
+        proportion to their width in θ; the rest equally to the outer bins.
     max_orders : int
         Cap on collisions per path.
     kill_distance : float, optional
@@ -1161,9 +1166,13 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
         kill = check_scalar(kill_distance, "kill_distance", low=T, low_open=True)
     nb = edges.size - 1
     inner = edges[1:] <= GLOW_CONE * (1 + 1e-12)
-    share = np.where(inner, 0.8 / max(inner.sum(), 1), 0.2 / max((~inner).sum(), 1))
+    # Within the cone photons go in proportion to the bin width in θ: the energy of a bin of
+    # a glow with a 1/θ cusp is about proportional to it (the L1 measure weighs bins by energy).
+    width = np.diff(edges)
     if inner.all() or (~inner).all():
-        share = np.full(nb, 1.0 / nb)
+        share = width / width.sum()
+    else:
+        share = np.where(inner, 0.8 * width / width[inner].sum(), 0.2 / (~inner).sum())
     counts = np.maximum(2, np.floor(share * photons).astype(np.int64))
     bin_of = np.repeat(np.arange(nb), counts)
     rng = np.random.default_rng(seed)
@@ -1186,8 +1195,21 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
         dx, dy, dz = vx.copy(), zero.copy(), vz.copy()
         idx = np.arange(n)
         for order in range(2, max_orders + 2):
+            # Next-event ray in a direction ω drawn from the mixture ½ HG(about d) +
+            # ½ HG(about the source direction ŝ) (multiple importance sampling): the light from
+            # the source is concentrated in rays aimed at it, which HG about d alone finds
+            # only rarely for strongly forward q.
+            sx, sy, sz = -x, -y, T - z
+            sn = np.sqrt(sx * sx + sy * sy + sz * sz)
+            sx, sy, sz = sx / sn, sy / sn, sz / sn
+            to_src = rng.random(idx.size) < 0.5
+            ax_, ay_, az_ = (np.where(to_src, sx, dx), np.where(to_src, sy, dy),
+                             np.where(to_src, sz, dz))
+            wx, wy, wz = _hg_scatter(ax_, ay_, az_, q, rng)
+            p_d = _hg_mu(np.clip(wx * dx + wy * dy + wz * dz, -1.0, 1.0), q)
+            p_s = _hg_mu(np.clip(wx * sx + wy * sy + wz * sz, -1.0, 1.0), q)
+            c = _ray_nee(x, y, z, wx, wy, wz, T, q, rng, soft=_SOFT) * (p_d / (0.5 * (p_d + p_s)))
             dx, dy, dz = _hg_scatter(dx, dy, dz, q, rng)
-            c = _ray_nee(x, y, z, dx, dy, dz, T, q, rng, soft=_SOFT)
             step = rng.exponential(size=idx.size)
             x += step * dx
             y += step * dy

@@ -1,0 +1,231 @@
+"""Write docs/apsf.md and docs/img/apsf_profiles.png from the calibration runs (SPEC §4).
+
+Reads ``benchmarks/out/apsf_runs.json`` (written by ``calibrate_apsf.py``): for every grid point
+and hold-out point, the normalized L1 distance to the oracle within 40° and the half-energy
+angle, for the Narasimhan–Nayar series, the thesis rule and the calibrated GGD. The benchmark
+table between the ``<!-- bench -->`` markers is kept (``bench_apsf.py`` fills it).
+
+Usage::
+
+    python benchmarks/apsf_report.py
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from veil import VeilError, apsf
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "apsf.md"
+IMG = ROOT / "docs" / "img" / "apsf_profiles.png"
+BENCH_START, BENCH_END = "<!-- bench:start -->", "<!-- bench:end -->"
+
+
+def result_from(d: dict) -> apsf.MonteCarloResult:
+    kw = dict(d)
+    for k in ("edges", "radiance", "radiance_error", "solid_angle"):
+        kw[k] = np.asarray(kw[k])
+    return apsf.MonteCarloResult(**kw)
+
+
+def ggd_fun(g: apsf.GGDParams):
+    return lambda t: np.exp(-((t / g.A) ** g.p))
+
+
+def evaluate(res: apsf.MonteCarloResult) -> dict:
+    """L1 within 40° and half-energy angles of each model against one oracle run."""
+    m = res.within()
+    e = res.edges[: m.sum() + 1]
+    w = res.solid_angle[m]
+    ref = res.radiance[m]
+    err = res.radiance_error[m]
+    E = float(np.sum(ref * w))
+    # Expected L1 of the statistical noise alone: E|N(0, err)| = err sqrt(2/π).
+    floor = float(np.sum(err * w) * math.sqrt(2 / math.pi) / E)
+    out = {"T": res.T, "q": res.q, "photons": res.photons, "noise_floor": floor,
+           "half_oracle": math.degrees(res.half_energy_angle())}
+    models = {"thesis": ggd_fun(apsf.thesis_params(res.T, res.q))}
+    if res.T > 1:
+        models["nn"] = lambda t: apsf.nn_apsf(t, res.T, res.q)
+    try:
+        models["calibrated"] = ggd_fun(apsf.calibrated_params(res.T, res.q))
+    except VeilError:
+        pass
+    for name, fun in models.items():
+        out[f"l1_{name}"] = apsf.profile_l1(apsf.bin_average(fun, e), ref, w)
+        out[f"half_{name}"] = math.degrees(apsf.half_energy_angle(fun))
+    return out
+
+
+def fmt(v: float | None, spec: str = ".3f") -> str:
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def figure(runs: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from veil import plot
+
+    pick = [(1.0, 0.8), (2.2974, 0.9), (3.4822, 0.7), (3.4822, 0.85), (8.0, 0.75), (8.0, 0.95)]
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
+    for ax, (T, q) in zip(axes.ravel(), pick):
+        cand = [r for r in runs if abs(r["T"] - T) < 1e-3 and abs(r["q"] - q) < 1e-9]
+        if not cand:
+            ax.set_visible(False)
+            continue
+        res = result_from(cand[0]["result"])
+        plot.apsf_profiles(res.T, res.q, ax=ax, oracle=res)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main() -> int:
+    runs = json.loads((ROOT / "benchmarks" / "out" / "apsf_runs.json").read_text())
+    cal = runs["calibration"]
+    grid = [evaluate(result_from(r["result"])) for r in runs["grid"]]
+    hold = [evaluate(result_from(r["result"])) for r in runs["holdout"]]
+    for h, r in zip(hold, runs["holdout"]):
+        h["l1_fit_here"] = r["l1_fit"]
+    figure(runs["grid"], IMG)
+
+    lines: list[str] = []
+    add = lines.append
+    add("# Atmospheric point spread functions: models against the photon oracle")
+    add("")
+    add("*Written by `benchmarks/calibrate_apsf.py` + `benchmarks/apsf_report.py` "
+        f"(veil {cal['veil_version']}, {cal['date']}, {cal['photons']:,} photons per point, "
+        f"seed {cal['seed']}). Every number below was measured by these scripts; the machine was "
+        "shared by several developers (2 cores), so timings are noisy.*")
+    add("")
+    add("SPEC §4. The glow of a point source seen through fog: optical thickness `T = βd`, "
+        "Henyey–Greenstein parameter `q`. Profiles are the *scattered* light as a function of "
+        "the angle θ from the source; the unscattered `exp(−T)` is a separate delta.")
+    add("")
+    add("## The oracle (`veil.apsf.monte_carlo`)")
+    add("")
+    add("Isotropic point source in an infinite homogeneous HG medium, albedo 1, observer at "
+        "optical distance T. Paths are traced backwards from the observer (reciprocity), one "
+        "view direction per path, stratified over angle bins. At each path segment a *ray* "
+        "next-event estimate adds the light the source sends into the ray by one more "
+        "scattering (equiangular sampling about the source mixed with sampling of the HG peak; "
+        "the ray direction is drawn from ½ HG about the path direction + ½ HG about the source "
+        "direction, multiple importance sampling). The first segment gives the single "
+        "scattering. Paths farther than four transport mean free paths from the source (or "
+        "after 2000 collisions) stop and add the diffusion Green's-function tail "
+        "`3(1−q)/(16π² r)`. For orders ≥ 2 the source is softened over 0.01 mean free paths "
+        "to bound the variance. Checks (tests/test_apsf.py): the unscattered fraction equals "
+        "`exp(−T)` within its error; the thin-medium limit of the scattered fraction is "
+        "`π² T / 4`; a quick run agrees with a stored 400 000-photon run within error bars; "
+        "runs are reproducible by seed.")
+    add("")
+    add("Known weaknesses of the oracle: its variance has a heavy tail for strongly forward "
+        "scattering (q ≥ 0.9) — a path whose direction happens to line up with the source "
+        "carries a large weight — so the per-bin errors there are several times larger at the "
+        "same photon count; the diffusion tail is approximate (it is a few per cent of the "
+        "40° radiance for q ≥ 0.85 and up to ~25 % for q = 0.7, T = 8). It has not been "
+        "cross-checked against an independent renderer here.")
+    add("")
+    add("## Fidelity at the calibration grid")
+    add("")
+    add("Normalized L1 distance `Σ|m̂ − ô| ΔΩ` within 40° (both profiles scaled to unit energy "
+        "within 40°, range 0–2) and the angle enclosing half of the scattered energy within 40° "
+        "(θ½, degrees). *floor*: the L1 expected from the oracle's own noise (from its error "
+        "bars). The calibrated GGD at a grid node is the fit itself. The series is undefined "
+        "for T ≤ 1.")
+    add("")
+    add("| T | q | p fit | σ fit (rad) | L1 calibrated | L1 series | L1 thesis rule | floor | "
+        "θ½ oracle | θ½ calibrated | θ½ series | θ½ thesis | scattered fraction ≤40° |")
+    add("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    nq = len(cal["q"])
+    for k, g in enumerate(grid):
+        i, j = divmod(k, nq)
+        add(f"| {g['T']:.2f} | {g['q']:.2f} | {cal['p'][i][j]:.3f} | {cal['sigma'][i][j]:.4f} | "
+            f"{fmt(g.get('l1_calibrated'))} | {fmt(g.get('l1_nn'))} | {fmt(g['l1_thesis'])} | "
+            f"{g['noise_floor']:.3f} | {g['half_oracle']:.1f} | "
+            f"{fmt(g.get('half_calibrated'), '.1f')} | {fmt(g.get('half_nn'), '.1f')} | "
+            f"{g['half_thesis']:.1f} | {cal['fraction'][i][j][4]:.3f} |")
+    add("")
+
+    def summary(rows: list[dict], key: str) -> str:
+        v = np.array([r[key] for r in rows if key in r])
+        return f"median {np.median(v):.3f}, range {v.min():.3f}–{v.max():.3f} ({v.size} points)"
+
+    add(f"- calibrated GGD: L1 {summary(grid, 'l1_calibrated')}")
+    add(f"- Narasimhan–Nayar series: L1 {summary(grid, 'l1_nn')}")
+    add(f"- thesis rule: L1 {summary(grid, 'l1_thesis')}")
+    add(f"- oracle noise floor: {summary(grid, 'noise_floor')}")
+    add(f"- half-energy angle, oracle: {summary(grid, 'half_oracle')} degrees; series: "
+        f"{summary(grid, 'half_nn')} degrees")
+    add("")
+    add("## Hold-out points (not used for fitting)")
+    add("")
+    add("The calibrated model interpolated between grid nodes (bicubic spline in (log T, q) "
+        "of log p, log σ) against fresh oracle runs. *best GGD*: the L1 of a GGD fitted to "
+        "that run itself (what any GGD can do there).")
+    add("")
+    add("| T | q | L1 calibrated (interpolated) | best GGD | floor | L1 series | L1 thesis | "
+        "θ½ oracle | θ½ calibrated |")
+    add("|---|---|---|---|---|---|---|---|---|")
+    for h in hold:
+        add(f"| {h['T']:.2f} | {h['q']:.3f} | {fmt(h.get('l1_calibrated'))} | "
+            f"{h['l1_fit_here']:.3f} | {h['noise_floor']:.3f} | {fmt(h.get('l1_nn'))} | "
+            f"{h['l1_thesis']:.3f} | {h['half_oracle']:.1f} | "
+            f"{fmt(h.get('half_calibrated'), '.1f')} |")
+    add("")
+    add("![APSF profiles](img/apsf_profiles.png)")
+    add("")
+    add("*Figure: oracle (points, 1σ) against the calibrated GGD, the series and the thesis "
+        "rule, each normalized to unit energy within 40°.*")
+    add("")
+    target = 0.04
+    bad = [g for g in grid if g.get("l1_calibrated", 1) > target]
+    bad_h = [h for h in hold if h.get("l1_calibrated", 1) > target]
+    add("## What holds and what does not")
+    add("")
+    add(f"- Target L1 ≤ {target} within 40°: met at {len(grid) - len(bad)} of {len(grid)} grid "
+        f"points and {len(hold) - len(bad_h)} of {len(hold)} hold-out points."
+        + (" Where it is missed, compare with the noise floor: "
+           + ", ".join(f"T={g['T']:.2f} q={g['q']:.2f}: L1 {g['l1_calibrated']:.3f} "
+                       f"(floor {g['noise_floor']:.3f})" for g in (bad + bad_h)[:12])
+           if bad or bad_h else ""))
+    add("- The generalized Gaussian in angle fits the oracle with small shapes p (see the table), "
+        "as SPEC §4 reports (p ≈ 0.2–0.4); the thesis rule p = kT, σ = (1−q)/q is far from "
+        "both the oracle and the series.")
+    add("- The Narasimhan–Nayar series is broader than the oracle (larger θ½) and undefined "
+        "for T ≤ 1; it is kept for reproduction.")
+    add("- The calibrated model is valid inside the grid only: T ∈ "
+        f"[{cal['T'][0]:g}, {cal['T'][-1]:g}], q ∈ [{cal['q'][0]:g}, {cal['q'][-1]:g}]; outside "
+        "it raises `VeilError` (no extrapolation). Air and aerosol (q < 0.7) and thin media "
+        "(T < 1) are not calibrated.")
+    add("- Beyond 40° nothing is validated; the kernel is cut at the 40° cone.")
+    add("- The GGD has a finite peak where the true glow has a 1/θ cusp; integrated over "
+        "pixels the difference is confined to the first bins.")
+    add("")
+    old = DOC.read_text(encoding="utf-8") if DOC.exists() else ""
+    if BENCH_START in old and BENCH_END in old:
+        bench = old[old.index(BENCH_START): old.index(BENCH_END) + len(BENCH_END)]
+    else:
+        bench = f"{BENCH_START}\n(run `python benchmarks/bench_apsf.py`)\n{BENCH_END}"
+    add("## Speed (`benchmarks/bench_apsf.py`)")
+    add("")
+    add(bench)
+    add("")
+    DOC.parent.mkdir(parents=True, exist_ok=True)
+    DOC.write_text("\n".join(lines), encoding="utf-8")
+    print(f"wrote {DOC} and {IMG}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

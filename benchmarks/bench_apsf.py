@@ -1,0 +1,105 @@
+"""Speed of veil.apsf: 513×513 kernels of every model and the Monte Carlo oracle (SPEC §4).
+
+Targets: a 513×513 kernel of any model in ≤ 50 ms (uncached); the oracle at 10⁶ photons in
+≤ 60 s. Prints a markdown table and writes it between the bench markers of docs/apsf.md.
+
+Usage::
+
+    python benchmarks/bench_apsf.py            # kernels (median of 7) + one 10⁶-photon run
+    python benchmarks/bench_apsf.py --no-mc    # kernels only
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from veil import apsf
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "apsf.md"
+START, END = "<!-- bench:start -->", "<!-- bench:end -->"
+T, Q = 2.0, 0.85
+
+CASES = [
+    ("calibrated", "radial"), ("calibrated", "separable"), ("ggd", "radial"),
+    ("ggd", "separable"), ("thesis", "radial"), ("thesis", "separable"), ("nn", "radial"),
+]
+
+
+def size_for(model: str, form: str, scale: float) -> int:
+    return apsf.kernel(T, Q, model=model, form=form, pixel_scale=scale).shape[0]
+
+
+def scale_for_513(model: str, form: str) -> float:
+    """Pixels per unit giving a kernel side of (about) 513."""
+    s = 100.0 if model != "thesis" else 50.0
+    for _ in range(30):
+        n = size_for(model, form, s)
+        if abs(n - 513) <= 2:
+            break
+        s *= (513 / n) ** 0.9
+    return s
+
+
+def bench_kernels(repeats: int = 7) -> list[tuple[str, str, int, float, float]]:
+    rows = []
+    for model, form in CASES:
+        s = scale_for_513(model, form)
+        times = []
+        for _ in range(repeats):
+            apsf._kernel_cached.cache_clear()
+            t0 = time.perf_counter()
+            h = apsf.kernel(T, Q, model=model, form=form, pixel_scale=s)
+            times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        apsf.kernel(T, Q, model=model, form=form, pixel_scale=s)
+        cached = time.perf_counter() - t0
+        rows.append((model, form, h.shape[0], statistics.median(times) * 1e3, cached * 1e3))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--no-mc", action="store_true")
+    ap.add_argument("--photons", type=int, default=1_000_000)
+    ns = ap.parse_args(argv)
+    apsf.kernel(T, Q)                     # load the calibration, warm imports
+    rows = bench_kernels()
+    out = [f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+           "shared with other developers (medians; noisy). T = 2, q = 0.85.", "",
+           "| model | form | size | median render (ms, uncached) | cached call (ms) | "
+           "≤ 50 ms |", "|---|---|---|---|---|---|"]
+    for model, form, n, ms, cms in rows:
+        out.append(f"| {model} | {form} | {n}×{n} | {ms:.1f} | {cms:.2f} | "
+                   f"{'yes' if ms <= 50 else 'no'} |")
+    if not ns.no_mc:
+        out += ["", "| oracle | photons | seconds | ≤ 60 s |", "|---|---|---|---|"]
+        for Tm, qm in [(4.0, 0.9)]:
+            t0 = time.perf_counter()
+            r = apsf.monte_carlo(Tm, qm, photons=ns.photons, seed=1)
+            dt = time.perf_counter() - t0
+            out.append(f"| T = {Tm:g}, q = {qm:g} (mean {r.orders_mean:.0f} collisions per "
+                       f"path) | {r.photons:,} | {dt:.1f} | {'yes' if dt <= 60 else 'no'} |")
+        out.append("")
+        out.append("(one oracle run: a 10⁶-photon run takes a core for about a minute on a "
+                   "shared machine, so it was not repeated)")
+    table = "\n".join(out)
+    print(table)
+    if DOC.exists():
+        text = DOC.read_text(encoding="utf-8")
+        if START in text and END in text:
+            text = text[: text.index(START)] + f"{START}\n{table}\n{END}" + \
+                text[text.index(END) + len(END):]
+            DOC.write_text(text, encoding="utf-8")
+            print(f"updated {DOC}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,109 @@
+"""Matplotlib figures for veil (imported only when plotting).
+
+matplotlib is imported inside each function so that ``import veil.plot`` stays light.
+Other areas append their plot functions to this module.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from . import apsf as _apsf
+from ._errors import VeilError
+
+__all__ = ["apsf_profiles"]
+
+_LABELS = {
+    "calibrated": "calibrated GGD",
+    "nn": "Narasimhan–Nayar series",
+    "ggd": "thesis rule (GGD, p = kT, σ = (1−q)/q rad)",
+}
+
+
+def apsf_profiles(T: float, q: float, *, ax: Any = None,
+                  models: Sequence[str] = ("calibrated", "nn", "ggd"),
+                  oracle: _apsf.MonteCarloResult | None = None,
+                  within: float = _apsf.GLOW_CONE) -> Any:
+    """Plot APSF models against the Monte Carlo oracle (SPEC §4).
+
+    Each profile (radiance per steradian against the angle from the source) is normalized to
+    unit energy within ``within``, so that shapes compare on equal terms, as in the L1
+    distances of ``docs/apsf.md``. The y axis is logarithmic.
+
+    Parameters
+    ----------
+    T, q : float
+        Optical thickness and forward-scattering parameter.
+    ax : matplotlib Axes, optional
+        Axes to draw into; a new figure is made when omitted.
+    models : sequence of {"calibrated", "nn", "ggd"}
+        Models to draw (``"nn"`` is skipped for T ≤ 1, ``"calibrated"`` outside its grid).
+    oracle : MonteCarloResult, optional
+        A :func:`veil.apsf.monte_carlo` result for the same (T, q), drawn as points with
+        1-σ error bars.
+    within : float
+        Cone half-angle in radians (default 40°).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+
+    Raises
+    ------
+    VeilError
+        Unknown model, or an oracle for another (T, q).
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> ax = apsf_profiles(2.0, 0.9, models=("calibrated", "nn"))
+    >>> ax.get_xlabel()
+    'angle from the source direction θ (degrees)'
+    """
+    import matplotlib.pyplot as plt
+
+    for m in models:
+        if m not in _LABELS:
+            raise VeilError(f"models entry {m!r} is not accepted; choose from "
+                            + ", ".join(repr(k) for k in _LABELS))
+    if oracle is not None and (not math.isclose(oracle.T, T) or not math.isclose(oracle.q, q)):
+        raise VeilError(f"oracle is for T={oracle.T:g}, q={oracle.q:g}, not T={T:g}, q={q:g}")
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    th = np.linspace(within * 1e-3, within, 800)
+
+    def unit(fun: Any) -> np.ndarray:
+        cum = _apsf._integrate_sphere(fun, np.concatenate([[0.0],
+                                                           np.geomspace(within * 1e-6, within,
+                                                                        800)]))
+        return fun(th) / cum[-1]
+
+    for m in models:
+        try:
+            if m == "nn":
+                vals = unit(lambda t: _apsf.nn_apsf(t, T, q))
+            else:
+                g = _apsf.calibrated_params(T, q) if m == "calibrated" else \
+                    _apsf.thesis_params(T, q)
+                vals = unit(lambda t, g=g: np.exp(-((t / g.A) ** g.p)))
+            ax.plot(np.degrees(th), vals, label=_LABELS[m])
+        except VeilError:
+            continue            # outside that model's range: leave it out of the figure
+    if oracle is not None:
+        mk = oracle.within(within)
+        e = np.sum((oracle.radiance * oracle.solid_angle)[mk])
+        ax.errorbar(np.degrees(oracle.theta[mk]), oracle.radiance[mk] / e,
+                    yerr=oracle.radiance_error[mk] / e, fmt="o", ms=3, color="k",
+                    label=f"Monte Carlo ({oracle.photons:,} photons)")
+    ax.set_yscale("log")
+    ax.set_xlabel("angle from the source direction θ (degrees)")
+    ax.set_ylabel("scattered radiance, unit energy within "
+                  f"{math.degrees(within):.0f}° (sr⁻¹)")
+    ax.set_title(f"APSF, T = {T:g}, q = {q:g}")
+    ax.legend(fontsize=7)
+    return ax
