@@ -683,8 +683,8 @@ def half_energy_angle(profile: Callable[[np.ndarray], np.ndarray], within: float
     Examples
     --------
     >>> flat = half_energy_angle(lambda t: np.ones_like(t), np.radians(40))
-    >>> round(float(np.degrees(flat)), 2)
-    28.01
+    >>> round(float(np.degrees(flat)), 2)  # arccos((1 + cos 40°) / 2)
+    27.99
     """
     edges = np.concatenate([[0.0], np.geomspace(within * 1e-6, within, 2000)])
     cum = _integrate_sphere(profile, edges)
@@ -1144,7 +1144,7 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
     Examples
     --------
     >>> r = monte_carlo(2.0, 0.9, photons=4000, seed=1)
-    >>> abs(r.unscattered_fraction - np.exp(-2.0)) < 4 * r.unscattered_error
+    >>> bool(abs(r.unscattered_fraction - np.exp(-2.0)) < 4 * r.unscattered_error)
     True
     """
     T = _check_T(T)
