@@ -252,6 +252,9 @@ class Job:
         ``func``, for jobs with randomness of their own.
     description : str
         One line for ``--help`` and :func:`jobs`.
+    check : callable, optional
+        ``check(params)`` run in the client on the first image's parameters before any work
+        starts; raises :class:`VeilError` for a configuration that cannot work at all.
     """
 
     name: str
@@ -261,6 +264,7 @@ class Job:
     as_gray: bool = False
     seeded: bool = False
     description: str = ""
+    check: Callable[[dict[str, Any]], None] | None = None
 
     def __post_init__(self) -> None:
         check_choice(self.kind, "kind", ("image", "table"))
@@ -274,7 +278,8 @@ _JOBS: dict[str, Job] = {}
 
 def register_job(name: str, func: Callable[..., Any] | str, *, kind: str = "image",
                  chunk_size: int | None = None, as_gray: bool = False, seeded: bool = False,
-                 description: str = "", replace: bool = False) -> Job:
+                 description: str = "", check: Callable[[dict[str, Any]], None] | None = None,
+                 replace: bool = False) -> Job:
     """Register a custom job for :func:`run` (and ``veil batch`` in the same process).
 
     Parameters
@@ -285,7 +290,7 @@ def register_job(name: str, func: Callable[..., Any] | str, *, kind: str = "imag
         See :class:`Job`. A callable is shipped to the workers by pickling (cloudpickle), so
         it must be importable there by module name, or defined in ``__main__``; a string
         ``"package.module:function"`` is imported on the worker.
-    kind, chunk_size, as_gray, seeded, description
+    kind, chunk_size, as_gray, seeded, description, check
         See :class:`Job`; ``chunk_size`` defaults to 1 image per task for image jobs and 256
         for table jobs.
 
@@ -312,7 +317,7 @@ def register_job(name: str, func: Callable[..., Any] | str, *, kind: str = "imag
     if chunk_size is None:
         chunk_size = 256 if kind == "table" else 1
     job = Job(name, func, kind=kind, chunk_size=chunk_size, as_gray=as_gray, seeded=seeded,
-              description=description)
+              description=description, check=check)
     _JOBS[name] = job
     return job
 
@@ -342,18 +347,44 @@ def _resolve(func: Callable[..., Any] | str) -> Callable[..., Any]:
     return obj
 
 
-# Parameters of simulate.medium / restore.medium; every other parameter of a medium job goes
-# to media.preset(name, **overrides) (e.g. visibility=).
-_MEDIUM_CALL_ARGS = ("depth", "layers")
+def _split_medium(func: Callable[..., Any], params: dict[str, Any]) -> tuple[Any, dict]:
+    """``medium=NAME`` plus the rest → (``media.preset(NAME, **overrides)``, call keywords).
 
+    Parameters that ``func`` (``simulate.medium`` / ``restore.medium``) accepts are passed to
+    it; all others override the preset (e.g. ``visibility=``). A string ``depth`` is the
+    path of a depth map (``.npy`` or an image file, metres).
+    """
+    import inspect
 
-def _split_medium(params: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
     from . import media
 
     params = dict(params)
     name = params.pop("medium")
-    call = {k: params.pop(k) for k in _MEDIUM_CALL_ARGS if k in params}
+    accepted = set(inspect.signature(func).parameters) - {"image", "medium"}
+    call = {k: params.pop(k) for k in list(params) if k in accepted}
+    if isinstance(call.get("depth"), str):
+        path = Path(call["depth"]).expanduser()
+        call["depth"] = (np.load(path, allow_pickle=False) if path.suffix.lower() == ".npy"
+                         else vio.read_image(path)).astype(np.float64)
     return media.preset(name, **params), call
+
+
+def _check_medium(func_name: str, params: Mapping[str, Any]) -> None:
+    """Fail fast (before any worker starts) on a medium job that cannot run at all."""
+    if "medium" not in params:
+        if not {"T", "q"} <= set(params):
+            raise VeilError(f"{func_name.split('.')[-1]} needs medium=NAME (--medium), or T= "
+                            "and q= (--T, --q); got " + (", ".join(sorted(params)) or
+                                                         "no parameters"))
+        return
+    module = importlib.import_module(func_name.rsplit(".", 1)[0])
+    medium, call = _split_medium(module.medium, dict(params))
+    if (func_name.startswith("veil.simulate") and call.get("depth") is None
+            and getattr(medium, "distance", None) is None
+            and getattr(medium, "thickness", None) is None):
+        raise VeilError(f"medium {params['medium']!r} needs a scene distance: give depth= "
+                        "(--depth METRES, a LO:HI range, or a 'depth' column of --params "
+                        "with a number or the path of a depth map per image)")
 
 
 def _fft_threads() -> int:
@@ -386,7 +417,7 @@ def simulate_image(image: np.ndarray, **params: Any) -> np.ndarray:
     from . import simulate
 
     if "medium" in params:
-        medium, call = _split_medium(params)
+        medium, call = _split_medium(simulate.medium, params)
         return simulate.medium(image, medium, **call)
     if "T" not in params or "q" not in params:
         raise VeilError("simulate needs medium=NAME, or T= and q= (weather); got "
@@ -410,7 +441,7 @@ def restore_image(image: np.ndarray, **params: Any) -> np.ndarray:
     from . import restore
 
     if "medium" in params:
-        medium, call = _split_medium(params)
+        medium, call = _split_medium(restore.medium, params)
         result = restore.medium(image, medium, **call)
         return getattr(result, "image", result)
     if "T" not in params or "q" not in params:
@@ -443,9 +474,18 @@ def describe_images(images: Sequence[np.ndarray] | np.ndarray, *, family: str = 
     return pd.DataFrame(features, columns=list(descriptor.feature_names))
 
 
-register_job("simulate", "veil.batch:simulate_image",
-             description="simulate a medium (medium=NAME) or weather (T=, q=) on each image")
-register_job("restore", "veil.batch:restore_image",
+def _check_simulate(params: dict[str, Any]) -> None:
+    _check_medium("veil.simulate.medium", params)
+
+
+def _check_restore(params: dict[str, Any]) -> None:
+    _check_medium("veil.restore.medium", params)
+
+
+register_job("simulate", "veil.batch:simulate_image", check=_check_simulate,
+             description="simulate a medium (medium=NAME, depth=) or weather (T=, q=) on "
+             "each image")
+register_job("restore", "veil.batch:restore_image", check=_check_restore,
              description="restore each image (medium=NAME, or T=, q=)")
 register_job("describe", "veil.batch:describe_images", kind="table", chunk_size=256,
              as_gray=True, description="invariant descriptors of each image into a Parquet "
@@ -1051,6 +1091,8 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
                         "(no ranges, choices or params CSV)")
 
     items = _plan(spec, root, files, out_dir, params, csv_rows, seed, suffix)
+    if spec.check is not None:
+        spec.check(dict(items[0].params))
     manifest_path = out_dir / MANIFEST_NAME
     previous = read_manifest(manifest_path)
     table_path = out_dir / TABLE_NAME if spec.kind == "table" else None

@@ -9,8 +9,8 @@ import click
 
 EXAMPLES = """\b
 Examples:
-  veil batch simulate photos/ --out foggy/ --medium fog --workers 2
-  veil batch simulate photos/ --out foggy/ --medium fog --visibility 20:200 --seed 1
+  veil batch simulate photos/ --out foggy/ --medium fog --depth 50 --workers 2
+  veil batch simulate photos/ --out foggy/ --medium fog --depth 30 --visibility 20:200
   veil batch simulate 'photos/**/*.jpg' --out glow/ --T 2 --q 0.9
   veil batch restore foggy/ --out clear/ --medium fog --params per_image.csv
   veil batch describe list.txt --out features/ --family central
@@ -65,6 +65,8 @@ def _param(name: str, text: str) -> Any:
               help="Output folder (created if needed).")
 @click.option("--medium", help="Medium preset for simulate/restore (fog, haze, underwater, ...).")
 @click.option("--visibility", help="Visibility in metres (a value or LO:HI) for the medium.")
+@click.option("--depth", help="Scene distance in metres (a value or LO:HI) for simulate "
+              "--medium; per-image depth maps: a 'depth' column of --params.")
 @click.option("--T", "T", help="Optical thickness (a value or LO:HI), without --medium.")
 @click.option("--q", "q", help="Forward-scattering parameter (a value or LO:HI).")
 @click.option("--family", help="Descriptor family for describe (central, mellin, hu, ...).")
@@ -81,7 +83,8 @@ def _param(name: str, text: str) -> Any:
 @click.option("--progress/--no-progress", default=None,
               help="Progress bar on stderr (default: when stderr is a terminal).")
 def batch(job: str, inputs: tuple[str, ...], out: str, medium: str | None,
-          visibility: str | None, T: str | None, q: str | None, family: str | None,
+          visibility: str | None, depth: str | None, T: str | None, q: str | None,
+          family: str | None,
           extra: tuple[str, ...], params_csv: str | None, seed: int, workers: int | None,
           scheduler: str | None, overwrite: bool, progress: bool | None) -> None:
     """Run JOB (simulate, restore or describe) on every image of INPUTS.
@@ -97,8 +100,8 @@ def batch(job: str, inputs: tuple[str, ...], out: str, medium: str | None,
     if job not in jobs():
         raise VeilError(f"unknown job {job!r}; choose one of " + ", ".join(jobs()))
     params: dict[str, Any] = {}
-    for name, text in (("medium", medium), ("visibility", visibility), ("T", T), ("q", q),
-                       ("family", family)):
+    for name, text in (("medium", medium), ("visibility", visibility), ("depth", depth),
+                       ("T", T), ("q", q), ("family", family)):
         if text is not None:
             params[name] = _param(name, text)
     for item in extra:
