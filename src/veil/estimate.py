@@ -111,37 +111,6 @@ def _kernel_fn(model: Any, pixel_angle: float | None, pixel_scale: float | None,
                                        include_direct=True, max_size=max_size)
 
 
-def _fourier_data(a: np.ndarray, b: np.ndarray, sigma1: float, sigma2: float):
-    """Band-wise ratio R_b = sum G1 G2 / (sum G2^2 - n sigma2^2) of DCT spectra."""
-    from .restore import _radial_bins
-    from .simulate import _dct_forward
-
-    s1 = _dct_forward(a.astype(np.float64), -1)
-    s2 = _dct_forward(b.astype(np.float64), -1)
-    idx, nb = _radial_bins(a.shape[:2])
-    flat = idx.ravel()
-    nc = s1.shape[0]
-    counts = np.bincount(flat, minlength=nb).astype(np.float64) * nc
-    p2 = (s2**2).sum(axis=0)
-    s12 = np.bincount(flat, weights=(s1 * s2).sum(axis=0).ravel(), minlength=nb)
-    s22 = np.bincount(flat, weights=p2.ravel(), minlength=nb)
-    s11 = np.bincount(flat, weights=(s1**2).sum(axis=0).ravel(), minlength=nb)
-    n2 = counts * sigma2**2
-    n1 = counts * sigma1**2
-    # Bands whose signal power is well above the noise in both images (the debiased
-    # denominator stays positive); DC (band 0) is excluded: means are normalized.
-    use = (counts > 0) & (s22 > 4.0 * n2 + 1e-300) & (s11 > 4.0 * n1 + 1e-300)
-    use[0] = False
-    ratio = np.zeros(nb)
-    ratio[use] = s12[use] / (s22[use] - n2[use])
-    var = np.full(nb, np.inf)
-    var[use] = (sigma1**2 + ratio[use] ** 2 * sigma2**2) / (s22[use] - n2[use])
-    var = np.maximum(var, 1e-12 * ratio**2 + 1e-300)  # noiseless: do not divide by zero
-    raw = np.zeros(nb)
-    raw[use] = s12[use] / s22[use]
-    return idx, p2, use, ratio, var, raw
-
-
 def _solve(residual_fn: Callable[[np.ndarray], np.ndarray], starts: list[np.ndarray],
            lo: np.ndarray, hi: np.ndarray):
     from scipy.optimize import least_squares
@@ -186,8 +155,8 @@ def from_pair(
     pixel_scale: float | None = None,
     form: str = "radial",
     max_size: int | None = None,
-    T_range: tuple[float, float] = (0.3, 6.0),
-    q_range: tuple[float, float] = (0.5, 0.98),
+    T_range: tuple[float, float] | None = None,
+    q_range: tuple[float, float] | None = None,
     noise: tuple[float, float] | None = None,
     channel_axis: int | None = -1,
     min_ncc: float = 0.3,
@@ -231,8 +200,10 @@ def from_pair(
     method : {"fourier", "mellin"}
     pixel_angle, pixel_scale, form, max_size
         Passed to :func:`veil.apsf.kernel`.
-    T_range, q_range : (float, float)
-        Search ranges.
+    T_range, q_range : (float, float) or None
+        Search ranges; ``None``: the calibrated range of :mod:`veil.apsf` (the direct/glow
+        energy split needs it for every model), or (0.3, 8) and (0.5, 0.98) for a callable
+        ``model``.
     noise : (float, float) or None
         Noise σ of each image (float units); ``None``: :func:`veil.restore.estimate_noise`.
     channel_axis : int or None
@@ -272,12 +243,23 @@ def from_pair(
     ...     k = np.outer(g, g) / np.outer(g, g).sum() * (1 - np.exp(-T))
     ...     k[15, 15] += np.exp(-T)
     ...     return k
-    >>> f = np.random.default_rng(0).random((64, 64))
-    >>> est = from_pair(convolve(f, ggd(2.0, 0.8)), convolve(f, ggd(1.0, 0.7)), model=ggd)
+    >>> f = np.random.default_rng(0).random((64, 64))  # white texture: give the noise level
+    >>> est = from_pair(convolve(f, ggd(2.0, 0.8)), convolve(f, ggd(1.0, 0.7)), model=ggd,
+    ...                 noise=(1e-4, 1e-4))
     >>> round(est.T1, 2), round(est.q1, 2), round(est.T2, 2), round(est.q2, 2)
     (2.0, 0.8, 1.0, 0.7)
     """
     _validate.check_choice(method, "method", PAIR_METHODS)
+    if T_range is None or q_range is None:
+        if callable(model):
+            dt, dq = (0.3, 8.0), (0.5, 0.98)
+        else:
+            from .apsf import calibration_table
+
+            cal = calibration_table()
+            dt, dq = (min(cal["T"]), max(cal["T"])), (min(cal["q"]), max(cal["q"]))
+        T_range = dt if T_range is None else T_range
+        q_range = dq if q_range is None else q_range
     t_lo = _validate.check_scalar(T_range[0], "T_range[0]", low=0.0, low_open=True)
     t_hi = _validate.check_scalar(T_range[1], "T_range[1]", low=t_lo, low_open=True)
     q_lo = _validate.check_scalar(q_range[0], "q_range[0]", low=0.0, high=1.0, low_open=True)
@@ -317,51 +299,83 @@ def _undetermined(reason: str, method: str, n: int, residual: float = float("nan
                         determined=False, reason=reason, method=method, n_bands=n)
 
 
-def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm) -> PairEstimate:
-    from .simulate import dct_eigenvalues
+def _spectral_noise(spec: np.ndarray, shape: tuple[int, int], sigma: float) -> float:
+    """Tighten a wavelet noise estimate with the flattest high-frequency DCT band.
 
-    idx, p2, use, ratio, var, raw_ratio = _fourier_data(a, b, sig1, sig2)
-    bands = np.flatnonzero(use)
-    m = bands.size
-    if m < 6:
-        return _undetermined(f"only {m} frequency bands have signal above the noise "
-                             "(need >= 6): the images are too flat or too noisy",
-                             "fourier", m)
-    wts = 1.0 / np.sqrt(var[bands])
-    # Identical conditions: R = 1 explains the data down to the noise — with the debiased
-    # ratio (independent noise) or the raw one (the same noise in both, e.g. a copy).
-    chi_one = min(float(np.mean(((ratio[bands] - 1.0) * wts) ** 2)),
-                  float(np.mean(((raw_ratio[bands] - 1.0) * wts) ** 2)))
-    if chi_one < 4.0:
-        return _undetermined("the two images are equally degraded (their spectral ratio is 1 "
-                             f"within the noise, chi2/band {chi_one:.2g}): identical "
-                             "conditions determine neither (T, q)", "fourier", m)
+    A band's mean power is signal plus σ², so the smallest one among the top quarter of
+    frequencies bounds σ² from above; weathered images have little signal there, while the
+    wavelet estimate reads fine texture as noise. The ratio σ1/σ2 weights the fit, so this
+    matters more than σ itself.
+    """
+    from .restore import _radial_bins
+
+    idx, nb = _radial_bins(shape)
     flat = idx.ravel()
-    nb = int(idx.max()) + 1
-    p2f = p2.ravel()
-    den = np.bincount(flat, weights=p2f, minlength=nb)[bands]
+    counts = np.bincount(flat, minlength=nb).astype(np.float64) * spec.shape[0]
+    power = np.bincount(flat, weights=(spec**2).sum(axis=0), minlength=nb)
+    top = (np.arange(nb) >= int(0.75 * nb)) & (counts > 0)
+    if not np.any(top):
+        return sigma
+    floor = float(np.sqrt(np.min(power[top] / counts[top])))
+    return max(min(sigma, floor), 1e-7)
+
+
+def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm) -> PairEstimate:
+    from .simulate import _dct_forward, dct_eigenvalues
+
+    # Profile likelihood with the scene's spectrum as a nuisance: for each DCT coefficient
+    # G_i = λ_i F + n_i, and minimizing over F leaves
+    # r = (λ2 G1 − λ1 G2) / sqrt(λ2² σ1² + λ1² σ2²), pure unit noise at the true kernels.
+    # No division by a noisy spectrum (zero crossings of λ are harmless) and no binning.
+    nc = 1 if a.ndim == 2 else a.shape[-1]
+    g1 = _dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
+    g2 = _dct_forward(b.astype(np.float64), -1).reshape(nc, -1)
     shape = a.shape[:2]
+    sig1 = _spectral_noise(g1, shape, sig1)
+    sig2 = _spectral_noise(g2, shape, sig2)
+    v1, v2 = sig1**2, sig2**2
+    n = g1.size
+
+    def res_of(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
+        den = np.sqrt(l2 * l2 * v1 + l1 * l1 * v2)
+        return ((l2 * g1 - l1 * g2) / den).ravel()
+
+    ones = np.ones(g1.shape[1])
+    chi_one = float(np.mean(res_of(ones, ones) ** 2))
+    if chi_one < 1.5:
+        return _undetermined("the two images are equally degraded (their difference is at "
+                             f"the noise level, chi2 per coefficient {chi_one:.3g}): identical "
+                             "conditions determine neither (T, q)", "fourier", n)
+
+    def lam(t: float, q: float) -> np.ndarray:
+        return dct_eigenvalues(kfn(t, q), shape).ravel()
 
     def resid(x: np.ndarray) -> np.ndarray:
-        l1 = dct_eigenvalues(kfn(x[0], x[1]), shape).ravel()
-        l2 = dct_eigenvalues(kfn(x[2], x[3]), shape).ravel()
-        rr = l1 / np.where(np.abs(l2) < 1e-9, 1e-9, l2)
-        model_b = np.bincount(flat, weights=rr * p2f, minlength=nb)[bands] / den
-        return (model_b - ratio[bands]) * wts
+        return res_of(lam(x[0], x[1]), lam(x[2], x[3]))
 
-    # The high-frequency plateau is about w1 / w2: below 1 means image 1 is more degraded.
-    hf = float(np.median(ratio[bands[-max(3, m // 4):]]))
-    t_small, t_big = lo[0] + 0.25 * (hi[0] - lo[0]), lo[0] + 0.55 * (hi[0] - lo[0])
-    pairs = [(t_big, t_small), (t_big, t_small * 0.6 + lo[0] * 0.4)] if hf < 1 else \
-        [(t_small, t_big), (t_small * 0.6 + lo[0] * 0.4, t_big)]
-    starts = [np.array([t1, q, t2, q]) for t1, t2 in pairs for q in (qm, lo[1] + 0.8 * (
-        hi[1] - lo[1]))]
+    # Coarse grid search for starting points: 5 x 3 kernels give 210 ordered pairs, each a
+    # cheap residual once the 15 spectra are known (avoids local minima).
+    grid = [(t, q) for t in np.geomspace(lo[0], hi[0], 5) for q in np.linspace(lo[1], hi[1], 3)]
+    lams = [lam(t, q) for t, q in grid]
+    scored = sorted((float(np.sum(res_of(li, lj) ** 2)), i, j)
+                    for i, li in enumerate(lams) for j, lj in enumerate(lams) if i != j)
+    starts = [np.array([*grid[i], *grid[j]]) for _, i, j in scored[:3]]
     res = _solve(resid, starts, lo, hi)
-    se, ok, reason = _uncertainty(res, m)
-    x = res.x
-    return PairEstimate(*map(float, x), *map(float, se),
-                        residual=float(np.sqrt(2 * res.cost / m)), determined=ok,
-                        reason=reason, method="fourier", n_bands=m)
+    se, ok, reason = _uncertainty(res, n)
+    rms = float(np.sqrt(2 * res.cost / n))
+    edge = np.isclose(res.x, lo, rtol=0, atol=1e-3 * (hi - lo)) | np.isclose(
+        res.x, hi, rtol=0, atol=1e-3 * (hi - lo))
+    if ok and np.any(edge):
+        names = ", ".join(n for n, e in zip(("T1", "q1", "T2", "q2"), edge) if e)
+        ok, reason = False, (f"{names} at the edge of the search range (T_range, q_range): "
+                             "the optimum may lie outside, or the data cannot tell")
+    if ok and rms > 3.0:
+        ok, reason = False, (f"poor fit (RMS residual {rms:.3g} noise units, about 1 "
+                             "expected): the kernel model does not explain the pair — check "
+                             "the model and pixel_angle, airlight (not modelled) and "
+                             "registration")
+    return PairEstimate(*map(float, res.x), *map(float, se), residual=rms, determined=ok,
+                        reason=reason, method="fourier", n_bands=n)
 
 
 def _kernel_mellin(k: np.ndarray, orders: np.ndarray) -> np.ndarray:

@@ -403,11 +403,12 @@ def unweather(
     Examples
     --------
     >>> import numpy as np
+    >>> from skimage import data
     >>> from veil.simulate import weather
-    >>> f = np.random.default_rng(1).random((48, 48))
-    >>> g = weather(f, 1.5, 0.9)
-    >>> r = unweather(g, 1.5, 0.9)
-    >>> bool(np.abs(r - f).mean() < np.abs(g - f).mean())
+    >>> f = data.camera()[::4, ::4] / 255.0
+    >>> g = weather(f, 1.5, 0.9, pixel_angle=0.01)
+    >>> r = unweather(g, 1.5, 0.9, pixel_angle=0.01)
+    >>> bool(np.abs(r - f).mean() < 0.2 * np.abs(g - f).mean())
     True
     """
     from .simulate import weather_kernel

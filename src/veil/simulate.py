@@ -146,7 +146,14 @@ def dct_eigenvalues(kernel: Any, shape: tuple[int, int]) -> np.ndarray:
                         "(h[::-1, :] == h == h[:, ::-1]); use method='fft' otherwise")
     h = _validate.check_int(shape[0], "shape[0]", minimum=1)
     w = _validate.check_int(shape[1], "shape[1]", minimum=1)
-    folded = _fold_axis(_fold_axis(k, h, 0), w, 1)
+    rh, rw = k.shape[0] // 2, k.shape[1] // 2
+    if rh < h and rw < w:
+        # No offset reaches the period's end: the DCT-I input is just the kernel quadrant
+        # (interior weight 2 h[m] for ±m, halved by the DCT-I convention).
+        folded = np.zeros((h + 1, w + 1))
+        folded[:rh + 1, :rw + 1] = k[rh:, rw:]
+    else:
+        folded = _fold_axis(_fold_axis(k, h, 0), w, 1)
     # DCT-I needs length >= 2; a length-1 axis has the single eigenvalue sum(h) along it.
     axes = tuple(a for a, n in enumerate((h, w)) if n > 1)
     lam = sfft.dctn(folded, type=1, axes=axes) if axes else folded
