@@ -912,7 +912,7 @@ def compose(image: Any, steps: Sequence[Step], *,
     out = image
     for i, step in enumerate(steps):
         if isinstance(step, Degradation):
-            out = step.apply(out, seed=rng.integers(2**63))
+            out = step.apply(out, seed=int(rng.integers(2**63)))
             continue
         try:
             fn, kwargs = step
@@ -929,6 +929,6 @@ def compose(image: Any, steps: Sequence[Step], *,
         except (TypeError, ValueError):
             takes_seed = False
         if takes_seed:
-            kw.setdefault("seed", rng.integers(2**63))
+            kw.setdefault("seed", int(rng.integers(2**63)))
         out = fn(out, **kw)
     return np.asarray(out)

@@ -126,7 +126,7 @@ class Descriptor:
     """
 
     family: str
-    orders: tuple[tuple[float, float], ...] | None = None
+    orders: Sequence[Sequence[float]] | None = None
     n: int = 1
 
     def __post_init__(self) -> None:
