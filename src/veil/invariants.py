@@ -81,6 +81,7 @@ from .moments import (
     _central_coords,
     _complex_from_central,
     _grid,
+    _marginals,
     _powers,
     _prepare,
     _table,
@@ -156,6 +157,10 @@ class _Pack:
     m00: np.ndarray  # (N,)
     ex: np.ndarray   # (N, 2K-1) Σ_j |u_j|^a Σ_i |f_ij|
     ey: np.ndarray   # (N, 2K-1) Σ_i |w_i|^b Σ_j |f_ij|
+    xc: np.ndarray   # (N,) centroid x_c / L
+    yc: np.ndarray   # (N,) centroid y_c / L
+    acols: np.ndarray  # (N, W) Σ_i |f_ij|
+    arows: np.ndarray  # (N, H) Σ_j |f_ij|
 
     def mu_bound(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         return np.sqrt(self.ex[:, 2 * p] * self.ey[:, 2 * q])
@@ -165,14 +170,13 @@ class _Pack:
 
 
 def _pack(F: np.ndarray, order: int) -> _Pack:
-    u, w, L, m00 = _central_coords(F)
+    marg = _marginals(F)
+    u, w, L, m00 = _central_coords(F, marg=marg)
     mu = _table(F, _powers(u, order), _powers(w, order))
     _zero_first_order(mu)
-    A = np.abs(F) if F.min() < 0 else F
-    cols, rows = A.sum(axis=-2), A.sum(axis=-1)
-    ex = np.einsum("naw,nw->na", _powers(np.abs(u), 2 * order), cols)
-    ey = np.einsum("nah,nh->na", _powers(np.abs(w), 2 * order), rows)
-    return _Pack(mu, L, m00, ex, ey)
+    ex = np.einsum("naw,nw->na", _powers(np.abs(u), 2 * order), marg[2])
+    ey = np.einsum("nah,nh->na", _powers(np.abs(w), 2 * order), marg[3])
+    return _Pack(mu, L, m00, ex, ey, 0.5 / L - u[:, 0], 0.5 / L - w[:, 0], marg[2], marg[3])
 
 
 def _ratio(num: np.ndarray, den: np.ndarray, num_bound: np.ndarray,
@@ -236,21 +240,50 @@ def _flusser_weights(p: int, q: int) -> np.ndarray:
     return np.where(keep, comb(p, n) * comb(q, m), 0.0)
 
 
+@functools.lru_cache(maxsize=64)
+def _flusser_plan(pmax: int, qmax: int) -> tuple[tuple[np.ndarray, ...], ...]:
+    """Index arrays of the recursion, one entry per odd total order d ≥ 3.
+
+    For every target (p, q) of total order d, its terms ``w · C(p−n, q−m) · μ_nm`` are listed
+    contiguously: ``(tp, tq, starts, sp, sq, n, m, w)``.
+    """
+    plan = []
+    for d in range(3, pmax + qmax + 1, 2):
+        tp, tq, starts, sp, sq, nn, mm, ww = [], [], [], [], [], [], [], []
+        count = 0
+        for p in range(max(0, d - qmax), min(pmax, d) + 1):
+            q = d - p
+            n, m = np.nonzero(_flusser_weights(p, q))
+            tp.append(p)
+            tq.append(q)
+            starts.append(count)
+            count += len(n)
+            sp.append(p - n)
+            sq.append(q - m)
+            nn.append(n)
+            mm.append(m)
+            ww.append(_flusser_weights(p, q)[n, m])
+        plan.append((np.array(tp), np.array(tq), np.array(starts), np.concatenate(sp),
+                     np.concatenate(sq), np.concatenate(nn), np.concatenate(mm),
+                     np.concatenate(ww)))
+    return tuple(plan)
+
+
 def _flusser(pk: _Pack, pmax: int, qmax: int) -> np.ndarray:
-    """All normalized C(p, q), p ≤ pmax, q ≤ qmax, by Flusser & Suk's recursion [3]_, eq. (9).
+    """All normalized C(p, q), p ≤ pmax, q ≤ qmax, by Flusser & Suk's recursion (SPEC §2).
 
     ``C(p,q) = μ_pq − (1/μ00) Σ_n Σ_m C(p,n) C(q,m) C(p−n, q−m) μ_nm`` (0 < n+m < p+q) for p+q
-    odd, 0 for p+q even; computed in order of increasing total order, vectorized over the batch.
+    odd, 0 for p+q even. All targets of one total order depend only on lower orders, so each
+    order is one vectorized gather-multiply-reduce over the batch and the targets.
     """
     N = pk.mu.shape[0]
     C = np.zeros((N, pmax + 1, qmax + 1))
-    for d in range(1, pmax + qmax + 1, 2):
-        for p in range(max(0, d - qmax), min(pmax, d) + 1):
-            q = d - p
-            Wt = _flusser_weights(p, q)
-            sub = C[:, p::-1, q::-1]  # sub[:, n, m] = C(p − n, q − m)
-            acc = np.einsum("nm,knm,knm->k", Wt, sub, pk.mu[:, :p + 1, :q + 1])
-            C[:, p, q] = pk.mu[:, p, q] - acc / pk.m00
+    mu = pk.mu
+    # total order 1: C(1,0) = μ10 = 0 and C(0,1) = μ01 = 0 (no terms)
+    for tp, tq, starts, sp, sq, n, m, w in _flusser_plan(pmax, qmax):
+        terms = w * C[:, sp, sq] * mu[:, n, m]
+        acc = np.add.reduceat(terms, starts, axis=1)
+        C[:, tp, tq] = mu[:, tp, tq] - acc / pk.m00[:, None]
     return C
 
 
@@ -614,7 +647,7 @@ def blur_invariants(image: Any, orders: Any = DEFAULT_BLUR_ORDERS, *,
 
     References
     ----------
-    .. [1] J. Flusser and T. Suk, IEEE Trans. PAMI 20(6), 1998, eq. (9) and Section 4.
+    .. [1] J. Flusser and T. Suk, IEEE Trans. PAMI 20(6), 1998.
 
     Examples
     --------
@@ -770,8 +803,8 @@ def all_invariants(image: Any, max_order: int = 16, *, n: int = 1,
                    channel_axis: int | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Every family at every order ``s, v ≤ max_order``, from one moment pass.
 
-    One geometric pass (for k) and one central pass up to ``2·(max_order + n)`` (for P, B, Z,
-    Hu, C and E1) serve the whole table; this is what ``benchmarks/bench_moments.py`` times.
+    One central pass up to ``2·(max_order + n)`` serves the whole table (the raw moments of k
+    are shifted from the central ones); this is what ``benchmarks/bench_moments.py`` times.
 
     Parameters
     ----------
@@ -816,20 +849,28 @@ def all_invariants(image: Any, max_order: int = 16, *, n: int = 1,
     odd = every[every.sum(axis=1) % 2 == 1]
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
-    # k: M(s, v) = m_{s−1, v−1} for integer orders ≥ 1 (geometric moments up to N − 1).
+    kmax = N_ + n
+    pk = _pack(F, 2 * kmax)
+
+    # k: M(s, v) = m_{s−1, v−1} for integer orders ≥ 1. The raw moments come from the central
+    # ones by the binomial shift to the origin, m = Sx μ Syᵀ with Sx[p, a] = C(p, a) x_c^{p−a}:
+    # the stable direction (all shifted coordinates x = x_c + X ≥ 0 stay ≤ 1 after dividing by
+    # L; the unstable one, central from raw, is scikit-image's center=None), and it saves a
+    # second pass over the pixels.
     mel = every[(every[:, 0] >= 1) & (every[:, 1] >= 1)]
+    a = np.arange(N_)
+    binom = comb(a[:, None], a[None, :])
+    expo = np.clip(a[:, None] - a[None, :], 0, None)
+    Sx = binom * pk.xc[:, None, None] ** expo
+    Sy = binom * pk.yc[:, None, None] ** expo
+    G = Sx @ pk.mu[:, :N_, :N_] @ np.swapaxes(Sy, -1, -2)
     x, y, L = _grid(F)
-    X, Y = _powers(x / L, N_ - 1), _powers(y / L, N_ - 1)
-    G = _table(F, X, Y)
-    A = np.abs(F) if F.min() < 0 else F
-    bx, by = A.sum(axis=-2) @ (X ** 2).T, A.sum(axis=-1) @ (Y ** 2).T
+    X2, Y2 = _powers((x / L) ** 2, N_ - 1), _powers((y / L) ** 2, N_ - 1)
+    bx, by = pk.acols @ X2.T, pk.arows @ Y2.T
     s1, v1 = mel[:, 0] - 1, mel[:, 1] - 1
     k = _ratio(G[:, s1, v1], G[:, v1, s1], np.sqrt(bx[:, s1] * by[:, v1]),
                np.sqrt(bx[:, v1] * by[:, s1]))
     out["mellin"] = (mel, k)
-
-    kmax = N_ + n
-    pk = _pack(F, 2 * kmax)
     out["central"] = (every, _central_ratio(pk, every[:, 0], every[:, 1]))
     out["combined"] = (every, _combined(pk, every, n))
     out["complex"] = (every, _complex(pk, every, n, kmax))

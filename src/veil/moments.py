@@ -81,13 +81,15 @@ def _prepare(image: Any, channel_axis: int | None, name: str = "image"
 def _powers(base: np.ndarray, order: int) -> np.ndarray:
     """Vandermonde matrix ``V[..., a, k] = base[..., k] ** a`` for ``a = 0..order``.
 
-    Built by cumulative products (one rounding per power, relative error ≤ a·eps).
+    Built by repeated multiplication (one rounding per power, relative error ≤ a·eps), one
+    contiguous row at a time (``np.cumprod`` along a non-last axis is several times slower).
     """
     out = np.empty((*base.shape[:-1], order + 1, base.shape[-1]))
     out[..., 0, :] = 1.0
     if order >= 1:
-        out[..., 1:, :] = base[..., None, :]
-        np.cumprod(out[..., 1:, :], axis=-2, out=out[..., 1:, :])
+        out[..., 1, :] = base
+    for a in range(2, order + 1):
+        np.multiply(out[..., a - 1, :], base, out=out[..., a, :])
     return out
 
 
@@ -116,13 +118,22 @@ def _grid(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     return np.arange(W) + 0.5, np.arange(H) + 0.5, float(max(H, W))
 
 
-def _centroid(F: np.ndarray, name: str = "image") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _marginals(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Column and row sums of ``F`` and of ``|F|`` (the same arrays when ``F ≥ 0``)."""
+    cols, rows = F.sum(axis=-2), F.sum(axis=-1)
+    if F.min() < 0:
+        A = np.abs(F)
+        return cols, rows, A.sum(axis=-2), A.sum(axis=-1)
+    return cols, rows, cols, rows
+
+
+def _centroid(F: np.ndarray, name: str = "image", marg: tuple[np.ndarray, ...] | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(m00, xc, yc)`` per image in pixel units; VeilError when an image has no mass."""
     x, y, _ = _grid(F)
-    cols = F.sum(axis=-2)
-    rows = F.sum(axis=-1)
+    cols, rows, acols, _ = marg if marg is not None else _marginals(F)
     m00 = cols.sum(axis=-1)
-    absmass = np.abs(F).sum(axis=(-2, -1)) if F.min() < 0 else m00
+    absmass = acols.sum(axis=-1)
     bad = ~(np.abs(m00) > _MASS_TOL * absmass) | (absmass == 0)
     if np.any(bad):
         idx = int(np.flatnonzero(bad)[0])
@@ -132,11 +143,12 @@ def _centroid(F: np.ndarray, name: str = "image") -> tuple[np.ndarray, np.ndarra
     return m00, (cols @ x) / m00, (rows @ y) / m00
 
 
-def _central_coords(F: np.ndarray, name: str = "image"
+def _central_coords(F: np.ndarray, name: str = "image",
+                    marg: tuple[np.ndarray, ...] | None = None
                     ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
     """Centred, normalized coordinates ``u (N, W)``, ``w (N, H)``, ``L`` and ``m00``."""
     x, y, L = _grid(F)
-    m00, xc, yc = _centroid(F, name)
+    m00, xc, yc = _centroid(F, name, marg)
     u = (x[None, :] - xc[:, None]) / L
     w = (y[None, :] - yc[:, None]) / L
     return u, w, L, m00
