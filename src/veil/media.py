@@ -165,6 +165,14 @@ class Medium:
         Distance (m) used by :func:`veil.simulate.medium` when no depth is given.
     glare : float, default 0
         Veiling-glare fraction in [0, 1) of a lens (``kind="lens"`` only).
+    glow_limit : float, default 1.4
+        Cap on the weight of the multiple-scattered object light (the glow), as a multiple of
+        the direct transmission: ``S_eff = min(S(T, q), glow_limit · e^{−T})``. The APSF's
+        scattered fraction ``S`` is that of a point source within 40° (it reaches 0.6–1.1
+        of the clear-air light for T = 1–8); for extended scenes physically based renders
+        show the object light at 1.2–2.4× its direct transmission (SPEC §5), i.e. S/t of
+        0.2–1.4 — the default caps at that measured upper end, so dense media tend to the
+        ambient colour. ``inf`` uses the point-source weights as they are.
     kind : str, default "custom"
         One of :data:`KINDS`; ``"lens"`` switches to the energy-conserving lens model.
     name : str, default "custom"
@@ -196,6 +204,7 @@ class Medium:
     thickness: tuple[float, ...] | None = None
     distance: float | None = None
     glare: float = 0.0
+    glow_limit: float = 1.4
     kind: str = "custom"
     name: str = "custom"
 
@@ -229,6 +238,11 @@ class Medium:
         if self.distance is not None:
             s(self, "distance", check_scalar(self.distance, "distance", low=0.0))
         s(self, "glare", check_scalar(self.glare, "glare", low=0.0, high=1.0, high_open=True))
+        if not (isinstance(self.glow_limit, (int, float, np.floating)) and self.glow_limit >= 0
+                and not math.isnan(self.glow_limit)):
+            raise VeilError(f"glow_limit must be a number >= 0 (inf allowed), got "
+                            f"{self.glow_limit!r}")
+        s(self, "glow_limit", float(self.glow_limit))
         lengths = {len(beta), len(bb), len(self.illumination)}
         if self.ambient is not None:
             lengths.add(len(self.ambient))

@@ -632,7 +632,8 @@ def _scatter_weights(T: float, q: float) -> tuple[float, float]:
 def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.ndarray,
                    amb: np.ndarray, ill: np.ndarray, q: float, model: str,
                    pixel_angle: float | None, layers: int, scale: int, t0: float,
-                   iterations: int, glow: bool) -> tuple[np.ndarray, np.ndarray]:
+                   iterations: int, glow: bool, glow_limit: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Solve ``I = ι (t f + G f) + L (1 − t_B) − G L`` for f (the model of simulate.medium).
 
     Preconditioned Richardson iteration ``f ← f + P (y − t f − G f)``: ``P`` divides by the
@@ -658,7 +659,8 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
         f[sky] = I[sky]
         return f, t
     nodes = _layer_nodes(ell, layers)
-    G = _Glow(ell, (h, w), nodes[:, None] * beta[None, :], nodes, q, model, pixel_angle, scale)
+    G = _Glow(ell, (h, w), nodes[:, None] * beta[None, :], nodes, q, model, pixel_angle, scale,
+              glow_limit)
     y = (y + G.apply(np.broadcast_to(amb.astype(np.float32), (h, w, nch)))) / ill
     tk = np.maximum(np.exp(-nodes[:, None] * beta[None, :]), t0)[:, :, None, None]  # (K,C,1,1)
     E = G.eig  # (K, C, Hc, Wc) = S λ
@@ -868,7 +870,8 @@ def medium(
         method = "dark_channel"
     out, t = _invert_medium(f, np.asarray(ell, dtype=np.float64), np.asarray(beta, float),
                             np.asarray(beta_b, float), amb, p["illum"], med.q, med.model,
-                            med.pixel_angle, layers, scale, t0, iterations, deconvolve)
+                            med.pixel_angle, layers, scale, t0, iterations, deconvolve,
+                            med.glow_limit)
     out = np.clip(out, 0.0, max(1.0, float(f.max())))
     res = out[..., 0] if gray else out
     res = _restore_output(res, image, channel_axis)

@@ -928,7 +928,7 @@ class _Glow:
 
     def __init__(self, ell: np.ndarray | float, shape: tuple[int, int], T_nodes: np.ndarray,
                  nodes: np.ndarray, q: float, model: str, pixel_angle: float | None,
-                 scale: int):
+                 scale: int, glow_limit: float = math.inf):
         from . import apsf
 
         h, w = shape
@@ -945,7 +945,9 @@ class _Glow:
                 t = float(T_nodes[k, c])
                 if not np.isfinite(t) or t <= 1e-9:
                     continue  # no scattering at T = 0
-                self.S[k, c] = _energy_weights(t, float(q))[1]
+                # Glow weight: the APSF's scattered fraction, capped at glow_limit · e^{-T}
+                # (see Medium.glow_limit).
+                self.S[k, c] = min(_energy_weights(t, float(q))[1], glow_limit * math.exp(-t))
                 tk, qk = _kernel_Tq(t, float(q))
                 self.eig[k, c] = self.S[k, c] * _glow_eigen(
                     round(tk, 12), qk, str(model), float(pa * scale), self.coarse)
@@ -1166,7 +1168,7 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict, ell: np.ndarray | float, lay
         e = ell_map if np.ndim(ell) else float(ell)
         nodes = _layer_nodes(e, layers)
         glow_op = _Glow(e, (h, w), nodes[:, None] * beta[None, :], nodes, med.q, med.model,
-                        med.pixel_angle, scale)
+                        med.pixel_angle, scale, med.glow_limit)
         out += glow_op.apply(contrast)
     return out
 
@@ -1177,7 +1179,7 @@ def _medium_constant(f: np.ndarray, med: Any, p: dict, scale: int) -> np.ndarray
     T = p["thickness"]
     t = np.exp(-T)
     glow_op = _Glow(1.0, (h, w), T[None, :], np.array([1.0]), med.q, med.model,
-                    med.pixel_angle, scale)
+                    med.pixel_angle, scale, math.inf if med.kind == "lens" else med.glow_limit)
     if med.kind == "lens":
         S = np.array([_energy_weights(float(x), float(med.q))[1] for x in T])
         wdir = t / (t + S)
