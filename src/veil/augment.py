@@ -87,6 +87,8 @@ __all__ = [
     "NightGlow",
     "RainVeil",
     "Underwater",
+    "fast_glow",
+    "fast_medium",
     "sample_range",
     "synthetic_depth",
 ]
@@ -193,6 +195,27 @@ def synthetic_depth(shape: tuple[int, ...]) -> np.ndarray:
 # the transform logic (shared by the albumentations and the plain base classes)
 # --------------------------------------------------------------------------------------------
 
+def _to_float32(arr: np.ndarray) -> np.ndarray:
+    """An image as float32 in [0, 1] (SPEC §0), in one pass for uint8."""
+    if arr.dtype == np.uint8 and arr.ndim in (2, 3) and arr.size:
+        return np.multiply(arr, np.float32(1.0 / 255.0), dtype=np.float32)
+    return _validate.as_float_image(arr, "image", min_ndim=2, max_ndim=3, dtype=np.float32)
+
+
+def _from_float32(out: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """Back to the input's dtype family: integers clipped and rounded, floats kept >= 0."""
+    dtype = np.dtype(dtype)
+    if dtype.kind in "iu":
+        top = float(np.iinfo(dtype).max)
+        buf = np.multiply(out, np.float32(top), dtype=np.float32)
+        np.rint(buf, out=buf)
+        np.clip(buf, 0.0, top, out=buf)
+        return buf.astype(dtype)
+    if dtype.kind == "b":
+        return out >= 0.5
+    return np.maximum(out, 0.0).astype(dtype, copy=False)
+
+
 class _VeilMixin:
     """Parameter sampling, depth handling and rendering; the base supplies the protocol."""
 
@@ -202,11 +225,14 @@ class _VeilMixin:
     _uses_depth = True
 
     def _veil_init(self, *, p: float, seed: int | None, layers: int = 4,
-                   distance: Any = None, **ranges: Any) -> None:
+                   distance: Any = None, fast: bool = True, **ranges: Any) -> None:
         # albumentations' BasicTransform does not validate p without an InitSchema
         self.p = _validate.check_scalar(p, "p", low=0, high=1)
         self._veil_seed = None if seed is None else _validate.check_int(seed, "seed", minimum=0)
         self.layers = _validate.check_int(layers, "layers", minimum=1, maximum=64)
+        if not isinstance(fast, bool):
+            raise VeilError(f"fast must be True or False, got {fast!r}")
+        self.fast = fast
         self.distance = None if distance is None else _check_range(
             distance, "distance", low=0, low_open=True)
         for name, (value, kw) in ranges.items():
@@ -267,14 +293,12 @@ class _VeilMixin:
     # -- rendering ----------------------------------------------------------------------------
     def apply(self, img: np.ndarray, **params: Any) -> np.ndarray:
         arr = np.asarray(img)
-        x = _validate.as_float_image(arr, "image", min_ndim=2, max_ndim=3,
-                                     dtype=np.float32)
+        x = _to_float32(arr)
         depth = params.get("depth")
-        if depth is None:  # apply() called directly, without get_params_dependent_on_data
+        if depth is None and self._uses_depth:  # apply() called without the data step
             depth = self._depth_for(arr.shape, None, params.get("distance"))
         out = self._render(x, depth, params)
-        out = np.clip(out, 0.0, None if arr.dtype.kind == "f" else 1.0)
-        return _validate.from_float(out, arr.dtype)
+        return _from_float32(np.asarray(out, dtype=np.float32), arr.dtype)
 
     def apply_to_images(self, images: np.ndarray, *args: Any, **params: Any) -> np.ndarray:
         return np.stack([self.apply(im, **params) for im in images])
@@ -364,10 +388,393 @@ def _channels_of(image: np.ndarray) -> int:
     return 1 if image.ndim == 2 else image.shape[-1]
 
 
-def _simulate_medium(image: np.ndarray, medium: Any, depth: Any, layers: int) -> np.ndarray:
+def _simulate_medium(image: np.ndarray, medium: Any, depth: Any, layers: int,
+                     fast: bool = False) -> np.ndarray:
     from . import simulate
 
+    if fast and medium.thickness is None and medium.magnification == 1.0:
+        return fast_medium(image, medium, depth, layers=layers)
     return simulate.medium(image, medium, depth, layers=layers)
+
+
+# --------------------------------------------------------------------------------------------
+# the fast renderer for augmentation
+# --------------------------------------------------------------------------------------------
+
+#: Resolution of the kernel-shape bins of :func:`fast_medium`: optical thickness in steps of
+#: this factor (log-spaced), q in steps of ``_Q_STEP``.
+_T_STEP = 0.1
+_Q_STEP = 0.01
+_EIG_CACHE: dict[tuple, np.ndarray] = {}
+_EIG_CACHE_SIZE = 96
+
+
+def _calibrated_range() -> tuple[float, float, float, float]:
+    from . import apsf
+
+    tab = apsf.calibration_table()
+    return float(min(tab["T"])), float(max(tab["T"])), float(min(tab["q"])), float(max(tab["q"]))
+
+
+_RANGE: tuple[float, float, float, float] | None = None
+
+
+def _scattered(T: float, q: float) -> float:
+    """Scattered fraction with the extension of :func:`veil.simulate.medium` off the grid."""
+    global _RANGE
+    from . import apsf
+
+    if T <= 0.0:
+        return 0.0
+    if _RANGE is None:
+        _RANGE = _calibrated_range()
+    lo, hi, qlo, qhi = _RANGE
+    qc = min(max(q, qlo), qhi)
+    if T < lo:
+        return apsf.energy_weights(lo, qc)[1] * (1.0 - math.exp(-T)) / (1.0 - math.exp(-lo))
+    if T > hi:
+        s_hi = apsf.energy_weights(hi, qc)[1]
+        s_in = apsf.energy_weights(0.8 * hi, qc)[1]
+        slope = min(0.0, math.log(max(s_hi, 1e-300) / max(s_in, 1e-300)) / (0.2 * hi))
+        return s_hi * math.exp(slope * (T - hi))
+    return apsf.energy_weights(T, qc)[1]
+
+
+def _glow_eig(T: float, q: float, pixel_angle: float, shape: tuple[int, int]) -> np.ndarray:
+    """DCT eigenvalues of the glow kernel whose shape is binned near (T, q) (cached)."""
+    from . import simulate
+
+    global _RANGE
+    if _RANGE is None:
+        _RANGE = _calibrated_range()
+    lo, hi, qlo, qhi = _RANGE
+    Tk = min(max(T, lo), hi)
+    qk = min(max(q, qlo), qhi)
+    ti = round(math.log(Tk) / _T_STEP)
+    qi = round(qk / _Q_STEP)
+    key = (ti, qi, pixel_angle, shape)
+    hit = _EIG_CACHE.pop(key, None)
+    if hit is None:
+        Tb = min(max(math.exp(ti * _T_STEP), lo), hi)
+        qb = min(max(qi * _Q_STEP, qlo), qhi)
+        k = simulate.weather_kernel(Tb, qb, pixel_angle=pixel_angle, include_direct=False)
+        hit = simulate.dct_eigenvalues(k, shape).astype(np.float32)
+        hit.setflags(write=False)
+    _EIG_CACHE[key] = hit  # most recently used last
+    while len(_EIG_CACHE) > _EIG_CACHE_SIZE:
+        _EIG_CACHE.pop(next(iter(_EIG_CACHE)))
+    return hit
+
+
+def _block_sum_cols(x: np.ndarray, s: int) -> np.ndarray:
+    H, W = x.shape[:2]
+    wp = -(-W // s) * s
+    if wp != W:
+        x = np.concatenate([x, np.zeros((H, wp - W, *x.shape[2:]), x.dtype)], axis=1)
+    return x.reshape(H, wp // s, s, *x.shape[2:]).sum(axis=2)
+
+
+def _block_sum_rows(x: np.ndarray, s: int) -> np.ndarray:
+    H = x.shape[0]
+    hp = -(-H // s) * s
+    if hp != H:
+        x = np.concatenate([x, np.zeros((hp - H, *x.shape[1:]), x.dtype)], axis=0)
+    return x.reshape(hp // s, s, *x.shape[1:]).sum(axis=1)
+
+
+def _block_mean(x: np.ndarray, s: int, inv: np.ndarray) -> np.ndarray:
+    """Mean over s×s blocks of an (H, W, C) array (partial edge blocks: present pixels)."""
+    H, W = x.shape[:2]
+    if H % s == 0 and W % s == 0 and x.shape[-1] <= 4:
+        try:
+            import cv2
+        except ImportError:
+            cv2 = None
+        if cv2 is not None:   # INTER_AREA with an integer factor is the exact block mean
+            return cv2.resize(x, (W // s, H // s), interpolation=cv2.INTER_AREA).reshape(
+                H // s, W // s, -1)
+    return _block_sum_rows(_block_sum_cols(x, s), s) * inv
+
+
+def _counts(n: int, s: int) -> np.ndarray:
+    c = np.full(-(-n // s), float(s), np.float32)
+    c[-1] = n - (c.size - 1) * s
+    return c
+
+
+def _upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
+    """Linear interpolation from the coarse centres ``(k + 0.5) s`` (clamped at the edges)."""
+    H, W = shape
+    hc, wc = x.shape[:2]
+    if s == 1:
+        return x
+    if hc * s == H and wc * s == W:
+        try:
+            import cv2
+        except ImportError:
+            cv2 = None
+        if cv2 is not None and x.shape[-1] <= 4:
+            # OpenCV's INTER_LINEAR uses the same half-pixel alignment and edge clamping
+            return cv2.resize(x, (W, H), interpolation=cv2.INTER_LINEAR).reshape(H, W, -1)
+
+    def mat(n: int, nc: int) -> np.ndarray:
+        pos = np.clip((np.arange(n) + 0.5) / s - 0.5, 0.0, nc - 1.0)
+        lo = np.minimum(np.floor(pos).astype(int), max(nc - 2, 0))
+        frac = (pos - lo).astype(np.float32)
+        m = np.zeros((n, nc), np.float32)
+        m[np.arange(n), lo] += 1.0 - frac
+        if nc > 1:
+            m[np.arange(n), lo + 1] += frac
+        else:
+            m[:, 0] = 1.0
+        return m
+
+    y = (mat(H, hc) @ x.reshape(hc, -1)).reshape(H, wc, -1)
+    return np.tensordot(y, mat(W, wc), axes=([1], [1])).transpose(0, 2, 1)
+
+
+def _coarse_glow(x: np.ndarray, T: float, q: float, pixel_angle: float,
+                 scale: int) -> np.ndarray:
+    """``h_glow * x`` (unit-energy glow kernel) on the coarse grid, back at full size."""
+    from scipy import fft as sfft
+
+    H, W = x.shape[:2]
+    hc, wc = -(-H // scale), -(-W // scale)
+    inv = 1.0 / (_counts(H, scale)[:, None, None] * _counts(W, scale)[None, :, None])
+    m = _block_mean(x, scale, inv)
+    spec = sfft.dctn(m, type=2, axes=(0, 1), norm="ortho", workers=-1)
+    spec *= _glow_eig(T, q, float(pixel_angle * scale), (hc, wc))[..., None]
+    out = sfft.idctn(spec, type=2, axes=(0, 1), norm="ortho", workers=-1, overwrite_x=True)
+    return _upsample(out.astype(np.float32, copy=False), (H, W), scale)
+
+
+def fast_glow(image: Any, T: float, q: float, *, threshold: float = 0.95,
+              glow_scale: int | str = "auto") -> np.ndarray:
+    """:func:`veil.simulate.glow` with the glow on a coarse grid (for augmentation).
+
+    ``out = f (1 − M) + w L + (1 − w) h_glow * L`` — the lights ``L`` (pixels whose BT.709
+    luminance reaches ``threshold`` times the maximum, mask ``M``) spread by the
+    energy-conserving kernel ``w δ + (1 − w) h_glow``, ``w = e^{−T} / (e^{−T} + S)``. The
+    sharp direct part is exact at full size; the wide glow part is computed on a grid
+    ``glow_scale`` times coarser (block means, the kernel at the coarse pixel angle, binned
+    shape as in :func:`fast_medium`) and interpolated back. The reference computes the glow
+    at full resolution; the difference is measured in ``docs/augment.md``.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array_like
+    T, q : float
+        Optical thickness and HG parameter (inside the calibration of :mod:`veil.apsf`).
+    threshold : float
+        In (0, 1].
+    glow_scale : int or "auto"
+        As in :func:`veil.simulate.medium`.
+
+    Returns
+    -------
+    ndarray of float32
+
+    Raises
+    ------
+    VeilError
+        Bad image or parameters.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil.augment import fast_glow
+    >>> img = np.full((40, 40), 0.1); img[20, 20] = 1.0
+    >>> out = fast_glow(img, 2.0, 0.9, threshold=0.5)
+    >>> bool(out[20, 24] > 0.1), bool(abs(float(out.sum()) - img.sum()) < 1e-3)
+    (True, True)
+    """
+    from . import apsf, simulate
+
+    arr = _to_float32(np.asarray(image))
+    T = _validate.check_scalar(T, "T", low=0.0, low_open=True)
+    q = _validate.check_scalar(q, "q", low=0.0, high=1.0, low_open=True, high_open=True)
+    threshold = _validate.check_scalar(threshold, "threshold", low=0.0, high=1.0,
+                                       low_open=True)
+    f = arr[..., None] if arr.ndim == 2 else arr
+    H, W, C = f.shape
+    scale = simulate._check_scale(glow_scale, (H, W))
+    lum = f[..., :3] @ np.array([0.2125, 0.7154, 0.0721], np.float32) if C >= 3 else \
+        f.mean(axis=-1)
+    peak = float(lum.max())
+    mask = (lum >= threshold * peak) if peak > 0 else np.zeros((H, W), bool)
+    light = f * mask[..., None]
+    direct, S = apsf.energy_weights(T, q)
+    w = direct / (direct + S)
+    out = np.where(mask[..., None], np.float32(w) * f, f)
+    out += np.float32(1.0 - w) * _coarse_glow(light, T, q, apsf.DEFAULT_PIXEL_ANGLE, scale)
+    np.maximum(out, 0.0, out=out)
+    return out[..., 0] if arr.ndim == 2 else out
+
+
+def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
+                glow_scale: int | str = "auto") -> np.ndarray:
+    """:func:`veil.simulate.medium` for depth media, in float32 with binned kernel shapes.
+
+    The same image formation (SPEC §5: direct term, veil, layered glow of the contrast with
+    the ambient on a coarse grid, layers uniform in distance with linear weights, sky =
+    ambient), computed for throughput in a training pipeline:
+
+    - float32 throughout (the reference works in float64);
+    - depth maps constant along rows (the synthetic ground plane) are handled per row;
+    - the glow kernels' *shapes* are taken at binned ``(T, q)`` — ``T`` in 10 % steps
+      (log-spaced), ``q`` in steps of 0.01 — and their DCT eigenvalues cached, so random
+      parameters re-use a few dozen kernels instead of building new ones every call; the
+      scattered *energies* S are exact;
+    - the coarse glow is interpolated back with OpenCV when available.
+
+    The measured difference from :func:`veil.simulate.medium` is in ``docs/augment.md`` (and
+    bounded in ``tests/test_augment.py``).
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array_like
+        Clear image (channels last); float in [0, 1] or an integer type.
+    medium : veil.media.Medium
+        A depth medium (no constant ``thickness``, magnification 1).
+    depth : float or (H, W) array_like
+        z-depth in metres (``inf`` / NaN: sky); ``None``: ``medium.distance``.
+    layers : int
+        Depth layers of the glow (default 4).
+    glow_scale : int or "auto"
+        As in :func:`veil.simulate.medium`.
+
+    Returns
+    -------
+    ndarray of float32
+        ``(H, W)`` or ``(H, W, C)``, clipped at 0 below (not rounded: the transforms convert).
+
+    Raises
+    ------
+    VeilError
+        As :func:`veil.simulate.medium`, or a medium with constant thickness / magnification.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil import media, simulate
+    >>> from veil.augment import fast_medium
+    >>> img = np.random.default_rng(1).random((64, 96, 3))
+    >>> d = np.linspace(5.0, 80.0, 64)[:, None].repeat(96, axis=1)
+    >>> fog = media.atmosphere("fog", visibility=50.0)
+    >>> a, b = fast_medium(img, fog, d), simulate.medium(img, fog, d, layers=4)
+    >>> bool(np.abs(a - b).max() < 0.01)
+    True
+    """
+    from scipy import fft as sfft
+
+    from . import apsf, simulate
+    from . import media as _media
+
+    if not isinstance(medium, _media.Medium):
+        raise VeilError(f"medium must be a veil.media.Medium, got {type(medium).__name__}")
+    if medium.thickness is not None or medium.magnification != 1.0:
+        raise VeilError("fast_medium renders depth media without magnification; use "
+                        "veil.simulate.medium for misty glass, lenses and flat ports")
+    if medium.model != "calibrated":
+        raise VeilError("fast_medium renders the 'calibrated' kernel model only")
+    layers = _validate.check_int(layers, "layers", minimum=1)
+    raw = np.asarray(image)
+    if raw.dtype == np.uint8 and raw.ndim in (2, 3) and raw.size:
+        # one pass from uint8 (the common case in pipelines) instead of astype + divide
+        arr = np.multiply(raw, np.float32(1.0 / 255.0), dtype=np.float32)
+    else:
+        arr = _validate.as_float_image(raw, "image", min_ndim=2, max_ndim=3, dtype=np.float32)
+    gray = arr.ndim == 2
+    f = arr[..., None] if gray else arr
+    H, W, C = f.shape
+    prm = simulate._medium_channels(medium, C)
+    beta = prm["beta"].astype(np.float32)
+    beta_b = prm["beta_b"].astype(np.float32)
+    amb = prm["ambient"].astype(np.float32)
+    ill = prm["illum"].astype(np.float32)
+    if depth is None:
+        if medium.distance is None:
+            raise VeilError("depth is required (metres: a scalar or an (H, W) map)")
+        depth = medium.distance
+    z = simulate._check_depth(depth, (H, W))
+    scale = simulate._check_scale(glow_scale, (H, W))
+    if np.ndim(z) == 2 and bool((z[:, 1:] == z[:, :1]).all()):
+        ell = np.ascontiguousarray(z[:, :1])           # constant along rows: (H, 1)
+    else:
+        ell = np.asarray(z, dtype=np.float64).reshape((H, W) if np.ndim(z) else (1, 1))
+    sky = ~np.isfinite(ell)
+    ell0 = np.where(sky, 0.0, ell).astype(np.float32)[..., None]
+    grey = bool(np.all(beta == beta[0]) and np.all(beta_b == beta_b[0])
+                and np.all(ill == ill[0]))
+    if grey and ell.shape[1] > 1:
+        # one exp for all channels, broadcast: (H, W, 1)
+        t = np.exp(-ell0 * beta[0])
+        t_b = t if beta_b[0] == beta[0] else np.exp(-ell0 * beta_b[0])
+        gain = t * ill[0]
+    else:
+        t = np.exp(-ell0 * beta)
+        t_b = t if np.array_equal(beta_b, beta) else np.exp(-ell0 * beta_b)
+        gain = t * ill
+    veil_ = amb * (1.0 - t_b)
+    if sky.any():   # infinitely far: only the ambient light
+        gain = np.where(sky[..., None], np.float32(0.0), gain)
+        veil_ = np.where(sky[..., None], amb, veil_)
+    out = np.multiply(f, gain, dtype=np.float32)
+    out += veil_
+    if np.any(beta > 0) and not sky.all():
+        fin = ell[np.isfinite(ell)]
+        lo, hi = float(fin.min()), float(fin.max())
+        if layers == 1 or hi - lo <= 1e-9 * max(hi, 1.0):
+            nodes = np.array([float(np.median(fin)) if layers == 1 else lo])
+        else:
+            nodes = np.linspace(lo, hi, layers)
+        K = nodes.size
+        if K == 1:
+            wts = [np.where(sky, 0.0, 1.0).astype(np.float32)]
+        else:
+            pos = np.interp(np.where(sky, nodes[0], ell), nodes, np.arange(K))
+            wts = [np.where(sky, 0.0, np.clip(1.0 - np.abs(pos - k), 0.0, 1.0)
+                            ).astype(np.float32) for k in range(K)]
+        hc, wc = -(-H // scale), -(-W // scale)
+        rows_n, cols_n = _counts(H, scale), _counts(W, scale)
+        inv = 1.0 / (rows_n[:, None, None] * cols_n[None, :, None])
+        row_const = ell.shape[1] == 1
+        # block means of W_k (ι f − L) = ι M(W_k f) − L M(W_k)
+        stack = np.empty((K, hc, wc, C), np.float32)
+        if row_const:
+            cols = _block_sum_cols(f, scale)               # (H, wc, C), one pass over f
+            for k in range(K):
+                wk = wts[k][..., None]                      # (H, 1, 1)
+                mf = _block_sum_rows(wk * cols, scale) * inv
+                mw = _block_sum_rows(wk, scale) / rows_n[:, None, None]   # (hc, 1, 1)
+                stack[k] = ill * mf - amb * mw
+        else:
+            for k in range(K):
+                wk = wts[k]
+                mf = _block_mean(np.multiply(f, wk[..., None], dtype=np.float32), scale, inv)
+                mw = _block_mean(wk[..., None], scale, inv)
+                stack[k] = ill * mf - amb * mw
+        pa = apsf.DEFAULT_PIXEL_ANGLE if medium.pixel_angle is None else medium.pixel_angle
+        q = float(medium.q)
+        spec = sfft.dctn(stack, type=2, axes=(1, 2), norm="ortho", workers=-1,
+                         overwrite_x=True)
+        acc = np.zeros((hc, wc, C), np.float32)
+        done: dict[float, np.ndarray] = {}
+        for c in range(C):
+            b = float(beta[c])
+            if b not in done:   # grey media: every channel has the same kernels
+                eig = np.zeros((K, hc, wc), np.float32)
+                for k in range(K):
+                    T = float(nodes[k]) * b
+                    if T > 1e-9:
+                        eig[k] = _scattered(T, q) * _glow_eig(T, q, float(pa * scale),
+                                                              (hc, wc))
+                done[b] = eig
+            acc[..., c] = np.einsum("kij,kij->ij", spec[..., c], done[b])
+        glow = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1, overwrite_x=True)
+        out += _upsample(glow.astype(np.float32, copy=False), (H, W), scale)
+    np.maximum(out, 0.0, out=out)
+    return out[..., 0] if gray else out
 
 
 class _Atmosphere(_VeilMixin):
@@ -376,7 +783,7 @@ class _Atmosphere(_VeilMixin):
     _weather = "fog"
     _ranges = (("visibility", True), ("q", False), ("wavelength_exponent", False),
                ("ambient", False), ("illumination", False))
-    _extra_args = ("layers", "distance")
+    _extra_args = ("layers", "distance", "fast")
 
     def _medium(self, params: Mapping[str, Any], channels: int) -> Any:
         from . import media
@@ -392,19 +799,20 @@ class _Atmosphere(_VeilMixin):
         return media.atmosphere(self._weather, visibility=params["visibility"],
                                 wavelength_exponent=params["wavelength_exponent"],
                                 ambient=ambient, q=params["q"],
-                                illumination=params["illumination"],
+                                illumination=(params["illumination"],) * channels,
                                 wavelengths=wavelengths)
 
     def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
         rgb, alpha = _split_alpha(image)
-        out = _simulate_medium(rgb, self._medium(params, _channels_of(rgb)), depth, self.layers)
+        out = _simulate_medium(rgb, self._medium(params, _channels_of(rgb)), depth, self.layers,
+                               fast=self.fast)
         return out if alpha is None else np.concatenate([out, alpha], axis=-1)
 
 
 def _atmosphere_init(self: Any, visibility: Any, q: Any, wavelength_exponent: Any, ambient: Any,
-                     illumination: Any, layers: int, distance: Any, p: float,
+                     illumination: Any, layers: int, distance: Any, fast: bool, p: float,
                      seed: int | None) -> None:
-    self._veil_init(p=p, seed=seed, layers=layers, distance=distance,
+    self._veil_init(p=p, seed=seed, layers=layers, distance=distance, fast=fast,
                     visibility=(visibility, _POSITIVE), q=(q, _UNIT_OPEN),
                     wavelength_exponent=(wavelength_exponent, {"low": 0.0, "high": 4.0}),
                     ambient=(ambient, {"low": 0.0}),
@@ -434,11 +842,14 @@ class _Fog(_Atmosphere):
         Factor on the scene radiance: the scene is lit through the fog (0.5–0.8 measured,
         SPEC §5).
     layers : int
-        Depth layers of :func:`veil.simulate.medium` (accuracy / speed; default 4 for
-        augmentation, see ``docs/augment.md`` for the measured error).
+        Depth layers of the glow (accuracy / speed; default 4 for augmentation, against 8
+        in :func:`veil.simulate.medium`; see ``docs/augment.md`` for the measured error).
     distance : float or (float, float), optional
         A constant scene distance (m), drawn per call, used instead of the synthetic depth
         when no ``depth`` target is given.
+    fast : bool
+        ``True`` (default): :func:`fast_medium` (float32, binned kernel shapes, the
+        throughput of ``docs/augment.md``); ``False``: :func:`veil.simulate.medium` itself.
     p : float
         Probability of applying the transform.
     seed : int, optional
@@ -460,10 +871,10 @@ class _Fog(_Atmosphere):
     def __init__(self, visibility: Any = (20.0, 200.0), q: Any = (0.85, 0.9),
                  wavelength_exponent: Any = 0.0, ambient: Any = (0.7, 0.9),
                  illumination: Any = (0.5, 0.8), *, layers: int = 4, distance: Any = None,
-                 p: float = 0.5, seed: int | None = None) -> None:
+                 fast: bool = True, p: float = 0.5, seed: int | None = None) -> None:
         super().__init__(p=p)
         _atmosphere_init(self, visibility, q, wavelength_exponent, ambient, illumination,
-                         layers, distance, p, seed)
+                         layers, distance, fast, p, seed)
 
 
 class _Haze(_Atmosphere):
@@ -480,10 +891,10 @@ class _Haze(_Atmosphere):
     def __init__(self, visibility: Any = (1000.0, 10000.0), q: Any = (0.7, 0.8),
                  wavelength_exponent: Any = (0.5, 1.5), ambient: Any = (0.75, 0.95),
                  illumination: Any = (0.7, 0.9), *, layers: int = 4, distance: Any = None,
-                 p: float = 0.5, seed: int | None = None) -> None:
+                 fast: bool = True, p: float = 0.5, seed: int | None = None) -> None:
         super().__init__(p=p)
         _atmosphere_init(self, visibility, q, wavelength_exponent, ambient, illumination,
-                         layers, distance, p, seed)
+                         layers, distance, fast, p, seed)
 
 
 class _Mist(_Atmosphere):
@@ -497,10 +908,10 @@ class _Mist(_Atmosphere):
     def __init__(self, visibility: Any = (500.0, 1000.0), q: Any = (0.8, 0.85),
                  wavelength_exponent: Any = (0.0, 0.5), ambient: Any = (0.7, 0.9),
                  illumination: Any = (0.6, 0.8), *, layers: int = 4, distance: Any = None,
-                 p: float = 0.5, seed: int | None = None) -> None:
+                 fast: bool = True, p: float = 0.5, seed: int | None = None) -> None:
         super().__init__(p=p)
         _atmosphere_init(self, visibility, q, wavelength_exponent, ambient, illumination,
-                         layers, distance, p, seed)
+                         layers, distance, fast, p, seed)
 
 
 class _RainVeil(_Atmosphere):
@@ -521,10 +932,10 @@ class _RainVeil(_Atmosphere):
     def __init__(self, visibility: Any = (300.0, 3000.0), q: Any = (0.9, 0.97),
                  wavelength_exponent: Any = 0.0, ambient: Any = (0.5, 0.75),
                  illumination: Any = (0.5, 0.8), *, layers: int = 4, distance: Any = None,
-                 p: float = 0.5, seed: int | None = None) -> None:
+                 fast: bool = True, p: float = 0.5, seed: int | None = None) -> None:
         super().__init__(p=p)
         _atmosphere_init(self, visibility, q, wavelength_exponent, ambient, illumination,
-                         layers, distance, p, seed)
+                         layers, distance, fast, p, seed)
 
 
 class _Underwater(_VeilMixin):
@@ -559,11 +970,12 @@ class _Underwater(_VeilMixin):
     """
 
     _ranges = (("scene_depth", False), ("backscatter", False))
-    _extra_args = ("jerlov", "layers", "distance")
+    _extra_args = ("jerlov", "layers", "distance", "fast")
 
     def __init__(self, jerlov: Any = ("I", "II", "III", "1C", "3C"), distance: Any = (1.0, 10.0),
                  scene_depth: Any = (0.0, 10.0), backscatter: Any = 1.0, *,
-                 layers: int = 4, p: float = 0.5, seed: int | None = None) -> None:
+                 layers: int = 4, fast: bool = True, p: float = 0.5,
+                 seed: int | None = None) -> None:
         from . import media
 
         super().__init__(p=p)
@@ -576,7 +988,7 @@ class _Underwater(_VeilMixin):
         if distance is None:
             raise VeilError("distance must be a number or a (low, high) pair of metres for "
                             "Underwater (the synthetic road depth does not apply under water)")
-        self._veil_init(p=p, seed=seed, layers=layers, distance=distance,
+        self._veil_init(p=p, seed=seed, layers=layers, distance=distance, fast=fast,
                         scene_depth=(scene_depth, {"low": 0.0}),
                         backscatter=(backscatter, {"low": 0.0, "low_open": True,
                                                    "high": 100.0}))
@@ -595,7 +1007,7 @@ class _Underwater(_VeilMixin):
                             f"colour channel), got shape {image.shape}")
         medium = media.water(params["jerlov"], scene_depth=params["scene_depth"],
                              backscatter=params["backscatter"])
-        out = _simulate_medium(rgb, medium, depth, self.layers)
+        out = _simulate_medium(rgb, medium, depth, self.layers, fast=self.fast)
         return out if alpha is None else np.concatenate([out, alpha], axis=-1)
 
 
@@ -710,6 +1122,9 @@ class _NightGlow(_VeilMixin):
         HG parameter (haze 0.7–0.8 … fog 0.85–0.9 … rain 0.9+).
     threshold : float or (float, float)
         Relative brightness above which a pixel counts as a light source, in (0, 1).
+    fast : bool
+        ``True``: :func:`fast_glow` (the glow on a coarse grid, binned kernel shapes);
+        ``False``: :func:`veil.simulate.glow` at full resolution (slow for large kernels).
     p, seed
         As for :class:`Fog`.
 
@@ -721,21 +1136,25 @@ class _NightGlow(_VeilMixin):
     """
 
     _ranges = (("T", True), ("q", False), ("threshold", False))
-    _extra_args = ()
+    _extra_args = ("fast",)
     _uses_depth = False
 
     def __init__(self, T: Any = (1.2, 4.0), q: Any = (0.8, 0.95),
-                 threshold: Any = (0.8, 0.95), *, p: float = 0.5,
+                 threshold: Any = (0.8, 0.95), *, fast: bool = True, p: float = 0.5,
                  seed: int | None = None) -> None:
         super().__init__(p=p)
-        self._veil_init(p=p, seed=seed, T=(T, {"low": 0.0, "low_open": True, "high": 50.0}),
+        self._veil_init(p=p, seed=seed, fast=fast,
+                        T=(T, {"low": 0.0, "low_open": True, "high": 50.0}),
                         q=(q, _UNIT_OPEN), threshold=(threshold, _UNIT_OPEN))
 
     def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
         from . import simulate
 
         rgb, alpha = _split_alpha(image)
-        out = simulate.glow(rgb, params["T"], params["q"], threshold=params["threshold"])
+        if self.fast:
+            out = fast_glow(rgb, params["T"], params["q"], threshold=params["threshold"])
+        else:
+            out = simulate.glow(rgb, params["T"], params["q"], threshold=params["threshold"])
         out = np.asarray(out, dtype=np.float32)
         return out if alpha is None else np.concatenate([out, alpha], axis=-1)
 

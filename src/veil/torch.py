@@ -825,7 +825,6 @@ class _LayeredGlow:
 
     def apply(self, x: torch.Tensor) -> torch.Tensor:
         """x: (B, C, H, W) -> glow (B, C, H, W)."""
-        B, C = x.shape[:2]
         K = self.weights.shape[1]
         kh = self.kernels.shape[-1]
         acc = None
@@ -920,7 +919,7 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     True
     """
     images = _check_images(images)
-    B, C, H, W = images.shape
+    B, _, H, W = images.shape
     if isinstance(layers, bool) or not isinstance(layers, numbers.Integral) or layers < 1:
         raise VeilError(f"layers={layers!r} must be an integer >= 1")
     pa = _pixel_angle(pixel_angle)
