@@ -453,18 +453,35 @@ def match(query: Any, database: Any, k: int = 1, *, descriptor: Descriptor | Non
     dist_out = np.empty((nq, k))
     for start in range(0, nq, block):
         a = qz[start:start + block]
-        d2 = dnorm[None, :] - 2.0 * (a @ dz.T)  # + ‖a‖², constant per row: not needed to rank
-        if k < nd:
-            # a margin of candidates, so the exact re-ranking below can fix near-ties
-            kk = min(nd, k + 8)
-            cand = np.argpartition(d2, kk - 1, axis=1)[:, :kk]
+        # ‖a − b‖² − ‖a‖² (constant per row, not needed to rank), in place
+        d2 = a @ dz.T
+        d2 *= -2.0
+        d2 += dnorm[None, :]
+        # the expansion loses ~1e-12 of ‖a‖² + ‖b‖² to cancellation: every candidate within
+        # that tolerance of the k-th best is re-ranked with exact distances below
+        tol = 1e-9 * (np.einsum("ij,ij->i", a, a) + dnorm.max()) + 1e-300
+        if k == 1:
+            best = d2.argmin(axis=1)
+            thr = d2[np.arange(a.shape[0]), best] + tol
         else:
-            cand = np.broadcast_to(np.arange(nd), (a.shape[0], nd))
-        diff = a[:, None, :] - dz[cand]
-        exact = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        order = np.lexsort((cand, exact), axis=1)[:, :k]
-        idx_out[start:start + block] = np.take_along_axis(cand, order, axis=1)
-        dist_out[start:start + block] = np.take_along_axis(exact, order, axis=1)
+            thr = np.partition(d2, k - 1, axis=1)[:, k - 1] + tol
+        close = d2 <= thr[:, None]
+        if k == 1:  # most rows have one candidate: scan only the others
+            many = np.flatnonzero(np.count_nonzero(close, axis=1) > 1)
+            one = np.setdiff1d(np.arange(a.shape[0]), many, assume_unique=True)
+            r_m, cols_m = np.nonzero(close[many])
+            rows = np.concatenate([one, many[r_m]])
+            cols = np.concatenate([best[one], cols_m])
+        else:
+            rows, cols = np.nonzero(close)
+        diff = a[rows] - dz[cols]
+        exact = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        order = np.lexsort((cols, exact, rows))  # by row, then distance, then index
+        rows, cols, exact = rows[order], cols[order], exact[order]
+        first = np.searchsorted(rows, np.arange(a.shape[0]))
+        take = first[:, None] + np.arange(k)[None, :]
+        idx_out[start:start + block] = cols[take]
+        dist_out[start:start + block] = exact[take]
     return idx_out, dist_out
 
 
