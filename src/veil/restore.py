@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -606,27 +607,23 @@ def _restore_output(out: np.ndarray, image: Any, channel_axis: int | None) -> np
     return _validate.restore_dtype(out, image)
 
 
-def _tau_to_T(tau: np.ndarray, q: float) -> np.ndarray:
-    """Invert the object-light transmission ``τ(T) = exp(−T) + S(T, q)`` (monotone)."""
-    from . import apsf
+def _tau_to_T(tau: np.ndarray, q: float, glow_limit: float) -> np.ndarray:
+    """Invert the object-light transmission ``τ(T) = e^{−T} + S_eff(T, q)`` for T.
 
-    grid = np.geomspace(1e-3, _T_MAX, 96)
-    vals = np.array([sum(_scatter_weights(float(T), q)) for T in grid])
-    vals = np.minimum.accumulate(vals)  # enforce monotone decrease (interpolation noise)
-    xs = np.concatenate([[0.0], grid])
-    ys = np.concatenate([[1.0], vals])
-    del apsf
-    # np.interp needs increasing x: interpolate T as a function of τ reversed.
-    return np.interp(tau, ys[::-1], xs[::-1])
-
-
-_T_MAX = 8.0
-
-
-def _scatter_weights(T: float, q: float) -> tuple[float, float]:
+    ``S_eff = min(S, glow_limit · e^{−T})`` as in :func:`veil.simulate.medium`; τ is made
+    monotone (non-increasing) before the inversion, so a flat stretch (where the glow
+    replaces the veil) maps to its smallest T.
+    """
     from .simulate import _energy_weights
 
-    return _energy_weights(T, q)
+    grid = np.geomspace(1e-3, 30.0, 160)
+    vals = np.array([math.exp(-T) + min(_energy_weights(float(T), q)[1],
+                                        glow_limit * math.exp(-T)) for T in grid])
+    vals = np.minimum.accumulate(np.minimum(vals, 1.0))
+    xs = np.concatenate([[0.0], grid])
+    ys = np.concatenate([[1.0], vals])
+    # np.interp needs increasing abscissae: T as a function of τ, reversed.
+    return np.interp(tau, ys[::-1], xs[::-1])
 
 
 def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.ndarray,
@@ -863,7 +860,7 @@ def medium(
         tau = np.clip(tau, 1e-3, 1.0)
         bmean = float(np.mean(p["beta"])) if np.any(p["beta"] > 0) else 1.0
         ratio = p["beta"] / bmean if np.any(p["beta"] > 0) else np.ones(nch)
-        Tref = -np.log(tau)
+        Tref = _tau_to_T(tau, med.q, med.glow_limit) if deconvolve else -np.log(tau)
         ell = Tref  # pseudo-distance: optical thickness per unit of mean extinction
         beta = ratio
         beta_b = p["beta_b"] / bmean if np.any(p["beta"] > 0) else ratio
