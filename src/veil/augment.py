@@ -756,6 +756,7 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
                 stack[k] = ill * mf - amb * mw
         pa = apsf.DEFAULT_PIXEL_ANGLE if medium.pixel_angle is None else medium.pixel_angle
         q = float(medium.q)
+        limit = float(getattr(medium, "glow_limit", math.inf))
         spec = sfft.dctn(stack, type=2, axes=(1, 2), norm="ortho", workers=-1,
                          overwrite_x=True)
         acc = np.zeros((hc, wc, C), np.float32)
@@ -767,8 +768,9 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
                 for k in range(K):
                     T = float(nodes[k]) * b
                     if T > 1e-9:
-                        eig[k] = _scattered(T, q) * _glow_eig(T, q, float(pa * scale),
-                                                              (hc, wc))
+                        # the glow weight capped at glow_limit · e^{-T} (Medium.glow_limit)
+                        S = min(_scattered(T, q), limit * math.exp(-T))
+                        eig[k] = S * _glow_eig(T, q, float(pa * scale), (hc, wc))
                 done[b] = eig
             acc[..., c] = np.einsum("kij,kij->ij", spec[..., c], done[b])
         glow = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1, overwrite_x=True)

@@ -805,7 +805,8 @@ class _LayeredGlow:
     """``Σ_k S_kc h_kc * (W_k x)`` on the coarse grid (the operator of simulate.medium)."""
 
     def __init__(self, ell: torch.Tensor, T_nodes: torch.Tensor, nodes: torch.Tensor,
-                 q: torch.Tensor, pa: float, scale: int, shape: tuple[int, int]) -> None:
+                 q: torch.Tensor, pa: float, scale: int, shape: tuple[int, int],
+                 glow_limit: torch.Tensor | None = None) -> None:
         # ell (B, 1, H, W) with inf for sky; T_nodes (B, K, C); nodes (B, K); q (B, 1)
         self.shape, self.scale = shape, scale
         B, K, C = T_nodes.shape
@@ -821,6 +822,10 @@ class _LayeredGlow:
         Tk, qk = _kernel_Tq(T_nodes, qb)
         self.kernels = apsf_kernel(Tk, qk, pixel_angle=pa * scale)   # (B, K, C, k, k)
         S = _scattered_extended(T_nodes, qb)
+        if glow_limit is not None:   # S_eff = min(S, glow_limit · e^{-T}) (Medium.glow_limit)
+            lim = glow_limit.reshape(B, 1, 1)
+            capped = torch.minimum(S, torch.nan_to_num(lim, posinf=0.0) * torch.exp(-T_nodes))
+            S = torch.where(torch.isinf(lim), S, capped)
         self.S = torch.where(active, S, torch.zeros_like(S))       # (B, K, C)
 
     def apply(self, x: torch.Tensor) -> torch.Tensor:
@@ -842,11 +847,29 @@ class _LayeredGlow:
         return _upsample(out, self.shape, self.scale)
 
 
+def _glow_limit(value: Any, images: torch.Tensor) -> torch.Tensor | None:
+    """``(B,)`` glow limits (``inf`` allowed), or None when there is no cap at all."""
+    B = images.shape[0]
+    if value is None:
+        return None
+    t = torch.as_tensor(value if isinstance(value, torch.Tensor) else
+                        np.asarray(value, dtype=np.float64)).to(images.device, images.dtype)
+    if t.ndim == 0:
+        t = t.reshape(1).expand(B)
+    if t.ndim != 1 or t.shape[0] not in (1, B):
+        raise VeilError(f"glow_limit must be a scalar or (B,)=({B},), got shape "
+                        f"{tuple(t.shape)}")
+    t = t.expand(B)
+    if bool(torch.isnan(t).any()) or bool((t < 0).any()):
+        raise VeilError("glow_limit must be >= 0 (inf allowed)")
+    return None if bool(torch.isinf(t).all()) else t
+
+
 def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any = 0.875,
            ambient: Any = 0.8, beta_backscatter: Any = None, illumination: Any = 1.0,
            thickness: Any = None, lens: bool = False, glare: Any = 0.0,
-           layers: int = 8, camera: Any = None, glow_scale: int | str = "auto",
-           pixel_angle: float | None = None) -> torch.Tensor:
+           glow_limit: Any = 1.4, layers: int = 8, camera: Any = None,
+           glow_scale: int | str = "auto", pixel_angle: float | None = None) -> torch.Tensor:
     r"""A participating medium with depth on a batch of clear images (SPEC §5), in torch.
 
     The model, layers, coarse glow grid and borders of :func:`veil.simulate.medium`, with
@@ -877,6 +900,9 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
         Medium fields of :class:`veil.media.Medium`, each a scalar, ``(B,)``, ``(C,)`` or
         ``(B, C)``. ``beta_backscatter=None``: equal to ``beta``. ``ambient=None`` with
         ``lens=True``: the image mean.
+    glow_limit : float or tensor
+        Cap of the glow weight, ``S_eff = min(S, glow_limit · e^{−T})`` (``Medium.glow_limit``,
+        default 1.4; ``inf``: no cap); a scalar or ``(B,)``. Not applied to the lens.
     q : float or torch.Tensor
         Scalar or ``(B,)`` (one HG parameter per sample, as a Medium has).
     lens : bool
@@ -920,6 +946,7 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     """
     images = _check_images(images)
     B, _, H, W = images.shape
+    gl = _glow_limit(glow_limit, images)
     if isinstance(layers, bool) or not isinstance(layers, numbers.Integral) or layers < 1:
         raise VeilError(f"layers={layers!r} must be an integer >= 1")
     pa = _pixel_angle(pixel_angle)
@@ -937,7 +964,7 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
         glow = _LayeredGlow(torch.ones(B, 1, 1, 1, dtype=images.dtype, device=images.device),
                             Tc[:, None, :], torch.ones(B, 1, dtype=images.dtype,
                                                        device=images.device),
-                            qt, pa, scale, (H, W))
+                            qt, pa, scale, (H, W), None if lens else gl)
         if lens:
             g = _param(glare, "glare", images, low=0.0, high=1.0, high_open=True)[..., None, None]
             S = glow.S[:, 0][..., None, None]
@@ -985,7 +1012,7 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
         nodes = [n + [n[-1]] * (K - len(n)) for n in nodes]
         node_t = torch.as_tensor(nodes, dtype=images.dtype, device=images.device)   # (B, K)
         T_nodes = node_t[:, :, None] * bt[:, None, :]                                # (B, K, C)
-        glow = _LayeredGlow(ell, T_nodes, node_t, qt, pa, scale, (H, W))
+        glow = _LayeredGlow(ell, T_nodes, node_t, qt, pa, scale, (H, W), gl)
         out = out + glow.apply(ill4 * images - amb)
     return out.clamp_min(0.0)
 
@@ -1064,6 +1091,9 @@ def from_media(media: Any, like: torch.Tensor | None = None) -> dict[str, Any]:
         "illumination": stack("illumination"),
         "pixel_angle": next(iter(angles)),
     }
+    limits = [float(getattr(m, "glow_limit", math.inf)) for m in items]
+    out["glow_limit"] = (math.inf if all(math.isinf(v) for v in limits) else
+                         torch.as_tensor(limits, dtype=dt, device=dev))
     if lens and any(m.ambient is None for m in items):
         out["ambient"] = None
     else:
