@@ -188,3 +188,30 @@ def test_restore_errors():
         restore.medium(img, FOG, 5.0, ambient="guess")
     with pytest.raises(VeilError, match="'fog'"):
         restore.medium(img, "smog", 5.0)
+
+
+def test_cli_simulate_and_restore_medium(tmp_path):
+    import imageio.v3 as iio
+
+    from veil.cli import main
+
+    rng = np.random.default_rng(7)
+    img = (ndimage.gaussian_filter(rng.random((40, 48, 3)), (1, 1, 0)) * 255).astype(np.uint8)
+    src, fog, out = tmp_path / "in.png", tmp_path / "fog.png", tmp_path / "out.png"
+    iio.imwrite(src, img)
+    depth = data.ramp_depth((40, 48), 2.0, 8.0)
+    np.save(tmp_path / "d.npy", depth)
+    common = ["--medium", "fog", "--visibility", "10", "--depth", str(tmp_path / "d.npy"),
+              "--pixel-angle", "0.02"]
+    assert main(["simulate", "medium", str(src), str(fog), *common]) == 0
+    foggy = iio.imread(fog)
+    expected = simulate.medium(img, media.preset("fog", visibility=10.0).replace(
+        pixel_angle=0.02), depth)
+    assert np.abs(foggy.astype(int) - expected.astype(int)).max() <= 1
+    assert main(["simulate", "medium", str(src), str(fog), *common]) != 0  # no --overwrite
+    assert main(["restore", str(fog), str(out), *common]) == 0
+    restored = iio.imread(out).astype(float) / 255
+    assert _psnr(restored, img / 255.0) > _psnr(foggy / 255.0, img / 255.0) + 5
+    assert main(["restore", str(fog), str(out), "--dark-channel", "--overwrite"]) == 0
+    assert main(["simulate", "medium", str(src), str(tmp_path / "x.png"), "--medium",
+                 "smog", "--depth", "3"]) != 0

@@ -17,7 +17,7 @@ from .. import __version__
 from .._errors import VeilError
 
 # Modules that define click commands and a ``register(group)`` function.
-_COMMAND_MODULES: list[str] = ["demo", "report", "batch", "weather", "recognition"]
+_COMMAND_MODULES: list[str] = ["demo", "report", "batch", "weather", "media", "recognition"]
 
 EPILOG = """\b
 Examples:
