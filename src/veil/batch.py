@@ -237,8 +237,8 @@ class Job:
     func : callable or str
         ``kind="image"``: ``func(image, **params) -> image`` (an image array in the file's
         dtype in, an image array out). ``kind="table"``: ``func(images, **params) -> (N, F)``
-        (a list of images, or an ``(N, H, W)`` array when they share a shape; one feature
-        row per image; a :class:`pandas.DataFrame` names its columns). A string
+        (a list of the chunk's images; one feature row per image; a
+        :class:`pandas.DataFrame` names its columns). A string
         ``"module:attribute"`` is imported on the worker when the job runs, so a missing
         module fails that job only.
     kind : {"image", "table"}
@@ -457,8 +457,9 @@ def describe_images(images: Sequence[np.ndarray] | np.ndarray, *, family: str = 
                     orders: Any = None, n: int = 1) -> Any:
     """The ``"describe"`` job on a chunk of images: :func:`veil.matching.describe`.
 
-    ``images`` is a list of 2-D arrays or, when they share a shape, an ``(N, H, W)`` array,
-    which lets the batched moments engine compute all of them at once. Returns a
+    ``images`` is a list of 2-D (gray) or 3-D (colour, converted with
+    :func:`veil.io.to_gray`) arrays, or an ``(N, H, W)`` array; :func:`veil.matching.describe`
+    stacks same-sized images and computes them with one batched moment product. Returns a
     :class:`pandas.DataFrame` whose columns are the descriptor's ``feature_names``
     (``"P(6,3)"``, ...). ``family`` defaults to ``"central"``, like
     :func:`veil.matching.describe`.
@@ -467,6 +468,10 @@ def describe_images(images: Sequence[np.ndarray] | np.ndarray, *, family: str = 
 
     if isinstance(orders, list):
         orders = [tuple(o) if isinstance(o, list) else o for o in orders]
+    if not isinstance(images, np.ndarray):
+        # Colour → luminance here; gray images stay in their dtype, converted to float once
+        # by describe (reading them as float first would cost a second pass).
+        images = [vio.to_gray(im) if np.ndim(im) == 3 else im for im in images]
     import pandas as pd
 
     descriptor = matching.Descriptor(family, orders=orders, n=n)
@@ -487,8 +492,8 @@ register_job("simulate", "veil.batch:simulate_image", check=_check_simulate,
              "each image")
 register_job("restore", "veil.batch:restore_image", check=_check_restore,
              description="restore each image (medium=NAME, or T=, q=)")
-register_job("describe", "veil.batch:describe_images", kind="table", chunk_size=256,
-             as_gray=True, description="invariant descriptors of each image into a Parquet "
+register_job("describe", "veil.batch:describe_images", kind="table", chunk_size=500,
+             description="invariant descriptors of each image into a Parquet "
              "table (family=, orders=, n=)")
 
 
@@ -769,8 +774,6 @@ def _table_task(job: Job, items: list[_Item]) -> dict[str, Any]:
     if good:
         try:
             batch_input: Any = [im for _, im in good]
-            if len({im.shape for im in batch_input}) == 1:
-                batch_input = np.stack(batch_input)  # one call of the batched engine
             # A table job's parameters are the same for the whole chunk (checked by run()).
             features, columns = _as_table(_call(func, job, batch_input, good[0][0]), len(good))
         except Exception:
