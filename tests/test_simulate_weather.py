@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -108,3 +110,114 @@ def test_bad_arguments():
         simulate.convolve(np.full((4, 4), np.inf), k)
     with pytest.raises(VeilError, match="image"):
         simulate.convolve(np.ones((2, 2, 2, 2)), k)
+
+
+# --------------------------------------------------------------------------- weather, glow
+PA = 0.02  # radians per pixel: kernels of ~70 px keep the tests fast
+
+
+def _scene(shape=(48, 56)):
+    from skimage import data, transform
+
+    return transform.resize(data.camera() / 255.0, shape, anti_aliasing=True)
+
+
+def test_weather_is_convolution_with_the_apsf_kernel():
+    img = np.zeros((101, 101))
+    img[50, 50] = 1.0
+    out = simulate.weather(img, 2.0, 0.9, pixel_angle=PA, precision="double")
+    k = simulate.weather_kernel(2.0, 0.9, pixel_angle=PA)
+    r = k.shape[0] // 2
+    assert 2 * r + 1 < 101
+    np.testing.assert_allclose(out[50 - r:51 + r, 50 - r:51 + r], k, atol=1e-12)
+    # the unscattered light stays a sharp peak with at least the direct weight
+    from veil import apsf
+
+    direct, scat = apsf.energy_weights(2.0, 0.9)
+    assert out[50, 50] >= direct / (direct + scat)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
+def test_weather_keeps_dtype_and_mean(dtype):
+    f = _scene()
+    img = (f * np.iinfo(dtype).max).round().astype(dtype) if np.dtype(dtype).kind == "u" \
+        else f.astype(dtype)
+    out = simulate.weather(img, 3.0, 0.85, pixel_angle=PA)
+    assert out.dtype == img.dtype and out.shape == img.shape
+    scale = np.iinfo(dtype).max if np.dtype(dtype).kind == "u" else 1.0
+    # energy conservation with reflect borders (integer outputs: rounding only)
+    tol = 1e-9 if dtype == np.float64 else (1e-6 if dtype == np.float32 else 1.0 / scale)
+    assert abs(out.astype(float).mean() - img.astype(float).mean()) / scale < tol
+    assert np.abs(out.astype(float) - img.astype(float)).max() / scale > 0.01  # it did blur
+
+
+def test_weather_colour_is_per_channel():
+    rng = np.random.default_rng(5)
+    img = rng.random((30, 34, 3))
+    out = simulate.weather(img, 2.0, 0.9, pixel_angle=PA)
+    for c in range(3):
+        np.testing.assert_allclose(out[..., c], simulate.weather(img[..., c], 2.0, 0.9,
+                                                                 pixel_angle=PA), atol=1e-12)
+
+
+def test_weather_more_thickness_means_less_contrast():
+    f = _scene()
+    stds = [simulate.weather(f, t, 0.85, pixel_angle=PA).std() for t in (1.0, 2.0, 4.0, 8.0)]
+    assert all(a > b for a, b in itertools.pairwise(stds))
+
+
+def test_weather_bad_parameters():
+    f = _scene()
+    with pytest.raises(VeilError, match="T"):
+        simulate.weather(f, -1.0, 0.9)
+    with pytest.raises(VeilError, match="q"):
+        simulate.weather(f, 2.0, 1.5)
+    with pytest.raises(VeilError, match="calibrated range"):
+        simulate.weather(f, 2.0, 0.3, pixel_angle=PA)
+    with pytest.raises(VeilError, match="image"):
+        simulate.weather(np.full((8, 8), np.nan), 2.0, 0.9, pixel_angle=PA)
+
+
+def test_glow_spreads_only_light_from_lights():
+    img = np.full((96, 96), 0.05)
+    img[10:20, 10:80] = 0.5  # a bright wall that is not a light
+    img[60, 48] = 1.0
+    out = simulate.glow(img, 2.0, 0.9, lights=[(60, 48)], pixel_angle=PA, precision="double")
+    r = simulate.weather_kernel(2.0, 0.9, pixel_angle=PA).shape[0] // 2
+    diff = out - img
+    far = np.ones_like(img, bool)
+    far[60 - r:61 + r, 48 - r:49 + r] = False
+    assert np.abs(diff[far]).max() < 1e-12  # nothing else moved (transform round-off only)
+    assert diff[60, 52] > 0 and diff[60, 48] < 0  # light spread out of its pixel
+    assert abs(out.sum() - img.sum()) < 1e-9  # gain=1 conserves the light's energy
+
+
+def test_glow_threshold_gain_and_mask():
+    img = np.full((64, 64), 0.1)
+    img[32, 32] = 1.0
+    img[10, 50] = 0.99
+    auto = simulate.glow(img, 2.0, 0.9, threshold=0.95, pixel_angle=PA, precision="double")
+    mask = np.zeros((64, 64), bool)
+    mask[32, 32] = mask[10, 50] = True
+    given = simulate.glow(img, 2.0, 0.9, lights=mask, pixel_angle=PA, precision="double")
+    np.testing.assert_allclose(auto, given, atol=1e-12)
+    bright = simulate.glow(img, 2.0, 0.9, lights=[(32, 32)], gain=3.0, pixel_angle=PA,
+                           precision="double")
+    assert abs(bright.sum() - (img.sum() + 2.0)) < 1e-9  # gain adds (gain - 1) * light
+    pts = simulate.glow(img, 2.0, 0.9, lights=[(32, 32, 4.0)], pixel_angle=PA,
+                        precision="double")
+    assert abs(pts.sum() - (img.sum() - 1.0 + 4.0)) < 1e-9
+    black = np.zeros((16, 16), np.uint8)
+    np.testing.assert_array_equal(simulate.glow(black, 2.0, 0.9, pixel_angle=PA), black)
+
+
+def test_glow_bad_lights():
+    img = np.zeros((16, 16))
+    with pytest.raises(VeilError, match="inside"):
+        simulate.glow(img, 2.0, 0.9, lights=[(20, 3)], pixel_angle=PA)
+    with pytest.raises(VeilError, match="mask"):
+        simulate.glow(img, 2.0, 0.9, lights=np.zeros((4, 4), bool), pixel_angle=PA)
+    with pytest.raises(VeilError, match="lights"):
+        simulate.glow(img, 2.0, 0.9, lights=np.zeros((3, 5)), pixel_angle=PA)
+    with pytest.raises(VeilError, match="threshold"):
+        simulate.glow(img, 2.0, 0.9, threshold=0.0, pixel_angle=PA)

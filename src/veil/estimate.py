@@ -336,8 +336,10 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm) -> PairEstimate:
     v1, v2 = sig1**2, sig2**2
     n = g1.size
 
+    var = [v1, v2]
+
     def res_of(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
-        den = np.sqrt(l2 * l2 * v1 + l1 * l1 * v2)
+        den = np.sqrt(l2 * l2 * var[0] + l1 * l1 * var[1])
         return ((l2 * g1 - l1 * g2) / den).ravel()
 
     ones = np.ones(g1.shape[1])
