@@ -430,3 +430,50 @@ def test_restore_chunked_approximates_whole_image_restoration():
     assert errs[1] < errs[0] and errs[1] < 1e-9
     with pytest.raises(VeilError, match="balance"):
         batch.restore_chunked(g, None, T=1.5, q=0.9, balance=0, **kw)
+
+
+# --------------------------------------------------------------------------------------------
+# the built-in jobs, end to end (small images)
+# --------------------------------------------------------------------------------------------
+
+def test_builtin_jobs_match_the_library(tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    from veil import matching, restore, simulate
+
+    src = tmp_path / "in"
+    files = _make_images(src, 3)
+    kw = {"T": 2.0, "q": 0.9, "pixel_angle": 0.02}
+    res = batch.run("simulate", src, tmp_path / "sim", params=kw, scheduler="serial",
+                    progress=False)
+    assert (res.done, res.failed) == (3, 0)
+    for f in files:
+        rel = f.relative_to(src)
+        expect = simulate.weather(read_image(f), 2.0, 0.9, pixel_angle=0.02)
+        assert np.array_equal(read_image(tmp_path / "sim" / rel), expect)
+    res = batch.run("restore", tmp_path / "sim", tmp_path / "res", params=kw,
+                    scheduler="serial", progress=False)
+    assert (res.done, res.failed) == (3, 0)
+    rel = files[0].relative_to(src)
+    expect = restore.unweather(read_image(tmp_path / "sim" / rel), 2.0, 0.9, pixel_angle=0.02)
+    assert np.array_equal(read_image(tmp_path / "res" / rel), expect)
+    # A medium needs a distance: refused before any work, with the option to give.
+    with pytest.raises(VeilError, match="depth"):
+        batch.run("simulate", src, tmp_path / "fog", params={"medium": "fog"},
+                  scheduler="serial", progress=False)
+    res = batch.run("simulate", src, tmp_path / "fog", params={
+        "medium": "fog", "visibility": batch.Uniform(20, 60), "depth": 10.0},
+        scheduler="serial", progress=False)
+    assert (res.done, res.failed) == (3, 0)
+    rec = batch.read_manifest(res.manifest)[rel.as_posix()]
+    from veil import media
+
+    expect = simulate.medium(read_image(files[0]),
+                             media.preset("fog", visibility=rec["params"]["visibility"]), 10.0)
+    assert np.array_equal(read_image(tmp_path / "fog" / rel), expect)
+    res = batch.run("describe", src, tmp_path / "desc", params={"family": "hu"},
+                    scheduler="serial", progress=False)
+    table = pq.read_table(res.table).to_pandas()
+    ims = [read_image(src / p) for p in table["path"]]
+    ref = matching.describe(ims, matching.Descriptor("hu"))
+    assert list(table.columns[1:]) == list(matching.Descriptor("hu").feature_names)
+    np.testing.assert_array_equal(table.iloc[:, 1:].to_numpy(), ref)
