@@ -74,9 +74,14 @@ def bench_simulate(work: Path, quick: bool) -> dict:
     frames = _smooth_images(min(n, 50), (720, 1280, 3), seed=1)
     _write_images(src, [frames[i % len(frames)] for i in range(n)])
     gen = time.perf_counter() - t
-    params = {"T": batch.Uniform(1.5, 3.0), "q": 0.9}
+    # method="dct" explicitly: simulate.weather's "auto" choice runs an SVD of the
+    # (~1300 x 1300) kernel on every call (seconds per image at the time of writing); "dct"
+    # is what "auto" picks for these symmetric kernels anyway.
+    method = os.environ.get("VEIL_BENCH_METHOD", "dct")
+    params = {"T": batch.Uniform(1.5, 3.0), "q": 0.9, "method": method}
     res: dict = {"images": n, "shape": [720, 1280, 3], "format": "png uint8",
-                 "params": "T ~ U(1.5, 3), q = 0.9 (weather, calibrated APSF)",
+                 "params": f"T ~ U(1.5, 3), q = 0.9, method={method} (weather, calibrated "
+                           "APSF, default pixel angle)",
                  "generate_s": round(gen, 1), "load_before": _load()}
 
     def one(name: str, scheduler, extra=None) -> dict:
@@ -117,7 +122,7 @@ def bench_simulate(work: Path, quick: bool) -> dict:
         t0 = time.perf_counter()
         im = io.read_image(f)
         t1 = time.perf_counter()
-        g = simulate.weather(im, 2.2, 0.9, workers=1)
+        g = simulate.weather(im, 2.2, 0.9, workers=1, method=method)
         t2 = time.perf_counter()
         io.write_image(work / "tmp_one.png", g, overwrite=True)
         t3 = time.perf_counter()
@@ -156,7 +161,7 @@ def bench_describe(work: Path, quick: bool) -> dict:
                            dashboard_address=None, silence_logs=40)
     client = Client(cluster)
     try:
-        for chunk in (250, 1000):
+        for chunk in (100, 500):
             out = work / f"desc_out_{chunk}"
             shutil.rmtree(out, ignore_errors=True)
             r = batch.run("describe", src, out, params={"family": "central"},
@@ -165,7 +170,7 @@ def bench_describe(work: Path, quick: bool) -> dict:
             res[f"dask_2_workers_chunk{chunk}"] = {"seconds": round(r.seconds, 2),
                                                    "images_per_s": round(r.throughput, 1)}
         t = time.perf_counter()
-        r2 = batch.run("describe", src, work / "desc_out_1000", params={"family": "central"},
+        r2 = batch.run("describe", src, work / "desc_out_500", params={"family": "central"},
                        scheduler=client, progress=False)
         res["rerun_all_skipped_s"] = round(time.perf_counter() - t, 2)
         assert r2.skipped == n
@@ -175,8 +180,8 @@ def bench_describe(work: Path, quick: bool) -> dict:
     out = work / "desc_out_serial"
     shutil.rmtree(out, ignore_errors=True)
     r = batch.run("describe", src, out, params={"family": "central"}, scheduler="serial",
-                  progress=False, chunk_size=1000)
-    res["serial_chunk1000"] = {"seconds": round(r.seconds, 2),
+                  progress=False, chunk_size=500)
+    res["serial_chunk500"] = {"seconds": round(r.seconds, 2),
                                "images_per_s": round(r.throughput, 1)}
     # Per-image costs, one core: decode, to float, moments + invariants (batched).
     from veil import io, matching
@@ -240,7 +245,7 @@ _MALLOC_CHILD = textwrap.dedent("""
 def bench_malloc(work: Path, quick: bool) -> dict:
     script = work / "malloc_child.py"
     script.write_text(_MALLOC_CHILD)
-    reps, n, size = (3, 4, 1024) if quick else (5, 10, 2048)
+    reps, n, size = (3, 4, 1024) if quick else (3, 8, 2048)
     res: dict = {"workload": f"{n}x (random {size}x{size} float64, rfft2, irfft2, sums) in "
                              "one single-threaded Dask worker process", "reps": reps,
                  "load_before": _load()}
