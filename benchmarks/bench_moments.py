@@ -76,6 +76,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7, help="timed runs per case (median)")
     ap.add_argument("--write", action="store_true", help="write docs/performance.md")
+    ap.add_argument("--append", action="store_true",
+                    help="append this run to docs/performance.md as a further section")
     args = ap.parse_args(argv)
     R = max(5, args.repeats)
 
@@ -154,15 +156,22 @@ def main(argv=None) -> int:
         f"| skimage moments_central(center=centroid) | {e_skc:.1e} |",
         f"| ratio skimage(center=None) / veil | {e_sk / e_veil:.1e} (target ≥ 1e3) |",
     ]
-    env = (f"Python {platform.python_version()}, NumPy {np.__version__}, scikit-image "
-           f"{skimage.__version__}, veil {veil.__version__}; {os.cpu_count()} CPU(s); "
+    threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
+    env = (f"OPENBLAS_NUM_THREADS={threads}; Python {platform.python_version()}, "
+           f"NumPy {np.__version__}, scikit-image {skimage.__version__}, veil {veil.__version__}; "
+           f"{os.cpu_count()} CPU(s); "
            f"medians of {R} runs after one warm-up, all in one process.")
     table = "\n".join(lines) + "\n\n" + "\n".join(prec) + "\n\n" + env + "\n"
     print(table)
+    path = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
     if args.write:
-        path = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
-        path.write_text(PREAMBLE + table + POSTSCRIPT, encoding="utf-8")
+        path.write_text(PREAMBLE + f"## Run with OPENBLAS_NUM_THREADS={threads}\n\n" + table
+                        + POSTSCRIPT, encoding="utf-8")
         print(f"wrote {path}", file=sys.stderr)
+    elif args.append:
+        with path.open("a", encoding="utf-8") as fh:
+            fh.write(f"\n## Run with OPENBLAS_NUM_THREADS={threads}\n\n" + table)
+        print(f"appended to {path}", file=sys.stderr)
     return 0
 
 

@@ -96,19 +96,18 @@ def _powers(base: np.ndarray, order: int) -> np.ndarray:
 def _table(F: np.ndarray, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     """``m[n, p, q] = Σ_ij X[n?, p, j] Y[n?, q, i] F[n, i, j]`` as two matrix products.
 
-    ``X`` is ``(P, W)`` (shared by the batch) or ``(N, P, W)``; ``Y`` likewise.
+    ``X`` is ``(P, W)`` (shared by the batch) or ``(N, P, W)``; ``Y`` likewise. Per image,
+    ``(Y @ F) @ Xᵀ``: the wide product keeps the skinny Vandermonde matrix on the left and
+    streams the row-major image once, which BLAS does several times more steadily than
+    ``F @ Xᵀ`` on a loaded machine (measured medians 2.5 ms vs 11 ms for 1024² and 35
+    powers); one GEMM per image also avoids ``np.matmul``'s slow stacked path.
     """
-    N, H, W = F.shape
-    if X.ndim == 2:
-        # One large GEMM for the whole batch: (N·H, W) @ (W, P).
-        T = (F.reshape(N * H, W) @ X.T).reshape(N, H, X.shape[0])
-    else:
-        # Per-image coordinates. np.matmul on a stack with a transposed operand does not reach
-        # BLAS efficiently (measured 5-25x slower); one GEMM per image does.
-        T = np.empty((N, H, X.shape[-2]))
-        for n in range(N):
-            np.dot(F[n], X[n].T, out=T[n])
-    M = np.matmul(Y, T)  # (N, Q, P): rows are powers of y
+    N = F.shape[0]
+    M = np.empty((N, Y.shape[-2], X.shape[-2]))
+    for n in range(N):
+        Xn = X if X.ndim == 2 else X[n]
+        Yn = Y if Y.ndim == 2 else Y[n]
+        np.dot(Yn @ F[n], Xn.T, out=M[n])  # (Q, P): rows are powers of y
     return np.swapaxes(M, -1, -2)
 
 
