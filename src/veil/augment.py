@@ -93,6 +93,10 @@ __all__ = [
     "synthetic_depth",
 ]
 
+#: Horizontal field of view assumed by the transforms (radians): the pixel angle of an
+#: image W pixels wide is ``fov / W`` (1080p: 0.55 mrad; a 64-pixel crop: 16 mrad).
+_DEFAULT_FOV = math.radians(60.0)
+
 #: Names of the transform classes (built lazily, see the module docstring).
 TRANSFORMS = ("Fog", "Haze", "Mist", "RainVeil", "NightGlow", "Underwater", "MistyGlass",
               "LensBlur")
@@ -225,7 +229,8 @@ class _VeilMixin:
     _uses_depth = True
 
     def _veil_init(self, *, p: float, seed: int | None, layers: int = 4,
-                   distance: Any = None, fast: bool = True, **ranges: Any) -> None:
+                   distance: Any = None, fast: bool = True, fov: float = _DEFAULT_FOV,
+                   **ranges: Any) -> None:
         # albumentations' BasicTransform does not validate p without an InitSchema
         self.p = _validate.check_scalar(p, "p", low=0, high=1)
         self._veil_seed = None if seed is None else _validate.check_int(seed, "seed", minimum=0)
@@ -233,12 +238,22 @@ class _VeilMixin:
         if not isinstance(fast, bool):
             raise VeilError(f"fast must be True or False, got {fast!r}")
         self.fast = fast
+        self.fov = _validate.check_scalar(fov, "fov", low=0.0, high=math.pi, low_open=True,
+                                          high_open=True)
         self.distance = None if distance is None else _check_range(
             distance, "distance", low=0, low_open=True)
         for name, (value, kw) in ranges.items():
             setattr(self, name, _check_range(value, name, **kw))
         if self._veil_seed is not None:
             self.set_random_seed(self._veil_seed)
+
+    def _pixel_angle(self, width: int) -> float:
+        # The image spans the horizontal field of view whatever its resolution, so the glow
+        # covers the same fraction of a 32-pixel thumbnail as of a 1080p frame.
+        return min(self.fov / max(int(width), 1), 0.5)
+
+    def _angled(self, medium: Any, width: int) -> Any:
+        return medium.replace(pixel_angle=self._pixel_angle(width))
 
     # -- seeding: a veil transform's own seed survives Compose(seed=None) -------------------
     def set_random_seed(self, seed: int | None) -> None:
@@ -549,7 +564,7 @@ def _coarse_glow(x: np.ndarray, T: float, q: float, pixel_angle: float,
 
 
 def fast_glow(image: Any, T: float, q: float, *, threshold: float = 0.95,
-              glow_scale: int | str = "auto") -> np.ndarray:
+              glow_scale: int | str = "auto", pixel_angle: float | None = None) -> np.ndarray:
     """:func:`veil.simulate.glow` with the glow on a coarse grid (for augmentation).
 
     ``out = f (1 − M) + w L + (1 − w) h_glow * L`` — the lights ``L`` (pixels whose BT.709
@@ -569,6 +584,8 @@ def fast_glow(image: Any, T: float, q: float, *, threshold: float = 0.95,
         In (0, 1].
     glow_scale : int or "auto"
         As in :func:`veil.simulate.medium`.
+    pixel_angle : float, optional
+        Radians per pixel (default :data:`veil.apsf.DEFAULT_PIXEL_ANGLE`).
 
     Returns
     -------
@@ -606,7 +623,9 @@ def fast_glow(image: Any, T: float, q: float, *, threshold: float = 0.95,
     direct, S = apsf.energy_weights(T, q)
     w = direct / (direct + S)
     out = np.where(mask[..., None], np.float32(w) * f, f)
-    out += np.float32(1.0 - w) * _coarse_glow(light, T, q, apsf.DEFAULT_PIXEL_ANGLE, scale)
+    pa = apsf.DEFAULT_PIXEL_ANGLE if pixel_angle is None else _validate.check_scalar(
+        pixel_angle, "pixel_angle", low=0.0, high=0.5, low_open=True)
+    out += np.float32(1.0 - w) * _coarse_glow(light, T, q, pa, scale)
     np.maximum(out, 0.0, out=out)
     return out[..., 0] if arr.ndim == 2 else out
 
@@ -660,7 +679,7 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
     >>> from veil.augment import fast_medium
     >>> img = np.random.default_rng(1).random((64, 96, 3))
     >>> d = np.linspace(5.0, 80.0, 64)[:, None].repeat(96, axis=1)
-    >>> fog = media.atmosphere("fog", visibility=50.0)
+    >>> fog = media.atmosphere("fog", visibility=50.0, pixel_angle=0.02)
     >>> a, b = fast_medium(img, fog, d), simulate.medium(img, fog, d, layers=4)
     >>> bool(np.abs(a - b).max() < 0.01)
     True
@@ -785,7 +804,7 @@ class _Atmosphere(_VeilMixin):
     _weather = "fog"
     _ranges = (("visibility", True), ("q", False), ("wavelength_exponent", False),
                ("ambient", False), ("illumination", False))
-    _extra_args = ("layers", "distance", "fast")
+    _extra_args = ("layers", "distance", "fast", "fov")
 
     def _medium(self, params: Mapping[str, Any], channels: int) -> Any:
         from . import media
@@ -806,15 +825,15 @@ class _Atmosphere(_VeilMixin):
 
     def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
         rgb, alpha = _split_alpha(image)
-        out = _simulate_medium(rgb, self._medium(params, _channels_of(rgb)), depth, self.layers,
-                               fast=self.fast)
+        medium = self._angled(self._medium(params, _channels_of(rgb)), rgb.shape[1])
+        out = _simulate_medium(rgb, medium, depth, self.layers, fast=self.fast)
         return out if alpha is None else np.concatenate([out, alpha], axis=-1)
 
 
 def _atmosphere_init(self: Any, visibility: Any, q: Any, wavelength_exponent: Any, ambient: Any,
-                     illumination: Any, layers: int, distance: Any, fast: bool, p: float,
-                     seed: int | None) -> None:
-    self._veil_init(p=p, seed=seed, layers=layers, distance=distance, fast=fast,
+                     illumination: Any, layers: int, distance: Any, fast: bool, fov: float,
+                     p: float, seed: int | None) -> None:
+    self._veil_init(p=p, seed=seed, layers=layers, distance=distance, fast=fast, fov=fov,
                     visibility=(visibility, _POSITIVE), q=(q, _UNIT_OPEN),
                     wavelength_exponent=(wavelength_exponent, {"low": 0.0, "high": 4.0}),
                     ambient=(ambient, {"low": 0.0}),
@@ -852,6 +871,9 @@ class _Fog(_Atmosphere):
     fast : bool
         ``True`` (default): :func:`fast_medium` (float32, binned kernel shapes, the
         throughput of ``docs/augment.md``); ``False``: :func:`veil.simulate.medium` itself.
+    fov : float
+        Horizontal field of view in radians (default 60°): the glow kernel's pixel angle is
+        ``fov / width``, so the glow covers the same fraction of the frame at any resolution.
     p : float
         Probability of applying the transform.
     seed : int, optional
@@ -873,10 +895,11 @@ class _Fog(_Atmosphere):
     def __init__(self, visibility: Any = (20.0, 200.0), q: Any = (0.85, 0.9),
                  wavelength_exponent: Any = 0.0, ambient: Any = (0.7, 0.9),
                  illumination: Any = (0.5, 0.8), *, layers: int = 4, distance: Any = None,
-                 fast: bool = True, p: float = 0.5, seed: int | None = None) -> None:
+                 fast: bool = True, fov: float = _DEFAULT_FOV, p: float = 0.5,
+                 seed: int | None = None) -> None:
         super().__init__(p=p)
         _atmosphere_init(self, visibility, q, wavelength_exponent, ambient, illumination,
-                         layers, distance, fast, p, seed)
+                         layers, distance, fast, fov, p, seed)
 
 
 class _Haze(_Atmosphere):
@@ -893,10 +916,11 @@ class _Haze(_Atmosphere):
     def __init__(self, visibility: Any = (1000.0, 10000.0), q: Any = (0.7, 0.8),
                  wavelength_exponent: Any = (0.5, 1.5), ambient: Any = (0.75, 0.95),
                  illumination: Any = (0.7, 0.9), *, layers: int = 4, distance: Any = None,
-                 fast: bool = True, p: float = 0.5, seed: int | None = None) -> None:
+                 fast: bool = True, fov: float = _DEFAULT_FOV, p: float = 0.5,
+                 seed: int | None = None) -> None:
         super().__init__(p=p)
         _atmosphere_init(self, visibility, q, wavelength_exponent, ambient, illumination,
-                         layers, distance, fast, p, seed)
+                         layers, distance, fast, fov, p, seed)
 
 
 class _Mist(_Atmosphere):
@@ -910,10 +934,11 @@ class _Mist(_Atmosphere):
     def __init__(self, visibility: Any = (500.0, 1000.0), q: Any = (0.8, 0.85),
                  wavelength_exponent: Any = (0.0, 0.5), ambient: Any = (0.7, 0.9),
                  illumination: Any = (0.6, 0.8), *, layers: int = 4, distance: Any = None,
-                 fast: bool = True, p: float = 0.5, seed: int | None = None) -> None:
+                 fast: bool = True, fov: float = _DEFAULT_FOV, p: float = 0.5,
+                 seed: int | None = None) -> None:
         super().__init__(p=p)
         _atmosphere_init(self, visibility, q, wavelength_exponent, ambient, illumination,
-                         layers, distance, fast, p, seed)
+                         layers, distance, fast, fov, p, seed)
 
 
 class _RainVeil(_Atmosphere):
@@ -934,10 +959,11 @@ class _RainVeil(_Atmosphere):
     def __init__(self, visibility: Any = (300.0, 3000.0), q: Any = (0.9, 0.97),
                  wavelength_exponent: Any = 0.0, ambient: Any = (0.5, 0.75),
                  illumination: Any = (0.5, 0.8), *, layers: int = 4, distance: Any = None,
-                 fast: bool = True, p: float = 0.5, seed: int | None = None) -> None:
+                 fast: bool = True, fov: float = _DEFAULT_FOV, p: float = 0.5,
+                 seed: int | None = None) -> None:
         super().__init__(p=p)
         _atmosphere_init(self, visibility, q, wavelength_exponent, ambient, illumination,
-                         layers, distance, fast, p, seed)
+                         layers, distance, fast, fov, p, seed)
 
 
 class _Underwater(_VeilMixin):
@@ -972,12 +998,12 @@ class _Underwater(_VeilMixin):
     """
 
     _ranges = (("scene_depth", False), ("backscatter", False))
-    _extra_args = ("jerlov", "layers", "distance", "fast")
+    _extra_args = ("jerlov", "layers", "distance", "fast", "fov")
 
     def __init__(self, jerlov: Any = ("I", "II", "III", "1C", "3C"), distance: Any = (1.0, 10.0),
                  scene_depth: Any = (0.0, 10.0), backscatter: Any = 1.0, *,
-                 layers: int = 4, fast: bool = True, p: float = 0.5,
-                 seed: int | None = None) -> None:
+                 layers: int = 4, fast: bool = True, fov: float = _DEFAULT_FOV,
+                 p: float = 0.5, seed: int | None = None) -> None:
         from . import media
 
         super().__init__(p=p)
@@ -990,7 +1016,7 @@ class _Underwater(_VeilMixin):
         if distance is None:
             raise VeilError("distance must be a number or a (low, high) pair of metres for "
                             "Underwater (the synthetic road depth does not apply under water)")
-        self._veil_init(p=p, seed=seed, layers=layers, distance=distance, fast=fast,
+        self._veil_init(p=p, seed=seed, layers=layers, distance=distance, fast=fast, fov=fov,
                         scene_depth=(scene_depth, {"low": 0.0}),
                         backscatter=(backscatter, {"low": 0.0, "low_open": True,
                                                    "high": 100.0}))
@@ -1000,15 +1026,18 @@ class _Underwater(_VeilMixin):
         params["jerlov"] = self.jerlov[int(self.random_generator.integers(len(self.jerlov)))]
         return params
 
-    def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
+    def _medium(self, params: Mapping[str, Any], channels: int) -> Any:
         from . import media
 
-        rgb, alpha = _split_alpha(image)
-        if _channels_of(rgb) != 3:
+        if channels != 3:
             raise VeilError("Underwater needs an RGB image (the Jerlov coefficients are per "
-                            f"colour channel), got shape {image.shape}")
-        medium = media.water(params["jerlov"], scene_depth=params["scene_depth"],
-                             backscatter=params["backscatter"])
+                            f"colour channel), got {channels} channel(s)")
+        return media.water(params["jerlov"], scene_depth=params["scene_depth"],
+                           backscatter=params["backscatter"])
+
+    def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
+        rgb, alpha = _split_alpha(image)
+        medium = self._angled(self._medium(params, _channels_of(rgb)), rgb.shape[1])
         out = _simulate_medium(rgb, medium, depth, self.layers, fast=self.fast)
         return out if alpha is None else np.concatenate([out, alpha], axis=-1)
 
@@ -1034,28 +1063,31 @@ class _MistyGlass(_VeilMixin):
     """
 
     _ranges = (("density", True), ("q", False), ("ambient", False))
-    _extra_args = ()
+    _extra_args = ("fov",)
     _uses_depth = False
 
     def __init__(self, density: Any = (0.5, 3.0), q: Any = (0.85, 0.95),
-                 ambient: Any = (0.6, 0.9), *, p: float = 0.5,
+                 ambient: Any = (0.6, 0.9), *, fov: float = _DEFAULT_FOV, p: float = 0.5,
                  seed: int | None = None) -> None:
         super().__init__(p=p)
-        self._veil_init(p=p, seed=seed, density=(density, {"low": 0.0, "high": 50.0,
+        self._veil_init(p=p, seed=seed, fov=fov, density=(density, {"low": 0.0, "high": 50.0,
                                                            "low_open": True}),
                         q=(q, _UNIT_OPEN), ambient=(ambient, {"low": 0.0}))
 
-    def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
+    def _medium(self, params: Mapping[str, Any], c: int) -> Any:
         from . import media
 
-        rgb, alpha = _split_alpha(image)
-        c = _channels_of(rgb)
         m = media.misty_glass(params["density"], q=params["q"], ambient=params["ambient"])
         if c != 3:
             m = m.replace(beta=(0.0,) * c, beta_backscatter=(0.0,) * c,
                           ambient=(params["ambient"],) * c, illumination=(1.0,) * c,
                           thickness=(params["density"],) * c)
-        out = _simulate_medium(rgb, m, None, 1)
+        return m
+
+    def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
+        rgb, alpha = _split_alpha(image)
+        medium = self._angled(self._medium(params, _channels_of(rgb)), rgb.shape[1])
+        out = _simulate_medium(rgb, medium, None, 1)
         return out if alpha is None else np.concatenate([out, alpha], axis=-1)
 
 
@@ -1084,27 +1116,31 @@ class _LensBlur(_VeilMixin):
     """
 
     _ranges = (("blur", True), ("q", False), ("glare", False))
-    _extra_args = ()
+    _extra_args = ("fov",)
     _uses_depth = False
 
     def __init__(self, blur: Any = (0.3, 2.0), q: Any = (0.85, 0.95), glare: Any = (0.0, 0.05),
-                 *, p: float = 0.5, seed: int | None = None) -> None:
+                 *, fov: float = _DEFAULT_FOV, p: float = 0.5,
+                 seed: int | None = None) -> None:
         super().__init__(p=p)
-        self._veil_init(p=p, seed=seed, blur=(blur, {"low": 0.0, "high": 50.0,
+        self._veil_init(p=p, seed=seed, fov=fov, blur=(blur, {"low": 0.0, "high": 50.0,
                                                      "low_open": True}),
                         q=(q, _UNIT_OPEN), glare=(glare, {"low": 0.0, "high": 1.0,
                                                           "high_open": True}))
 
-    def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
+    def _medium(self, params: Mapping[str, Any], c: int) -> Any:
         from . import media
 
-        rgb, alpha = _split_alpha(image)
-        c = _channels_of(rgb)
         m = media.lens(params["blur"], q=params["q"], glare=params["glare"])
         if c != 3:
             m = m.replace(beta=(0.0,) * c, beta_backscatter=(0.0,) * c,
                           illumination=(1.0,) * c, thickness=(params["blur"],) * c)
-        out = _simulate_medium(rgb, m, None, 1)
+        return m
+
+    def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
+        rgb, alpha = _split_alpha(image)
+        medium = self._angled(self._medium(params, _channels_of(rgb)), rgb.shape[1])
+        out = _simulate_medium(rgb, medium, None, 1)
         return out if alpha is None else np.concatenate([out, alpha], axis=-1)
 
 
@@ -1138,14 +1174,14 @@ class _NightGlow(_VeilMixin):
     """
 
     _ranges = (("T", True), ("q", False), ("threshold", False))
-    _extra_args = ("fast",)
+    _extra_args = ("fast", "fov")
     _uses_depth = False
 
     def __init__(self, T: Any = (1.2, 4.0), q: Any = (0.8, 0.95),
-                 threshold: Any = (0.8, 0.95), *, fast: bool = True, p: float = 0.5,
-                 seed: int | None = None) -> None:
+                 threshold: Any = (0.8, 0.95), *, fast: bool = True,
+                 fov: float = _DEFAULT_FOV, p: float = 0.5, seed: int | None = None) -> None:
         super().__init__(p=p)
-        self._veil_init(p=p, seed=seed, fast=fast,
+        self._veil_init(p=p, seed=seed, fast=fast, fov=fov,
                         T=(T, {"low": 0.0, "low_open": True, "high": 50.0}),
                         q=(q, _UNIT_OPEN), threshold=(threshold, _UNIT_OPEN))
 
@@ -1153,10 +1189,13 @@ class _NightGlow(_VeilMixin):
         from . import simulate
 
         rgb, alpha = _split_alpha(image)
+        pa = self._pixel_angle(rgb.shape[1])
         if self.fast:
-            out = fast_glow(rgb, params["T"], params["q"], threshold=params["threshold"])
+            out = fast_glow(rgb, params["T"], params["q"], threshold=params["threshold"],
+                            pixel_angle=pa)
         else:
-            out = simulate.glow(rgb, params["T"], params["q"], threshold=params["threshold"])
+            out = simulate.glow(rgb, params["T"], params["q"], threshold=params["threshold"],
+                                pixel_angle=pa)
         out = np.asarray(out, dtype=np.float32)
         return out if alpha is None else np.concatenate([out, alpha], axis=-1)
 
@@ -1196,6 +1235,19 @@ def _build() -> None:
         cls = types.new_class(name, (mixin, base), exec_body=lambda d, ns=ns: d.update(ns))
         _BUILT[name] = cls
         globals()[name] = cls
+
+
+_PLAIN: dict[str, type] = {}
+
+
+def _plain_class(name: str) -> type:
+    """The transform logic on the plain base (no albumentations import), e.g. for veil.torch."""
+    if name not in _PLAIN:
+        import types
+
+        mixin = globals()[f"_{name}"]
+        _PLAIN[name] = types.new_class(f"_Plain{name}", (mixin, _PlainTransform))
+    return _PLAIN[name]
 
 
 def __getattr__(name: str) -> Any:

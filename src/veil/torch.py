@@ -47,8 +47,20 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
 from ._errors import VeilError
 
 __all__ = [
+    "HAS_TORCHVISION",
+    "TRANSFORMS",
+    "Fog",
+    "Haze",
+    "LensBlur",
+    "Mist",
+    "MistyGlass",
+    "NightGlow",
+    "RainVeil",
+    "Underwater",
     "apsf_kernel",
     "fft_convolve",
+    "from_media",
+    "glow",
     "layer_weights",
     "medium",
     "pad",
@@ -937,7 +949,7 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     >>> from veil.torch import from_media, medium
     >>> img = np.random.default_rng(0).random((40, 48, 3))
     >>> depth = np.linspace(30.0, 200.0, 40)[:, None].repeat(48, axis=1)
-    >>> fog = media.atmosphere("fog", visibility=60.0)
+    >>> fog = media.atmosphere("fog", visibility=60.0, pixel_angle=0.02)
     >>> ref = simulate.medium(img, fog, depth, layers=3)
     >>> x = torch.as_tensor(img.transpose(2, 0, 1)[None])
     >>> out = medium(x, torch.as_tensor(depth), layers=3, **from_media(fog, x))
@@ -1107,3 +1119,293 @@ def from_media(media: Any, like: torch.Tensor | None = None) -> dict[str, Any]:
         out["beta"] = stack("beta")
         out["beta_backscatter"] = stack("beta_backscatter")
     return out
+
+
+def glow(images: torch.Tensor, T: Any, q: Any, *, threshold: Any = 0.95,
+         glow_scale: int | str = "auto", pixel_angle: float | None = None) -> torch.Tensor:
+    """Night glow around the light sources of a batch (SPEC §4 app. 1), differentiable.
+
+    The model of :func:`veil.simulate.glow` — the lights ``L`` (pixels whose BT.709 luminance
+    reaches ``threshold`` times the sample's maximum, mask ``M``) spread by the
+    energy-conserving kernel ``w δ + (1 − w) h_glow``, ``w = e^{−T} / (e^{−T} + S)`` — with
+    the wide glow part on a coarse grid, as :func:`veil.augment.fast_glow` computes it:
+    ``out = f (1 − M) + w L + (1 − w) up(h_glow * blocks(L))``.
+
+    Parameters
+    ----------
+    images : torch.Tensor
+        ``(B, C, H, W)`` float.
+    T, q : float or torch.Tensor
+        Scalars or ``(B,)``, inside the calibration of :mod:`veil.apsf`.
+    threshold : float or torch.Tensor
+        In (0, 1], scalar or ``(B,)`` (the mask itself is not differentiated).
+    glow_scale : int or "auto"
+        Coarse-grid factor ("auto": the rule of :func:`veil.simulate.medium`).
+    pixel_angle : float, optional
+        Radians per pixel (default :data:`veil.apsf.DEFAULT_PIXEL_ANGLE`).
+
+    Returns
+    -------
+    torch.Tensor
+
+    Raises
+    ------
+    VeilError
+        Bad images or parameters.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from veil.torch import glow
+    >>> x = torch.full((1, 1, 40, 40), 0.1, dtype=torch.float64); x[0, 0, 20, 20] = 1.0
+    >>> y = glow(x, 2.0, 0.9, threshold=0.5)
+    >>> bool(y[0, 0, 20, 24] > 0.1), bool(abs(float(y.sum() - x.sum())) < 1e-6)
+    (True, True)
+    """
+    images = _check_images(images)
+    B, C, H, W = images.shape
+    pa = _pixel_angle(pixel_angle)
+    scale = _check_scale(glow_scale, (H, W))
+    Tt = _param(T, "T", images, low=0.0, low_open=True)[:, 0]
+    qt = _param(q, "q", images, low=0.0, high=1.0, low_open=True, high_open=True)[:, 0]
+    thr = _param(threshold, "threshold", images, low=0.0, high=1.0, low_open=True)[:, 0]
+    if C >= 3:
+        lum = torch.einsum("bchw,c->bhw", images[:, :3],
+                           torch.tensor([0.2125, 0.7154, 0.0721], dtype=images.dtype,
+                                        device=images.device))
+    else:
+        lum = images.mean(dim=1)
+    peak = lum.detach().reshape(B, -1).amax(dim=1)
+    mask = ((lum.detach() >= (thr.detach() * peak)[:, None, None]) & (peak > 0)[:, None, None])
+    m = mask[:, None].to(images.dtype)
+    light = images * m
+    pss = _Calibrated.apply(Tt, qt)
+    direct = torch.exp(-Tt)
+    w = (direct / (direct + pss[..., 2])).reshape(B, 1, 1, 1)
+    k = apsf_kernel(Tt, qt, pixel_angle=pa * scale)                       # (B, k, k)
+    src = _block_mean(light, scale)
+    kh = k.shape[-1]
+    spread = _upsample(_Spectrum(src, kh // 2, kh // 2, "reflect").convolve(k[:, None]),
+                       (H, W), scale)
+    return (images * (1.0 - m) + w * light + (1.0 - w) * spread).clamp_min(0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# torchvision-v2-style transforms
+# --------------------------------------------------------------------------------------------
+
+def _torchvision() -> Any:
+    """``(v2, tv_tensors)`` when torchvision imports, else None (any failure counts)."""
+    try:
+        from torchvision import tv_tensors
+        from torchvision.transforms import v2
+    except Exception:  # not installed, or a build that does not match this torch
+        return None
+    return v2, tv_tensors
+
+
+_TV = _torchvision()
+_Base: Any = _TV[0].Transform if _TV is not None else torch.nn.Module
+
+
+def _synthetic_depth(shape: tuple[int, int], like: torch.Tensor) -> torch.Tensor:
+    from .augment import synthetic_depth
+
+    return torch.as_tensor(synthetic_depth(shape), dtype=like.dtype, device=like.device)
+
+
+class _MediumTransform(_Base):
+    """A veil.augment preset drawn per sample and rendered on tensors by veil.torch."""
+
+    _preset = "Fog"
+
+    def __init__(self, *args: Any, p: float = 0.5, seed: int | None = None,
+                 glow_scale: int | str = "auto", **kwargs: Any) -> None:
+        super().__init__()
+        from . import augment
+
+        # the sampler: the NumPy transform's ranges, seeding and medium construction
+        self.sampler = augment._plain_class(self._preset)(*args, p=p, seed=seed, **kwargs)
+        self.glow_scale = glow_scale
+        self.p = self.sampler.p
+
+    def extra_repr(self) -> str:
+        args = self.sampler.get_transform_init_args()
+        return ", ".join(f"{k}={v!r}" for k, v in {"p": self.p, **args}.items())
+
+    # -- the work ----------------------------------------------------------------------------
+    def _draw(self, n: int) -> list[dict[str, Any] | None]:
+        s = self.sampler
+        return [s.get_params() if s.should_apply() else None for _ in range(n)]
+
+    def _render(self, x: torch.Tensor, params: list[dict[str, Any]],
+                depth: torch.Tensor | None) -> torch.Tensor:
+        s = self.sampler
+        C = x.shape[1]
+        media = [s._angled(s._medium(p, C), x.shape[-1]) for p in params]
+        kw = from_media(media, x)
+        if "thickness" in kw:
+            return medium(x, None, glow_scale=self.glow_scale, **kw)
+        if depth is None:
+            if "distance" in params[0]:
+                depth = torch.as_tensor([p["distance"] for p in params], dtype=x.dtype,
+                                        device=x.device)
+            else:
+                depth = _synthetic_depth(tuple(x.shape[-2:]), x)
+        return medium(x, depth, layers=s.layers, glow_scale=self.glow_scale, **kw)
+
+    def _apply(self, img: torch.Tensor, depth: Any = None) -> torch.Tensor:
+        if not isinstance(img, torch.Tensor):
+            raise VeilError(f"expected an image tensor (C, H, W) or (B, C, H, W), got "
+                            f"{type(img).__name__}")
+        single = img.ndim == 3
+        x = img[None] if single else img
+        if x.ndim != 4:
+            raise VeilError(f"image tensors must be (C, H, W) or (B, C, H, W), got shape "
+                            f"{tuple(img.shape)}")
+        integer = not x.is_floating_point()
+        if integer:
+            top = float(torch.iinfo(x.dtype).max)
+            xf = x.to(torch.float32) / top
+        else:
+            xf = x
+        plain = xf.as_subclass(torch.Tensor) if type(xf) is not torch.Tensor else xf
+        params = self._draw(plain.shape[0])
+        idx = [i for i, p in enumerate(params) if p is not None]
+        if not idx:
+            return img
+        d = None
+        if depth is not None:
+            d = _depth_tensor(depth.as_subclass(torch.Tensor) if isinstance(depth, torch.Tensor)
+                              else depth, plain)
+            d = d[idx]
+        sel = plain[idx]
+        res = self._render(sel, [params[i] for i in idx], d)
+        out = plain.clone()
+        out[idx] = res.to(out.dtype)
+        if integer:
+            out = (out * top).round().clamp(0, top).to(x.dtype)
+        out = out[0] if single else out
+        if type(img) is not torch.Tensor:   # a tv_tensors.Image stays an Image
+            out = out.as_subclass(type(img))
+        return out
+
+    # -- calling conventions -----------------------------------------------------------------
+    def _passes(self, inpt: Any) -> bool:
+        if _TV is not None:
+            tvt = _TV[1]
+            if isinstance(inpt, tvt.TVTensor) and not isinstance(inpt, (tvt.Image, tvt.Video)):
+                return True   # masks, boxes, keypoints: geometry is unchanged
+        return not isinstance(inpt, torch.Tensor)
+
+    if _TV is not None:
+        def forward(self, *inputs: Any) -> Any:
+            depth = None
+            if len(inputs) == 1 and isinstance(inputs[0], dict) and "depth" in inputs[0]:
+                sample = dict(inputs[0])
+                depth = sample.pop("depth")
+                self._depth = depth
+                try:
+                    out = super().forward(sample)
+                finally:
+                    self._depth = None
+                out["depth"] = depth
+                return out
+            self._depth = None
+            return super().forward(*inputs)
+
+        def make_params(self, flat_inputs: list[Any]) -> dict[str, Any]:
+            return {}
+
+        def transform(self, inpt: Any, params: dict[str, Any]) -> Any:
+            if self._passes(inpt):
+                return inpt
+            return self._apply(inpt, getattr(self, "_depth", None))
+
+        # torchvision < 0.21 names
+        _get_params = make_params
+        _transform = transform
+    else:
+        def forward(self, *inputs: Any) -> Any:
+            """``t(img)``, ``t(img, target, ...)`` or ``t({"image": ..., "depth": ..., ...})``.
+
+            The first tensor (or the ``"image"`` entry) is transformed; everything else is
+            returned unchanged (torchvision's convention for pure tensors).
+            """
+            if len(inputs) == 1 and isinstance(inputs[0], dict):
+                sample = dict(inputs[0])
+                if "image" not in sample:
+                    raise VeilError("a dict sample needs an 'image' entry")
+                sample["image"] = self._apply(sample["image"], sample.get("depth"))
+                return sample
+            if not inputs:
+                raise VeilError("call the transform with an image tensor")
+            first = self._apply(inputs[0])
+            return first if len(inputs) == 1 else (first, *inputs[1:])
+
+
+def _make(name: str, doc: str) -> type:
+    cls = type(name, (_MediumTransform,), {"_preset": name, "__doc__": doc,
+                                           "__module__": __name__, "__qualname__": name})
+    return cls
+
+
+_TDOC = """{name} on tensors: ``veil.augment.{name}``'s parameters, drawn per sample.
+
+    Accepts the arguments of :class:`veil.augment.{name}` (ranges, ``p``, ``seed``) plus
+    ``glow_scale``; renders with :func:`veil.torch.{fn}` on the input's device. Call it on a
+    ``(C, H, W)`` or ``(B, C, H, W)`` tensor (uint8 or float in [0, 1]; dtype kept), a tuple
+    ``(image, target, ...)`` (only the image changes) or a dict with ``"image"`` (and an
+    optional ``"depth"`` in metres). In a batch each sample draws its own parameters and its
+    own ``p`` decision. With torchvision installed the class is a
+    ``torchvision.transforms.v2.Transform`` (``tv_tensors.Mask``, boxes and keypoints pass
+    through); without it a ``torch.nn.Module`` with the same conventions.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from veil.torch import {name}
+    >>> t = {name}(p=1.0, seed=0)
+    >>> x = torch.rand(2, 3, 32, 32)
+    >>> t(x).shape
+    torch.Size([2, 3, 32, 32])
+    """
+
+Fog = _make("Fog", _TDOC.format(name="Fog", fn="medium"))
+Haze = _make("Haze", _TDOC.format(name="Haze", fn="medium"))
+Mist = _make("Mist", _TDOC.format(name="Mist", fn="medium"))
+RainVeil = _make("RainVeil", _TDOC.format(name="RainVeil", fn="medium"))
+Underwater = _make("Underwater", _TDOC.format(name="Underwater", fn="medium"))
+MistyGlass = _make("MistyGlass", _TDOC.format(name="MistyGlass", fn="medium"))
+LensBlur = _make("LensBlur", _TDOC.format(name="LensBlur", fn="medium"))
+
+
+class NightGlow(_MediumTransform):
+    """NightGlow on tensors: ``veil.augment.NightGlow``'s parameters, drawn per sample.
+
+    Renders with :func:`veil.torch.glow`; otherwise as :class:`Fog` (calling conventions,
+    torchvision / ``nn.Module`` base, per-sample ``p``).
+
+    Examples
+    --------
+    >>> import torch
+    >>> from veil.torch import NightGlow
+    >>> NightGlow(p=1.0, seed=0)(torch.rand(3, 32, 32)).shape
+    torch.Size([3, 32, 32])
+    """
+
+    _preset = "NightGlow"
+
+    def _render(self, x: torch.Tensor, params: list[dict[str, Any]],
+                depth: torch.Tensor | None) -> torch.Tensor:
+        def col(key: str) -> torch.Tensor:
+            return torch.as_tensor([p[key] for p in params], dtype=x.dtype, device=x.device)
+
+        return glow(x, col("T"), col("q"), threshold=col("threshold"),
+                    glow_scale=self.glow_scale,
+                    pixel_angle=self.sampler._pixel_angle(x.shape[-1]))
+
+
+TRANSFORMS = ("Fog", "Haze", "Mist", "RainVeil", "NightGlow", "Underwater", "MistyGlass",
+              "LensBlur")
+HAS_TORCHVISION = _TV is not None
