@@ -228,6 +228,10 @@ class _VeilMixin:
     _extra_args: tuple[str, ...] = ("layers",)
     _uses_depth = True
 
+    def __init__(self, p: float = 0.5) -> None:
+        # validate before the base class does (albumentations raises a pydantic ValueError)
+        super().__init__(p=_validate.check_scalar(p, "p", low=0, high=1))  # type: ignore[call-arg]
+
     def _veil_init(self, *, p: float, seed: int | None, layers: int = 4,
                    distance: Any = None, fast: bool = True, fov: float = _DEFAULT_FOV,
                    **ranges: Any) -> None:
@@ -455,18 +459,11 @@ def _scattered(T: float, q: float) -> float:
     return apsf.energy_weights(T, qc)[1]
 
 
-def _glow_eig(T: float, q: float, pixel_angle: float, shape: tuple[int, int]) -> np.ndarray:
-    """DCT eigenvalues of the glow kernel whose shape is binned near (T, q) (cached)."""
+def _eig_bin(ti: int, qi: int, pixel_angle: float, shape: tuple[int, int]) -> np.ndarray:
     from . import simulate
 
-    global _RANGE
-    if _RANGE is None:
-        _RANGE = _calibrated_range()
+    assert _RANGE is not None
     lo, hi, qlo, qhi = _RANGE
-    Tk = min(max(T, lo), hi)
-    qk = min(max(q, qlo), qhi)
-    ti = round(math.log(Tk) / _T_STEP)
-    qi = round(qk / _Q_STEP)
     key = (ti, qi, pixel_angle, shape)
     hit = _EIG_CACHE.pop(key, None)
     if hit is None:
@@ -479,6 +476,31 @@ def _glow_eig(T: float, q: float, pixel_angle: float, shape: tuple[int, int]) ->
     while len(_EIG_CACHE) > _EIG_CACHE_SIZE:
         _EIG_CACHE.pop(next(iter(_EIG_CACHE)))
     return hit
+
+
+def _glow_eig(T: float, q: float, pixel_angle: float, shape: tuple[int, int]) -> np.ndarray:
+    """DCT eigenvalues of the glow kernel at (T, q), interpolated between cached bins.
+
+    The kernel's shape is taken at the (T, q) clamped to the calibrated grid (the rule of
+    :func:`veil.simulate.medium`); its eigenvalues are interpolated bilinearly between the
+    neighbouring bins (log T in steps of ``_T_STEP``, q in steps of ``_Q_STEP``), whose
+    kernels are built once and cached.
+    """
+    global _RANGE
+    if _RANGE is None:
+        _RANGE = _calibrated_range()
+    lo, hi, qlo, qhi = _RANGE
+    x = math.log(min(max(T, lo), hi)) / _T_STEP
+    y = min(max(q, qlo), qhi) / _Q_STEP
+    t0, q0 = math.floor(x), math.floor(y)
+    a, b = x - t0, y - q0
+    out = np.zeros(shape, np.float32)
+    for ti, wt in ((t0, 1.0 - a), (t0 + 1, a)):
+        for qi, wq in ((q0, 1.0 - b), (q0 + 1, b)):
+            w = wt * wq
+            if w > 1e-7:
+                out += np.float32(w) * _eig_bin(ti, qi, pixel_angle, shape)
+    return out
 
 
 def _block_sum_cols(x: np.ndarray, s: int) -> np.ndarray:
@@ -640,10 +662,10 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
 
     - float32 throughout (the reference works in float64);
     - depth maps constant along rows (the synthetic ground plane) are handled per row;
-    - the glow kernels' *shapes* are taken at binned ``(T, q)`` — ``T`` in 10 % steps
-      (log-spaced), ``q`` in steps of 0.01 — and their DCT eigenvalues cached, so random
-      parameters re-use a few dozen kernels instead of building new ones every call; the
-      scattered *energies* S are exact;
+    - the glow kernels are built on a grid of ``(T, q)`` — ``T`` in 10 % steps (log-spaced),
+      ``q`` in steps of 0.01 — and their DCT eigenvalues cached and interpolated bilinearly,
+      so random parameters re-use a few dozen kernels instead of building new ones every
+      call; the scattered *energies* S are exact;
     - the coarse glow is interpolated back with OpenCV when available.
 
     The measured difference from :func:`veil.simulate.medium` is in ``docs/augment.md`` (and
