@@ -189,6 +189,24 @@ def test_dask_equals_serial_bit_for_bit(images, tmp_path, client):
         assert rec["params"] == batch.image_params(params, 3, key)
 
 
+def test_scheduler_address_and_threads_give_the_same_bytes(images, tmp_path, client):
+    files = sorted(images.rglob("*.png"))[:4]
+    runs = {}
+    for name, sched in (("serial", "serial"), ("tcp", client.scheduler.address),
+                        ("threads", "threads")):
+        r = batch.run("test_blur", files, tmp_path / name, params={"sigma": 1.3},
+                      scheduler=sched, workers=2, progress=False)
+        assert (r.done, r.failed) == (4, 0)
+        runs[name] = {k: v["checksum"] for k, v in batch.read_manifest(r.manifest).items()}
+    assert runs["serial"] == runs["tcp"] == runs["threads"]
+    import dask
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}), \
+            pytest.raises(VeilError, match="cannot connect"):
+        batch.run("test_blur", files, tmp_path / "x", scheduler="tcp://127.0.0.1:1",
+                  progress=False)
+
+
 def test_killed_worker_loses_nothing_and_duplicates_nothing(images, tmp_path, client):
     marker = tmp_path / "killed"
     out = tmp_path / "out"

@@ -442,15 +442,15 @@ def restore_image(image: np.ndarray, **params: Any) -> np.ndarray:
 
     if "medium" in params:
         medium, call = _split_medium(restore.medium, params)
-        result = restore.medium(image, medium, **call)
-        return getattr(result, "image", result)
+        restored: Any = restore.medium(image, medium, **call)
+        return np.asarray(getattr(restored, "image", restored))
     if "T" not in params or "q" not in params:
         raise VeilError("restore needs medium=NAME, or T= and q= (weather); got "
                         + (", ".join(sorted(params)) or "no parameters"))
     params = dict(params)
     params.setdefault("workers", _fft_threads())
-    result = restore.unweather(image, params.pop("T"), params.pop("q"), **params)
-    return getattr(result, "image", result)
+    result: Any = restore.unweather(image, params.pop("T"), params.pop("q"), **params)
+    return np.asarray(getattr(result, "image", result))
 
 
 def describe_images(images: Sequence[np.ndarray] | np.ndarray, *, family: str = "central",
@@ -905,8 +905,10 @@ def _executor(scheduler: Any, workers: int | None) -> _Serial | _Dask:
         raise VeilError(f"scheduler must be None, 'serial', 'threads', 'processes', "
                         f"'tcp://HOST:PORT' or a distributed.Client, got {scheduler!r}")
     if isinstance(scheduler, str) and "://" in scheduler:
+        import dask
+
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout=dask.config.get("distributed.comm.timeouts.connect"))
         except Exception as exc:
             raise VeilError(f"scheduler={scheduler!r}: cannot connect to a Dask scheduler "
                             f"there ({_error_text(exc)})") from None
@@ -1134,7 +1136,7 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
                         if rec["status"] == "done":
                             done += 1
                         else:
-                            failures.append((rec["input"], rec["error"]))
+                            failures.append((str(rec["input"]), str(rec["error"])))
                     bar.update(len(recs))
             finally:
                 bar.close()
@@ -1346,7 +1348,7 @@ class _ChunkFile:
 
             return contextlib.nullcontext(zarr.open_array(self.path, mode=mode))
         if self.kind == "npy":
-            return contextlib.nullcontext(np.load(self.path, mmap_mode=mode))
+            return contextlib.nullcontext(np.load(self.path, mmap_mode=mode))  # type: ignore[arg-type]
         import tifffile
         import zarr
 
