@@ -120,7 +120,8 @@ def test_dark_channel_airlight_and_dtype():
 
 
 def test_restore_with_true_medium_and_depth_recovers_simulation():
-    # noiseless: the inverse of the same forward model; stated bound 50 dB (measured ~80 dB)
+    # noiseless: the inverse of the same forward model; stated bound 50 dB (measured: 57 dB
+    # with 0 Richardson iterations, 97 dB with the default 1, 127 dB with 2)
     image, depth = data.motorcycle(as_float=True, fill_invalid=True)
     img = image[200:296, 300:428]
     z = depth[200:296, 300:428]

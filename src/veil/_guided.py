@@ -16,13 +16,18 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["guided_filter"]
+__all__ = ["auto_subsample", "guided_filter"]
 
 
 def _box(x: np.ndarray, r: int) -> np.ndarray:
     # Mean over a (2r+1)^2 window; 'nearest' borders keep the mean of a constant exact.
     size = (2 * r + 1, 2 * r + 1) + (1,) * (x.ndim - 2)
     return ndimage.uniform_filter(x, size=size, mode="nearest")
+
+
+def auto_subsample(shape: tuple[int, int], radius: int) -> int:
+    """Subsampling of the fast guided filter: 1 up to 2^17 pixels, else min(4, radius // 8)."""
+    return 1 if shape[0] * shape[1] <= 2 ** 17 else max(1, min(4, radius // 8))
 
 
 def _down(x: np.ndarray, s: int) -> np.ndarray:

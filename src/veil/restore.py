@@ -462,7 +462,9 @@ class MediumRestoration:
 
 def _guided_subsample(subsample: Any, shape: tuple[int, int], radius: int) -> int:
     if subsample == "auto" or subsample is None:
-        return 1 if shape[0] * shape[1] <= 2 ** 17 else max(1, min(4, radius // 8))
+        from ._guided import auto_subsample
+
+        return auto_subsample(shape, radius)
     return _validate.check_int(subsample, "subsample", minimum=1)
 
 
@@ -658,11 +660,12 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     nodes = _layer_nodes(ell, layers)
     G = _Glow(ell, (h, w), nodes[:, None] * beta[None, :], nodes, q, model, pixel_angle, scale,
               glow_limit)
-    y = (y + G.apply(np.broadcast_to(amb.astype(np.float32), (h, w, nch)))) / ill
+    wbar = G.layer_stack(np.ones((h, w), np.float32))  # coarse layer weights (K, Hc, Wc)
+    # G applied to the constant ambient: its layer stacks are L_c · wbar (no full-size pass)
+    y = (y + G.apply_stacks([np.float32(a) * wbar for a in amb])) / ill
     tk = np.maximum(np.exp(-nodes[:, None] * beta[None, :]), t0)[:, :, None, None]  # (K,C,1,1)
     E = G.eig  # (K, C, Hc, Wc) = S λ
     mu = -E / (tk * np.maximum(tk + E, 0.5 * tk))
-    wbar = G.layer_stack(np.ones((h, w), np.float32))  # coarse layer weights (K, Hc, Wc)
 
     def precondition(r: np.ndarray) -> np.ndarray:
         from .simulate import _downsample
@@ -691,7 +694,7 @@ def medium(
     camera: Any = None,
     ambient: Any = None,
     layers: int = 8,
-    iterations: int = 2,
+    iterations: int = 1,
     t0: float = 0.05,
     deconvolve: bool = True,
     patch: int = 15,
@@ -739,8 +742,9 @@ def medium(
         The ambient colour; "estimate" ignores the medium's.
     layers : int, default 8
         Depth layers of the glow operator (as in :func:`veil.simulate.medium`).
-    iterations : int, default 2
-        Richardson refinement steps (0: the layered inverse only).
+    iterations : int, default 1
+        Richardson refinement steps (0: the layered inverse only). Noiseless, on the
+        motorcycle crop of the tests: 57 dB with 0, 97 dB with 1, 127 dB with 2.
     t0 : float, default 0.05
         Floor of t in the division (noise amplification ≤ 1/t0); pixels with t < t0 are
         only partly restored.

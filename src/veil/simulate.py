@@ -990,13 +990,16 @@ class _Glow:
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """``Σ_k S_k h_k * (W_k x)`` for ``x`` (H, W, C): each source spreads by its layer."""
+        return self.apply_stacks([self.layer_stack(x[..., c]) for c in range(x.shape[-1])])
+
+    def apply_stacks(self, stacks: list[np.ndarray]) -> np.ndarray:
+        """The glow from per-channel coarse layer stacks (K, Hc, Wc) (see layer_stack)."""
         from scipy import fft as sfft
 
-        nch = x.shape[-1]
+        nch = len(stacks)
         acc = np.empty((*self.coarse, nch), np.float32)
         for c in range(nch):
-            spec = sfft.dctn(self.layer_stack(x[..., c]), type=2, axes=(1, 2), norm="ortho",
-                             workers=-1, overwrite_x=True)
+            spec = sfft.dctn(stacks[c], type=2, axes=(1, 2), norm="ortho", workers=-1)
             acc[..., c] = np.einsum("kij,kij->ij", spec, self.eig[:, c])
         return _upsample(_idct2(acc), self.shape, self.scale)
 
@@ -1009,6 +1012,7 @@ def medium(
     layers: int = 8,
     camera: Any = None,
     glow_scale: int | str = "auto",
+    precision: str = "auto",
     channel_axis: int | None = -1,
 ) -> np.ndarray:
     r"""Render a participating medium with depth on a clear image (SPEC §5, thesis ch. 3).
@@ -1016,8 +1020,8 @@ def medium(
     Per colour channel c, with ℓ the distance along the ray (metres), the direct optical
     thickness ``T_c = β_c ℓ``, ``t_c = exp(−T_c)``, the backscatter transmission
     ``t^B_c = exp(−β^B_c ℓ)``, the scattered fraction ``S_c = scattered_fraction(T_c, q)``
-    and glow kernel ``h_{T_c, q}`` of :mod:`veil.apsf`, illumination ``ι_c`` and ambient
-    ``L_c``:
+    (capped: ``min(S, glow_limit · t_c)``, see :class:`veil.media.Medium`) and glow kernel
+    ``h_{T_c, q}`` of :mod:`veil.apsf`, illumination ``ι_c`` and ambient ``L_c``:
 
     .. math::
 
@@ -1063,8 +1067,12 @@ def medium(
         ``ℓ = depth``.
     glow_scale : int or "auto", default "auto"
         The glow is computed on a grid this many times coarser (block means, kernels at the
-        coarse pixel angle) and interpolated back: "auto" keeps small images at full
-        resolution and uses 4 for 1080p.
+        coarse pixel angle) and interpolated back: "auto" keeps images up to 2^15 pixels at
+        full resolution and uses 4 for 741×500, 8 for 1080p (measured error in
+        docs/media.md: mean 2e-4, max 2e-3 at 8).
+    precision : {"auto", "single", "double"}, default "auto"
+        Arithmetic of the per-pixel terms: "auto" is float64 up to 2^20 pixels and float32
+        above (relative error ~1e-7, twice less memory traffic). The glow is always float32.
     channel_axis : int or None, default -1
         Colour axis of a 3-D image.
 
@@ -1116,6 +1124,7 @@ def medium(
     f = arr[..., None] if gray else arr
     h, w, nch = f.shape
     layers = _validate.check_int(layers, "layers", minimum=1)
+    _validate.check_choice(precision, "precision", ("auto", "single", "double"))
     p = _medium_channels(med, nch)
     scale = _check_scale(glow_scale, (h, w))
     if med.magnification != 1.0:
@@ -1139,7 +1148,9 @@ def medium(
         if med.magnification != 1.0 and np.ndim(z) == 2:
             z = _zoom_about(np.asarray(z), med.magnification, centre, order=0)
         ell = _ray_length(z, (h, w), camera, med.magnification)
-        out = _medium_depth(f, med, p, ell, layers, scale)
+        work = np.float64 if (precision == "double" or (
+            precision == "auto" and h * w <= 2 ** 20)) else np.float32
+        out = _medium_depth(f.astype(work, copy=False), med, p, ell, layers, scale, work)
     out = np.maximum(out, 0.0)
     if gray:
         out = out[..., 0]
@@ -1147,17 +1158,17 @@ def medium(
 
 
 def _medium_depth(f: np.ndarray, med: Any, p: dict, ell: np.ndarray | float, layers: int,
-                  scale: int) -> np.ndarray:
+                  scale: int, work: type = np.float64) -> np.ndarray:
     h, w, nch = f.shape
     beta, beta_b, amb, ill = p["beta"], p["beta_b"], p["ambient"], p["illum"]
     ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), (h, w))
     sky = ~np.isfinite(ell_map)
     any_sky = bool(sky.any())
-    ell_safe = np.where(sky, 0.0, ell_map) if any_sky else ell_map
-    out = np.empty((h, w, nch))
+    ell_safe = (np.where(sky, 0.0, ell_map) if any_sky else ell_map).astype(work, copy=False)
+    out = np.empty((h, w, nch), work)
     contrast = np.empty((h, w, nch), np.float32)
     for c in range(nch):
-        t = np.exp(ell_safe * -beta[c])  # direct transmission
+        t = np.exp(ell_safe * work(-beta[c]))  # direct transmission
         t_b = t if beta_b[c] == beta[c] else np.exp(ell_safe * -beta_b[c])
         fc = f[..., c]
         out[..., c] = ill[c] * t * fc + amb[c] * (1.0 - t_b)
@@ -1244,7 +1255,8 @@ def single_scattering(
     camera : (fx, fy, cx, cy), optional
         Intrinsics for the ray length; without them ℓ = depth.
     guided : bool, default True
-        Refine t with a guided filter (colour guide R).
+        Refine t with a guided filter (colour guide R; the fast, subsampled variant above
+        2^17 pixels).
     radius : int, default 20
         Guided-filter radius in pixels (our default; the paper works at 2048×1024).
     eps : float, default 1e-3
@@ -1283,7 +1295,7 @@ def single_scattering(
     >>> round(float(out[0, 0, 0]), 4)   # 0.2 e^-1 + 0.9 (1 - e^-1)
     0.6425
     """
-    from ._guided import guided_filter
+    from ._guided import auto_subsample, guided_filter
 
     arr = _check_image(image, channel_axis)
     gray = arr.ndim == 2
@@ -1313,7 +1325,8 @@ def single_scattering(
     t = np.where(np.isfinite(ell)[..., None], t, 0.0)
     if guided and np.ptp(t) > 0:
         guide = f if nch == 3 else f.mean(axis=-1)
-        t = np.stack([guided_filter(guide, t[..., c], radius, eps)
+        sub = auto_subsample((h, w), radius)
+        t = np.stack([guided_filter(guide, t[..., c], radius, eps, subsample=sub)
                       for c in range(t.shape[-1])], axis=-1)
         t = np.clip(t, 0.0, 1.0)
     out = f * t + amb * (1.0 - t)
