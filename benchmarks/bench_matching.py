@@ -67,7 +67,9 @@ def run(repeats: int = 5) -> dict:
     queries = db_imgs[pick] * rng.uniform(0.5, 2.0, (1000, 1, 1))
     t_desc, qf = median_time(lambda: describe(queries, desc), repeats)
     t_match, (idx, _) = median_time(lambda: match(qf, db, 1, descriptor=desc), repeats)
-    acc = float(np.mean(idx[:, 0] == pick))
+    # a hit: the query's own crop, or a pixel-identical one (flat regions repeat)
+    same = np.all(db_imgs[idx[:, 0]] == db_imgs[pick], axis=(1, 2))
+    acc = float(np.mean((idx[:, 0] == pick) | same))
     t_match5, _ = median_time(lambda: match(qf, db, 5, descriptor=desc), repeats)
     timing = experiments.k_vs_c_timing(repeats=max(repeats, 7))
     return {"describe_1000": t_desc, "match_1000x10000": t_match, "match_top5": t_match5,
@@ -93,8 +95,8 @@ def markdown(res: dict) -> str:
         f"| **describe + match (target < 1 s)** | "
         f"**{res['describe_1000'] + res['match_1000x10000']:.3f}** |",
         "",
-        f"The 1000 queries (contrast-changed database crops) retrieve their own crop with "
-        f"top-1 = {100 * res['top1']:.1f} %.",
+        f"The 1000 queries (contrast-changed database crops) retrieve their own crop (or a "
+        f"pixel-identical one) with top-1 = {100 * res['top1']:.1f} %.",
         "",
         "### k against Flusser's C: compute time (thesis: 0.047 s for k, 31 s for C)",
         "",
@@ -107,13 +109,20 @@ def markdown(res: dict) -> str:
         th = "—" if np.isnan(r.thesis_seconds) else f"{r.thesis_seconds:g}"
         lines.append(f"| {r.family} | {r.orders} | {r.seconds:.4f} | {th} |")
     t = res["timing"].set_index("family")["seconds"]
+    ratio = t["blur"] / t["mellin"]
+    if ratio > 1.25:
+        cost = f"k is cheaper than C here by {ratio:.1f}×, not by orders of magnitude"
+    elif ratio >= 0.8:
+        cost = "k and C cost about the same here"
+    else:
+        cost = f"C is even cheaper than k here ({1 / ratio:.1f}×)"
     lines += [
         "",
         f"In veil every family is one pass of moments (two matrix products) plus a small "
-        f"recursion on the moment table, so C costs {t['blur'] / t['mellin']:.1f}× the time of "
-        "k, not the ~660× of the thesis (0.047 s against 31 s): the thesis's gap came from its "
-        "implementation of C, not from the invariant. The claim that k is *cheaper* holds only "
-        "weakly here; the claim that it is *orders of magnitude* cheaper does not.",
+        f"recursion on the moment table, so C costs {ratio:.1f}× the time of k, not the ~660× "
+        "of the thesis (0.047 s against 31 s): the thesis's gap came from its implementation "
+        f"of C, not from the invariant; {cost}. (Absolute times depend on the machine's load; "
+        "the ratio is the meaningful number.)",
         END,
     ]
     return "\n".join(lines)

@@ -365,10 +365,10 @@ register_degradation("stretching", _stretching, (1.1, 1.25, 1.5),
 register_degradation("rotation", _rotation, (math.pi / 18, math.pi / 6, math.pi / 3),
                      description="rotation by ±s radians (10°, 30°, 60°) about the centre",
                      exact_for=("complex", "hu"))
-register_degradation("gaussian_blur", _gaussian, (1.0, 2.0, 3.0),
+register_degradation("gaussian_blur", _gaussian, (1.0, 3.0, 8.0),
                      description="Gaussian blur of standard deviation s pixels",
                      exact_for=("blur", "blur_ratio", "blur_combined"))
-register_degradation("pillbox_blur", _pillbox, (2.0, 4.0, 6.0),
+register_degradation("pillbox_blur", _pillbox, (2.0, 5.0, 10.0),
                      description="uniform-disk (defocus) blur of radius s pixels",
                      exact_for=("blur", "blur_ratio", "blur_combined"))
 register_degradation("noise", _noise, (0.005, 0.0125, 0.025),
