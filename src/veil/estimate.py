@@ -362,7 +362,14 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm) -> PairEstimate:
     scored = sorted((float(np.sum(res_of(li, lj) ** 2)), i, j)
                     for i, li in enumerate(lams) for j, lj in enumerate(lams) if i != j)
     starts = [np.array([*grid[i], *grid[j]]) for _, i, j in scored[:3]]
-    res = _solve(resid, starts, lo, hi)
+    res = _solve(resid, starts[:1], lo, hi)
+    # The other grid starts only when the first fit is not at the noise level or hits a bound
+    # (each fit costs ~70 kernel builds).
+    at_edge = np.any(np.isclose(res.x, lo, atol=1e-3 * (hi - lo))
+                     | np.isclose(res.x, hi, atol=1e-3 * (hi - lo)))
+    if np.sqrt(2 * res.cost / n) > 1.3 or at_edge:
+        other = _solve(resid, starts[1:], lo, hi)
+        res = other if other.cost < res.cost else res
     se, ok, reason = _uncertainty(res, n)
     rms = float(np.sqrt(2 * res.cost / n))
     edge = np.isclose(res.x, lo, rtol=0, atol=1e-3 * (hi - lo)) | np.isclose(

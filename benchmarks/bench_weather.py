@@ -1,0 +1,125 @@
+"""Time veil.simulate.weather and veil.restore.deconvolve on 1080p RGB beside peers.
+
+- ``simulate.weather`` on a 1920×1080 RGB uint8 image with a kernel of radius >= 64 px
+  (target <= 150 ms), warm (kernel and its spectrum cached, as for video frames or batches)
+  and cold (first call: kernel built, eigenvalues computed); also the default 1 mrad/px glow.
+- ``restore.deconvolve`` (Wiener, automatic balance), same image (target <= 300 ms).
+- Peers on the same image: albumentations ``RandomFog`` and imagecorruptions ``fog``
+  (imagecorruptions needs ``np.float_`` under NumPy 2: patched here, never in the library).
+
+Medians of several runs; the machine is shared, so the spread is printed too. The markdown
+table replaces the block between the bench-weather markers of docs/weather.md.
+
+Usage::
+
+    python benchmarks/bench_weather.py [--repeats 7]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+np.float_ = np.float64  # type: ignore[attr-defined]  # noqa: NPY201 - imagecorruptions, benchmark only
+
+from veil import restore, simulate  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "weather.md"
+START, END = "<!-- bench-weather:start -->", "<!-- bench-weather:end -->"
+
+
+def timeit(fn, repeats: int) -> tuple[float, float, float]:
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)), float(np.min(ts)), float(np.max(ts))
+
+
+def test_image() -> np.ndarray:
+    from skimage import data, transform
+
+    img = transform.resize(data.astronaut(), (1080, 1920), anti_aliasing=True)
+    return (img * 255).round().astype(np.uint8)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args(argv)
+    img = test_image()
+    rows = []
+    T, q = 2.0, 0.875  # fog
+
+    # Radius >= 64 px: 0.005 rad/px puts the 40° glow cone at ~140 px radius.
+    for pa in (0.005, 0.001):
+        k = simulate.weather_kernel(T, q, pixel_angle=pa)
+        simulate._apsf_kernel.cache_clear()
+        simulate._SPECTRUM_CACHE.clear()
+        t0 = time.perf_counter()
+        simulate.weather(img, T, q, pixel_angle=pa)
+        cold = time.perf_counter() - t0
+        med, lo, hi = timeit(lambda pa=pa: simulate.weather(img, T, q, pixel_angle=pa),
+                             args.repeats)
+        rows.append((f"veil simulate.weather, fog T=2, {pa:g} rad/px (kernel "
+                     f"{k.shape[0]}×{k.shape[1]}, radius {k.shape[0] // 2})", med, lo, hi,
+                     f"cold first call {cold * 1e3:.0f} ms"))
+
+    k = simulate.weather_kernel(T, q, pixel_angle=0.005)
+    foggy = simulate.weather(img, T, q, pixel_angle=0.005)
+    # deconvolve: the kernel spectrum is cached after the first call, as in weather().
+    restore.deconvolve(foggy, k)
+    med, lo, hi = timeit(lambda: restore.deconvolve(foggy, k), args.repeats)
+    rows.append((f"veil restore.deconvolve, Wiener auto (kernel {k.shape[0]}², same image)",
+                 med, lo, hi, ""))
+    med, lo, hi = timeit(lambda: simulate.convolve(img, k), args.repeats)
+    rows.append(("veil simulate.convolve (float64 output), same kernel", med, lo, hi, ""))
+
+    try:
+        import albumentations as A
+
+        fog = A.RandomFog(fog_coef_range=(0.3, 0.3), alpha_coef=0.08, p=1.0)
+        fog(image=img)
+        med, lo, hi = timeit(lambda: fog(image=img), args.repeats)
+        rows.append(("albumentations RandomFog (fog_coef 0.3)", med, lo, hi, "peer"))
+    except Exception as exc:  # a peer's API change must not stop the benchmark
+        rows.append((f"albumentations RandomFog: failed ({exc})", np.nan, np.nan, np.nan, ""))
+    try:
+        from imagecorruptions import corrupt
+
+        corrupt(img, corruption_name="fog", severity=3)
+        med, lo, hi = timeit(lambda: corrupt(img, corruption_name="fog", severity=3),
+                             args.repeats)
+        rows.append(("imagecorruptions fog (severity 3)", med, lo, hi, "peer"))
+    except Exception as exc:
+        rows.append((f"imagecorruptions fog: failed ({exc})", np.nan, np.nan, np.nan, ""))
+
+    load = os.getloadavg()[0]
+    lines = [f"1920×1080 RGB uint8 (`skimage.data.astronaut` resized), {args.repeats} runs, "
+             f"median [min–max] in ms; shared 2-core machine, load average {load:.1f} at the "
+             f"end of the run ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}). Warm = "
+             "kernel and spectrum cached (repeated frames); the cold first call is noted.",
+             "", "| operation | median ms | min–max ms | note |", "|---|---|---|---|"]
+    for name, med, lo, hi, note in rows:
+        lines.append(f"| {name} | {med * 1e3:.0f} | {lo * 1e3:.0f}–{hi * 1e3:.0f} | {note} |")
+    block = "\n".join(lines)
+    print(block)
+    if DOC.exists():
+        text = DOC.read_text()
+        if START in text and END in text:
+            head, rest = text.split(START, 1)
+            tail = rest.split(END, 1)[1]
+            DOC.write_text(f"{head}{START}\n{block}\n{END}{tail}")
+            print(f"updated {DOC}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,333 @@
+"""Write docs/weather.md: estimation, restoration and weather-invariant matching (SPEC §4 apps).
+
+Stages (each caches its table in ``benchmarks/out/`` so the page can be rebuilt quickly):
+
+1. ``estimation`` — :func:`veil.estimate.from_pair` (Fourier and thesis-Mellin) on pairs made
+   from bundled images under the WEATHER presets, at 40 and 30 dB SNR.
+2. ``restoration`` — :func:`veil.restore.deconvolve` (Wiener, Tikhonov, Richardson–Lucy) vs
+   :func:`skimage.restoration.wiener` and :func:`skimage.restoration.richardson_lucy` given the
+   same kernel: PSNR / SSIM.
+3. ``invariance`` — the weather rows of :func:`veil.experiments.invariance_report`
+   (degradations from :mod:`veil._weather_degradations`).
+
+The block between ``<!-- bench-weather:start -->`` and ``<!-- bench-weather:end -->`` is kept
+(written by ``benchmarks/bench_weather.py``).
+
+Usage::
+
+    python benchmarks/weather_report.py [--stages estimation,restoration,invariance]
+                                        [--size 160] [--reuse]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from veil import estimate, experiments, restore, simulate
+from veil.apsf import WEATHER, calibration_table
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "weather.md"
+OUT = ROOT / "benchmarks" / "out"
+START, END = "<!-- bench-weather:start -->", "<!-- bench-weather:end -->"
+IMAGES = ("moon", "camera", "coins", "astronaut", "coffee", "chelsea", "rocket", "clock",
+          "brick", "cell")
+PA = 0.02  # radians per pixel (see veil._weather_degradations.DEFAULT_PIXEL_ANGLE)
+
+
+def presets() -> dict[str, float]:
+    cal = calibration_table()
+    lo, hi = min(cal["q"]), max(cal["q"])
+    return {n: w.q for n, w in WEATHER.items() if lo <= w.q <= hi}
+
+
+def add_noise(g: np.ndarray, snr_db: float, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    sigma = float(g.std()) / 10 ** (snr_db / 20)
+    return np.clip(g + rng.normal(0, sigma, g.shape), 0, None), sigma
+
+
+def stage_estimation(size: int, seed: int = 0) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    imgs = experiments.bundled_images(IMAGES, size=size)
+    pre = presets()
+    names = list(pre)
+    rows = []
+    for snr in (40.0, 30.0):
+        for img_name, f in imgs.items():
+            for p1 in names:
+                p2 = names[int(rng.integers(len(names)))]
+                q1 = float(np.clip(pre[p1] + rng.uniform(-0.02, 0.02), 0.7, 0.95))
+                q2 = float(np.clip(pre[p2] + rng.uniform(-0.02, 0.02), 0.7, 0.95))
+                T1 = float(rng.uniform(1.2, 6.0))
+                T2 = float(rng.uniform(1.2, 6.0))
+                if abs(T1 - T2) < 0.5:
+                    T2 = T1 + 0.5 if T1 < 5.5 else T1 - 0.5
+                g1, _ = add_noise(simulate.weather(f, T1, q1, pixel_angle=PA,
+                                                   precision="double"), snr, rng)
+                g2, _ = add_noise(simulate.weather(f, T2, q2, pixel_angle=PA,
+                                                   precision="double"), snr, rng)
+                for method in ("fourier", "mellin"):
+                    t0 = time.perf_counter()
+                    try:
+                        e = estimate.from_pair(g1, g2, pixel_angle=PA, method=method)
+                        vals = (e.T1, e.q1, e.T2, e.q2, e.determined, e.reason)
+                    except Exception as exc:
+                        vals = (np.nan, np.nan, np.nan, np.nan, False, repr(exc))
+                    rows.append(dict(snr_db=snr, image=img_name, preset1=p1, preset2=p2,
+                                     method=method, T1=T1, q1=q1, T2=T2, q2=q2,
+                                     T1_hat=vals[0], q1_hat=vals[1], T2_hat=vals[2],
+                                     q2_hat=vals[3], determined=vals[4], reason=vals[5],
+                                     seconds=time.perf_counter() - t0))
+                print(f"estimation {snr:g} dB {img_name} {p1}/{p2}", file=sys.stderr)
+    return pd.DataFrame(rows)
+
+
+def stage_restoration(size: int, seed: int = 1) -> pd.DataFrame:
+    from skimage import metrics
+    from skimage import restoration as skr
+
+    rng = np.random.default_rng(seed)
+    imgs = experiments.bundled_images(IMAGES[:8], size=size)
+    rows = []
+    restore_presets = {n: q for n, q in presets().items() if n in ("haze", "fog")}
+    for img_name, f in imgs.items():
+        for preset, q in restore_presets.items():
+            for T in (2.0, 4.0):
+                k = simulate.weather_kernel(T, q, pixel_angle=PA)
+                g, sigma = add_noise(simulate.weather(f, T, q, pixel_angle=PA,
+                                                      precision="double"), 40.0, rng)
+                var = float(g.var())
+                cands = {
+                    "degraded": g,
+                    "veil wiener (auto)": restore.deconvolve(g, k, method="wiener"),
+                    "veil tikhonov (GCV)": restore.deconvolve(g, k, method="tikhonov"),
+                    "veil richardson_lucy": restore.deconvolve(g, k, method="richardson_lucy"),
+                    "skimage wiener": skr.wiener(g, k, balance=sigma**2 / var),
+                    "skimage richardson_lucy": skr.richardson_lucy(g, k, num_iter=30,
+                                                                    clip=False),
+                }
+                for name, r in cands.items():
+                    r = np.clip(r, 0, 1)
+                    rows.append(dict(image=img_name, preset=preset, T=T, method=name,
+                                     psnr=metrics.peak_signal_noise_ratio(f, r, data_range=1.0),
+                                     ssim=metrics.structural_similarity(f, r, data_range=1.0)))
+            print(f"restoration {img_name} {preset}", file=sys.stderr)
+    return pd.DataFrame(rows)
+
+
+def stage_invariance(size: int, repeats: int) -> pd.DataFrame:
+    from veil import _weather_degradations as wd
+
+    added, _ = wd.register(pixel_angle=PA)
+    imgs = experiments.bundled_images(IMAGES, size=size)
+    return experiments.invariance_report(images=imgs, degradations=added, repeats=repeats,
+                                         seed=0)
+
+
+def fmt(x: float, digits: int = 1) -> str:
+    return "—" if not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def estimation_md(df: pd.DataFrame) -> str:
+    lines = ["| SNR | method | pairs | determined | median abs(ΔT)/T | 90th pct abs(ΔT)/T | "
+             "median abs(Δq) | 90th pct abs(Δq) | median s / pair |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for (snr, method), g in df.groupby(["snr_db", "method"], sort=False):
+        rt = np.concatenate([np.abs(g.T1_hat - g.T1) / g.T1, np.abs(g.T2_hat - g.T2) / g.T2])
+        dq = np.concatenate([np.abs(g.q1_hat - g.q1), np.abs(g.q2_hat - g.q2)])
+        rt = np.where(np.isfinite(rt), rt, np.inf)
+        dq = np.where(np.isfinite(dq), dq, np.inf)
+        lines.append(f"| {snr:g} dB | {method} | {len(g)} | {100 * g.determined.mean():.0f} % | "
+                     f"{100 * np.median(rt):.1f} % | {100 * np.quantile(rt, 0.9):.1f} % | "
+                     f"{np.median(dq):.3f} | {np.quantile(dq, 0.9):.3f} | "
+                     f"{g.seconds.median():.2f} |")
+    det = df[(df.method == "fourier") & df.determined]
+    if len(det):
+        rt = np.concatenate([np.abs(det.T1_hat - det.T1) / det.T1,
+                             np.abs(det.T2_hat - det.T2) / det.T2])
+        dq = np.concatenate([np.abs(det.q1_hat - det.q1), np.abs(det.q2_hat - det.q2)])
+        lines.append("")
+        lines.append(f"Fourier, only the pairs it reports as determined ({len(det)}): median "
+                     f"abs(ΔT)/T {100 * np.median(rt):.1f} %, median abs(Δq) "
+                     f"{np.median(dq):.3f}.")
+    return "\n".join(lines)
+
+
+def restoration_md(df: pd.DataFrame) -> str:
+    order = list(dict.fromkeys(df.method))
+    base = df[df.method == "degraded"].set_index(["image", "preset", "T"])
+    lines = ["| T | method | median PSNR (dB) | median PSNR gain (dB) | median SSIM | "
+             "median SSIM gain |", "|---|---|---|---|---|---|"]
+    for T, gT in df.groupby("T"):
+        for m in order:
+            g = gT[gT.method == m].set_index(["image", "preset", "T"])
+            gain = g.psnr - base.psnr.loc[g.index]
+            sgain = g.ssim - base.ssim.loc[g.index]
+            lines.append(f"| {T:g} | {m} | {g.psnr.median():.2f} | {gain.median():+.2f} | "
+                         f"{g.ssim.median():.3f} | {sgain.median():+.3f} |")
+    return "\n".join(lines)
+
+
+def invariance_md(df: pd.DataFrame) -> str:
+    lines = ["| degradation | T | " + " | ".join(dict.fromkeys(df.family)) + " |"]
+    fams = list(dict.fromkeys(df.family))
+    lines.append("|---|---|" + "---|" * len(fams))
+    for (deg, s), g in df.groupby(["degradation", "strength"], sort=False):
+        cells = []
+        for fam in fams:
+            r = g[g.family == fam]
+            if not len(r):
+                cells.append("—")
+                continue
+            r = r.iloc[0]
+            cells.append(f"{100 * r.top1:.0f} % / {fmt(100 * r.median_rel_deviation, 1)}")
+        lines.append(f"| {deg} | {s:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def page(est: pd.DataFrame | None, rest: pd.DataFrame | None, inv: pd.DataFrame | None,
+         bench_block: str, meta: dict[str, str]) -> str:
+    pre = presets()
+    skipped = [n for n in WEATHER if n not in pre]
+    parts = [
+        "# Weather: simulation, two-image estimation, restoration, invariant matching",
+        "",
+        "*Written by `benchmarks/weather_report.py` "
+        f"({meta.get('date', '')}; {meta.get('cmd', '')}); timings by "
+        "`benchmarks/bench_weather.py`. Every number below was measured on this project's "
+        "shared 2-core machine; none is copied from the thesis.*",
+        "",
+        "## What the functions do (SPEC §4, applications)",
+        "",
+        "- `veil.simulate.weather(image, T, q)` — `g = f * h`, with `h` the energy-conserving "
+        "image-formation kernel of `veil.apsf.kernel(..., include_direct=True)`: the unscattered "
+        "`e^{-T}` part as a delta, the scattered part as the calibrated glow. Reflect borders "
+        "(half-sample symmetric): with a symmetric kernel summing to one, the mean brightness "
+        "is unchanged exactly (tested). Kernels are large (the 40° glow cone: ~1300 px at the "
+        "default 1 mrad/px), so large kernels go through the exact DCT path: for reflect "
+        "borders and a kernel symmetric about both axes the orthonormal DCT-II diagonalizes "
+        "the convolution (Martucci 1994) — no padding, one real transform pair over all "
+        "channels in float32.",
+        "- `veil.simulate.glow(image, T, q, lights=...)` — only the lights are spread: "
+        "`out = image·(1 − M) + (gain·L) * h`; the lights' energy is conserved (`gain=1`).",
+        "- `veil.simulate.convolve` — direct (separable by SVD test), padded rFFT (any mode, "
+        "any kernel), exact DCT; `auto` picks by a cost model; all agree (tests: 1e-11 in "
+        "double, 1e-5 in single precision).",
+        "- `veil.estimate.from_pair(g1, g2)` — see below.",
+        "- `veil.restore.deconvolve` / `unweather` — Wiener (signal power estimated from the "
+        "image's radial power spectrum minus the noise), Tikhonov (Laplacian, α by GCV), "
+        "Richardson–Lucy (stopped at the noise level); all in the DCT basis that matches the "
+        "reflect-border blur model; noise σ from the wavelet (Haar HH) median absolute "
+        "deviation.",
+        "",
+        f"Presets: the calibrated APSF covers q in [{min(calibration_table()['q']):g}, "
+        f"{max(calibration_table()['q']):g}] and T in [{min(calibration_table()['T']):g}, "
+        f"{max(calibration_table()['T']):g}], so the measurements use "
+        + ", ".join(f"{n} (q = {q:g})" for n, q in pre.items())
+        + (f"; {', '.join(skipped)} (q outside that range) cannot be rendered with the "
+           "energy-conserving kernel and are not measured." if skipped else "."),
+        f"Pixel angle of all measurements: {PA:g} rad/px (a wide lens on images of "
+        f"~{meta.get('size', '')} px; the default 1 mrad/px would need kernels ten times wider "
+        "than these images).",
+        "",
+        "## Two-image estimation (SPEC §4 app. 2)",
+        "",
+        "Model: `g_i = f * h_i`, f unknown. In the DCT basis (reflect borders, symmetric "
+        "kernels) `G_i = λ_i F` exactly. The Fourier estimator minimizes the profile "
+        "likelihood with F as a nuisance: for every coefficient "
+        "`r = (λ2 G1 − λ1 G2) / sqrt(λ2² σ1² + λ1² σ2²)`, unit white noise at the true "
+        "kernels, with `scipy.optimize.least_squares` over (T1, q1, T2, q2) from the best "
+        "points of a 5 × 3 grid of kernels; standard errors from `s² (JᵀJ)⁻¹`. "
+        "Identifiability: the data fix only `λ1/λ2`; identical conditions (difference at the "
+        "noise level) give `determined=False`, as do a (near-)singular Jacobian, an estimate "
+        "on the edge of the search range and a poor fit (RMS residual > 3 noise units). The "
+        "Mellin variant fits the thesis's `M(g1)/M(g2) = M(h1)/M(h2)` (thesis eq. 1.3), which "
+        "holds for Mellin convolution, not ordinary convolution.",
+        "",
+        "Pairs: each bundled image under one preset (q jittered by ±0.02) and a random "
+        "second preset, T1, T2 uniform in [1.2, 6] (at least 0.5 apart), white noise at the "
+        "stated SNR (σ = std(g) / 10^(SNR/20)); noise σ estimated by the estimator.",
+        "",
+        estimation_md(est) if est is not None else "*(not run)*",
+        "",
+        "Weak points, measured: the estimator needs the noise ratio σ1/σ2; the wavelet "
+        "estimate reads fine texture as noise (the flattest high-frequency band caps it). "
+        "Large T with low q makes the glow nearly flat over the cone, so T is weakly "
+        "determined there (estimates run to the edge of the range and are flagged). At 30 dB "
+        "some pairs fall into the wrong minimum.",
+        "",
+        "## Restoration (SPEC §4 app. 3)",
+        "",
+        "The first 8 images under haze and fog at T = 2 and 4 (32 cases), 40 dB noise, "
+        "restored with the true kernel. skimage's `wiener` (periodic FFT, Laplacian "
+        "regularizer by default) gets `balance = σ² / var(g)`; its `richardson_lucy` 30 "
+        "iterations.",
+        "",
+        restoration_md(rest) if rest is not None else "*(not run)*",
+        "",
+        "## Weather-invariant matching (SPEC §4 app. 4)",
+        "",
+        "Rows added to `veil.experiments.invariance_report` by "
+        "`veil._weather_degradations.register()` (through `experiments.register_degradation`): "
+        "`weather_<preset>` (APSF blur, zero canvas grown so no light is lost) and "
+        "`weather_<preset>+geometry+noise` (shift 8 px, scale 1.2^±1, blur, noise σ = 0.005). "
+        "Cells: top-1 matching rate / median relative feature deviation (%).",
+        "",
+        invariance_md(inv) if inv is not None else "*(not run)*",
+        "",
+        "## Timings",
+        "",
+        START,
+        bench_block.strip() or "*(run `benchmarks/bench_weather.py`)*",
+        END,
+        "",
+    ]
+    return "\n".join(parts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--stages", default="estimation,restoration,invariance")
+    ap.add_argument("--size", type=int, default=160)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--reuse", action="store_true", help="use cached CSVs of skipped stages")
+    args = ap.parse_args(argv)
+    OUT.mkdir(parents=True, exist_ok=True)
+    stages = set(args.stages.split(","))
+    tables: dict[str, pd.DataFrame | None] = {}
+    for name, fn in (("estimation", lambda: stage_estimation(args.size)),
+                     ("restoration", lambda: stage_restoration(args.size)),
+                     ("invariance", lambda: stage_invariance(128, args.repeats))):
+        path = OUT / f"weather_{name}.csv"
+        if name in stages:
+            t0 = time.perf_counter()
+            df = fn()
+            df.to_csv(path, index=False)
+            print(f"{name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+            tables[name] = df
+        elif path.exists():
+            tables[name] = pd.read_csv(path)
+        else:
+            tables[name] = None
+    block = ""
+    if DOC.exists():
+        text = DOC.read_text()
+        if START in text and END in text:
+            block = text.split(START, 1)[1].split(END, 1)[0]
+    meta = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "cmd": "python benchmarks/weather_report.py " + " ".join(argv or sys.argv[1:]),
+            "size": str(args.size)}
+    DOC.write_text(page(tables["estimation"], tables["restoration"], tables["invariance"],
+                        block, meta))
+    print(DOC)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
