@@ -35,14 +35,24 @@ from veil import invariants as inv
 from veil.moments import central_moments
 
 
-def median_time(func, repeats):
-    func()  # warm-up (caches, allocator)
-    times = []
+def paired(veil_func, peer_func, repeats):
+    """Alternate veil and peer calls so both see the same machine load (shared 2 cores).
+
+    Returns the median veil time, the median peer time and the median of the per-pair
+    speed-ups ``peer / veil``, which is the most load-robust figure.
+    """
+    veil_func(), peer_func()  # warm-up (caches, allocator)
+    tv, tp = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        veil_func()
+        t1 = time.perf_counter()
+        peer_func()
+        t2 = time.perf_counter()
+        tv.append(t1 - t0)
+        tp.append(t2 - t1)
+    ratio = statistics.median(p / v for p, v in zip(tp, tv))
+    return statistics.median(tv), statistics.median(tp), ratio
 
 
 def exact_central(img_u8: np.ndarray, order: int):
@@ -90,16 +100,14 @@ def main(argv=None) -> int:
     odd16 = [(p, q) for p in range(17) for q in range(17) if (p + q) % 2 == 1]
 
     rows = []
+    load0 = os.getloadavg()
 
-    def add(case, what, t, peer_what, t_peer, target):
-        speed = t_peer / t if t_peer else float("nan")
-        rows.append((case, what, t, peer_what, t_peer, speed, target))
+    def add(case, what, func, peer_what, peer, target):
+        t, tp, speed = paired(func, peer, R)
+        rows.append((case, what, t, peer_what, tp, speed, target))
 
-    # (a) -----------------------------------------------------------------------------------
-    t_sk = median_time(lambda: skm.moments_central(big, order=16), R)
-    t_all = median_time(lambda: inv.all_invariants(big, 16), R)
-    add("(a) 1024², s, v ≤ 16", "all_invariants: k, P, B, Z, Hu, C, E1 (all orders)", t_all,
-        "skimage moments_central(order=16)", t_sk, "veil ≤ skimage")
+    def sk16():
+        return skm.moments_central(big, order=16)
 
     def separate():
         o = [(s, v) for s in range(17) for v in range(17)]
@@ -112,26 +120,23 @@ def main(argv=None) -> int:
         inv.blur_ratio_invariant(big, odd16)
         inv.blur_combined_invariant(big, odd16)
 
-    t_sep = median_time(separate, R)
-    add("(a) 1024², s, v ≤ 16", "the 8 family functions called one by one", t_sep,
-        "skimage moments_central(order=16)", t_sk, "(informative)")
-    t_cm = median_time(lambda: central_moments(big, 16), R)
-    add("(a) 1024², order 16", "central_moments(order=16)", t_cm,
-        "skimage moments_central(order=16)", t_sk, "(informative)")
+    def sk_loop():
+        return [skm.moments_central(im, order=16) for im in batch]
 
-    # (b) -----------------------------------------------------------------------------------
-    t_loop = median_time(lambda: [skm.moments_central(im, order=16) for im in batch], R)
-    t_b = median_time(lambda: central_moments(batch, 16), R)
-    add("(b) 64 × 256²", "central_moments(batch, 16)", t_b,
-        "loop of skimage moments_central(order=16)", t_loop, "≥ 5× faster")
-    t_ball = median_time(lambda: inv.all_invariants(batch, 16), R)
-    add("(b) 64 × 256²", "all_invariants(batch, 16)", t_ball,
-        "loop of skimage moments_central(order=16)", t_loop, "(informative)")
-
-    # (c) -----------------------------------------------------------------------------------
-    t_c = median_time(lambda: inv.blur_invariants(big, odd16), R)
-    add("(c) 1024²", f"blur_invariants: all {len(odd16)} C(p,q), p, q ≤ 16", t_c,
-        "skimage moments_central(order=16)", t_sk, "(informative)")
+    sk_name = "skimage moments_central(order=16)"
+    add("(a) 1024², s, v ≤ 16", "all_invariants: k, P, B, Z, Hu, C, E1 (all orders)",
+        lambda: inv.all_invariants(big, 16), sk_name, sk16, "veil ≤ skimage")
+    add("(a) 1024², s, v ≤ 16", "the 8 family functions called one by one", separate,
+        sk_name, sk16, "(informative)")
+    add("(a) 1024², order 16", "central_moments(order=16)", lambda: central_moments(big, 16),
+        sk_name, sk16, "(informative)")
+    add("(b) 64 × 256²", "central_moments(batch, 16)", lambda: central_moments(batch, 16),
+        "loop of skimage moments_central(order=16)", sk_loop, "≥ 5× faster")
+    add("(b) 64 × 256²", "all_invariants(batch, 16)", lambda: inv.all_invariants(batch, 16),
+        "loop of skimage moments_central(order=16)", sk_loop, "(informative)")
+    add("(c) 1024²", f"blur_invariants: all {len(odd16)} C(p,q), p, q ≤ 16",
+        lambda: inv.blur_invariants(big, odd16), sk_name, sk16, "(informative)")
+    load1 = os.getloadavg()
 
     # (d) -----------------------------------------------------------------------------------
     img_u8 = (resize(data.camera(), (48, 48), anti_aliasing=True, preserve_range=True)
@@ -143,7 +148,8 @@ def main(argv=None) -> int:
     e_skc = max_rel_error(skm.moments_central(img, center=skm.centroid(img), order=16).T,
                           exact, bound)
 
-    header = ["case", "veil", "time (ms)", "peer", "peer time (ms)", "speed-up", "target"]
+    header = ["case", "veil", "time (ms)", "peer", "peer time (ms)",
+              "speed-up (median of pairs)", "target"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for case, what, t, pw, tp, sp, target in rows:
         lines.append(f"| {case} | {what} | {1e3 * t:.1f} | {pw} | {1e3 * tp:.1f} | "
@@ -160,7 +166,9 @@ def main(argv=None) -> int:
     env = (f"OPENBLAS_NUM_THREADS={threads}; Python {platform.python_version()}, "
            f"NumPy {np.__version__}, scikit-image {skimage.__version__}, veil {veil.__version__}; "
            f"{os.cpu_count()} CPU(s); "
-           f"medians of {R} runs after one warm-up, all in one process.")
+           f"medians of {R} alternating veil/peer runs after one warm-up, all in one process; "
+           f"1-min load average {load0[0]:.1f} at the start, {load1[0]:.1f} at the end of the "
+           "timings.")
     table = "\n".join(lines) + "\n\n" + "\n".join(prec) + "\n\n" + env + "\n"
     print(table)
     path = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
@@ -177,9 +185,12 @@ def main(argv=None) -> int:
 
 PREAMBLE = """# Performance of the moment engine
 
-Generated by `benchmarks/bench_moments.py --write` (issue #2). **The machine has 2 cores and was
-shared by several other developers' jobs during the run**, so absolute times are noisy; the
-medians of repeated runs in one process are comparable with each other.
+Generated by `benchmarks/bench_moments.py --write` (issue #2; a second run with `--append`).
+**The machine has 2 cores and was shared by several other developers' jobs during the runs**
+(load averages are in each section), so absolute times are noisy. veil and its peer are timed
+alternately, call by call, so each pair sees the same load; the speed-up column is the median
+of the per-pair ratios. One run uses the default BLAS threads (what a user gets), one
+`OPENBLAS_NUM_THREADS=1` (multi-threaded BLAS suffers most from an oversubscribed machine).
 
 Targets: (a) the whole invariant table in no more time than scikit-image takes for its
 order-16 central moments alone; (b) the batch at least 5× faster than a loop of scikit-image
@@ -189,11 +200,12 @@ calls; (d) order-16 precision at least 1000× better than `moments_central(cente
 
 POSTSCRIPT = """
 Notes. veil computes each table as two matrix products with Vandermonde matrices of centred,
-L-normalized coordinates (SPEC §1); `all_invariants` does one geometric pass (for k) and one
-central pass up to order 2·(16 + 1) = 34 (needed by the complex moments of Z), then derives
-every family from those tables. scikit-image with `center=None` converts raw moments in pixel
-units to central ones by the binomial formula, which cancels catastrophically at high orders;
-with an explicit centre it is accurate but needs the centroid first. The precision reference is
+L-normalized coordinates (SPEC §1); `all_invariants` does one central pass up to order
+2·(16 + 1) = 34 (needed by the complex moments of Z) and derives every family from it (the raw
+moments of k by the stable binomial shift from the centroid to the origin). scikit-image with
+`center=None` converts raw moments in pixel units to central ones by the binomial formula,
+which cancels catastrophically at high orders; with an explicit centre it is accurate but
+needs the centroid first. The precision reference is
 exact rational arithmetic (`fractions.Fraction`) on a 48 × 48 uint8 image.
 """
 
