@@ -56,6 +56,10 @@ __all__ = [
 #: Longest side (pixels) images are resized to before processing: full and quick runs.
 WORK_SIZE = 256
 QUICK_WORK_SIZE = 96
+#: Depth (m) given to images without one: a ramp from the bottom row to the top row.
+SYNTHETIC_DEPTH = (3.0, 12.0)
+#: Horizontal field of view (radians) assumed for images without camera intrinsics.
+FIELD_OF_VIEW = np.radians(50.0)
 
 
 class ReportWarning(UserWarning):
@@ -126,6 +130,24 @@ class _Input:
     depth_note: str = ""
     camera: tuple[float, float, float, float] | None = None  # (fx, fy, cx, cy), pixels
     bundled: bool = False             # a bundled image (the clear scene is known)
+
+    @property
+    def pixel_angle(self) -> float:
+        """Radians per pixel: 1/f_x of the camera, else a 50° horizontal field of view.
+
+        The APSF is a function of angle; a small image of a scene has large pixels. (The
+        library's default, 1 mrad, suits full-size photographs.)
+        """
+        if self.camera is not None:
+            return 1.0 / float(self.camera[0])
+        return FIELD_OF_VIEW / self.image.shape[1]
+
+
+def _at(med: Any, inp: _Input) -> Any:
+    """The medium with the input's pixel angle unless the medium fixes its own."""
+    if getattr(med, "pixel_angle", 0.0) is None and hasattr(med, "replace"):
+        return med.replace(pixel_angle=inp.pixel_angle)
+    return med
 
 
 def _slug(text: str) -> str:
@@ -246,7 +268,7 @@ def _read_inputs(images: Any, size: int
 
 def _default_inputs(size: int, quick: bool) -> tuple[list[_Input], list[str]]:
     """The bundled images: the motorcycle with its real depth, and a few scikit-image
-    images with a synthetic ground-plane depth. Returns the inputs and notes."""
+    images with a synthetic depth ramp. Returns the inputs and notes."""
     notes: list[str] = []
     out: list[_Input] = []
     try:
@@ -283,27 +305,17 @@ def _default_inputs(size: int, quick: bool) -> tuple[list[_Input], list[str]]:
 
 
 def _add_synthetic_depth(inputs: list[_Input]) -> str:
-    """Give inputs without depth a ground-plane depth (documented on the page)."""
-    try:
-        from . import data as vdata
-
-        make = vdata.ground_plane_depth
-    except (ImportError, AttributeError):
-        make = None
+    """Give inputs without depth a synthetic depth ramp (documented on the page)."""
+    # A ramp, not a ground plane with sky: most photographs are not of an open horizon,
+    # and a sky at infinite depth would show as pure ambient colour in every medium.
     for inp in inputs:
         if inp.depth is not None:
             continue
         shape = inp.image.shape[:2]
-        if make is not None:
-            inp.depth = np.asarray(make(shape), dtype=float)
-            inp.depth_note = ("synthetic depth: a flat ground seen from 1.5 m, horizon at 40 % "
-                              "of the height, sky infinitely far "
-                              "(veil.data.ground_plane_depth)")
-        else:
-            # a linear ramp from 10 m (bottom) to 100 m (top) as a stand-in
-            rows = np.linspace(100.0, 10.0, shape[0])[:, None]
-            inp.depth = np.broadcast_to(rows, shape).copy()
-            inp.depth_note = "synthetic depth ramp 10-100 m (bottom to top)"
+        rows = np.linspace(SYNTHETIC_DEPTH[1], SYNTHETIC_DEPTH[0], shape[0])[:, None]
+        inp.depth = np.broadcast_to(rows, shape).copy()
+        inp.depth_note = (f"no depth known: a synthetic depth ramp from {SYNTHETIC_DEPTH[0]:g} m "
+                          f"(bottom row) to {SYNTHETIC_DEPTH[1]:g} m (top row)")
     return ""
 
 
@@ -504,50 +516,117 @@ def _section_inputs(ctx: _Ctx) -> str:
 
 def _section_descriptors(ctx: _Ctx) -> str:
     mod = _need("_demo_table", "descriptor_table")
-    table = mod.descriptor_table()
-    if hasattr(table, "to_dict"):  # a DataFrame
-        rows = table.to_dict("records")
-        ctx.save_csv("descriptor_table.csv", rows)
-        return _table(rows, "Invariant descriptors (veil._demo_table)")
-    text = str(table)
-    ctx.save_text("descriptor_table.txt", text)
-    return (f"<pre>{h(text)}</pre>"
-            + _note("The table printed by <code>veil demo</code> "
-                    "(veil._demo_table.descriptor_table())."))
+    size = 64 if ctx.quick else 128
+    rows = list(mod.descriptor_table(size=size))
+    csv_ = ctx.save_csv("descriptor_table.csv", rows)
+    copies = list(dict.fromkeys(r["copy"] for r in rows))
+    table = []
+    for lab in dict.fromkeys(r["descriptor"] for r in rows):
+        cells = {r["copy"]: r for r in rows if r["descriptor"] == lab}
+        row: dict[str, Any] = {"descriptor": lab,
+                               f"value on {copies[0]}": cells[copies[0]]["value"]}
+        for c in copies[1:]:
+            unit = " (rad)" if cells[c]["measure"] == "rad" else ""
+            row[f"{c}{unit}"] = cells[c]["deviation"]
+        table.append(row)
+    ctx.summary["descriptors"] = rows
+    return (_table(table, f"The four thesis descriptors on scikit-image's camera ({size} px "
+                   f"in a {2 * size} px zero canvas) and on degraded copies: the value on the "
+                   "original, then the relative deviation (circular distance in radians for "
+                   "arg Z) of each copy")
+            + _note("The table printed by <code>veil demo</code>. k is not translation "
+                    "invariant (it is taken about the image origin); k, P and B are only "
+                    "approximately blur invariant; of the four, only Z is rotation invariant. "
+                    + _link(csv_, "data (CSV)")))
 
 
 def _section_apsf(ctx: _Ctx) -> str:
-    apsf = _need("apsf", "nn_apsf", "ggd_apsf", "calibrated_apsf", "monte_carlo")
-    cases = [(1.5, 0.8), (3.0, 0.9)] if ctx.quick else [(1.2, 0.75), (2.0, 0.85),
-                                                         (4.0, 0.9)]
-    photons = 20_000 if ctx.quick else 200_000
-    theta = np.linspace(0.002, np.deg2rad(40.0), 200)
-    fig = _figure(4.0 * len(cases), 3.4)
+    apsf = _need("apsf", "nn_apsf", "ggd_apsf", "calibrated_apsf", "monte_carlo",
+                 "bin_average", "profile_l1")
+    cases = [(1.5, 0.8), (4.0, 0.9)] if ctx.quick else [(1.5, 0.8), (2.0, 0.9),
+                                                         (4.0, 0.85)]
+    photons = 20_000 if ctx.quick else 100_000
+    cone = float(getattr(apsf, "GLOW_CONE", np.radians(40.0)))
+    models: dict[str, Callable[[np.ndarray, float, float], np.ndarray]] = {
+        "Narasimhan–Nayar series": apsf.nn_apsf,
+        "thesis GGD (p = kT, σ = (1−q)/q, radians)": apsf.ggd_apsf,
+        "calibrated GGD": apsf.calibrated_apsf,
+    }
+    fig = _figure(4.2 * len(cases), 3.8)
     axes = fig.subplots(1, len(cases), squeeze=False)[0]
     rows: list[dict[str, Any]] = []
-    for ax, (T, q) in zip(axes, ctx.bar(cases, "APSF profiles")):
-        curves = {
-            "Narasimhan–Nayar series": apsf.nn_apsf(theta, T, q),
-            "thesis GGD": apsf.ggd_apsf(theta, T, q),
-            "calibrated GGD": apsf.calibrated_apsf(theta, T, q),
-        }
+    fid: list[dict[str, Any]] = []
+    for ax, (T, q) in zip(axes, ctx.bar(cases, "APSF / Monte Carlo")):
+        t0 = time.perf_counter()
         mc = apsf.monte_carlo(T, q, photons=photons, seed=0)
-        deg = np.rad2deg(theta)
-        for label, y in curves.items():
-            y = np.asarray(y, float)
-            y = y / np.trapezoid(y * np.sin(theta), theta)
-            ax.semilogy(deg, y, label=label)
-            for t, v in zip(theta[::10], y[::10]):
-                rows.append({"T": T, "q": q, "model": label, "theta_rad": t, "value": v})
+        t_mc = time.perf_counter() - t0
+        m = mc.within(cone)
+        edges = mc.edges[: int(m.sum()) + 1]
+        omega = mc.solid_angle[m]
+        ref = mc.radiance[m]
+        err = mc.radiance_error[m]
+        energy = float(np.sum(ref * omega))
+        deg = np.degrees(mc.theta[m])
+        ax.errorbar(deg, ref, yerr=err, fmt="o", ms=3, color="k", capsize=2,
+                    label=f"Monte Carlo oracle ({photons:,} photons)")
+        mc_half = float(np.degrees(mc.half_energy_angle(cone)))
+        fid.append({"T": T, "q": q, "model": "Monte Carlo oracle", "L1 vs oracle": 0.0,
+                    "half-energy angle (°)": mc_half,
+                    "scattered fraction in 40°": energy, "e^-T": float(np.exp(-T)),
+                    "seconds": t_mc})
+        fine = np.linspace(edges[1] * 0.5, edges[-1], 300)
+        for label, fn in models.items():
+            try:
+                binned = apsf.bin_average(lambda t, fn=fn, T=T, q=q: fn(t, T, q), edges)
+                curve = np.asarray(fn(fine, T, q), float)
+            except VeilError as exc:   # e.g. the series refuses T <= 1
+                fid.append({"T": T, "q": q, "model": label, "note": str(exc)})
+                continue
+            scale = energy / float(np.sum(binned * omega))  # compare shapes at equal energy
+            own = label.startswith("calibrated")
+            ax.semilogy(np.degrees(fine), curve * (1.0 if own else scale), label=label)
+            row = {"T": T, "q": q, "model": label,
+                   "L1 vs oracle": apsf.profile_l1(binned, ref, omega)}
+            hf = getattr(apsf, "half_energy_angle", None)
+            if hf is not None:
+                row["half-energy angle (°)"] = float(np.degrees(
+                    hf(lambda t, fn=fn, T=T, q=q: fn(t, T, q), cone)))
+            if own:
+                row["scattered fraction in 40°"] = float(np.sum(binned * omega))
+            fid.append(row)
+            rows += [{"T": T, "q": q, "model": label, "theta_rad": float(t),
+                      "radiance": float(v * (1.0 if own else scale))}
+                     for t, v in zip(fine[::5], curve[::5])]
+        rows += [{"T": T, "q": q, "model": "monte_carlo", "theta_rad": float(t),
+                  "radiance": float(v), "radiance_error": float(e)}
+                 for t, v, e in zip(mc.theta[m], ref, err)]
         ax.set_title(f"T = {T:g}, q = {q:g}", fontsize=10)
         ax.set_xlabel("angle from the source θ (degrees)")
-        ax.set_ylabel("scattered radiance (normalized, sr⁻¹)")
+        ax.set_ylabel("scattered radiance (sr⁻¹, rel. to clear-air irradiance)")
+        ax.set_xlim(0, np.degrees(cone))
         ax.grid(True, which="both", alpha=0.3)
-        del mc
-    axes[0].legend(fontsize=8)
+        lo = max(float(np.min(ref[ref > 0])) * 0.3, 1e-6) if np.any(ref > 0) else 1e-6
+        ax.set_ylim(bottom=lo)
+    axes[0].legend(fontsize=7, loc="upper right")
     src = ctx.save_figure("apsf_profiles.png", fig)
     csv_ = ctx.save_csv("apsf_profiles.csv", rows)
-    return _img(src, "APSF profiles", "APSF profiles.") + _note(_link(csv_, "data (CSV)"))
+    csv_f = ctx.save_csv("apsf_fidelity.csv", fid)
+    ctx.summary["apsf"] = fid
+    cols = ["T", "q", "model", "L1 vs oracle", "half-energy angle (°)",
+            "scattered fraction in 40°", "e^-T", "seconds", "note"]
+    cols = [c for c in cols if any(c in r for r in fid)]
+    return (_img(src, "APSF profiles",
+                 "Angular profile of the scattered light of a point source (the APSF) "
+                 "within 40°: the photon Monte Carlo oracle (points, 1σ error bars) against "
+                 "the Narasimhan–Nayar series, the thesis's GGD rule and the calibrated GGD. "
+                 "The series and the thesis GGD have no absolute scale: they are scaled to "
+                 "the oracle's energy within 40° so that their shapes compare; the "
+                 "calibrated GGD is drawn in its own absolute units. The unscattered light "
+                 "(e<sup>−T</sup>, a delta at θ = 0) is not drawn.")
+            + _table(fid, "Fidelity against the oracle within 40° (normalized L1 distance "
+                     "of the binned profiles, 0 = identical, 2 = disjoint; the oracle's own "
+                     f"noise floor is about 0.01–0.03 at {photons:,} photons)", cols)
+            + _note(_link(csv_, "profiles (CSV)") + " · " + _link(csv_f, "fidelity (CSV)")))
 
 
 #: Median scene distance (m) at which the atmospheric presets are shown (see _scene_depth).
@@ -627,7 +706,8 @@ def _section_media(ctx: _Ctx) -> str:
                                                       "clear")] for inp in ctx.inputs}
     for inp, (name, med, _) in ctx.bar(jobs, "media gallery", total=len(jobs)):
         depth, how = _scene_depth(inp, med)
-        out = _to_unit(sim.medium(inp.image, med, depth, layers=layers, camera=inp.camera))
+        out = _to_unit(sim.medium(inp.image, _at(med, inp), depth, layers=layers,
+                                  camera=inp.camera))
         src = ctx.save_png(f"medium_{inp.name}_{_slug(name)}.png", out)
         panels[inp.name].append(_panel(src, f"{inp.name} {name}",
                                        f"<b>{h(name)}</b> — {h(how)}"))
@@ -697,6 +777,7 @@ def _section_weather(ctx: _Ctx) -> str:
     apsf = _need("apsf", "WEATHER")
     sim = _need("simulate", "weather", "glow")
     inp = ctx.inputs[0]
+    pa = inp.pixel_angle
     names = [n for n in ("haze", "mist", "fog", "rain") if n in apsf.WEATHER]
     Ts = (1.5, 3.0) if ctx.quick else (1.5, 3.0, 5.0)
     parts = []
@@ -707,7 +788,7 @@ def _section_weather(ctx: _Ctx) -> str:
         jobs = [(n, T) for n in names for T in Ts]
         for n, T in ctx.bar(jobs, "weather"):
             q = float(apsf.WEATHER[n].q)
-            out = _to_unit(sim.weather(inp.image, T, q))
+            out = _to_unit(sim.weather(inp.image, T, q, pixel_angle=pa))
             src = ctx.save_png(f"weather_{inp.name}_{n}_T{T:g}.png", out)
             panels.append(_panel(src, f"{n} T={T:g}",
                                  f"{h(n)}: T = {T:g}, q = {q:g}"))
@@ -734,7 +815,7 @@ def _section_weather(ctx: _Ctx) -> str:
         for n in names:
             q = float(apsf.WEATHER[n].q)
             for T in (Ts[0], Ts[-1]):
-                k = np.asarray(k_fn(T, q, include_direct=False), float)
+                k = np.asarray(k_fn(T, q, include_direct=False, pixel_angle=pa), float)
                 c = k.shape[0] // 2
                 prof = k[c, c:]
                 r = np.arange(prof.size)
@@ -764,11 +845,11 @@ def _section_weather(ctx: _Ctx) -> str:
             base[int(r_), int(c_)] = v
         panels = [_panel(ctx.save_png(f"night_{inp.name}_clear.png", base), "night",
                          "night scene, clear air (three point lamps)")]
-        gain = 60.0
+        gain = 400.0
         for n in [n for n in ("haze", "fog") if n in apsf.WEATHER]:
             q = float(apsf.WEATHER[n].q)
             out = _to_unit(sim.glow(base, Ts[-1], q, lights=lamps[:, :2].astype(int),
-                                    gain=gain))
+                                    pixel_angle=pa, gain=gain))
             src = ctx.save_png(f"night_{inp.name}_{n}.png", out)
             panels.append(_panel(src, f"glow {n}",
                                  f"{h(n)}: T = {Ts[-1]:g}, q = {q:g}, lamp gain {gain:g}"))
@@ -797,14 +878,16 @@ def _section_restoration(ctx: _Ctx) -> str:
         sim = _need("simulate", "weather")
         rest = _need("restore", "unweather")
         inp = ctx.inputs[0]
+        pa = inp.pixel_angle
         cases = [(1.5, 0.85)] if ctx.quick else [(1.5, 0.85), (3.0, 0.9)]
         rows, panels = [], []
         for T, q in ctx.bar(cases, "deconvolution"):
-            g = _noisy(_to_unit(sim.weather(inp.image, T, q)), sigma, 1)
+            g = _noisy(_to_unit(sim.weather(inp.image, T, q, pixel_angle=pa)), sigma, 1)
             outs = {"degraded": g,
-                    "Wiener": _to_unit(rest.unweather(g, T, q, method="wiener")),
+                    "Wiener": _to_unit(rest.unweather(g, T, q, method="wiener", pixel_angle=pa)),
                     "Richardson–Lucy": _to_unit(rest.unweather(
-                        g, T, q, method="richardson_lucy", iterations=20 if ctx.quick else 40))}
+                        g, T, q, method="richardson_lucy", pixel_angle=pa,
+                        iterations=20 if ctx.quick else 40))}
             for label, img in outs.items():
                 src = ctx.save_png(f"deconv_{inp.name}_T{T:g}_{_slug(label)}.png", img)
                 m = _metrics(inp.image, img)
@@ -824,16 +907,21 @@ def _section_restoration(ctx: _Ctx) -> str:
         media = _need("media", "preset")
         sim = _need("simulate", "medium")
         rest = _need("restore", "medium", "dark_channel")
-        names = ["fog", "underwater"] if not ctx.quick else ["fog"]
+        # moderate media (optical thickness about 1 over the scene): dense fog leaves
+        # nothing to restore but noise
+        choices = {"fog (V = 450 m)": ("fog", {"visibility": 450.0}),
+                   "underwater (Jerlov II)": ("underwater", {})}
+        names = list(choices) if not ctx.quick else list(choices)[:1]
         rows, blocks = [], []
         jobs = [(inp, n) for inp in ctx.inputs for n in names if inp.depth is not None]
         for inp, n in ctx.bar(jobs, "restoration"):
-            med = media.preset(n)
+            key, kw = choices[n]
+            med = _at(media.preset(key, **kw), inp)
             depth, how = _scene_depth(inp, med)
             g = _noisy(_to_unit(sim.medium(inp.image, med, depth, camera=inp.camera)),
                        sigma, 2)
             outs: dict[str, np.ndarray] = {"degraded": g}
-            known = rest.medium(g, med, depth)
+            known = rest.medium(g, med, depth, camera=inp.camera)
             outs["veil, known medium + depth"] = _to_unit(getattr(known, "image", known))
             try:
                 blind = rest.medium(g)
@@ -907,39 +995,52 @@ def _section_estimation(ctx: _Ctx) -> str:
     sim = _need("simulate", "weather")
     est = _need("estimate", "from_pair")
     inp = ctx.inputs[0]
+    pa = inp.pixel_angle
     from .io import to_gray
 
     f = to_gray(inp.image)
-    pairs = [((1.5, 0.8), (3.0, 0.8)), ((2.0, 0.9), (4.0, 0.9))]
+    pairs = [((1.5, 0.8), (3.0, 0.8), "fourier")]
     if not ctx.quick:
-        pairs += [((1.5, 0.75), (2.5, 0.85)), ((3.0, 0.85), (5.0, 0.9))]
-    rows = []
-    for k, ((T1, q1), (T2, q2)) in enumerate(ctx.bar(pairs, "estimation")):
-        g1 = _noisy(_to_unit(sim.weather(f, T1, q1)), 0.002, 10 + k)
-        g2 = _noisy(_to_unit(sim.weather(f, T2, q2)), 0.002, 20 + k)
+        pairs += [((2.0, 0.9), (4.0, 0.9), "fourier"), ((1.5, 0.75), (2.5, 0.85), "fourier"),
+                  ((2.0, 0.9), (4.0, 0.9), "mellin")]
+    rows, shown = [], []
+    for k, ((T1, q1), (T2, q2), method) in enumerate(ctx.bar(pairs, "estimation")):
+        g1 = _noisy(_to_unit(sim.weather(f, T1, q1, pixel_angle=pa)), 0.002, 10 + k)
+        g2 = _noisy(_to_unit(sim.weather(f, T2, q2, pixel_angle=pa)), 0.002, 20 + k)
         t0 = time.perf_counter()
-        r = est.from_pair(g1, g2)
+        r = est.from_pair(g1, g2, pixel_angle=pa, method=method)
         dt = time.perf_counter() - t0
         row: dict[str, Any] = {"true T1": T1, "true q1": q1, "true T2": T2, "true q2": q2}
-        row.update({f"est {k_}": v for k_, v in _scalar_fields(r).items()})
+        fields = _scalar_fields(r)
+        row.update({f"est {k_}": v for k_, v in fields.items()})
         row["seconds"] = dt
         rows.append(row)
+        view: dict[str, Any] = {"method": fields.get("method", method),
+                                "true (T1, q1; T2, q2)": f"{T1:g}, {q1:g}; {T2:g}, {q2:g}"}
+        for p in ("T1", "q1", "T2", "q2"):
+            v, se = fields.get(p), fields.get(f"{p}_se")
+            view[f"estimated {p}"] = (_fmt(v) if se is None else f"{_fmt(v)} ± {_fmt(se, 2)}")
+        view["determined"] = fields.get("determined")
+        view["reason"] = fields.get("reason") or "—"
+        view["seconds"] = dt
+        shown.append(view)
     csv_ = ctx.save_csv("estimation.csv", rows)
     ctx.summary["estimation"] = rows
-    html_ = _table(rows, f"Two-image estimation on {inp.name} (gray): true and estimated "
-                   "weather parameters")
+    html_ = _table(shown, f"Two-image estimation on {inp.name} (gray): true and estimated "
+                   "weather parameters (± standard error from the Jacobian)")
     keys = [("T1", "true T1"), ("T2", "true T2"), ("q1", "true q1"), ("q2", "true q2")]
     have = [(k, t) for k, t in keys if f"est {k}" in rows[0]]
     if have:
         fig = _figure(8.0, 3.4)
         axT, axq = fig.subplots(1, 2)
+        rows_f = [r for r in rows if r.get("est method", "fourier") == "fourier"]
         for k, t in have:
             ax = axT if k.startswith("T") else axq
+            rows = rows_f
             x = [r[t] for r in rows]
             y = [float(r[f"est {k}"]) if r[f"est {k}"] is not None else np.nan for r in rows]
-            err = [r.get(f"est {k}_std", r.get(f"est {k}_err", r.get(f"est sigma_{k}")))
-                   for r in rows]
-            if all(e is not None for e in err):
+            err = [r.get(f"est {k}_se") for r in rows]
+            if all(e is not None and np.isfinite(float(e)) for e in err):
                 ax.errorbar(x, y, yerr=[float(e) for e in err], fmt="o", label=k, capsize=3)
             else:
                 ax.plot(x, y, "o", label=k)
@@ -951,7 +1052,8 @@ def _section_estimation(ctx: _Ctx) -> str:
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8)
         html_ += _img(ctx.save_figure("estimation.png", fig), "estimation",
-                      "Estimated against true parameters (dashed: perfect estimate).")
+                      "Estimated against true parameters, Fourier method (dashed: perfect "
+                      "estimate; error bars: 1 standard error).")
     html_ += _note("<code>veil.estimate.from_pair(g1, g2)</code> on two renderings of the "
                    "same scene, <code>veil.simulate.weather(f, T, q)</code> plus noise "
                    "σ = 0.002; the clear scene is never given to the estimator. "
@@ -1218,7 +1320,8 @@ def build_report(
     ----------
     images : None, sequence of paths / folders / arrays, or mapping name → array
         ``None`` uses the bundled images (the Middlebury motorcycle with its real depth,
-        and scikit-image's astronaut and coffee with a synthetic ground-plane depth).
+        and scikit-image's astronaut and coffee with a synthetic depth ramp, 3 m at the
+        bottom to 12 m at the top).
         A folder contributes its files (not its sub-folders), sorted by name. Images are
         read with :func:`veil.io.read_image`, converted to RGB float in [0, 1] and
         resized so that their longest side is 256 px (96 px with ``quick``).
