@@ -249,18 +249,19 @@ def _conv_direct(arr: np.ndarray, kernel: np.ndarray, mode: str) -> np.ndarray:
 
 
 def _choose_method(shape: tuple[int, ...], kernel: np.ndarray, mode: str) -> str:
-    # Cost model, calibrated on this project's 2-core machine (scipy 1.17, 1080p RGB):
-    # direct ~ 1.0 ns per multiply-add, a 2-D real transform pair ~ 4 ns * N log2 N.
+    # Rough cost model (scipy 1.17 on this project's shared 2-core machine, 512x512 gray):
+    # direct ~ 7-17 ns per tap and pixel, a DCT pair ~ 3-12 ns per N log2 N (noisy under
+    # load); only the ratio matters, about 2.5.
     h, w = shape[:2]
     taps = (kernel.shape[0] + kernel.shape[1]) if _separable(kernel) is not None \
         else kernel.size
-    direct = 1.0 * h * w * taps
+    direct = h * w * taps
     transform = "dct" if mode == "reflect" and _is_symmetric(kernel) else "fft"
     if transform == "dct":
         n = h * w
     else:
         n = (h + kernel.shape[0]) * (w + kernel.shape[1])
-    cost = 4.0 * n * np.log2(max(n, 2)) + 2e5
+    cost = 2.5 * n * np.log2(max(n, 2)) + 2e5
     return "direct" if direct <= cost else transform
 
 
@@ -478,7 +479,7 @@ def weather(
         ``apsf.DEFAULT_PIXEL_ANGLE`` radians per pixel).
     method : {"auto", "direct", "fft", "dct"}
         As in :func:`convolve`. The APSF kernel is symmetric, so "auto" takes the exact DCT
-        path for large kernels: 1080p RGB with a radius-64 kernel in about 50–70 ms here.
+        path for large kernels (timings for 1080p RGB in ``docs/weather.md``).
     precision : {"auto", "single", "double"}
         ``"auto"``: float32 arithmetic unless the input is float64.
     channel_axis : int or None
