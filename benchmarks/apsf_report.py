@@ -63,6 +63,35 @@ def evaluate(res: apsf.MonteCarloResult) -> dict:
     return out
 
 
+def oracle_checks(grid_runs: list[dict]) -> list[str]:
+    """Measured checks of the oracle: kill distance (diffusion tail), diffusion limit, e^-T."""
+    lines = []
+    T, q, n = 8.0, 0.7, 40_000
+    a = apsf.monte_carlo(T, q, photons=n, seed=5)
+    b = apsf.monte_carlo(T, q, photons=n, seed=5, kill_distance=T + 36.0)
+    m = a.within()
+    l1 = apsf.profile_l1(a.radiance[m], b.radiance[m], a.solid_angle[m])
+    fa, ea = a.fraction_within()
+    fb, eb = b.fraction_within()
+    lines.append(
+        f"- Diffusion tail: at T = {T:g}, q = {q:g} ({n:,} photons, same seed) stopping paths at "
+        f"T + 12 (default) or T + 36 mean free paths gives scattered fractions within 40° of "
+        f"{fa:.3f} ± {ea:.3f} and {fb:.3f} ± {eb:.3f}, half-energy angles "
+        f"{math.degrees(a.half_energy_angle()):.1f}° and {math.degrees(b.half_energy_angle()):.1f}°"
+        f", and an L1 of {l1:.3f} between the two 40° profiles.")
+    lines.append(
+        f"- Diffusion limit: the scattered light over the whole sphere, "
+        f"{a.scattered_fraction:.2f} ± {a.scattered_fraction_error:.2f} (default) and "
+        f"{b.scattered_fraction:.2f} ± {b.scattered_fraction_error:.2f} (T + 36), against the "
+        f"diffusion asymptote 3(1 − q)T = {3 * (1 - q) * T:.2f} of an infinite conservative "
+        "medium.")
+    z = [(r["result"]["unscattered_fraction"] - math.exp(-r["T"]))
+         / r["result"]["unscattered_error"] for r in grid_runs]
+    lines.append(f"- Unscattered fraction against exp(−T) over the {len(z)} grid runs: largest "
+                 f"|z| = {max(abs(v) for v in z):.2f} standard errors.")
+    return lines
+
+
 def fmt(v: float | None, spec: str = ".3f") -> str:
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
 
@@ -135,6 +164,11 @@ def main() -> int:
         "same photon count; the diffusion tail is approximate (it is a few per cent of the "
         "40° radiance for q ≥ 0.85 and up to ~25 % for q = 0.7, T = 8). It has not been "
         "cross-checked against an independent renderer here.")
+    add("")
+    add("Measured checks of the oracle (by this script):")
+    add("")
+    for line in oracle_checks(runs["grid"]):
+        add(line)
     add("")
     add("## Fidelity at the calibration grid")
     add("")

@@ -97,54 +97,82 @@ def write_reference() -> None:
     print(f"wrote {path} ({d['seconds']:.0f}s)")
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="provisional 3x3 grid, few photons")
-    ap.add_argument("--photons", type=int, default=None)
-    ap.add_argument("--seed", type=int, default=20261213)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--reference", action="store_true",
-                    help="only write tests/data/mc_reference.json")
-    ns = ap.parse_args(argv)
-    if ns.reference:
-        write_reference()
-        return 0
-    if ns.quick:
-        Tg = [1.0, 2.8, 8.0]
-        qg = [0.7, 0.85, 0.95]
-        photons = ns.photons or 20_000
-        holdout: list[tuple[float, float]] = []
-    else:
-        Tg = [float(round(v, 4)) for v in np.geomspace(1.0, 8.0, 6)]
-        qg = [0.7, 0.75, 0.8, 0.85, 0.9, 0.95]
-        photons = ns.photons or 250_000
-        holdout = HOLDOUT
-    jobs = [(T, q, photons, ns.seed + 1000 * i + j) for i, T in enumerate(Tg)
-            for j, q in enumerate(qg)]
-    jobs += [(T, q, photons, ns.seed + 99_000 + i) for i, (T, q) in enumerate(holdout)]
-    t0 = time.time()
-    with ProcessPoolExecutor(max_workers=ns.workers) as ex:
-        runs = list(ex.map(run_point, jobs))
-    grid = runs[: len(Tg) * len(qg)]
-    hold = runs[len(Tg) * len(qg):]
+def _design(T: np.ndarray, q: np.ndarray) -> np.ndarray:
+    x, y = np.log(T), (q - 0.825) / 0.125
+    return np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
 
+
+def smooth_refit(grid: list[dict]) -> np.ndarray:
+    """Joint fit of log p and log σ as quadratics in (log T, q) minimizing the summed L1.
+
+    The per-node fits are noisy (the oracle's heavy-tailed noise, and p/σ are nearly
+    degenerate where the 40° profile is flat), so the table stores this smooth surface.
+    """
+    res = [apsf.MonteCarloResult(**{k: (np.asarray(v) if isinstance(v, list) else v)
+                                    for k, v in r["result"].items()}) for r in grid]
+    T = np.array([r.T for r in res])
+    q = np.array([r.q for r in res])
+    X = _design(T, q)
+    data = []
+    for r in res:
+        m = r.within()
+        data.append((r.edges[: m.sum() + 1], r.solid_angle[m], r.radiance[m]))
+
+    def total(c: np.ndarray) -> float:
+        lp, ls = X @ c[:6], X @ c[6:]
+        out = 0.0
+        for (e, w, ref), a, b in zip(data, lp, ls):
+            p, s = math.exp(np.clip(a, -4, 3)), math.exp(np.clip(b, -8, 4))
+            A = apsf.GGDParams(p, s).A
+            out += apsf.profile_l1(apsf.bin_average(ggd_shape(p, A), e), ref, w)
+        return out
+
+    # start: least squares on the free fits (σ clipped where it ran to its bound)
+    lp0 = np.log([g["p"] for g in grid])
+    ls0 = np.log(np.clip([g["sigma"] for g in grid], 1e-3, 5.0))
+    c0 = np.concatenate([np.linalg.lstsq(X, lp0, rcond=None)[0],
+                         np.linalg.lstsq(X, ls0, rcond=None)[0]])
+    best = optimize.minimize(total, c0, method="Powell",
+                             options={"maxiter": 20_000, "xtol": 1e-4, "ftol": 1e-7})
+    print(f"smooth refit: summed L1 {total(c0):.3f} -> {best.fun:.3f}", flush=True)
+    return best.x
+
+
+def write_table(grid: list[dict], hold: list[dict], Tg: list[float], qg: list[float],
+                photons: int, seed: int, provisional: bool, seconds: float,
+                smooth: bool) -> None:
+    """Write the package table (and the raw runs for the report)."""
     def table(key: str):
         return [[grid[i * len(qg) + j][key] for j in range(len(qg))] for i in range(len(Tg))]
 
     frac = [[grid[i * len(qg) + j]["fraction"] for j in range(len(qg))] for i in range(len(Tg))]
+    p_tab, s_tab = table("p"), table("sigma")
+    method = "free fit per node: minimize normalized L1 within 40 deg, Nelder-Mead"
+    coef = None
+    if smooth:
+        coef = smooth_refit(grid)
+        TT, QQ = np.meshgrid(np.asarray(Tg), np.asarray(qg), indexing="ij")
+        X = _design(TT, QQ)
+        p_tab = np.exp(X @ coef[:6]).tolist()
+        s_tab = np.exp(X @ coef[6:]).tolist()
+        method = ("smooth surface: log p and log sigma quadratic in (log T, (q - 0.825)/0.125) "
+                  "(terms 1, x, y, x^2, xy, y^2), minimizing the L1 summed over the grid "
+                  "(Powell); p_free/sigma_free/l1_free are the per-node fits")
     data = {
         "description": "Generalized-Gaussian fits (radial, in angle) to the photon Monte Carlo "
                        "oracle veil.apsf.monte_carlo; p and sigma (radians) per (T, q); "
                        "scattered fraction within each cone relative to the clear-air "
                        "irradiance 1/(4 pi d^2). Interpolated bicubically in (log T, q).",
-        "provisional": bool(ns.quick),
+        "provisional": provisional,
         "veil_version": veil.__version__,
         "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "photons": photons, "seed": ns.seed,
-        "fit": "minimize normalized L1 within 40 deg over (log p, log sigma), Nelder-Mead",
-        "T": Tg, "q": qg, "p": table("p"), "sigma": table("sigma"), "l1_fit": table("l1_fit"),
+        "photons": photons, "seed": seed, "fit": method,
+        "smooth_coefficients": None if coef is None else {"log_p": coef[:6].tolist(),
+                                                          "log_sigma": coef[6:].tolist()},
+        "T": Tg, "q": qg, "p": p_tab, "sigma": s_tab,
+        "p_free": table("p"), "sigma_free": table("sigma"), "l1_free": table("l1_fit"),
         "cone_deg": CONES_DEG, "fraction": frac,
-        "seconds_total": time.time() - t0,
+        "seconds_total": seconds,
     }
     path = Path(apsf.CALIBRATION_FILE)
     tmp = path.with_suffix(".tmp")
@@ -154,7 +182,51 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(exist_ok=True)
     (out / "apsf_runs.json").write_text(json.dumps({"grid": grid, "holdout": hold,
                                                     "calibration": data}) + "\n")
-    print(f"wrote {path} ({time.time() - t0:.0f}s)")
+    print(f"wrote {path}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="provisional 3x3 grid, few photons")
+    ap.add_argument("--photons", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=20261213)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--reference", action="store_true",
+                    help="only write tests/data/mc_reference.json")
+    ap.add_argument("--refit", action="store_true",
+                    help="only redo the smooth fit from benchmarks/out/apsf_runs.json")
+    ns = ap.parse_args(argv)
+    if ns.reference:
+        write_reference()
+        return 0
+    if ns.refit:
+        runs = json.loads((ROOT / "benchmarks" / "out" / "apsf_runs.json").read_text())
+        write_table(runs["grid"], runs["holdout"], runs["calibration"]["T"],
+                    runs["calibration"]["q"], runs["calibration"]["photons"],
+                    runs["calibration"]["seed"], runs["calibration"]["provisional"],
+                    runs["calibration"].get("seconds_total", 0.0), smooth=True)
+        return 0
+    if ns.quick:
+        Tg = [1.0, 2.8, 8.0]
+        qg = [0.7, 0.85, 0.95]
+        photons = ns.photons or 20_000
+        holdout: list[tuple[float, float]] = []
+    else:
+        Tg = [float(round(v, 4)) for v in np.geomspace(1.0, 8.0, 6)]
+        qg = [0.7, 0.75, 0.8, 0.85, 0.9, 0.95]
+        photons = ns.photons or 150_000
+        holdout = HOLDOUT
+    jobs = [(T, q, photons, ns.seed + 1000 * i + j) for i, T in enumerate(Tg)
+            for j, q in enumerate(qg)]
+    jobs += [(T, q, photons, ns.seed + 99_000 + i) for i, (T, q) in enumerate(holdout)]
+    t0 = time.time()
+    with ProcessPoolExecutor(max_workers=ns.workers) as ex:
+        runs = list(ex.map(run_point, jobs))
+    grid = runs[: len(Tg) * len(qg)]
+    hold = runs[len(Tg) * len(qg):]
+    write_table(grid, hold, Tg, qg, photons, ns.seed, bool(ns.quick), time.time() - t0,
+                smooth=not ns.quick)
+    print(f"done ({time.time() - t0:.0f}s)")
     return 0
 
 

@@ -1024,7 +1024,10 @@ def _ray_nee(x: np.ndarray, y: np.ndarray, z: np.ndarray, dx: np.ndarray, dy: np
     """
     rx, ry, rz = x, y, z - T
     s0 = -(rx * dx + ry * dy + rz * dz)               # foot of the perpendicular
-    b2 = np.maximum(rx * rx + ry * ry + rz * rz - s0 * s0, 0.0)
+    # b² = |r × d|²: the cross product keeps b accurate for rays aimed almost at the source,
+    # where r² − s0² would cancel to 0 (and 1/b blow up).
+    cx, cy, cz = ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx
+    b2 = cx * cx + cy * cy + cz * cz
     # Equiangular variable φ for the (softened) kernel 1/(b² + (s − s0)² + soft²):
     # s − s0 = b_eff tan φ and ds / (r² + soft²) = dφ / b_eff.
     b_eff = np.sqrt(np.maximum(b2 + soft * soft, 1e-300))

@@ -83,6 +83,7 @@ def apsf_profiles(T: float, q: float, *, ax: Any = None,
                                                                         800)]))
         return fun(th) / cum[-1]
 
+    drawn: list[np.ndarray] = []
     for m in models:
         try:
             if m == "nn":
@@ -92,6 +93,7 @@ def apsf_profiles(T: float, q: float, *, ax: Any = None,
                     _apsf.thesis_params(T, q)
                 vals = unit(lambda t, g=g: np.exp(-((t / g.A) ** g.p)))
             ax.plot(np.degrees(th), vals, label=_LABELS[m])
+            drawn.append(vals)
         except VeilError:
             continue            # outside that model's range: leave it out of the figure
     if oracle is not None:
@@ -100,7 +102,14 @@ def apsf_profiles(T: float, q: float, *, ax: Any = None,
         ax.errorbar(np.degrees(oracle.theta[mk]), oracle.radiance[mk] / e,
                     yerr=oracle.radiance_error[mk] / e, fmt="o", ms=3, color="k",
                     label=f"Monte Carlo ({oracle.photons:,} photons)")
+        drawn.append(oracle.radiance[mk] / e)
     ax.set_yscale("log")
+    if drawn:
+        # A model far off (e.g. the thesis rule) would otherwise squash the others.
+        ref = drawn[-1] if oracle is not None else np.concatenate(drawn)
+        top = float(np.max(np.concatenate(drawn)))
+        low = max(float(np.min(ref[ref > 0])) * 0.3, top * 1e-5)
+        ax.set_ylim(low, top * 2.0)
     ax.set_xlabel("angle from the source direction θ (degrees)")
     ax.set_ylabel("scattered radiance, unit energy within "
                   f"{math.degrees(within):.0f}° (sr⁻¹)")
