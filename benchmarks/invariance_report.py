@@ -207,6 +207,42 @@ def main() -> int:
     e1_worse = [d for d, v in verdict.items() if v == "E1 worse"]
     e1_tie = [d for d, v in verdict.items() if v.startswith("tie")]
 
+    def best_of(deg: str) -> str:
+        m = df[df.degradation == deg].groupby("family").top1.mean().sort_values()
+        top = m[m >= m.iloc[-1] - 1e-9].index
+        return ", ".join(LABEL[f] for f in ORDER if f in top) + f" ({pct(m.iloc[-1])} %)"
+
+    worst_combo = combo.groupby("strength").top1.max().min()
+    cm = combo.groupby("family").top1.mean().sort_values(ascending=False)
+    combo_rank = ", ".join(f"{LABEL[f]} {pct(v)} %" for f, v in cm.items())
+    sc = df[(df.degradation == "scaling") & (df.family == "blur")]
+    c_scale15 = pct(float(sc[sc.strength == sc.strength.max()].top1.iloc[0]))
+    low_p_combo = float(low[(low.key == "P low (s+v ≤ 5)")
+                            & (low.degradation == "combination")].top1.mean())
+    summary = "\n".join([
+        f"* **Target {'met' if worst_combo >= 0.95 else 'NOT met'}:** under the combination "
+        f"the best family reaches at least {pct(worst_combo)} % top-1 at every level (target "
+        f"≥ 95 %). Mean over the three levels: {combo_rank}; the low-order P variant "
+        f"(s + v ≤ 5) gets {pct(low_p_combo)} %.",
+        f"* **Similarity transforms:** Z and Hu are the only rotation-proof families "
+        f"(best under rotation: {best_of('rotation')}); Hu is not contrast invariant "
+        f"({pct(mean_top1('hu', 'contrast'))} % under contrast).",
+        f"* **Anisotropic scaling and stretching:** B and E1 combined (exact) and, "
+        f"empirically, C/μ00 (best: {best_of('stretching')} under stretching).",
+        "* **Blur:** every family keeps at least "
+        f"{pct(df[df.degradation.str.endswith('_blur')].top1.min())} % top-1 under Gaussian "
+        "blur up to σ = 8 px and pillbox blur up to radius 10 px on 128-px images; only C and "
+        "E1 are exact.",
+        f"* **Noise:** k is the most robust ({pct(mean_top1('mellin', 'noise_canvas'))} % with "
+        "noise over the whole zero canvas) but k is not translation invariant "
+        f"({pct(mean_top1('mellin', 'translation'))} % under translation); the central-moment "
+        "families need the object segmented (noise only on its frame).",
+        "* **E1 vs k, P, B:** E1 "
+        + (f"beats the best of k, P, B under {', '.join(e1_better)}" if e1_better else
+           "never beats the best of k, P, B by more than one query per cell here")
+        + f"; it loses under {', '.join(e1_worse) or 'nothing'}.",
+    ])
+
     existing = DOC.read_text(encoding="utf-8") if DOC.exists() else ""
     bench = ""
     if START in existing and END in existing:
@@ -245,6 +281,10 @@ strength = {len(images) * args.repeats} queries per cell, so one miss is
 {100 / (len(images) * args.repeats):.1f} points). An asterisk marks families that are *exactly*
 invariant to that degradation in the continuous domain; the others are at best approximately
 invariant.
+
+## Summary
+
+{summary}
 
 ## Set-up
 
@@ -301,6 +341,11 @@ Contrast × Gaussian blur σ ≤ 3 px × translation × scaling × noise on the 
 |---|---|---|
 {chr(10).join(f"| {strength_label('combination', r.strength)} | {LABEL[r.family]} | "
               f"{pct(r.top1)} % |" for r in combo_best.itertuples())}
+
+C/μ00 is not scale invariant (under scaling by r, C(p, q)/μ00 changes by r^(p+q)), yet it does
+well here and under anisotropic scaling: in the log domain of the matching a scaling is a shift
+of about (p + q)·log r, small for r ≤ 1.3 compared with the spread of C between images. At the
+largest uniform scaling of the main table (r = 1.5) it drops to {c_scale15} % top-1.
 
 ## Median relative deviation of the features
 
@@ -399,7 +444,8 @@ Values are phases of Z in radians; spreads are circular differences over π.
   {p_c.loc["P(9,2)", "variance_ratio"]:.2g}), for the same reason: C's within-class spread
   is rounding.
 * **Disagrees — compute time.** The thesis reports 0.047 s for k against 31 s for C; in veil
-  both are one moment pass and cost about the same (see the timing table below).
+  both are one moment pass and cost within a small factor of each other (see the timing table
+  below).
 * **Not claimed by the thesis, measured here.** k is not translation invariant (its top-1
   under translation is {pct(mean_top1("mellin", "translation"))} % on average) and degrades
   under scaling about the frame centre; P and B are not rotation invariant; Z and Hu are. Hu is

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+import zlib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -564,9 +565,10 @@ def invariance_report(images: Mapping[str, Any] | None = None,
                             "features; remove them or choose other orders")
         db_feats[d] = feats
     labels = np.repeat(np.arange(len(names)), repeats)
-    for di, (dname, fn, sts) in enumerate(plan):
+    for dname, fn, sts in plan:
         for si, s in enumerate(sts):
-            rng = np.random.default_rng([seed, di, si])
+            # seeded by name, so a degradation gets the same draws in any report
+            rng = np.random.default_rng([seed, zlib.crc32(dname.encode()), si])
             queries = [np.asarray(fn(im, s, rng), dtype=np.float64)
                        for im in originals for _ in range(repeats)]
             for d in descs:
