@@ -232,7 +232,12 @@ def test_report_in_headless_chromium(tmp_path: Path) -> None:
     assert info["tables"], "the report has no table"
     empty = [t["caption"] for t in info["tables"] if t["rows"] == 0]
     assert not empty, f"tables without rows: {empty}"
-    assert {"inputs", "timings"} <= set(info["sections"]), info["sections"]
+    summary = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    keys = [s["key"] for s in summary["sections"]]
+    assert set(info["sections"]) >= set(keys), (info["sections"], keys)
+    # a section may be unavailable while its module is missing, but none may crash
+    failed = [(s["key"], s["reason"]) for s in summary["sections"] if s["status"] == "failed"]
+    assert not failed, failed
     errors = _errors(browser.events)
     assert not errors, errors
     # every relative link in the page points at a file that exists (offline readable)

@@ -545,7 +545,7 @@ def _section_apsf(ctx: _Ctx) -> str:
                  "bin_average", "profile_l1")
     cases = [(1.5, 0.8), (4.0, 0.9)] if ctx.quick else [(1.5, 0.8), (2.0, 0.9),
                                                          (4.0, 0.85)]
-    photons = 20_000 if ctx.quick else 100_000
+    photons = 10_000 if ctx.quick else 100_000
     cone = float(getattr(apsf, "GLOW_CONE", np.radians(40.0)))
     models: dict[str, Callable[[np.ndarray, float, float], np.ndarray]] = {
         "Narasimhan–Nayar series": apsf.nn_apsf,
@@ -778,8 +778,9 @@ def _section_weather(ctx: _Ctx) -> str:
     sim = _need("simulate", "weather", "glow")
     inp = ctx.inputs[0]
     pa = inp.pixel_angle
-    names = [n for n in ("haze", "mist", "fog", "rain") if n in apsf.WEATHER]
-    Ts = (1.5, 3.0) if ctx.quick else (1.5, 3.0, 5.0)
+    names = [n for n in (("fog", "rain") if ctx.quick else ("haze", "mist", "fog", "rain"))
+             if n in apsf.WEATHER]
+    Ts = (3.0,) if ctx.quick else (1.5, 3.0, 5.0)
     parts = []
 
     def gallery() -> str:
@@ -814,7 +815,7 @@ def _section_weather(ctx: _Ctx) -> str:
         rows = []
         for n in names:
             q = float(apsf.WEATHER[n].q)
-            for T in (Ts[0], Ts[-1]):
+            for T in dict.fromkeys((Ts[0], Ts[-1])):
                 k = np.asarray(k_fn(T, q, include_direct=False, pixel_angle=pa), float)
                 c = k.shape[0] // 2
                 prof = k[c, c:]
@@ -846,7 +847,7 @@ def _section_weather(ctx: _Ctx) -> str:
         panels = [_panel(ctx.save_png(f"night_{inp.name}_clear.png", base), "night",
                          "night scene, clear air (three point lamps)")]
         gain = 400.0
-        for n in [n for n in ("haze", "fog") if n in apsf.WEATHER]:
+        for n in [n for n in (("fog",) if ctx.quick else ("haze", "fog")) if n in apsf.WEATHER]:
             q = float(apsf.WEATHER[n].q)
             out = _to_unit(sim.glow(base, Ts[-1], q, lights=lamps[:, :2].astype(int),
                                     pixel_angle=pa, gain=gain))
@@ -887,7 +888,7 @@ def _section_restoration(ctx: _Ctx) -> str:
                     "Wiener": _to_unit(rest.unweather(g, T, q, method="wiener", pixel_angle=pa)),
                     "Richardson–Lucy": _to_unit(rest.unweather(
                         g, T, q, method="richardson_lucy", pixel_angle=pa,
-                        iterations=20 if ctx.quick else 40))}
+                        iterations=10 if ctx.quick else 40))}
             for label, img in outs.items():
                 src = ctx.save_png(f"deconv_{inp.name}_T{T:g}_{_slug(label)}.png", img)
                 m = _metrics(inp.image, img)
@@ -914,6 +915,8 @@ def _section_restoration(ctx: _Ctx) -> str:
         names = list(choices) if not ctx.quick else list(choices)[:1]
         rows, blocks = [], []
         jobs = [(inp, n) for inp in ctx.inputs for n in names if inp.depth is not None]
+        if ctx.quick:
+            jobs = jobs[:1]
         for inp, n in ctx.bar(jobs, "restoration"):
             key, kw = choices[n]
             med = _at(media.preset(key, **kw), inp)
@@ -999,6 +1002,8 @@ def _section_estimation(ctx: _Ctx) -> str:
     from .io import to_gray
 
     f = to_gray(inp.image)
+    if ctx.quick:   # the fit's cost grows with the pixel count
+        f = f[: min(f.shape[0], 48), : min(f.shape[1], 64)]
     pairs = [((1.5, 0.8), (3.0, 0.8), "fourier")]
     if not ctx.quick:
         pairs += [((2.0, 0.9), (4.0, 0.9), "fourier"), ((1.5, 0.75), (2.5, 0.85), "fourier"),
@@ -1070,7 +1075,7 @@ def _section_invariance(ctx: _Ctx) -> str:
     # The quick configuration: few, small images, one degraded query per image and
     # strength. Enough to show which family stays put and which does not; coarse top-1.
     if ctx.quick:
-        names, size, repeats = list(exp.DEFAULT_IMAGE_NAMES[:6]), 48, 1
+        names, size, repeats = list(exp.DEFAULT_IMAGE_NAMES[:5]), 40, 1
     else:
         names, size, repeats = list(exp.DEFAULT_IMAGE_NAMES), 96, 2
     images = exp.bundled_images(names, size=size)
