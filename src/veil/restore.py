@@ -337,7 +337,7 @@ def deconvolve(
     else:
         if method == "wiener":
             reg = np.ones(lam.shape, dtype=np.float64)
-            alpha = float(balance)
+            alpha = float(balance or 0.0)
         else:
             shape = arr.shape[:2] if real else (2 * arr.shape[0], 2 * arr.shape[1])
             if real:
@@ -784,7 +784,8 @@ def medium(
     >>> from veil import simulate
     >>> rng = np.random.default_rng(1)
     >>> clear = rng.random((48, 48, 3))
-    >>> fog = Medium(beta=(0.05, 0.05, 0.05), q=0.875, ambient=(0.8, 0.8, 0.8))
+    >>> fog = Medium(beta=(0.05, 0.05, 0.05), q=0.875, ambient=(0.8, 0.8, 0.8),
+    ...              pixel_angle=0.02)
     >>> hazy = simulate.medium(clear, fog, 20.0)
     >>> res = medium(hazy, fog, 20.0)
     >>> bool(np.abs(res.image - clear).max() < 1e-3)

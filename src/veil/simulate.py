@@ -94,7 +94,8 @@ def _fold_axis(weights: np.ndarray, n: int, axis: int) -> np.ndarray:
     shape = list(weights.shape)
     shape[axis] = n + 1
     out = np.zeros(shape)
-    np.add.at(out, (slice(None),) * axis + (m,), weights)
+    index: tuple[Any, ...] = (slice(None),) * axis + (m,)
+    np.add.at(out, index, weights)
     scale = np.full(n + 1, 0.5)
     scale[0] = scale[-1] = 1.0
     return out * scale.reshape([-1 if a == axis else 1 for a in range(weights.ndim)])
@@ -206,7 +207,7 @@ def _conv_fft(arr: np.ndarray, kernel: np.ndarray, mode: str, dtype: np.dtype,
     ph, pw = kh // 2, kw // 2
     h, w = arr.shape[:2]
     pad = ((ph, ph), (pw, pw)) + (((0, 0),) if arr.ndim == 3 else ())
-    padded = np.pad(arr.astype(dtype, copy=False), pad, mode=_NP_PAD[mode])
+    padded = np.pad(arr.astype(dtype, copy=False), pad, mode=_NP_PAD[mode])  # type: ignore[call-overload]
     # Circular convolution of size >= H + 2 ph is exact on the rows we keep: no wrap-around
     # reaches them, so the minimal fast length suffices (no extra kh - 1 padding).
     n1 = sfft.next_fast_len(h + 2 * ph, real=True)
@@ -238,7 +239,8 @@ def _conv_direct(arr: np.ndarray, kernel: np.ndarray, mode: str) -> np.ndarray:
         # scipy.ndimage extends the border only once (garbage for kernels wider than the
         # image); numpy.pad reflects repeatedly, so pad explicitly and crop.
         pad = ((ph, ph), (pw, pw)) + (((0, 0),) if arr.ndim == 3 else ())
-        big = _conv_direct(np.pad(arr, pad, mode=_NP_PAD[mode]), kernel, "constant")
+        big = _conv_direct(np.pad(arr, pad, mode=_NP_PAD[mode]),  # type: ignore[call-overload]
+                           kernel, "constant")
         return big[ph:ph + h, pw:pw + w]
     sep = _separable(kernel)
     if sep is not None:
@@ -376,7 +378,7 @@ def convolve(
     k = _check_kernel(kernel)
     out = _convolve(arr, k, method=method, mode=mode, precision=precision, workers=workers)
     out = out.astype(np.float64, copy=False)
-    if image is not None and np.ndim(image) == 3 and channel_axis not in (-1, 2):
+    if channel_axis is not None and np.ndim(image) == 3 and channel_axis not in (-1, 2):
         out = np.moveaxis(out, -1, channel_axis)
     return out
 
@@ -430,7 +432,7 @@ def weather_kernel(T: float, q: float, *, model: str = "calibrated",
 
 
 def _output(out: np.ndarray, image: Any, channel_axis: int | None) -> np.ndarray:
-    if np.ndim(image) == 3 and channel_axis not in (-1, 2):
+    if channel_axis is not None and np.ndim(image) == 3 and channel_axis not in (-1, 2):
         out = np.moveaxis(out, -1, channel_axis)
     return _validate.restore_dtype(out, image)
 
