@@ -129,7 +129,7 @@ def bundled_images(names: Iterable[str] | None = None, *, size: int | None = 160
     return out
 
 
-def common_canvas(images: Mapping[str, Any], *, growth: float = 1.6
+def common_canvas(images: Mapping[str, Any], *, growth: float = 1.2
                   ) -> dict[str, np.ndarray]:
     """Embed every image in the centre of one square zero canvas.
 
