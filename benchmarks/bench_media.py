@@ -13,6 +13,7 @@ The markdown table is printed and written into docs/media.md between the bench m
 
 from __future__ import annotations
 
+import os
 import platform
 import statistics
 import sys
@@ -31,15 +32,21 @@ RUNS = 5
 
 
 def timed(fn, runs=RUNS):
+    """(cold wall, median warm wall, median warm CPU time of this process) in seconds.
+
+    On a machine shared by many jobs the wall time mostly measures waiting; the process CPU
+    time (all threads) is closer to what an idle machine would show.
+    """
     t0 = time.perf_counter()
     fn()
     cold = time.perf_counter() - t0
-    warm = []
+    warm, cpu = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         warm.append(time.perf_counter() - t0)
-    return cold, statistics.median(warm)
+        cpu.append(time.process_time() - c0)
+    return cold, statistics.median(warm), statistics.median(cpu)
 
 
 def main() -> int:
@@ -70,21 +77,29 @@ def main() -> int:
          lambda: restore.medium(hazy, fog), 1.0),
         ("restore.dark_channel (He et al.)", lambda: restore.dark_channel(hazy), None),
     ]
+    x = np.random.default_rng(1).random((1080, 1920))
+    _, exp_ms, _ = timed(lambda: np.exp(x))
+    load0 = os.getloadavg()[0]
     rows = []
     for name, fn, target in cases:
-        cold, warm = timed(fn)
-        tgt = "" if target is None else f"≤ {target:g} s: {'yes' if warm <= target else 'NO'}"
-        rows.append(f"| {name} | {warm:.3f} | {cold:.3f} | {tgt} |")
+        cold, warm, cpu = timed(fn)
+        tgt = "" if target is None else (
+            f"≤ {target:g} s: wall {'yes' if warm <= target else 'no'}, "
+            f"CPU {'yes' if cpu <= target else 'no'}")
+        rows.append(f"| {name} | {warm:.3f} | {cpu:.3f} | {cold:.3f} | {tgt} |")
         print(rows[-1], flush=True)
     table = "\n".join([
         BENCH_START,
         f"1920×1080 RGB (the motorcycle and its depth map, zoomed), fog V = 10 m. Median of "
-        f"{RUNS} warm runs and the first (cold: APSF kernels and their DCT eigenvalues built) "
-        f"run, seconds; {platform.processor() or platform.machine()}, 2 cores shared with other "
-        "developers' jobs (noisy). Written by `benchmarks/bench_media.py`.",
+        f"{RUNS} warm runs (wall clock and this process's CPU time, all threads) and the first "
+        "(cold: APSF kernels and their DCT eigenvalues built) run, seconds; "
+        f"{platform.processor() or platform.machine()}, 2 cores shared with other "
+        f"developers' jobs: load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at "
+        f"the end; a load gauge, `np.exp` of 1920×1080 float64, took {exp_ms * 1e3:.1f} ms "
+        "(a few ms on an idle core). Written by `benchmarks/bench_media.py`.",
         "",
-        "| function | median (s) | cold (s) | target |",
-        "|---|---|---|---|",
+        "| function | median wall (s) | median CPU (s) | cold wall (s) | target |",
+        "|---|---|---|---|---|",
         *rows,
         BENCH_END,
     ])

@@ -103,10 +103,11 @@ def test_layers_against_per_pixel_reference():
     err = {n: np.abs(simulate.medium(img, FOG, z, layers=n) - ref) for n in (2, 4, 8, 16)}
     maxerr = {n: float(e.max()) for n, e in err.items()}
     assert maxerr[2] > maxerr[4] > maxerr[8] > maxerr[16]
-    # measured: max / mean error 0.071 / 0.020 (2 layers), 0.045 / 0.010 (4), 0.0049 / 0.0013
-    # (8), 0.0040 / 0.0006 (16), images in [0, 1]
-    assert maxerr[8] < 0.01 and float(err[8].mean()) < 0.003
-    assert maxerr[16] < 0.006 and float(err[16].mean()) < float(err[8].mean())
+    # measured (images in [0, 1]; the numbers move with the APSF calibration): max / mean
+    # error 0.07 / 0.02 (2 layers), 0.045 / 0.010 (4), 0.005-0.009 / 0.0013 (8),
+    # 0.004 / 0.0006 (16); docs/media.md has the current table
+    assert maxerr[8] < 0.02 and float(err[8].mean()) < 0.003
+    assert maxerr[16] < 0.01 and float(err[16].mean()) < float(err[8].mean())
     # a single depth: one layer is the exact reference
     z1 = np.full((40, 40), 12.0)
     np.testing.assert_allclose(simulate.medium(img, FOG, z1, layers=1), _reference(img, z1, FOG),

@@ -645,14 +645,17 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     from .simulate import _Glow, _layer_nodes, _upsample
 
     h, w, nch = I.shape
+    # float32 arithmetic above 2^20 pixels (as simulate.medium's precision="auto")
+    work = np.float64 if h * w <= 2 ** 20 else np.float32
+    I = I.astype(work, copy=False)
     sky = ~np.isfinite(ell)
-    ell0 = np.where(sky, 0.0, ell)
-    t = np.exp(-ell0[..., None] * beta)
-    t_b = np.exp(-ell0[..., None] * beta_b)
+    ell0 = np.where(sky, 0.0, ell).astype(work)[..., None]
+    t = np.exp(ell0 * (-beta).astype(work))
+    t_b = t.copy() if np.array_equal(beta, beta_b) else np.exp(ell0 * (-beta_b).astype(work))
     t[sky] = 0.0
     t_b[sky] = 0.0
-    tp = np.maximum(t, t0)
-    y = I - amb * (1.0 - t_b)
+    tp = np.maximum(t, work(t0))
+    y = I - (amb * (1.0 - t_b)).astype(work, copy=False)
     if not glow or not np.any(beta > 0) or np.all(sky):
         f = y / (ill * tp)
         f[sky] = I[sky]
