@@ -71,7 +71,7 @@ def run(repeats: int = 5) -> dict:
     same = np.all(db_imgs[idx[:, 0]] == db_imgs[pick], axis=(1, 2))
     acc = float(np.mean((idx[:, 0] == pick) | same))
     t_match5, _ = median_time(lambda: match(qf, db, 5, descriptor=desc), repeats)
-    timing = experiments.k_vs_c_timing(repeats=max(repeats, 7))
+    timing = experiments.k_vs_c_timing(repeats=max(repeats, 15))
     return {"describe_1000": t_desc, "match_1000x10000": t_match, "match_top5": t_match5,
             "top1": acc, "timing": timing, "features": desc.n_features}
 
@@ -110,7 +110,9 @@ def markdown(res: dict) -> str:
         lines.append(f"| {r.family} | {r.orders} | {r.seconds:.4f} | {th} |")
     t = res["timing"].set_index("family")["seconds"]
     ratio = t["blur"] / t["mellin"]
-    if ratio > 1.25:
+    if ratio >= 10:
+        cost = f"k is cheaper than C here by {ratio:.0f}×"
+    elif ratio > 1.25:
         cost = f"k is cheaper than C here by {ratio:.1f}×, not by orders of magnitude"
     elif ratio >= 0.8:
         cost = "k and C cost about the same here"

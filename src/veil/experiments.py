@@ -1046,7 +1046,8 @@ def k_vs_c_timing(image: Any = None, *, repeats: int = 5) -> Any:
 
     Every family is timed on the same image (default: the full-size 512 × 512 moon) at the
     orders of the thesis's k table; C (and E1) only at those with ``s + v`` odd (C vanishes for
-    even ones). Times are medians over ``repeats`` calls of one image each.
+    even ones). Times are medians over ``repeats`` calls of one image each, the families taking
+    turns so that the load of a shared machine affects them alike.
 
     Parameters
     ----------
@@ -1078,14 +1079,16 @@ def k_vs_c_timing(image: Any = None, *, repeats: int = 5) -> Any:
     odd = [o for o in DEFAULT_MELLIN_ORDERS if sum(o) % 2 == 1]
     plan = [(Descriptor("mellin"), 0.047), (Descriptor("central", DEFAULT_MELLIN_ORDERS), 0.515),
             (Descriptor("blur", odd), 31.078), (Descriptor("blur_ratio", odd), math.nan)]
-    rows = []
-    for desc, thesis in plan:
+    for desc, _ in plan:
         desc.compute(img[None])  # warm-up (imports, caches)
-        times = []
-        for _ in range(repeats):
+    # round robin, so that a busy moment of the machine hits every family alike
+    times: list[list[float]] = [[] for _ in plan]
+    for _ in range(repeats):
+        for i, (desc, _) in enumerate(plan):
             t0 = time.perf_counter()
             desc.compute(img[None])
-            times.append(time.perf_counter() - t0)
-        rows.append({"family": desc.family, "orders": len(desc.orders or ()),
-                     "seconds": float(np.median(times)), "thesis_seconds": thesis})
+            times[i].append(time.perf_counter() - t0)
+    rows = [{"family": desc.family, "orders": len(desc.orders or ()),
+             "seconds": float(np.median(t)), "thesis_seconds": thesis}
+            for (desc, thesis), t in zip(plan, times)]
     return pd.DataFrame.from_records(rows)
