@@ -160,9 +160,11 @@ def test_pixel_replication_exact_for_e1_predicted_for_b(img, r, t):
                              * mu[p - a, q - b] for a in range(p + 1) for b in range(q + 1))
     got = central_moments(big, order)
     np.testing.assert_allclose(got, pred, rtol=1e-9, atol=1e-9 * np.abs(pred).max())
+    tiny = 1e-9 * np.abs(pred).max()
     for s, v in P_ORDERS:
-        n = 1
-        b_pred = (pred[s, v] / pred[v, s]) * (pred[v + n, s + n] / pred[s + n, v + n])
+        if min(abs(pred[v, s]), abs(pred[s + 1, v + 1])) <= tiny:
+            continue  # a vanishing denominator: NaN by convention, tested elsewhere
+        b_pred = (pred[s, v] / pred[v, s]) * (pred[v + 1, s + 1] / pred[s + 1, v + 1])
         _close(inv.combined_invariant(big, [(s, v)])[0], b_pred, rtol=1e-6)
 
 
