@@ -11,6 +11,7 @@ Everything here loads from scikit-image's bundled data, without a download:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -187,7 +188,7 @@ def ramp_depth(shape: Any, near: float, far: float, *, axis: int = 0) -> np.ndar
 
 
 def ground_plane_depth(shape: Any, *, horizon: float = 0.4, camera_height: float = 1.5,
-                       vertical_fov: float = np.deg2rad(45.0),
+                       vertical_fov: float = math.pi / 4,
                        max_depth: float = np.inf) -> np.ndarray:
     """Depth of a flat ground seen by a level pinhole camera; sky above the horizon.
 
