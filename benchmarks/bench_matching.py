@@ -22,10 +22,15 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+# Single-threaded BLAS: on a shared, loaded machine multi-threaded BLAS stalls small products
+# for tens of milliseconds, which would measure the load, not the code.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from veil import experiments
-from veil.matching import Descriptor, describe, match
+import numpy as np  # noqa: E402
+
+from veil import experiments  # noqa: E402
+from veil.matching import Descriptor, describe, match  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "invariance.md"
@@ -83,8 +88,8 @@ def markdown(res: dict) -> str:
         "### Matching throughput",
         "",
         f"Measured by `benchmarks/bench_matching.py` on this machine ({cpu}, "
-        f"{os.cpu_count()} cores shared with other jobs; medians of 5 runs, so treat them as "
-        "upper bounds). Descriptor: P at the Table 1.4 orders "
+        f"{os.cpu_count()} cores shared with other jobs, single-threaded BLAS; medians of 5 "
+        "runs, so treat them as upper bounds). Descriptor: P at the Table 1.4 orders "
         f"({res['features']} features), 64 × 64 images.",
         "",
         "| step | seconds |",
@@ -100,7 +105,8 @@ def markdown(res: dict) -> str:
         "",
         "### k against Flusser's C: compute time (thesis: 0.047 s for k, 31 s for C)",
         "",
-        "One 512 × 512 image (the bundled moon), median per call:",
+        "One 512 × 512 image (the bundled moon), median of 15 calls per family, the families "
+        "taking turns, single-threaded BLAS:",
         "",
         "| family | orders | seconds (veil) | seconds (thesis) |",
         "|---|---|---|---|",

@@ -16,16 +16,22 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
+# Single-threaded BLAS: on a shared, loaded machine multi-threaded BLAS stalls small products
+# for tens of milliseconds, which would measure the load, not the code.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from veil import experiments
-from veil.experiments import DEGRADATIONS
-from veil.matching import FAMILIES, Descriptor
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from veil import experiments  # noqa: E402
+from veil.experiments import DEGRADATIONS  # noqa: E402
+from veil.matching import FAMILIES, Descriptor  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "invariance.md"
