@@ -199,6 +199,13 @@ def main() -> int:
     add(f"- Narasimhan–Nayar series: L1 {summary(grid, 'l1_nn')}")
     add(f"- thesis rule: L1 {summary(grid, 'l1_thesis')}")
     add(f"- oracle noise floor: {summary(grid, 'noise_floor')}")
+    for g in grid + hold:
+        if "l1_calibrated" in g:
+            g["excess"] = g["l1_calibrated"] - g["noise_floor"]
+    add(f"- calibrated L1 minus the noise floor: {summary(grid, 'excess')}; at the hold-out "
+        f"points: {summary(hold, 'excess')}. The oracle's noise, not the GGD, dominates most "
+        "entries: with 150 000 photons per point the floor alone exceeds 0.04 at most points, "
+        "so the 0.04 target can be neither confirmed nor refuted there.")
     add(f"- half-energy angle, oracle: {summary(grid, 'half_oracle')} degrees; series: "
         f"{summary(grid, 'half_nn')} degrees")
     add("")
@@ -243,8 +250,8 @@ def main() -> int:
         "it raises `VeilError` (no extrapolation). Air and aerosol (q < 0.7) and thin media "
         "(T < 1) are not calibrated.")
     add("- Beyond 40° nothing is validated; the kernel is cut at the 40° cone.")
-    add("- The GGD has a finite peak where the true glow has a 1/θ cusp; integrated over "
-        "pixels the difference is confined to the first bins.")
+    add("- The GGD has a finite peak where the true glow has a 1/θ cusp; the effect on kernels "
+        "(integrated over pixels) was not measured separately.")
     add("")
     old = DOC.read_text(encoding="utf-8") if DOC.exists() else ""
     if BENCH_START in old and BENCH_END in old:

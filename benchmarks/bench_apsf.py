@@ -79,16 +79,20 @@ def main(argv: list[str] | None = None) -> int:
         out.append(f"| {model} | {form} | {n}×{n} | {ms:.1f} | {cms:.2f} | "
                    f"{'yes' if ms <= 50 else 'no'} |")
     if not ns.no_mc:
-        out += ["", "| oracle | photons | seconds | ≤ 60 s |", "|---|---|---|---|"]
+        out += ["", "| oracle | photons | wall s | CPU s (this process) | load average | "
+                "≤ 60 s |", "|---|---|---|---|---|---|"]
         for Tm, qm in [(4.0, 0.9)]:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r = apsf.monte_carlo(Tm, qm, photons=ns.photons, seed=1)
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
+            load = os.getloadavg()[0]
+            verdict = "yes" if dt <= 60 else "wall no, CPU " + ("yes" if dc <= 60 else "no")
             out.append(f"| T = {Tm:g}, q = {qm:g} (mean {r.orders_mean:.0f} collisions per "
-                       f"path) | {r.photons:,} | {dt:.1f} | {'yes' if dt <= 60 else 'no'} |")
+                       f"path) | {r.photons:,} | {dt:.1f} | {dc:.1f} | {load:.1f} | {verdict} |")
         out.append("")
-        out.append("(one oracle run: a 10⁶-photon run takes a core for about a minute on a "
-                   "shared machine, so it was not repeated)")
+        out.append("(one oracle run, not repeated: on this 2-core machine shared by several "
+                   "developers the wall time depends mostly on the load; the CPU time of the "
+                   "process is the fairer number)")
     table = "\n".join(out)
     print(table)
     if DOC.exists():

@@ -304,7 +304,9 @@ def nn_apsf(theta: Any, T: float, q: float, terms: int | None = None, *,
     Warnings
     --------
     Measured against the photon simulation (:func:`monte_carlo`, ``docs/apsf.md``) the series is
-    about twice too broad within 40°; use it to reproduce the thesis, not as physics.
+    far too broad within 40°: its half-energy angle is 25–27.5° at every (T, q) of the grid (a
+    nearly flat profile) against 3–27° (median 15°) for the simulation; L1 median 0.61. Use it
+    to reproduce the thesis, not as physics.
 
     References
     ----------
@@ -337,7 +339,8 @@ def thesis_params(T: float, q: float, *, k: float = 0.5) -> GGDParams:
     Warnings
     --------
     The rule fits neither the photon simulation nor the Narasimhan–Nayar series (normalized
-    L1 distance 0.2–0.8 within 40°, ``docs/apsf.md``). Kept to reproduce the thesis.
+    L1 distance to the simulation 0.12–1.5 within 40°, median 0.31, over the calibration grid;
+    ``docs/apsf.md``). Kept to reproduce the thesis.
 
     Examples
     --------
@@ -446,7 +449,7 @@ def ggd_apsf(theta: Any, T: float, q: float, *, k: float = 0.5, form: str = "rad
     Warnings
     --------
     Neither the parameter rule nor the units come with a physical derivation; against the photon
-    simulation the rule is off by L1 0.2–0.8 within 40° (``docs/apsf.md``).
+    simulation the rule is off by L1 0.12–1.5 within 40° (``docs/apsf.md``).
 
     References
     ----------
@@ -767,8 +770,9 @@ def kernel(T: float, q: float, *, model: str = "calibrated",
     Warnings
     --------
     Physical glow is wide: at the default 1 mrad per pixel the calibrated 40° glow needs kernels
-    of 1000–1400 pixels; convolve with an FFT. The ``"ggd"``/``"thesis"``/``"nn"`` models
-    are kept for comparison and are not physically accurate (``docs/apsf.md``).
+    of 1230–1400 pixels over the calibrated grid; convolve with an FFT. The ``"ggd"``,
+    ``"thesis"`` and ``"nn"`` models are kept for comparison and are not physically accurate
+    (``docs/apsf.md``).
 
     Examples
     --------
@@ -848,7 +852,7 @@ def _size_check(R: int, max_size: int, what: str) -> None:
 def _separable_kernel(p: float, A_px: float, energy: float, limit: float, max_size: int
                       ) -> np.ndarray:
     """Exact pixel integrals of the separable GGD through the incomplete gamma function."""
-    def cdf0(x: np.ndarray) -> np.ndarray:   # P(|X| < x) for x ≥ 0
+    def cdf0(x: Any) -> np.ndarray:   # P(|X| < x) for x ≥ 0
         return special.gammainc(1.0 / p, (np.asarray(x) / A_px) ** p)
 
     tot1 = float(cdf0(limit)) if math.isfinite(limit) else 1.0
@@ -1133,10 +1137,11 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
 
     Warnings
     --------
-    The diffusion tail is an approximation (it is 1–25 % of the radiance in the 40° cone, the
-    larger part for small q and large T; ``docs/apsf.md`` measures its effect). The estimator's
-    variance has a heavy (logarithmic) tail from rays passing close to the source: error bars
-    shrink as ``photons^{-1/2}`` but with rare outliers.
+    The diffusion tail is an approximation; it matters most for small q and large T
+    (``docs/apsf.md`` compares two kill distances at T = 8, q = 0.7). The estimator's variance
+    has a heavy tail — paths that pass close to the source with their direction lined up with it
+    carry large weights, increasingly so as q → 1 — so at equal photon counts the error bars at
+    q ≥ 0.9 and large T are several times those at q = 0.7, and rare outliers occur.
 
     References
     ----------

@@ -17,6 +17,7 @@ from ._errors import VeilError
 
 __all__ = ["apsf_profiles"]
 
+_COLORS = {"calibrated": "C0", "nn": "C1", "ggd": "C2"}
 _LABELS = {
     "calibrated": "calibrated GGD",
     "nn": "Narasimhan–Nayar series",
@@ -92,7 +93,7 @@ def apsf_profiles(T: float, q: float, *, ax: Any = None,
                 g = _apsf.calibrated_params(T, q) if m == "calibrated" else \
                     _apsf.thesis_params(T, q)
                 vals = unit(lambda t, g=g: np.exp(-((t / g.A) ** g.p)))
-            ax.plot(np.degrees(th), vals, label=_LABELS[m])
+            ax.plot(np.degrees(th), vals, label=_LABELS[m], color=_COLORS[m])
             drawn.append(vals)
         except VeilError:
             continue            # outside that model's range: leave it out of the figure
@@ -113,6 +114,6 @@ def apsf_profiles(T: float, q: float, *, ax: Any = None,
     ax.set_xlabel("angle from the source direction θ (degrees)")
     ax.set_ylabel("scattered radiance, unit energy within "
                   f"{math.degrees(within):.0f}° (sr⁻¹)")
-    ax.set_title(f"APSF, T = {T:g}, q = {q:g}")
+    ax.set_title(f"APSF, T = {T:.3g}, q = {q:.3g}")
     ax.legend(fontsize=7)
     return ax
