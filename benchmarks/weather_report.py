@@ -52,13 +52,15 @@ def add_noise(g: np.ndarray, snr_db: float, rng: np.random.Generator) -> tuple[n
     return np.clip(g + rng.normal(0, sigma, g.shape), 0, None), sigma
 
 
-def stage_estimation(size: int, seed: int = 0) -> pd.DataFrame:
+def stage_estimation(size: int, seed: int = 0, snrs: tuple[float, ...] = (40.0, 30.0)
+                     ) -> pd.DataFrame:
     rng = np.random.default_rng(seed)
-    imgs = experiments.bundled_images(IMAGES, size=size)
+    imgs = experiments.bundled_images(IMAGES[:8], size=size)
     pre = presets()
     names = list(pre)
     rows = []
-    for snr in (40.0, 30.0):
+    for snr in snrs:
+        rng = np.random.default_rng([seed, int(snr)])  # each SNR reproducible alone
         for img_name, f in imgs.items():
             for p1 in names:
                 p2 = names[int(rng.integers(len(names)))]
@@ -250,7 +252,8 @@ def page(est: pd.DataFrame | None, rest: pd.DataFrame | None, inv: pd.DataFrame 
         "Mellin variant fits the thesis's `M(g1)/M(g2) = M(h1)/M(h2)` (thesis eq. 1.3), which "
         "holds for Mellin convolution, not ordinary convolution.",
         "",
-        "Pairs: each bundled image under one preset (q jittered by ±0.02) and a random "
+        "Pairs: each of 8 bundled images (moon, camera, coins, astronaut, coffee, chelsea, "
+        "rocket, clock; 128 px) under one preset (q jittered by ±0.02) and a random "
         "second preset, T1, T2 uniform in [1.2, 6] (at least 0.5 apart), white noise at the "
         "stated SNR (σ = std(g) / 10^(SNR/20)); noise σ estimated by the estimator.",
         "",
@@ -297,14 +300,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=int, default=160)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--reuse", action="store_true", help="use cached CSVs of skipped stages")
+    ap.add_argument("--snr", default="40,30", help="SNRs (dB) of the estimation stage")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     stages = set(args.stages.split(","))
     tables: dict[str, pd.DataFrame | None] = {}
-    for name, fn in (("estimation", lambda: stage_estimation(args.size)),
+    snrs = tuple(float(x) for x in args.snr.split(","))
+    for name, fn in (("estimation", lambda: stage_estimation(args.size, snrs=snrs)),
                      ("restoration", lambda: stage_restoration(args.size)),
                      ("invariance", lambda: stage_invariance(128, args.repeats))):
         path = OUT / f"weather_{name}.csv"
+        parts = sorted(OUT.glob(f"weather_{name}_*.csv"))
+        if name == "estimation" and name in stages and args.snr != "40,30":
+            path = OUT / f"weather_{name}_{args.snr.replace(',', '_')}.csv"
+        elif name not in stages and not path.exists() and parts:
+            tables[name] = pd.concat([pd.read_csv(p) for p in parts], ignore_index=True)
+            continue
         if name in stages:
             t0 = time.perf_counter()
             df = fn()
