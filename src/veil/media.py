@@ -440,7 +440,7 @@ def water(jerlov: str = "II", depth_of_view: float | None = None, *, flat_port: 
     kd = JERLOV_KD[jerlov]
     sd = check_scalar(scene_depth, "scene_depth", low=0.0)
     if backscatter is None:
-        bb = kd
+        bb: tuple[float, ...] = kd
     elif isinstance(backscatter, (int, float, np.integer, np.floating)):
         f = check_scalar(backscatter, "backscatter", low=0.0, low_open=True, high=100.0)
         bb = tuple(f * k for k in kd)
