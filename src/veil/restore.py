@@ -604,7 +604,7 @@ def dark_channel(
 
 
 def _restore_output(out: np.ndarray, image: Any, channel_axis: int | None) -> np.ndarray:
-    if np.ndim(image) == 3 and channel_axis not in (-1, 2):
+    if np.ndim(image) == 3 and channel_axis is not None and channel_axis not in (-1, 2):
         out = np.moveaxis(out, -1, channel_axis)
     return _validate.restore_dtype(out, image)
 

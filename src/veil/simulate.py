@@ -687,7 +687,7 @@ def _as_medium(medium: Any) -> Any:
     return medium
 
 
-def _medium_channels(med: Any, n: int) -> dict[str, np.ndarray | None]:
+def _medium_channels(med: Any, n: int) -> dict[str, Any]:
     # Per-channel medium fields broadcast to the image's n channels (gray: the mean).
     def per(vals: Any, name: str) -> np.ndarray | None:
         if vals is None:
@@ -988,8 +988,8 @@ class _Glow:
         acc = np.bincount(self._i0, weights=x - ax, minlength=self._nbins)
         if K > 1:
             acc += np.bincount(self._i1, weights=ax, minlength=self._nbins)
-        acc = acc[: K * nb].reshape(K, nb) * self._inv_count
-        return acc.reshape(K, *self.coarse).astype(np.float32)
+        stack = acc[: K * nb].reshape(K, nb) * self._inv_count
+        return stack.reshape(K, *self.coarse).astype(np.float32)
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """``Σ_k S_k h_k * (W_k x)`` for ``x`` (H, W, C): each source spreads by its layer."""
@@ -1167,8 +1167,9 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict, ell: np.ndarray | float, lay
     ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), (h, w))
     sky = ~np.isfinite(ell_map)
     any_sky = bool(sky.any())
-    ell_safe = (np.where(sky, 0.0, ell_map) if any_sky else ell_map).astype(work, copy=False)
-    out = np.empty((h, w, nch), work)
+    ell_safe: np.ndarray = (np.where(sky, 0.0, ell_map) if any_sky else ell_map).astype(
+        work, copy=False)
+    out: np.ndarray = np.empty((h, w, nch), work)
     contrast = np.empty((h, w, nch), np.float32)
     for c in range(nch):
         t = np.exp(ell_safe * work(-beta[c]))  # direct transmission
