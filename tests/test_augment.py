@@ -221,7 +221,8 @@ def test_night_glow_spreads_only_the_lights():
     out = va.NightGlow(T=2.0, q=0.9, threshold=0.9, p=1.0, seed=0)(image=img)["image"]
     assert out[24, 27, 0] > 0.05 and out[24, 24, 0] < 1.0
     assert abs(float(out.sum() - img.sum())) < 1e-2 * img.sum()
-    np.testing.assert_allclose(out[0, 0], 0.05 + (out[0, 0] - 0.05), rtol=0)
+    # away from the light the scene is unchanged apart from the faint far glow
+    assert np.all(out[0, 0] >= 0.05 - 1e-6) and np.all(out[0, 0] < 0.06)
 
 
 def test_gray_and_rgba_images():

@@ -31,6 +31,7 @@ The module is called ``veil.torch``; inside it ``import torch`` is an absolute i
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 from typing import Any
@@ -378,16 +379,21 @@ def layer_weights(values: torch.Tensor, centers: torch.Tensor) -> torch.Tensor:
 # the calibrated APSF in torch (differentiable in T and q)
 # --------------------------------------------------------------------------------------------
 
-def _calib_numpy(T: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """(p, sigma, S) of the calibrated model at each (T, q) (float64, shape (..., 3))."""
+@functools.lru_cache(maxsize=4096)
+def _calib_scalar(T: float, q: float) -> tuple[float, float, float]:
     from . import apsf
 
+    g = apsf.calibrated_params(T, q)
+    return (g.p, g.sigma, apsf.scattered_fraction(T, q))
+
+
+def _calib_numpy(T: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(p, sigma, S) of the calibrated model at each (T, q) (float64, shape (..., 3))."""
     T = np.asarray(T, dtype=np.float64)
     q = np.asarray(q, dtype=np.float64)
     out = np.zeros((*T.shape, 3))
     for idx in np.ndindex(T.shape):
-        g = apsf.calibrated_params(float(T[idx]), float(q[idx]))
-        out[idx] = (g.p, g.sigma, apsf.scattered_fraction(float(T[idx]), float(q[idx])))
+        out[idx] = _calib_scalar(float(T[idx]), float(q[idx]))
     return out
 
 
@@ -417,6 +423,16 @@ class _Calibrated(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         T, q = ctx.saved_tensors
+        if getattr(ctx, "jac", None) is None:   # computed once, reused by repeated backward
+            ctx.jac = _Calibrated._jacobian(T, q)
+        dT, dq = ctx.jac
+        g = grad.detach().cpu().double().numpy()
+        gT = torch.as_tensor((g * dT).sum(-1), dtype=T.dtype, device=T.device)
+        gq = torch.as_tensor((g * dq).sum(-1), dtype=q.dtype, device=q.device)
+        return gT, gq
+
+    @staticmethod
+    def _jacobian(T: torch.Tensor, q: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
         Tn = T.detach().cpu().double().numpy()
         qn = q.detach().cpu().double().numpy()
         t_lo, t_hi, q_lo, q_hi = _calib_range()
@@ -429,10 +445,7 @@ class _Calibrated(torch.autograd.Function):
         dT = (_calib_numpy(np.exp(up_t), qn) - _calib_numpy(np.exp(dn_t), qn)) / (
             (up_t - dn_t)[..., None] * Tn[..., None])           # d/dT = d/dlogT / T
         dq = (_calib_numpy(Tn, up_q) - _calib_numpy(Tn, dn_q)) / (up_q - dn_q)[..., None]
-        g = grad.detach().cpu().double().numpy()
-        gT = torch.as_tensor((g * dT).sum(-1), dtype=T.dtype, device=T.device)
-        gq = torch.as_tensor((g * dq).sum(-1), dtype=q.dtype, device=q.device)
-        return gT, gq
+        return dT, dq
 
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
@@ -446,17 +459,22 @@ def _energy_radius(p: np.ndarray, A_px: np.ndarray, pa: float, energy: float,
     on log-spaced panels, the same panels as :mod:`veil.apsf`), rounded to the smallest odd
     square. Integer, so not differentiated.
     """
+    out = np.zeros(p.shape, dtype=np.int64)
+    for idx in np.ndindex(p.shape):
+        out[idx] = _radius_scalar(float(p[idx]), float(A_px[idx]), pa, energy, limit)
+    return out
+
+
+@functools.lru_cache(maxsize=4096)
+def _radius_scalar(p: float, A_px: float, pa: float, energy: float, limit: float) -> int:
     edges = np.concatenate([[0.0], np.geomspace(limit * 1e-7, limit, 1500)])
     lo, hi = edges[:-1, None], edges[1:, None]
     t = 0.5 * (hi + lo) + 0.5 * (hi - lo) * _GL_X          # (panels, 8)
-    out = np.zeros(p.shape, dtype=np.int64)
-    for idx in np.ndindex(p.shape):
-        v = np.exp(-((t / A_px[idx]) ** p[idx])) * np.sinc(t * pa / np.pi)
-        v = np.where(t <= limit, v, 0.0)
-        cum = np.cumsum(0.5 * (hi[:, 0] - lo[:, 0]) * ((v * 2 * np.pi * t) @ _GL_W))
-        rho = float(np.interp(energy * cum[-1], np.concatenate([[0.0], cum]), edges))
-        out[idx] = max(0, math.ceil(min(rho, limit) - 0.5 - 1e-9))
-    return out
+    v = np.exp(-((t / A_px) ** p)) * np.sinc(t * pa / np.pi)
+    v = np.where(t <= limit, v, 0.0)
+    cum = np.cumsum(0.5 * (hi[:, 0] - lo[:, 0]) * ((v * 2 * np.pi * t) @ _GL_W))
+    rho = float(np.interp(energy * cum[-1], np.concatenate([[0.0], cum]), edges))
+    return max(0, math.ceil(min(rho, limit) - 0.5 - 1e-9))
 
 
 def _kernel_Tq(T: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
