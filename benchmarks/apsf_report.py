@@ -7,7 +7,8 @@ table between the ``<!-- bench -->`` markers is kept (``bench_apsf.py`` fills it
 
 Usage::
 
-    python benchmarks/apsf_report.py
+    python benchmarks/apsf_report.py                  # reuses benchmarks/out/apsf_checks.json
+    python benchmarks/apsf_report.py --rerun-checks   # re-measures the oracle checks
 """
 
 from __future__ import annotations
@@ -167,7 +168,13 @@ def main() -> int:
     add("")
     add("Measured checks of the oracle (by this script):")
     add("")
-    for line in oracle_checks(runs["grid"]):
+    checks = ROOT / "benchmarks" / "out" / "apsf_checks.json"
+    if checks.exists() and "--rerun-checks" not in sys.argv:
+        check_lines = json.loads(checks.read_text())
+    else:
+        check_lines = oracle_checks(runs["grid"])
+        checks.write_text(json.dumps(check_lines))
+    for line in check_lines:
         add(line)
     add("")
     add("## Fidelity at the calibration grid")
@@ -240,9 +247,13 @@ def main() -> int:
            + ", ".join(f"T={g['T']:.2f} q={g['q']:.2f}: L1 {g['l1_calibrated']:.3f} "
                        f"(floor {g['noise_floor']:.3f})" for g in (bad + bad_h)[:12])
            if bad or bad_h else ""))
-    add("- The generalized Gaussian in angle fits the oracle with small shapes p (see the table), "
-        "as SPEC §4 reports (p ≈ 0.2–0.4); the thesis rule p = kT, σ = (1−q)/q is far from "
-        "both the oracle and the series.")
+    pv = np.array(cal["p"])
+    Tv = np.array(cal["T"])
+    small = pv[Tv <= 3.5]
+    add(f"- The generalized Gaussian in angle fits the oracle with small shapes: p from "
+        f"{pv.min():.2f} to {pv.max():.2f} over the grid ({small.min():.2f}–{small.max():.2f} "
+        "for T ≤ 3.5; SPEC §4 reports 0.2–0.4), growing with T and q. The thesis rule "
+        "p = kT, σ = (1−q)/q is far from both the oracle and the series.")
     add("- The Narasimhan–Nayar series is broader than the oracle (larger θ½) and undefined "
         "for T ≤ 1; it is kept for reproduction.")
     add("- The calibrated model is valid inside the grid only: T ∈ "

@@ -820,8 +820,12 @@ def _kernel_cached(T: float, q: float, model: str, scale: float, form: str, ener
                                sin_factor=pa if solid else 0.0, ggd=(p, A_px))
     else:
         c = _nn_coefficients(T, q, 1e-12, 20_000)
-        h = _radial_kernel(lambda r: np.polynomial.legendre.legval(np.cos(r * pa), c),
-                           energy, cone / pa, max_size, sin_factor=pa)
+        # The series is smooth in θ: tabulate it once (steps of ≤ 0.1 px) and interpolate,
+        # instead of summing tens of Legendre terms at every sample.
+        r_tab = np.linspace(0.0, cone / pa, max(2, int(10 * cone / pa)) + 1)
+        v_tab = np.polynomial.legendre.legval(np.cos(r_tab * pa), c)
+        h = _radial_kernel(lambda r: np.interp(r, r_tab, v_tab), energy, cone / pa, max_size,
+                           sin_factor=pa)
     if include_direct:
         direct, scat = energy_weights(T, q)
         w = direct / (direct + scat)
