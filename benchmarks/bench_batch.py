@@ -62,6 +62,16 @@ def _write_images(folder: Path, images: list[np.ndarray], suffix: str = ".png") 
         write_image(sub / f"im{i:05d}{suffix}", im)
 
 
+def _summary(r) -> dict:
+    from veil import batch
+
+    recs = [x for x in batch.read_manifest(r.manifest).values() if x["status"] == "done"]
+    cpu = [x["cpu_seconds"] for x in recs if x.get("cpu_seconds") is not None]
+    return {"seconds": round(r.seconds, 2), "images_per_s": round(r.throughput, 2),
+            "median_task_s": round(statistics.median(x["seconds"] for x in recs), 4),
+            "cpu_s_per_image": round(sum(cpu) / len(cpu), 4) if cpu else None}
+
+
 def bench_simulate(work: Path, quick: bool) -> dict:
     from distributed import Client, LocalCluster
 
@@ -91,12 +101,10 @@ def bench_simulate(work: Path, quick: bool) -> dict:
         r = batch.run("simulate", src, out, params=p, seed=0, scheduler=scheduler,
                       progress=False)
         assert r.failed == 0, r.failures[:3]
-        return {"seconds": round(r.seconds, 2), "images_per_s": round(r.throughput, 2)}
+        return _summary(r)
 
-    # Serial, as a user gets it (scipy.fft may use both cores inside one image) ...
+    # Serial, as a user gets it (scipy.fft may use both cores inside one image).
     res["serial"] = one("serial", "serial")
-    # ... and strictly one thread (what one core gives; the fair base of the speed-up).
-    res["serial_1thread"] = one("serial1", "serial", {"workers": 1})
     t = time.perf_counter()
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                            dashboard_address=None, silence_logs=40)
@@ -104,15 +112,19 @@ def bench_simulate(work: Path, quick: bool) -> dict:
     res["cluster_start_s"] = round(time.perf_counter() - t, 2)
     try:
         res["dask_2_workers"] = one("dask", client)
-        res["dask_2_workers_rerun_skip_s"] = round(batch.run(
-            "simulate", src, work / "sim_out_dask", params=params, scheduler=client,
-            progress=False).seconds, 2)
+        t = time.perf_counter()
+        again = batch.run("simulate", src, work / "sim_out_dask", params=params,
+                          scheduler=client, progress=False)
+        assert again.skipped == n
+        res["dask_2_workers_rerun_all_skipped_s"] = round(time.perf_counter() - t, 2)
     finally:
         client.close()
         cluster.close()
     d = res["dask_2_workers"]["images_per_s"]
-    res["speedup_vs_serial"] = round(d / res["serial"]["images_per_s"], 2)
-    res["speedup_vs_serial_1thread"] = round(d / res["serial_1thread"]["images_per_s"], 2)
+    res["speedup_vs_serial_wall"] = round(d / res["serial"]["images_per_s"], 2)
+    # Contention-free estimate: the same CPU seconds per image on 2 dedicated cores.
+    res["speedup_vs_serial_cpu_estimate"] = round(
+        res["serial"]["cpu_s_per_image"] / (res["dask_2_workers"]["cpu_s_per_image"] / 2), 2)
     # Where one image's time goes (serial, one thread), for the scaling estimate.
     from veil import io, simulate
 
@@ -167,8 +179,7 @@ def bench_describe(work: Path, quick: bool) -> dict:
             r = batch.run("describe", src, out, params={"family": "central"},
                           scheduler=client, progress=False, chunk_size=chunk)
             assert r.failed == 0, r.failures[:3]
-            res[f"dask_2_workers_chunk{chunk}"] = {"seconds": round(r.seconds, 2),
-                                                   "images_per_s": round(r.throughput, 1)}
+            res[f"dask_2_workers_chunk{chunk}"] = _summary(r)
         t = time.perf_counter()
         r2 = batch.run("describe", src, work / "desc_out_500", params={"family": "central"},
                        scheduler=client, progress=False)
@@ -181,8 +192,7 @@ def bench_describe(work: Path, quick: bool) -> dict:
     shutil.rmtree(out, ignore_errors=True)
     r = batch.run("describe", src, out, params={"family": "central"}, scheduler="serial",
                   progress=False, chunk_size=500)
-    res["serial_chunk500"] = {"seconds": round(r.seconds, 2),
-                               "images_per_s": round(r.throughput, 1)}
+    res["serial_chunk500"] = _summary(r)
     # Per-image costs, one core: decode, to float, moments + invariants (batched).
     from veil import io, matching
 

@@ -733,7 +733,7 @@ def _image_task(job: Job, items: list[_Item]) -> list[dict[str, Any]]:
     except VeilError as exc:
         func, missing = None, exc
     for it in items:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rec: dict[str, Any] = {"input": it.input, "output": None, "job": job.name,
                                "params": it.params, "checksum": None, "error": None}
         try:
@@ -750,13 +750,16 @@ def _image_task(job: Job, items: list[_Item]) -> list[dict[str, Any]]:
             rec["status"] = "failed"
             rec["error"] = _error_text(exc)
         rec["seconds"] = round(time.perf_counter() - t0, 6)
+        # CPU time of the worker process (all its threads): the cost of the image whatever
+        # else competes for the cores.
+        rec["cpu_seconds"] = round(time.process_time() - c0, 6)
         rec["worker"] = _worker_name()
         records.append(rec)
     return records
 
 
 def _table_task(job: Job, items: list[_Item]) -> dict[str, Any]:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     records: list[dict[str, Any]] = []
     good: list[tuple[_Item, np.ndarray]] = []
     for it in items:
@@ -789,12 +792,14 @@ def _table_task(job: Job, items: list[_Item]) -> dict[str, Any]:
             good = ok
             features = np.asarray(rows, dtype=np.float64) if rows else None
     per_image = (time.perf_counter() - t0) / max(len(items), 1)
+    cpu_per_image = (time.process_time() - c0) / max(len(items), 1)
     for it, _ in good:
         records.append({"input": it.input, "output": None, "job": job.name,
                         "params": it.params, "status": "done", "checksum": None,
                         "error": None})
     for rec in records:
         rec["seconds"] = round(per_image, 6)
+        rec["cpu_seconds"] = round(cpu_per_image, 6)
         rec["worker"] = _worker_name()
     return {"records": records, "paths": [it.input for it, _ in good],
             "features": features, "columns": columns}
