@@ -412,8 +412,10 @@ def test_simulate_chunked_equals_simulate_weather(tmp_path):
 
     from veil import simulate
 
-    kw = {"pixel_angle": 0.02}  # a kernel of radius 32: small enough for a test image
-    assert batch.kernel_radius(2.0, 0.9, **kw) == 32
+    kw = {"pixel_angle": 0.02}  # a kernel of radius ~30: small enough for a test image
+    radius = batch.kernel_radius(2.0, 0.9, **kw)
+    assert radius == simulate.weather_kernel(2.0, 0.9, **kw).shape[0] // 2
+    assert 8 < radius <= 48  # the chunks below (48) must hold the overlap
     image = np.random.default_rng(3).random((150, 130))
     whole = simulate.weather(image, 2.0, 0.9, precision="double", **kw)
     tiled = batch.simulate_chunked(image, None, T=2.0, q=0.9, chunks=48, precision="double",
