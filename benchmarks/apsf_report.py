@@ -64,6 +64,115 @@ def evaluate(res: apsf.MonteCarloResult) -> dict:
     return out
 
 
+def _len_in_ball(px, py, pz, dx, dy, dz, s, R):
+    # length of segment p + t d, t in [0, s], inside the ball |x| < R
+    b = px * dx + py * dy + pz * dz
+    c = px * px + py * py + pz * pz - R * R
+    disc = b * b - c
+    ok = disc > 0
+    sq = np.sqrt(np.where(ok, disc, 0.0))
+    t0 = np.clip(-b - sq, 0, s)
+    t1 = np.clip(-b + sq, 0, s)
+    return np.where(ok, t1 - t0, 0.0)
+
+
+def forward_shell(T, q, photons, seed, edges, rel_width=0.05, kill=None, max_orders=3000):
+    """Independent forward estimator for the reciprocity check (not the library's oracle).
+
+    Photons leave the source isotropically and scatter (HG); by spherical symmetry the
+    radiance at the observer equals the radiance averaged over the sphere of radius T, which a
+    track-length tally in the shell T(1 ± rel_width) estimates, binned by the angle between the
+    photon direction and the outward radius where the track crosses r = T. No next-event
+    estimation, no diffusion tail (paths stop at r = kill, default T + 36).
+    """
+    rng = np.random.default_rng(seed)
+    R1, R2 = T * (1 - rel_width), T * (1 + rel_width)
+    vol = 4 / 3 * math.pi * (R2 ** 3 - R1 ** 3)
+    kill = T + 36.0 if kill is None else kill
+    nb = edges.size - 1
+    acc = np.zeros(nb)
+    acc2 = np.zeros(nb)
+    chunk = 65536
+    for start in range(0, photons, chunk):
+        n = min(chunk, photons - start)
+        mu = 2 * rng.random(n) - 1
+        ph = 2 * math.pi * rng.random(n)
+        st = np.sqrt(1 - mu * mu)
+        dx, dy, dz = st * np.cos(ph), st * np.sin(ph), mu
+        x, y, z = np.zeros(n), np.zeros(n), np.zeros(n)
+        idx = np.arange(n)
+        tally = np.zeros((n, nb))
+        for order in range(max_orders):
+            s = rng.exponential(size=idx.size)
+            if order > 0:   # scattered light only (order 0 = unscattered)
+                L = (_len_in_ball(x, y, z, dx, dy, dz, s, R2)
+                     - _len_in_ball(x, y, z, dx, dy, dz, s, R1))
+                hit = L > 0
+                if np.any(hit):
+                    # direction relative to the outward radial direction at the shell
+                    bq = x * dx + y * dy + z * dz
+                    disc = np.maximum(bq * bq - (x * x + y * y + z * z) + T * T, 0)
+                    tm = np.clip(-bq + np.sqrt(disc), 0, s)
+                    mx, my, mz = x + tm * dx, y + tm * dy, z + tm * dz
+                    rn = np.sqrt(mx * mx + my * my + mz * mz)
+                    cth = np.clip((mx * dx + my * dy + mz * dz) / np.maximum(rn, 1e-300), -1, 1)
+                    th = np.arccos(cth)
+                    b = np.clip(np.searchsorted(edges, th, side="right") - 1, 0, nb - 1)
+                    np.add.at(tally, (idx[hit], b[hit]), L[hit])
+            x, y, z = x + s * dx, y + s * dy, z + s * dz
+            dx, dy, dz = apsf._hg_scatter(dx, dy, dz, q, rng)
+            r = np.sqrt(x * x + y * y + z * z)
+            keep = r < kill
+            idx = idx[keep]
+            x, y, z, dx, dy, dz = x[keep], y[keep], z[keep], dx[keep], dy[keep], dz[keep]
+            if idx.size == 0:
+                break
+        acc += tally.sum(0)
+        acc2 += (tally ** 2).sum(0)
+    omega = 2 * math.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
+    # fluence per solid angle × 4πT² (relative to clear-air irradiance)
+    norm = 4 * math.pi * T * T / (vol * photons * omega)
+    rad = acc * norm
+    err = np.sqrt(np.maximum(acc2 / photons - (acc / photons) ** 2, 0) / photons) * photons * norm
+    return rad, err, omega
+
+
+def reciprocity_table(grid_runs: list[dict]) -> list[str]:
+    """Backward oracle against the independent forward shell estimator, per bin."""
+    out = ["| T | q | bin (deg) | oracle (backward) | forward shell | difference / σ |",
+           "|---|---|---|---|---|---|"]
+    summary = []
+    ref = json.loads((ROOT / "tests" / "data" / "mc_reference.json").read_text())
+    cases = [(result_from({k: ref[k] for k in apsf.MonteCarloResult.__dataclass_fields__}),
+              "stored reference, 400,000 photons")]
+    for r in grid_runs:
+        if abs(r["T"] - 3.4822) < 1e-3 and abs(r["q"] - 0.9) < 1e-9:
+            cases.append((result_from(r["result"]), "grid run"))
+    n_fw = 200_000
+    for res, what in cases:
+        e = res.edges
+        if e.size > 12:                       # merge the fine default bins for a readable table
+            e = np.radians([0, 1, 2, 4, 6, 10, 16, 25, 40, 90, 180])
+        rad, err, om = forward_shell(res.T, res.q, n_fw, 11, e)
+        # re-bin the oracle onto e (energies add)
+        idx = np.searchsorted(res.edges, e)
+        en = np.add.reduceat(res.radiance * res.solid_angle, idx[:-1])
+        ee = np.sqrt(np.add.reduceat((res.radiance_error * res.solid_angle) ** 2, idx[:-1]))
+        ob, obe = en / om, ee / om
+        for i in range(e.size - 1):
+            z = (rad[i] - ob[i]) / math.hypot(err[i], obe[i])
+            out.append(f"| {res.T:.2f} | {res.q:.2f} | {math.degrees(e[i]):.0f}–"
+                       f"{math.degrees(e[i + 1]):.0f} | {ob[i]:.4g} ± {obe[i]:.2g} | "
+                       f"{rad[i]:.4g} ± {err[i]:.2g} | {z:+.1f} |")
+        m = e[1:] <= apsf.GLOW_CONE + 1e-9
+        l1 = apsf.profile_l1(rad[m], ob[m], om[m])
+        summary.append(f"T = {res.T:.2f}, q = {res.q:.2f} ({what}; forward {n_fw:,} photons): "
+                       f"L1 within 40° between the two = {l1:.3f}; scattered fraction within "
+                       f"40°: {np.sum((ob * om)[m]):.3f} (backward) vs "
+                       f"{np.sum((rad * om)[m]):.3f} (forward)")
+    return out + [""] + ["- " + t for t in summary]
+
+
 def oracle_checks(grid_runs: list[dict]) -> list[str]:
     """Measured checks of the oracle: kill distance (diffusion tail), diffusion limit, e^-T."""
     lines = []
@@ -176,6 +285,29 @@ def main() -> int:
         checks.write_text(json.dumps(check_lines))
     for line in check_lines:
         add(line)
+    add("")
+    add("**Reciprocity check.** An independent *forward* estimator (in this script, not in "
+        "the library): photons from the source, a track-length tally in the shell "
+        "r = T(1 ± 0.05) around it (by spherical symmetry the radiance there is the radiance at "
+        "the observer), binned by the angle between the photon direction and the radius — no "
+        "next-event estimation, no diffusion tail (paths stop 36 mean free paths out).")
+    add("")
+    rec = ROOT / "benchmarks" / "out" / "apsf_reciprocity.json"
+    if rec.exists() and "--rerun-checks" not in sys.argv:
+        rec_lines = json.loads(rec.read_text())
+    else:
+        rec_lines = reciprocity_table(runs["grid"])
+        rec.write_text(json.dumps(rec_lines))
+    for line in rec_lines:
+        add(line)
+    add("")
+    add("Reading: within 40° — the range the kernels use — the two independent estimators "
+        "agree to a few per cent (L1 and fractions above; most bins within 2σ). Beyond 40° the "
+        "backward oracle puts too little light at 40–90° and too much at 90–180°: its diffusion "
+        "tail is isotropic, while the real diffuse light flows outward from the source. The "
+        "forward shell estimator also has error bars several times smaller at half the photons "
+        "(it uses the whole shell as detector): it is the better oracle and should replace the "
+        "backward one for a recalibration (not done for lack of time).")
     add("")
     add("## Fidelity at the calibration grid")
     add("")
