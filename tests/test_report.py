@@ -161,3 +161,9 @@ def test_page_is_static_and_links_resolve(tmp_path: Path) -> None:
     summary = json.loads((res.out_dir / "report.json").read_text())
     assert [s["key"] for s in summary["sections"]] == keys
     assert [i["name"] for i in summary["images"]] == ["a-b", "b"]
+
+
+def test_help_shows_examples(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["report", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "Examples:" in out and "veil report" in out and "--quick" in out

@@ -545,7 +545,7 @@ def _section_apsf(ctx: _Ctx) -> str:
                  "bin_average", "profile_l1")
     cases = [(1.5, 0.8), (4.0, 0.9)] if ctx.quick else [(1.5, 0.8), (2.0, 0.9),
                                                          (4.0, 0.85)]
-    photons = 10_000 if ctx.quick else 100_000
+    photons = 10_000 if ctx.quick else 50_000
     cone = float(getattr(apsf, "GLOW_CONE", np.radians(40.0)))
     models: dict[str, Callable[[np.ndarray, float, float], np.ndarray]] = {
         "Narasimhan–Nayar series": apsf.nn_apsf,
@@ -628,6 +628,10 @@ def _section_apsf(ctx: _Ctx) -> str:
                      f"noise floor is about 0.01–0.03 at {photons:,} photons)", cols)
             + _note(_link(csv_, "profiles (CSV)") + " · " + _link(csv_f, "fidelity (CSV)")))
 
+
+# APSF kernels are symmetric about both axes, so the DCT path of veil.simulate is exact
+# (reflect borders); naming it skips the per-call separability test (an SVD of the kernel).
+_DCT = "dct"
 
 #: Median scene distance (m) at which the atmospheric presets are shown (see _scene_depth).
 ATMOSPHERE_DISTANCE = 150.0
@@ -789,7 +793,7 @@ def _section_weather(ctx: _Ctx) -> str:
         jobs = [(n, T) for n in names for T in Ts]
         for n, T in ctx.bar(jobs, "weather"):
             q = float(apsf.WEATHER[n].q)
-            out = _to_unit(sim.weather(inp.image, T, q, pixel_angle=pa))
+            out = _to_unit(sim.weather(inp.image, T, q, pixel_angle=pa, method=_DCT))
             src = ctx.save_png(f"weather_{inp.name}_{n}_T{T:g}.png", out)
             panels.append(_panel(src, f"{n} T={T:g}",
                                  f"{h(n)}: T = {T:g}, q = {q:g}"))
@@ -850,7 +854,7 @@ def _section_weather(ctx: _Ctx) -> str:
         for n in [n for n in (("fog",) if ctx.quick else ("haze", "fog")) if n in apsf.WEATHER]:
             q = float(apsf.WEATHER[n].q)
             out = _to_unit(sim.glow(base, Ts[-1], q, lights=lamps[:, :2].astype(int),
-                                    pixel_angle=pa, gain=gain))
+                                    pixel_angle=pa, gain=gain, method=_DCT))
             src = ctx.save_png(f"night_{inp.name}_{n}.png", out)
             panels.append(_panel(src, f"glow {n}",
                                  f"{h(n)}: T = {Ts[-1]:g}, q = {q:g}, lamp gain {gain:g}"))
@@ -883,12 +887,13 @@ def _section_restoration(ctx: _Ctx) -> str:
         cases = [(1.5, 0.85)] if ctx.quick else [(1.5, 0.85), (3.0, 0.9)]
         rows, panels = [], []
         for T, q in ctx.bar(cases, "deconvolution"):
-            g = _noisy(_to_unit(sim.weather(inp.image, T, q, pixel_angle=pa)), sigma, 1)
+            g = _noisy(_to_unit(sim.weather(inp.image, T, q, pixel_angle=pa, method=_DCT)),
+                       sigma, 1)
             outs = {"degraded": g,
                     "Wiener": _to_unit(rest.unweather(g, T, q, method="wiener", pixel_angle=pa)),
                     "Richardson–Lucy": _to_unit(rest.unweather(
                         g, T, q, method="richardson_lucy", pixel_angle=pa,
-                        iterations=10 if ctx.quick else 40))}
+                        iterations=10 if ctx.quick else 25))}
             for label, img in outs.items():
                 src = ctx.save_png(f"deconv_{inp.name}_T{T:g}_{_slug(label)}.png", img)
                 m = _metrics(inp.image, img)
@@ -962,16 +967,25 @@ def _section_restoration(ctx: _Ctx) -> str:
         if not user:
             return _note("Only bundled images in this report: see above for restorations "
                          "with ground truth.")
+        blind = getattr(rest, "medium", None)
         panels = []
         for inp in ctx.bar(user, "as given"):
+            panels.append(_panel(ctx.input_src[inp.name], inp.name, f"{h(inp.name)}"))
+            if blind is not None:
+                r = blind(inp.image)
+                img = _to_unit(getattr(r, "image", r))
+                panels.append(_panel(ctx.save_png(f"asgiven_{inp.name}_veil.png", img),
+                                     f"{inp.name} veil", "veil, blind"))
             dcp = rest.dark_channel(inp.image)
             img = _to_unit(getattr(dcp, "image", dcp[0] if isinstance(dcp, tuple) else dcp))
-            panels.append(_panel(ctx.input_src[inp.name], inp.name, f"{h(inp.name)}"))
             panels.append(_panel(ctx.save_png(f"asgiven_{inp.name}_dcp.png", img),
                                  f"{inp.name} dark channel", "dark channel prior"))
         return (f'<div class="grid">{"".join(panels)}</div>'
-                + _note("Your images as given, dehazed with the dark channel prior "
-                        "(no ground truth: judge by eye)."))
+                + _note("Your images as given, restored without knowing the medium: "
+                        "<code>veil.restore.medium(image)</code> (transmission from the "
+                        "prior, then the glow deconvolved) and the dark channel prior. No "
+                        "ground truth: judge by eye; an image without haze is made "
+                        "worse."))
 
     parts = [_sub(ctx, "Deconvolution of the APSF (thesis ch. 2)", deconvolution),
              _sub(ctx, "Media: veil against the dark channel prior (thesis ch. 3)",
@@ -1002,16 +1016,15 @@ def _section_estimation(ctx: _Ctx) -> str:
     from .io import to_gray
 
     f = to_gray(inp.image)
-    if ctx.quick:   # the fit's cost grows with the pixel count
-        f = f[: min(f.shape[0], 48), : min(f.shape[1], 64)]
     pairs = [((1.5, 0.8), (3.0, 0.8), "fourier")]
     if not ctx.quick:
-        pairs += [((2.0, 0.9), (4.0, 0.9), "fourier"), ((1.5, 0.75), (2.5, 0.85), "fourier"),
-                  ((2.0, 0.9), (4.0, 0.9), "mellin")]
+        pairs += [((2.0, 0.9), (4.0, 0.9), "fourier"), ((2.0, 0.9), (4.0, 0.9), "mellin")]
     rows, shown = [], []
     for k, ((T1, q1), (T2, q2), method) in enumerate(ctx.bar(pairs, "estimation")):
-        g1 = _noisy(_to_unit(sim.weather(f, T1, q1, pixel_angle=pa)), 0.002, 10 + k)
-        g2 = _noisy(_to_unit(sim.weather(f, T2, q2, pixel_angle=pa)), 0.002, 20 + k)
+        g1 = _noisy(_to_unit(sim.weather(f, T1, q1, pixel_angle=pa, method=_DCT)), 0.002,
+                    10 + k)
+        g2 = _noisy(_to_unit(sim.weather(f, T2, q2, pixel_angle=pa, method=_DCT)), 0.002,
+                    20 + k)
         t0 = time.perf_counter()
         r = est.from_pair(g1, g2, pixel_angle=pa, method=method)
         dt = time.perf_counter() - t0
