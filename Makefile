@@ -9,15 +9,15 @@ STAMP  := $(VENV)/.installed
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(PIP) install --quiet --upgrade "pip==26.3"
+	$(PIP) install -qq --upgrade "pip==26.3"
 
 # Re-install when the project metadata or the pins change.
 $(STAMP)-test: $(BIN)/python pyproject.toml constraints.txt
-	$(PIP) install --quiet -c constraints.txt -e ".[test]"
+	$(PIP) install -qq -c constraints.txt -e ".[test]"
 	touch $@ $(STAMP)-base
 
 $(STAMP)-base: $(BIN)/python pyproject.toml constraints.txt
-	$(PIP) install --quiet -c constraints.txt -e .
+	$(PIP) install -qq -c constraints.txt -e .
 	touch $@
 
 venv: $(STAMP)-base
