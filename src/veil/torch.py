@@ -850,7 +850,13 @@ class _LayeredGlow:
         qb = q.reshape(B, 1, 1).expand(B, K, C)
         active = T_nodes.detach() > 1e-9                          # no scattering at T = 0
         Tk, qk = _kernel_Tq(T_nodes, qb)
-        self.kernels = apsf_kernel(Tk, qk, pixel_angle=pa * scale)   # (B, K, C, k, k)
+        if C > 1 and not Tk.requires_grad and not qk.requires_grad and bool(
+                (Tk == Tk[..., :1]).all()):
+            # grey media (and no gradient wanted through the kernels): one kernel per layer,
+            # broadcast over the channels (its spectrum too)
+            self.kernels = apsf_kernel(Tk[..., :1], qk[..., :1], pixel_angle=pa * scale)
+        else:
+            self.kernels = apsf_kernel(Tk, qk, pixel_angle=pa * scale)   # (B, K, C, k, k)
         S = _scattered_extended(T_nodes, qb)
         if glow_limit is not None:   # S_eff = min(S, glow_limit · e^{-T}) (Medium.glow_limit)
             lim = glow_limit.reshape(B, 1, 1)
@@ -867,8 +873,10 @@ class _LayeredGlow:
         for k in range(K):
             src = _block_mean(self.weights[:, k:k + 1] * x, self.scale)   # (B, C, hc, wc)
             sp = _Spectrum(src, kh // 2, kh // 2, "reflect")
-            kern = self.kernels[:, k] * self.S[:, k, :, None, None]        # (B, C, k, k)
-            term = sp.spectrum * sp.kernel_spectrum(kern)
+            # the weight S multiplies the spectrum (linear), so a kernel shared by the
+            # channels is transformed once: (B, 1 or C, k, k)
+            term = sp.spectrum * (sp.kernel_spectrum(self.kernels[:, k])
+                                  * self.S[:, k, :, None, None])
             acc = term if acc is None else acc + term
             spec = sp
         assert spec is not None and acc is not None
