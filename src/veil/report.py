@@ -634,7 +634,7 @@ def _section_apsf(ctx: _Ctx) -> str:
 _DCT = "dct"
 
 #: Median scene distance (m) at which the atmospheric presets are shown (see _scene_depth).
-ATMOSPHERE_DISTANCE = 150.0
+ATMOSPHERE_DISTANCE = 100.0
 
 
 def _scene_depth(inp: _Input, med: Any) -> tuple[np.ndarray, str]:
@@ -839,29 +839,29 @@ def _section_weather(ctx: _Ctx) -> str:
                     "largest T shown. " + _link(csv_, "data (CSV)"))
 
     def night() -> str:
-        # a night scene: the image darkened, with three lamps of known intensity
+        # a night scene: the image darkened, with three point lamps far brighter than a
+        # pixel can hold (a street lamp outshines a night scene by 10^3-10^4)
         dark = inp.image * 0.12
         hgt, wid = dark.shape[:2]
-        lamps = np.array([[hgt * 0.3, wid * 0.25, 1.0], [hgt * 0.5, wid * 0.6, 1.0],
-                          [hgt * 0.35, wid * 0.85, 1.0]])
-        lamps[:, :2] = np.rint(lamps[:, :2])
+        pos = np.rint(np.array([[hgt * 0.3, wid * 0.25], [hgt * 0.5, wid * 0.6],
+                                [hgt * 0.35, wid * 0.85]])).astype(int)
+        intensity = 3000.0
+        lamps = np.column_stack([pos, np.full(len(pos), intensity)])
         base = dark.copy()
-        for r_, c_, v in lamps:
-            base[int(r_), int(c_)] = v
+        base[pos[:, 0], pos[:, 1]] = 1.0
         panels = [_panel(ctx.save_png(f"night_{inp.name}_clear.png", base), "night",
                          "night scene, clear air (three point lamps)")]
-        gain = 400.0
-        for n in [n for n in (("fog",) if ctx.quick else ("haze", "fog")) if n in apsf.WEATHER]:
+        cases = [("fog", 2.0)] if ctx.quick else [("haze", 1.2), ("mist", 1.5), ("fog", 2.0)]
+        for n, T in [c for c in cases if c[0] in apsf.WEATHER]:
             q = float(apsf.WEATHER[n].q)
-            out = _to_unit(sim.glow(base, Ts[-1], q, lights=lamps[:, :2].astype(int),
-                                    pixel_angle=pa, gain=gain, method=_DCT))
+            out = _to_unit(sim.glow(base, T, q, lights=lamps, pixel_angle=pa, method=_DCT))
             src = ctx.save_png(f"night_{inp.name}_{n}.png", out)
-            panels.append(_panel(src, f"glow {n}",
-                                 f"{h(n)}: T = {Ts[-1]:g}, q = {q:g}, lamp gain {gain:g}"))
+            panels.append(_panel(src, f"glow {n}", f"{h(n)}: T = {T:g}, q = {q:g}"))
         return (f'<div class="grid">{"".join(panels)}</div>'
-                + _note("<code>veil.simulate.glow</code>: only the lamps are spread "
-                        "(their energy is conserved), the dark scene is left as it is. The "
-                        "gain stands for lamps far brighter than a pixel can hold."))
+                + _note("<code>veil.simulate.glow(image, T, q, lights=…)</code>: only the "
+                        "lamps are spread (their energy is conserved), the dark scene is left "
+                        f"as it is. Each lamp has {intensity:g}× the value of a white pixel "
+                        "(shown clipped at white)."))
 
     parts.append(_sub(ctx, "Weather on a clear image", gallery))
     parts.append(_sub(ctx, "Glow kernels", kernels))
@@ -915,7 +915,7 @@ def _section_restoration(ctx: _Ctx) -> str:
         rest = _need("restore", "medium", "dark_channel")
         # moderate media (optical thickness about 1 over the scene): dense fog leaves
         # nothing to restore but noise
-        choices = {"fog (V = 450 m)": ("fog", {"visibility": 450.0}),
+        choices = {"fog (V = 300 m)": ("fog", {"visibility": 300.0}),
                    "underwater (Jerlov II)": ("underwater", {})}
         names = list(choices) if not ctx.quick else list(choices)[:1]
         rows, blocks = [], []
