@@ -92,11 +92,12 @@ def main() -> None:
 
     # accuracy of the fast renderer against the reference, in uint8 levels
     errs = []
+    img_f = img.astype(np.float64) / 255.0
     for V in (25.0, 60.0, 150.0):
         m = media.atmosphere("fog", visibility=V, pixel_angle=va._DEFAULT_FOV / 1920)
         d = va.synthetic_depth(img.shape)
-        a = va.fast_medium(img, m, d, layers=4)
-        b = simulate.medium(img, m, d, layers=4)
+        a = va.fast_medium(img_f, m, d, layers=4)
+        b = simulate.medium(img_f, m, d, layers=4)
         errs.append((V, 255 * np.abs(a - b).max(), 255 * np.abs(a - b).mean()))
 
     speedup = statistics.median(t_alb) / statistics.median(t_fog)
