@@ -552,6 +552,10 @@ def _section_apsf(ctx: _Ctx) -> str:
         "thesis GGD (p = kT, σ = (1−q)/q, radians)": apsf.ggd_apsf,
         "calibrated GGD": apsf.calibrated_apsf,
     }
+    try:
+        from .plot import apsf_profiles as plotter
+    except ImportError:
+        plotter = None
     fig = _figure(4.2 * len(cases), 3.8)
     axes = fig.subplots(1, len(cases), squeeze=False)[0]
     rows: list[dict[str, Any]] = []
@@ -567,10 +571,16 @@ def _section_apsf(ctx: _Ctx) -> str:
         err = mc.radiance_error[m]
         energy = float(np.sum(ref * omega))
         deg = np.degrees(mc.theta[m])
-        ax.errorbar(deg, ref, yerr=err, fmt="o", ms=3, color="k", capsize=2,
-                    label=f"Monte Carlo oracle ({photons:,} photons)")
+        if plotter is not None:   # the library's own figure (unit energy within 40°)
+            plotter(T, q, ax=ax, oracle=mc, within=cone)
+        else:
+            ax.errorbar(deg, ref, yerr=err, fmt="o", ms=3, color="k", capsize=2,
+                        label=f"Monte Carlo oracle ({photons:,} photons)")
         mc_half = float(np.degrees(mc.half_energy_angle(cone)))
+        # expected L1 of the oracle's own noise against the truth: E|N(0, σ)| = σ √(2/π)
+        floor = float(np.sqrt(2.0 / np.pi) * np.sum(err * omega) / energy)
         fid.append({"T": T, "q": q, "model": "Monte Carlo oracle", "L1 vs oracle": 0.0,
+                    "oracle noise floor (L1)": floor,
                     "half-energy angle (°)": mc_half,
                     "scattered fraction in 40°": energy, "e^-T": float(np.exp(-T)),
                     "seconds": t_mc})
@@ -584,7 +594,8 @@ def _section_apsf(ctx: _Ctx) -> str:
                 continue
             scale = energy / float(np.sum(binned * omega))  # compare shapes at equal energy
             own = label.startswith("calibrated")
-            ax.semilogy(np.degrees(fine), curve * (1.0 if own else scale), label=label)
+            if plotter is None:
+                ax.semilogy(np.degrees(fine), curve * (1.0 if own else scale), label=label)
             row = {"T": T, "q": q, "model": label,
                    "L1 vs oracle": apsf.profile_l1(binned, ref, omega)}
             hf = getattr(apsf, "half_energy_angle", None)
@@ -600,32 +611,38 @@ def _section_apsf(ctx: _Ctx) -> str:
         rows += [{"T": T, "q": q, "model": "monte_carlo", "theta_rad": float(t),
                   "radiance": float(v), "radiance_error": float(e)}
                  for t, v, e in zip(mc.theta[m], ref, err)]
-        ax.set_title(f"T = {T:g}, q = {q:g}", fontsize=10)
-        ax.set_xlabel("angle from the source θ (degrees)")
-        ax.set_ylabel("scattered radiance (sr⁻¹, rel. to clear-air irradiance)")
         ax.set_xlim(0, np.degrees(cone))
         ax.grid(True, which="both", alpha=0.3)
-        lo = max(float(np.min(ref[ref > 0])) * 0.3, 1e-6) if np.any(ref > 0) else 1e-6
-        ax.set_ylim(bottom=lo)
-    axes[0].legend(fontsize=7, loc="upper right")
+        if plotter is None:
+            ax.set_title(f"T = {T:g}, q = {q:g}", fontsize=10)
+            ax.set_xlabel("angle from the source θ (degrees)")
+            ax.set_ylabel("scattered radiance (sr⁻¹, rel. to clear-air irradiance)")
+            lo = max(float(np.min(ref[ref > 0])) * 0.3, 1e-6) if np.any(ref > 0) else 1e-6
+            ax.set_ylim(bottom=lo)
+    if plotter is None:
+        axes[0].legend(fontsize=7, loc="upper right")
     src = ctx.save_figure("apsf_profiles.png", fig)
     csv_ = ctx.save_csv("apsf_profiles.csv", rows)
     csv_f = ctx.save_csv("apsf_fidelity.csv", fid)
     ctx.summary["apsf"] = fid
-    cols = ["T", "q", "model", "L1 vs oracle", "half-energy angle (°)",
+    cols = ["T", "q", "model", "L1 vs oracle", "oracle noise floor (L1)",
+            "half-energy angle (°)",
             "scattered fraction in 40°", "e^-T", "seconds", "note"]
     cols = [c for c in cols if any(c in r for r in fid)]
+    how = ("every profile normalized to unit energy within 40° "
+           "(<code>veil.plot.apsf_profiles</code>)" if plotter is not None else
+           "the series and the thesis GGD scaled to the oracle's energy within 40°, the "
+           "calibrated GGD in its own absolute units")
     return (_img(src, "APSF profiles",
                  "Angular profile of the scattered light of a point source (the APSF) "
                  "within 40°: the photon Monte Carlo oracle (points, 1σ error bars) against "
-                 "the Narasimhan–Nayar series, the thesis's GGD rule and the calibrated GGD. "
-                 "The series and the thesis GGD have no absolute scale: they are scaled to "
-                 "the oracle's energy within 40° so that their shapes compare; the "
-                 "calibrated GGD is drawn in its own absolute units. The unscattered light "
-                 "(e<sup>−T</sup>, a delta at θ = 0) is not drawn.")
-            + _table(fid, "Fidelity against the oracle within 40° (normalized L1 distance "
-                     "of the binned profiles, 0 = identical, 2 = disjoint; the oracle's own "
-                     f"noise floor is about 0.01–0.03 at {photons:,} photons)", cols)
+                 "the Narasimhan–Nayar series, the thesis's GGD rule and the calibrated GGD; "
+                 f"{how}, so that shapes compare. The unscattered light (e<sup>−T</sup>, a "
+                 "delta at θ = 0) is not drawn.")
+            + _table(fid, "Fidelity against the oracle within 40°: normalized L1 distance "
+                     "of the binned profiles (veil.apsf.profile_l1; 0 = identical, 2 = "
+                     "disjoint). Distances near the oracle's noise floor (the L1 its own "
+                     f"error bars imply at {photons:,} photons) are not resolved", cols)
             + _note(_link(csv_, "profiles (CSV)") + " · " + _link(csv_f, "fidelity (CSV)")))
 
 
