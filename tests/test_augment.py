@@ -299,3 +299,14 @@ def test_fast_glow_agrees_with_simulate_glow():
 def test_fast_medium_refuses_constant_media():
     with pytest.raises(VeilError):
         va.fast_medium(IMG, media.misty_glass(1.0), 1.0)
+
+
+def test_replay_and_serialization_roundtrip():
+    A = pytest.importorskip("albumentations")
+    rc = A.ReplayCompose([va.Fog(p=1.0, distance=50.0)])
+    out = rc(image=IMG)
+    again = A.ReplayCompose.replay(out["replay"], image=IMG)
+    np.testing.assert_array_equal(out["image"], again["image"])
+    back = A.from_dict(A.to_dict(A.Compose([va.Haze(p=0.4, visibility=(900.0, 5000.0))])))
+    t = back.transforms[0]
+    assert type(t) is va.Haze and t.p == 0.4 and tuple(t.visibility) == (900.0, 5000.0)
