@@ -1112,8 +1112,9 @@ def _section_invariance(ctx: _Ctx) -> str:
     df = exp.invariance_report(images, repeats=repeats, seed=0)
     records = df.to_dict("records")
     csv_ = ctx.save_csv("invariance_report.csv", records)
-    ctx.summary["invariance"] = {"images": names, "size": size, "repeats": repeats,
-                                 "rows": len(records)}
+    ctx.summary["invariance"] = {
+        "images": names, "size": size, "repeats": repeats, "rows": len(records),
+        "mean_top1": {str(k): float(v) for k, v in df.groupby("family")["top1"].mean().items()}}
     fams = list(dict.fromkeys(df["family"]))
     degs = [d for d in _DEG_ORDER if d in set(df["degradation"])]
     degs += [d for d in dict.fromkeys(df["degradation"]) if d not in degs]
@@ -1252,6 +1253,12 @@ def _page(ctx: _Ctx, sections: list[tuple[str, str, str, SectionResult]],
           failed: Sequence[tuple[str, str]], notes: Sequence[str], quick: bool) -> str:
     nav = "".join(f'<a href="#{key}">{h(title)}</a>' for key, title, _, _ in sections)
     body = []
+    hl = _highlights(ctx.summary)
+    if hl:
+        items = "".join(f"<li>{x}</li>" for x in hl)
+        body.append('<section id="highlights"><h2>Highlights of this run</h2>'
+                    f"<ul>{items}</ul>" + _note("Measured in this run, at the sizes stated "
+                                                 "in each section.") + "</section>")
     if failed or notes:
         items = "".join(f"<li>{h(msg)}</li>" for _, msg in failed)
         block = ""
@@ -1311,6 +1318,58 @@ def _section_timings(ctx: _Ctx, results: Sequence[SectionResult], t_inputs: floa
             + _img(src, "timings", "Time per stage of this run (seconds, wall clock; the "
                    "machine may have been shared).")
             + _note(_link(csv_, "data (CSV)")))
+
+
+def _highlights(summary: Mapping[str, Any]) -> list[str]:
+    """One sentence per headline result that this run measured (HTML)."""
+    out: list[str] = []
+    fid = summary.get("apsf") or []
+    cal = [r for r in fid if r.get("model") == "calibrated GGD" and "L1 vs oracle" in r]
+    nn = [r for r in fid if r.get("model", "").startswith("Narasimhan") and "L1 vs oracle" in r]
+    if cal and nn:
+        out.append("APSF: against the photon Monte Carlo oracle the calibrated GGD is at "
+                   f"L1 {min(r['L1 vs oracle'] for r in cal):.2f}–"
+                   f"{max(r['L1 vs oracle'] for r in cal):.2f}, the Narasimhan–Nayar series "
+                   f"at {min(r['L1 vs oracle'] for r in nn):.2f}–"
+                   f"{max(r['L1 vs oracle'] for r in nn):.2f} (0 = identical shapes).")
+    dec = summary.get("deconvolution") or []
+    deg = [r for r in dec if r["result"] == "degraded"]
+    wie = [r for r in dec if r["result"] == "Wiener"]
+    if deg and wie:
+        gain = np.mean([w["psnr_db"] - d["psnr_db"] for d, w in zip(deg, wie)])
+        out.append(f"Deconvolution with the known APSF (Wiener) gains {gain:.1f} dB PSNR on "
+                   "average over the weathered image.")
+    med = summary.get("media_restoration") or []
+    if med:
+        def mean(label: str) -> float:
+            v = [r["psnr_db"] for r in med if r["result"] == label]
+            return float(np.mean(v)) if v else float("nan")
+        parts = [f"{lab} {mean(lab):.1f} dB" for lab in
+                 ("degraded", "veil, known medium + depth", "veil, blind",
+                  "dark channel prior") if np.isfinite(mean(lab))]
+        out.append("Media restoration, mean PSNR against the clear images: "
+                   + ", ".join(parts) + ".")
+    est = [r for r in summary.get("estimation") or [] if r.get("est method") == "fourier"]
+    if est and all(f"est {k}" in est[0] for k in ("T1", "T2")):
+        ok = [r for r in est if r.get("est determined", True)]
+        errs = [abs(float(r[f"est {k}"]) / r[f"true {k}"] - 1.0) for r in ok
+                for k in ("T1", "T2")
+                if r[f"est {k}"] is not None and np.isfinite(float(r[f"est {k}"]))]
+        text = f"Two-image estimation (Fourier), {len(est)} pair(s): "
+        if errs:
+            text += (f"optical thickness within {100 * max(errs):.0f} % of the truth where "
+                     "the pair determines it")
+        if len(ok) < len(est):
+            text += ("; " if errs else "") + f"{len(est) - len(ok)} pair(s) flagged as not "
+            text += "determined"
+        out.append(text + ".")
+    inv = (summary.get("invariance") or {}).get("mean_top1")
+    if inv:
+        best = sorted(inv.items(), key=lambda kv: -kv[1])[:3]
+        out.append("Recognition through degradations: best mean top-1 retrieval "
+                   + ", ".join(f"{h(k)} {v:.2f}" for k, v in best)
+                   + f" (of {len(inv)} families).")
+    return out
 
 
 def _run_section(ctx: _Ctx, key: str, title: str, fn: Callable[[_Ctx], str]
