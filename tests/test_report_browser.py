@@ -160,16 +160,18 @@ def _errors(events: list[dict[str, Any]]) -> list[str]:
 
 
 def _make_images(folder: Path) -> list[Path]:
+    """Two small photographs from scikit-image, written as ordinary PNG files."""
+    from skimage import data
+    from skimage.transform import resize
+
     from veil.io import write_image
 
-    rng = np.random.default_rng(7)
-    yy, xx = np.mgrid[0:72, 0:96]
-    scene = np.stack([(xx / 96.0), (yy / 72.0), 0.5 + 0.4 * np.sin(xx / 6.0)], axis=-1)
-    scene = np.clip(scene + 0.05 * rng.standard_normal(scene.shape), 0, 1)
-    gray = ((np.hypot(xx - 40, yy - 30) < 18) * 200 + 30).astype(np.uint8)
-    a = write_image(folder / "scene.png", (scene * 255).astype(np.uint8))
-    b = write_image(folder / "disc.png", gray)
-    return [a, b]
+    out = []
+    for name in ("chelsea", "coffee"):
+        img = getattr(data, name)()
+        small = resize(img, (64, 96), anti_aliasing=True)
+        out.append(write_image(folder / f"{name}.png", (small * 255).round().astype(np.uint8)))
+    return out
 
 
 def test_report_in_headless_chromium(tmp_path: Path) -> None:
@@ -212,7 +214,11 @@ def test_report_in_headless_chromium(tmp_path: Path) -> None:
                              {"expression": _PROBE, "returnByValue": True},
                              session=session)
         info = json.loads(probe["result"]["value"])
-        shot = browser.send("Page.captureScreenshot", {"format": "png"},
+        # the top of the page (highlights, images, first figures) for the README
+        clip = {"x": 0, "y": 0, "width": 1280, "height": min(int(info["height"]), 1800),
+                "scale": 1}
+        shot = browser.send("Page.captureScreenshot",
+                            {"format": "png", "captureBeyondViewport": True, "clip": clip},
                             session=session)["data"]
         browser.drain(0.2)
     finally:

@@ -130,6 +130,7 @@ class _Input:
     depth_note: str = ""
     camera: tuple[float, float, float, float] | None = None  # (fx, fy, cx, cy), pixels
     bundled: bool = False             # a bundled image (the clear scene is known)
+    synthetic_depth: bool = False     # depth made up by the report (a ramp)
 
     @property
     def pixel_angle(self) -> float:
@@ -314,6 +315,7 @@ def _add_synthetic_depth(inputs: list[_Input]) -> str:
         shape = inp.image.shape[:2]
         rows = np.linspace(SYNTHETIC_DEPTH[1], SYNTHETIC_DEPTH[0], shape[0])[:, None]
         inp.depth = np.broadcast_to(rows, shape).copy()
+        inp.synthetic_depth = True
         inp.depth_note = (f"no depth known: a synthetic depth ramp from {SYNTHETIC_DEPTH[0]:g} m "
                           f"(bottom row) to {SYNTHETIC_DEPTH[1]:g} m (top row)")
     return ""
@@ -496,7 +498,7 @@ def _section_inputs(ctx: _Ctx) -> str:
             cap += f"; {h(inp.depth_note)}"
         parts.append(_panel(src, inp.name, cap))
     gallery = f'<div class="grid">{"".join(parts)}</div>'
-    depth = [inp for inp in ctx.inputs if inp.depth is not None]
+    depth = [inp for inp in ctx.inputs if inp.depth is not None and not inp.synthetic_depth]
     figs = ""
     if depth:
         fig = _figure(3.2 * len(depth), 2.8)
