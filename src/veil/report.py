@@ -277,7 +277,7 @@ def _default_inputs(size: int, quick: bool) -> tuple[list[_Input], list[str]]:
 
         img, depth = vdata.motorcycle(fill_invalid=True)
         rgb0 = _as_rgb_float(img, "motorcycle")
-        rgb, depth = _fit(rgb0, size, np.asarray(depth, float))
+        rgb, depth_fit = _fit(rgb0, size, np.asarray(depth, float))
         cam = None
         if hasattr(vdata, "MOTORCYCLE_CAMERA"):
             # intrinsics scale with the image (pixel centres: c' = (c + 0.5) s - 0.5)
@@ -285,7 +285,7 @@ def _default_inputs(size: int, quick: bool) -> tuple[list[_Input], list[str]]:
             fx, fy, cx, cy = tuple(vdata.MOTORCYCLE_CAMERA)
             cam = (fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5)
         out.append(_Input("motorcycle", rgb, "skimage.data.stereo_motorcycle() "
-                          "(Middlebury 2014)", depth,
+                          "(Middlebury 2014)", depth_fit,
                           "real depth from the Middlebury disparity (2.1–5.0 m; the 7 % "
                           "of pixels without disparity take their nearest valid depth)",
                           cam, True))
@@ -504,7 +504,8 @@ def _section_inputs(ctx: _Ctx) -> str:
         fig = _figure(3.2 * len(depth), 2.8)
         axes = fig.subplots(1, len(depth), squeeze=False)[0]
         for ax, inp in zip(axes, depth):
-            d = np.where(np.isfinite(inp.depth), inp.depth, np.nan)
+            d = np.asarray(inp.depth, float)
+            d = np.where(np.isfinite(d), d, np.nan)
             im = ax.imshow(d, cmap="viridis")
             ax.set_title(inp.name, fontsize=9)
             ax.set_xlabel("column (px)")
@@ -548,12 +549,13 @@ def _section_apsf(ctx: _Ctx) -> str:
     cases = [(1.5, 0.8), (4.0, 0.9)] if ctx.quick else [(1.5, 0.8), (2.0, 0.9),
                                                          (4.0, 0.85)]
     photons = 10_000 if ctx.quick else 50_000
-    cone = float(getattr(apsf, "GLOW_CONE", np.radians(40.0)))
+    cone = float(getattr(apsf, "GLOW_CONE", None) or np.radians(40.0))
     models: dict[str, Callable[[np.ndarray, float, float], np.ndarray]] = {
         "Narasimhan–Nayar series": apsf.nn_apsf,
         "thesis GGD (p = kT, σ = (1−q)/q, radians)": apsf.ggd_apsf,
         "calibrated GGD": apsf.calibrated_apsf,
     }
+    plotter: Callable[..., Any] | None
     try:
         from .plot import apsf_profiles as plotter
     except ImportError:
@@ -1066,21 +1068,22 @@ def _section_estimation(ctx: _Ctx) -> str:
     html_ = _table(shown, f"Two-image estimation on {inp.name} (gray): true and estimated "
                    "weather parameters (± standard error from the Jacobian)")
     keys = [("T1", "true T1"), ("T2", "true T2"), ("q1", "true q1"), ("q2", "true q2")]
-    have = [(k, t) for k, t in keys if f"est {k}" in rows[0]]
+    have = [(p, t) for p, t in keys if f"est {p}" in rows[0]]
     if have:
         fig = _figure(8.0, 3.4)
         axT, axq = fig.subplots(1, 2)
         rows_f = [r for r in rows if r.get("est method", "fourier") == "fourier"]
-        for k, t in have:
-            ax = axT if k.startswith("T") else axq
+        for p, t in have:
+            ax = axT if p.startswith("T") else axq
             rows = rows_f
             x = [r[t] for r in rows]
-            y = [float(r[f"est {k}"]) if r[f"est {k}"] is not None else np.nan for r in rows]
-            err = [r.get(f"est {k}_se") for r in rows]
+            y = [float(r[f"est {p}"]) if r[f"est {p}"] is not None else np.nan for r in rows]
+            err = [r.get(f"est {p}_se") for r in rows]
             if all(e is not None and np.isfinite(float(e)) for e in err):
-                ax.errorbar(x, y, yerr=[float(e) for e in err], fmt="o", label=k, capsize=3)
+                ax.errorbar(x, y, yerr=[float(e) for e in err if e is not None], fmt="o",
+                            label=p, capsize=3)
             else:
-                ax.plot(x, y, "o", label=k)
+                ax.plot(x, y, "o", label=p)
         for ax, lab, lim in ((axT, "optical thickness T", (0, 6)),
                              (axq, "forward-scattering q", (0.6, 1.0))):
             ax.plot(lim, lim, "k--", lw=0.8, label="ideal")
