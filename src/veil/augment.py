@@ -305,7 +305,11 @@ class _VeilMixin:
         image = data.get("image")
         if image is None and data.get("images") is not None:
             image = data["images"][0]
-        shape = params.get("shape", None if image is None else np.shape(image))
+        shape = params.get("shape")
+        if shape is None:
+            if image is None:
+                raise VeilError("no image: call the transform with image=... (or images=...)")
+            shape = np.shape(image)
         return {"depth": self._depth_for(tuple(shape), data.get("depth"),
                                          params.get("distance"))}
 
@@ -322,7 +326,7 @@ class _VeilMixin:
     def apply_to_images(self, images: np.ndarray, *args: Any, **params: Any) -> np.ndarray:
         return np.stack([self.apply(im, **params) for im in images])
 
-    def _render(self, image: np.ndarray, depth: np.ndarray | float,
+    def _render(self, image: np.ndarray, depth: Any,
                 params: dict[str, Any]) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -351,6 +355,23 @@ class _PlainTransform:
                          py_random: random.Random) -> None:
         self.random_generator = random_generator
         self.py_random = py_random
+
+    # supplied by _VeilMixin, which comes first in the MRO of every transform
+    def get_params(self) -> dict[str, Any]:  # pragma: no cover
+        raise NotImplementedError
+
+    def get_params_dependent_on_data(self, params: dict[str, Any],
+                                     data: Mapping[str, Any]) -> dict[str, Any]:  # pragma: no cover
+        raise NotImplementedError
+
+    def apply(self, img: np.ndarray, **params: Any) -> np.ndarray:  # pragma: no cover
+        raise NotImplementedError
+
+    def apply_to_images(self, images: np.ndarray, **params: Any) -> np.ndarray:  # pragma: no cover
+        raise NotImplementedError
+
+    def get_transform_init_args(self) -> dict[str, Any]:  # pragma: no cover
+        raise NotImplementedError
 
     def should_apply(self, force_apply: bool = False) -> bool:
         if self.p <= 0.0:
@@ -519,14 +540,20 @@ def _block_sum_rows(x: np.ndarray, s: int) -> np.ndarray:
     return x.reshape(hp // s, s, *x.shape[1:]).sum(axis=1)
 
 
+def _cv2() -> Any:
+    """OpenCV when importable (it comes with albumentations), else None."""
+    try:
+        import cv2
+    except ImportError:
+        return None
+    return cv2
+
+
 def _block_mean(x: np.ndarray, s: int, inv: np.ndarray) -> np.ndarray:
     """Mean over s×s blocks of an (H, W, C) array (partial edge blocks: present pixels)."""
     H, W = x.shape[:2]
     if H % s == 0 and W % s == 0 and x.shape[-1] <= 4:
-        try:
-            import cv2
-        except ImportError:
-            cv2 = None
+        cv2 = _cv2()
         if cv2 is not None:   # INTER_AREA with an integer factor is the exact block mean
             return cv2.resize(x, (W // s, H // s), interpolation=cv2.INTER_AREA).reshape(
                 H // s, W // s, -1)
@@ -546,10 +573,7 @@ def _upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
     if s == 1:
         return x
     if hc * s == H and wc * s == W:
-        try:
-            import cv2
-        except ImportError:
-            cv2 = None
+        cv2 = _cv2()
         if cv2 is not None and x.shape[-1] <= 4:
             # OpenCV's INTER_LINEAR uses the same half-pixel alignment and edge clamping
             return cv2.resize(x, (W, H), interpolation=cv2.INTER_LINEAR).reshape(H, W, -1)
@@ -737,12 +761,12 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
         if medium.distance is None:
             raise VeilError("depth is required (metres: a scalar or an (H, W) map)")
         depth = medium.distance
-    z = simulate._check_depth(depth, (H, W))
+    z = np.asarray(simulate._check_depth(depth, (H, W)), dtype=np.float64)
     scale = simulate._check_scale(glow_scale, (H, W))
-    if np.ndim(z) == 2 and bool((z[:, 1:] == z[:, :1]).all()):
+    if z.ndim == 2 and bool((z[:, 1:] == z[:, :1]).all()):
         ell = np.ascontiguousarray(z[:, :1])           # constant along rows: (H, 1)
     else:
-        ell = np.asarray(z, dtype=np.float64).reshape((H, W) if np.ndim(z) else (1, 1))
+        ell = z.reshape((H, W) if z.ndim else (1, 1))
     sky = ~np.isfinite(ell)
     ell0 = np.where(sky, 0.0, ell).astype(np.float32)[..., None]
     grey = bool(np.all(beta == beta[0]) and np.all(beta_b == beta_b[0])
@@ -1254,7 +1278,11 @@ def _build() -> None:
     for name in TRANSFORMS:
         mixin = globals()[f"_{name}"]
         ns = {"__module__": __name__, "__qualname__": name, "__doc__": mixin.__doc__}
-        cls = types.new_class(name, (mixin, base), exec_body=lambda d, ns=ns: d.update(ns))
+
+        def body(d: dict[str, Any], ns: dict[str, Any] = ns) -> None:
+            d.update(ns)
+
+        cls = types.new_class(name, (mixin, base), exec_body=body)
         _BUILT[name] = cls
         globals()[name] = cls
 

@@ -212,8 +212,10 @@ def pad(images: torch.Tensor, radius: int | tuple[int, int], mode: str = "reflec
     if mode not in _PAD_MODES:
         raise VeilError(f"mode={mode!r} is not accepted; choose one of "
                         + ", ".join(repr(m) for m in _PAD_MODES))
-    rh, rw = (radius, radius) if isinstance(radius, numbers.Integral) else radius
-    rh, rw = int(rh), int(rw)
+    if isinstance(radius, (tuple, list)):
+        rh, rw = int(radius[0]), int(radius[1])
+    else:
+        rh = rw = int(radius)
     if rh < 0 or rw < 0:
         raise VeilError(f"radius={radius!r} must be >= 0")
     if rh == 0 and rw == 0:
@@ -1277,7 +1279,7 @@ class _MediumTransform(_Base):
                 depth = torch.as_tensor([p["distance"] for p in params], dtype=x.dtype,
                                         device=x.device)
             else:
-                depth = _synthetic_depth(tuple(x.shape[-2:]), x)
+                depth = _synthetic_depth((int(x.shape[-2]), int(x.shape[-1])), x)
         return medium(x, depth, layers=s.layers, glow_scale=self.glow_scale, **kw)
 
     def _apply(self, img: torch.Tensor, depth: Any = None) -> torch.Tensor:
@@ -1306,7 +1308,8 @@ class _MediumTransform(_Base):
                               else depth, plain)
             d = d[idx]
         sel = plain[idx]
-        res = self._render(sel, [params[i] for i in idx], d)
+        drawn: list[dict[str, Any]] = [p for p in params if p is not None]
+        res = self._render(sel, drawn, d)
         out = plain.clone()
         out[idx] = res.to(out.dtype)
         if integer:
