@@ -155,6 +155,28 @@ def test_page_is_static_and_links_resolve(tmp_path: Path) -> None:
     assert refs
     for ref in refs:
         assert (res.out_dir / ref).is_file(), ref
+    # well-formed: every element closed in order (void elements aside)
+    from html.parser import HTMLParser
+
+    class Balance(HTMLParser):
+        def __init__(self) -> None:
+            super().__init__()
+            self.stack: list[str] = []
+            self.errors: list[str] = []
+
+        def handle_starttag(self, tag: str, attrs: object) -> None:
+            if tag not in {"meta", "link", "img", "br", "hr"}:
+                self.stack.append(tag)
+
+        def handle_endtag(self, tag: str) -> None:
+            if self.stack and self.stack[-1] == tag:
+                self.stack.pop()
+            else:
+                self.errors.append(f"</{tag}> at {self.getpos()} inside {self.stack[-3:]}")
+
+    checker = Balance()
+    checker.feed(page)
+    assert not checker.errors and not checker.stack, (checker.errors, checker.stack)
     keys = [s.key for s in res.sections]
     assert keys == ["inputs", "descriptors", "timings"]
     assert set(res.timings) >= {"reading_inputs", "inputs", "total"}
