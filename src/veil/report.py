@@ -452,9 +452,13 @@ def _table(rows: Sequence[Mapping[str, Any]], caption: str = "",
         return f'<p class="empty">{h(caption)}: no rows</p>'
     cols = list(columns or rows[0].keys())
     head = "".join(f"<th>{h(c)}</th>" for c in cols)
-    body = "\n".join(
-        "<tr>" + "".join(f"<td>{h(_fmt(r.get(c)))}</td>" for c in cols) + "</tr>"
-        for r in rows)
+    def cell(v: Any) -> str:
+        # text left-aligned, numbers right-aligned (tabular figures)
+        num = isinstance(v, (int, float, np.number)) and not isinstance(v, bool)
+        return f"<td>{h(_fmt(v))}</td>" if num or v is None else \
+            f'<td class="t">{h(_fmt(v))}</td>'
+
+    body = "\n".join("<tr>" + "".join(cell(r.get(c)) for c in cols) + "</tr>" for r in rows)
     cap = f"<caption>{h(caption)}</caption>" if caption else ""
     klass = f' class="{h(cls)}"' if cls else ""
     return (f'<div class="tablewrap"><table{klass}>{cap}<thead><tr>{head}</tr></thead>'
@@ -1188,7 +1192,40 @@ def _section_invariance(ctx: _Ctx) -> str:
     html_ += _table(drows, "Degradations and their strengths")
     html_ += _note(_link(csv_, "all records (CSV)") + " — columns as documented in "
                    "<code>veil.experiments.invariance_report</code>.")
-    return html_
+    return html_ + _sub(ctx, "The thesis's tables, regenerated", lambda: _thesis_tables(ctx))
+
+
+_THESIS_TABLES = (("thesis_table_1_1", "Table 1.1 — Mellin invariant k"),
+                  ("thesis_table_1_4", "Table 1.4 — central-moment invariant P"),
+                  ("thesis_table_1_5", "Table 1.5 — discrimination of P among foreign images"),
+                  ("thesis_combined", "§1.5.3 — combined invariant B"),
+                  ("thesis_complex", "§1.5.4 — complex-moment invariant Z (phases)"))
+
+
+def _thesis_tables(ctx: _Ctx) -> str:
+    exp = _need("experiments", *[n for n, _ in _THESIS_TABLES])
+    size = 64 if ctx.quick else 128
+    parts = []
+    for fname, title in ctx.bar(_THESIS_TABLES, "thesis tables"):
+        tab = getattr(exp, fname)(size=size)
+        vals = tab.values.reset_index(names="feature")
+        rows = vals.to_dict("records")
+        summ = tab.summary.reset_index(names="feature").to_dict("records")
+        csv_v = ctx.save_csv(f"{fname}_values.csv", rows)
+        csv_s = ctx.save_csv(f"{fname}_summary.csv", summ)
+        legend = "; ".join(f"{h(k)} {h(v)}" for k, v in tab.images.items())
+        parts.append(f"<h3>{h(title)}</h3>"
+                     + _table(rows, f"{tab.name}: feature values per image")
+                     + _note("Images: " + legend + ".")
+                     + _table(summ, "Per feature: spread within the moon's class, smallest "
+                              "deviation of a foreign image, variance ratio, top-1")
+                     + _note(_link(csv_v, "values (CSV)") + " · "
+                             + _link(csv_s, "summary (CSV)")))
+    return (_note(f"<code>veil.experiments.thesis_*</code> at {size} px: analogues of the "
+                  "thesis's chapter-1 tables on scikit-image's moon (the class of interest) "
+                  "and foreign images. The images differ from the thesis's, so the numbers "
+                  "do; what compares is which descriptor stays put and which discriminates.")
+            + "".join(parts))
 
 
 #: x-axis labels of the degradation strengths in the retrieval plot.
@@ -1243,7 +1280,7 @@ figcaption{font-size:13px;color:#4a545e;margin-top:3px;max-width:720px}
 table{border-collapse:collapse;font-size:13px;font-variant-numeric:tabular-nums}
 caption{text-align:left;font-weight:600;padding:4px 0;color:#33404c}
 th,td{border:1px solid #d5dbe1;padding:3px 8px;text-align:right}
-th{background:#eef2f6}td:first-child,th:first-child{text-align:left}
+th{background:#eef2f6}td:first-child,th:first-child,td.t{text-align:left}
 tbody tr:nth-child(even){background:#f7f9fb}
 .unavailable{background:#fff4e0;border-left:4px solid #e0a030;padding:8px 12px}
 .failed{background:#fdecea;border-left:4px solid #d9534f;padding:8px 12px}
