@@ -140,6 +140,7 @@ def estimation_md(df: pd.DataFrame) -> str:
     lines = ["| SNR | method | pairs | determined | median abs(ΔT)/T | 90th pct abs(ΔT)/T | "
              "median abs(Δq) | 90th pct abs(Δq) | median s / pair |",
              "|---|---|---|---|---|---|---|---|---|"]
+    df = df.sort_values("snr_db", ascending=False, kind="stable")
     for (snr, method), g in df.groupby(["snr_db", "method"], sort=False):
         rt = np.concatenate([np.abs(g.T1_hat - g.T1) / g.T1, np.abs(g.T2_hat - g.T2) / g.T2])
         dq = np.concatenate([np.abs(g.q1_hat - g.q1), np.abs(g.q2_hat - g.q2)])
@@ -259,8 +260,11 @@ def page(est: pd.DataFrame | None, rest: pd.DataFrame | None, inv: pd.DataFrame 
         "",
         estimation_md(est) if est is not None else "*(not run)*",
         "",
-        "Weak points, measured: the estimator needs the noise ratio σ1/σ2; the wavelet "
-        "estimate reads fine texture as noise (the flattest high-frequency band caps it). "
+        "Undetermined pairs are mostly flagged for an estimate on the edge of the search "
+        "range: rain's q = 0.95 is the upper end of the calibrated q range, so true values "
+        "sit on that edge. Weak points, measured: the estimator needs the noise ratio "
+        "σ1/σ2; the wavelet estimate reads fine texture as noise (the flattest "
+        "high-frequency band caps it). "
         "Large T with low q makes the glow nearly flat over the cone, so T is weakly "
         "determined there (estimates run to the edge of the range and are flagged). At 30 dB "
         "some pairs fall into the wrong minimum.",
@@ -273,6 +277,14 @@ def page(est: pd.DataFrame | None, rest: pd.DataFrame | None, inv: pd.DataFrame 
         "iterations.",
         "",
         restoration_md(rest) if rest is not None else "*(not run)*",
+        "",
+        "Reading this table fairly: the blur was simulated with reflect borders, which veil's "
+        "DCT-domain deconvolution models exactly; skimage's `wiener` assumes a periodic image "
+        "and `richardson_lucy` zero borders (light lost at the frame), and with kernels about "
+        "half the image width (71 px on 128 px) that mismatch dominates their scores — it "
+        "measures the boundary model as much as the method. veil's Richardson–Lucy stops at "
+        "the noise level (discrepancy principle) within 50 iterations, too early for the "
+        "strong glow at T = 4: the linear filters are the better choice there.",
         "",
         "## Weather-invariant matching (SPEC §4 app. 4)",
         "",

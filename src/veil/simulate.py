@@ -255,16 +255,17 @@ def _choose_method(shape: tuple[int, ...], kernel: np.ndarray, mode: str) -> str
     # direct ~ 7-17 ns per tap and pixel, a DCT pair ~ 3-12 ns per N log2 N (noisy under
     # load); only the ratio matters, about 2.5.
     h, w = shape[:2]
-    taps = (kernel.shape[0] + kernel.shape[1]) if _separable(kernel) is not None \
-        else kernel.size
-    direct = h * w * taps
     transform = "dct" if mode == "reflect" and _is_symmetric(kernel) else "fft"
     if transform == "dct":
         n = h * w
     else:
         n = (h + kernel.shape[0]) * (w + kernel.shape[1])
     cost = 2.5 * n * np.log2(max(n, 2)) + 2e5
-    return "direct" if direct <= cost else transform
+    if h * w * (kernel.shape[0] + kernel.shape[1]) > cost:
+        return transform  # even a separable kernel loses: skip the SVD (O(k^3) for big k)
+    taps = (kernel.shape[0] + kernel.shape[1]) if _separable(kernel) is not None \
+        else kernel.size
+    return "direct" if h * w * taps <= cost else transform
 
 
 def _convolve(arr: np.ndarray, kernel: np.ndarray, *, method: str = "auto",
