@@ -147,7 +147,7 @@ def reciprocity_table(grid_runs: list[dict]) -> list[str]:
               "stored reference, 400,000 photons")]
     for r in grid_runs:
         if abs(r["T"] - 3.4822) < 1e-3 and abs(r["q"] - 0.9) < 1e-9:
-            cases.append((result_from(r["result"]), "grid run"))
+            cases.append((result_from(r["result"]), "calibration run"))
     n_fw = 200_000
     for res, what in cases:
         e = res.edges
@@ -254,30 +254,36 @@ def main() -> int:
     add("## The oracle (`veil.apsf.monte_carlo`)")
     add("")
     add("Isotropic point source in an infinite homogeneous HG medium, albedo 1, observer at "
-        "optical distance T. Paths are traced backwards from the observer (reciprocity), one "
-        "view direction per path, stratified over angle bins. At each path segment a *ray* "
+        "optical distance T. Two independent estimators:")
+    add("")
+    add("- `method=\"backward\"` (default): paths traced from the observer (reciprocity), one "
+        "view direction per path, stratified over the angle bins. At each segment a *ray* "
         "next-event estimate adds the light the source sends into the ray by one more "
         "scattering (equiangular sampling about the source mixed with sampling of the HG peak; "
-        "the ray direction is drawn from ½ HG about the path direction + ½ HG about the source "
-        "direction, multiple importance sampling). The first segment gives the single "
-        "scattering. Paths farther than four transport mean free paths from the source (or "
-        "after 2000 collisions) stop and add the diffusion Green's-function tail "
-        "`3(1−q)/(16π² r)`. For orders ≥ 2 the source is softened over 0.01 mean free paths "
-        "to bound the variance. Checks (tests/test_apsf.py): the unscattered fraction equals "
-        "`exp(−T)` within its error; the thin-medium limit of the scattered fraction is "
-        "`π² T / 4`; a quick run agrees with a stored 400 000-photon run within error bars; "
-        "runs are reproducible by seed.")
+        "ray direction from ½ HG about the path + ½ HG about the source direction, multiple "
+        "importance sampling); the first segment gives the single scattering. Paths beyond four "
+        "transport mean free paths from the source stop and add the diffusion Green's-function "
+        "tail `3(1−q)/(16π² r)`; for orders ≥ 2 the source is softened over 0.01 mean free "
+        "paths. Weakness: a heavy-tailed variance for q ≥ 0.9 (paths lined up with the source "
+        "carry large weights), and an isotropic tail that misplaces light beyond 40°.")
+    add("- `method=\"forward\"`: photons from the source; by spherical symmetry the radiance "
+        "at distance T is the radiance on the sphere r = T, estimated by a track-length tally in "
+        "the shell r = T(1 ± 0.05), binned by the angle between photon direction and radius. No "
+        "next-event estimation, no diffusion tail (paths stop 36 mean free paths out, so light "
+        "that would return from farther is missing — visible beyond 90°). Several times smaller "
+        "error bars. **The calibration below uses this estimator** "
+        f"(`{cal.get('oracle', 'backward')}`).")
     add("")
-    add("Known weaknesses of the oracle: its variance has a heavy tail for strongly forward "
-        "scattering (q ≥ 0.9) — a path whose direction happens to line up with the source "
-        "carries a large weight — so the per-bin errors there are several times larger at the "
-        "same photon count; the diffusion tail is approximate (it is a few per cent of the "
-        "40° radiance for q ≥ 0.85 and up to ~25 % for q = 0.7, T = 8). It has not been "
-        "cross-checked against an independent renderer here.")
+    add("Tests (tests/test_apsf.py): the unscattered fraction equals `exp(−T)` within its "
+        "error; the thin-medium limit of the scattered fraction is `π² T / 4`; a quick backward "
+        "run agrees with a stored 400 000-photon backward run within error bars, and a quick "
+        "forward run agrees with it bin by bin within 40°; runs are reproducible by seed. It "
+        "has not been cross-checked against an independent renderer here.")
     add("")
-    add("Measured checks of the oracle (by this script):")
+    add("Measured checks of the backward oracle (by this script; the last line on a first, "
+        "backward calibration run of the same grid):")
     add("")
-    checks = ROOT / "benchmarks" / "out" / "apsf_checks.json"
+    checks = ROOT / "benchmarks" / "out" / "apsf_checks.json"  # backward-oracle checks
     if checks.exists() and "--rerun-checks" not in sys.argv:
         check_lines = json.loads(checks.read_text())
     else:
@@ -306,8 +312,7 @@ def main() -> int:
         "backward oracle puts too little light at 40–90° and too much at 90–180°: its diffusion "
         "tail is isotropic, while the real diffuse light flows outward from the source. The "
         "forward shell estimator also has error bars several times smaller at half the photons "
-        "(it uses the whole shell as detector): it is the better oracle and should replace the "
-        "backward one for a recalibration (not done for lack of time).")
+        "(it uses the whole shell as detector), which is why the calibration uses it.")
     add("")
     add("## Fidelity at the calibration grid")
     add("")
@@ -342,9 +347,7 @@ def main() -> int:
         if "l1_calibrated" in g:
             g["excess"] = g["l1_calibrated"] - g["noise_floor"]
     add(f"- calibrated L1 minus the noise floor: {summary(grid, 'excess')}; at the hold-out "
-        f"points: {summary(hold, 'excess')}. The oracle's noise, not the GGD, dominates most "
-        "entries: with 150 000 photons per point the floor alone exceeds 0.04 at most points, "
-        "so the 0.04 target can be neither confirmed nor refuted there.")
+        f"points: {summary(hold, 'excess')}.")
     add(f"- half-energy angle, oracle: {summary(grid, 'half_oracle')} degrees; series: "
         f"{summary(grid, 'half_nn')} degrees")
     add("")

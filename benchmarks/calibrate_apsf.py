@@ -64,10 +64,13 @@ def fit_ggd(res: apsf.MonteCarloResult) -> tuple[float, float, float]:
     return math.exp(best.x[0]), math.exp(best.x[1]), float(best.fun)
 
 
-def run_point(args: tuple[float, float, int, int]) -> dict:
-    T, q, photons, seed = args
+METHOD = {"name": "forward"}
+
+
+def run_point(args: tuple[float, float, int, int, str]) -> dict:
+    T, q, photons, seed, method = args
     t0 = time.time()
-    res = apsf.monte_carlo(T, q, photons=photons, seed=seed)
+    res = apsf.monte_carlo(T, q, photons=photons, seed=seed, method=method)
     p, s, l1 = fit_ggd(res)
     fr = [res.fraction_within(math.radians(c)) for c in CONES_DEG]
     out = {"T": T, "q": q, "photons": photons, "seed": seed, "p": p, "sigma": s, "l1_fit": l1,
@@ -167,6 +170,7 @@ def write_table(grid: list[dict], hold: list[dict], Tg: list[float], qg: list[fl
         "veil_version": veil.__version__,
         "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "photons": photons, "seed": seed, "fit": method,
+        "oracle": f"veil.apsf.monte_carlo(method={METHOD['name']!r})",
         "smooth_coefficients": None if coef is None else {"log_p": coef[:6].tolist(),
                                                           "log_sigma": coef[6:].tolist()},
         "T": Tg, "q": qg, "p": p_tab, "sigma": s_tab,
@@ -191,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--photons", type=int, default=None)
     ap.add_argument("--seed", type=int, default=20261213)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--method", choices=["forward", "backward"], default="forward",
+                    help="oracle estimator (monte_carlo(method=...))")
     ap.add_argument("--reference", action="store_true",
                     help="only write tests/data/mc_reference.json")
     ap.add_argument("--refit", action="store_true",
@@ -216,9 +222,11 @@ def main(argv: list[str] | None = None) -> int:
         qg = [0.7, 0.75, 0.8, 0.85, 0.9, 0.95]
         photons = ns.photons or 150_000
         holdout = HOLDOUT
-    jobs = [(T, q, photons, ns.seed + 1000 * i + j) for i, T in enumerate(Tg)
+    jobs = [(T, q, photons, ns.seed + 1000 * i + j, ns.method) for i, T in enumerate(Tg)
             for j, q in enumerate(qg)]
-    jobs += [(T, q, photons, ns.seed + 99_000 + i) for i, (T, q) in enumerate(holdout)]
+    jobs += [(T, q, photons, ns.seed + 99_000 + i, ns.method)
+             for i, (T, q) in enumerate(holdout)]
+    METHOD["name"] = ns.method
     t0 = time.time()
     with ProcessPoolExecutor(max_workers=ns.workers) as ex:
         runs = list(ex.map(run_point, jobs))

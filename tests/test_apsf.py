@@ -317,3 +317,16 @@ def test_oracle_agrees_with_stored_reference():
     assert np.mean(z ** 2) < 3.0
     sf_sig = math.hypot(r.scattered_fraction_error, ref["scattered_fraction_error"])
     assert abs(r.scattered_fraction - ref["scattered_fraction"]) < 4 * sf_sig
+
+
+def test_forward_estimator_agrees_with_backward_reference_within_40_degrees():
+    # Reciprocity: photons from the source tallied in a shell (method="forward") against the
+    # stored backward (observer-side) run, bin by bin within the 40° cone the kernels use.
+    ref = json.loads((DATA / "mc_reference.json").read_text())
+    r = apsf.monte_carlo(ref["T"], ref["q"], photons=20_000, seed=9, bins=ref["edges"],
+                         method="forward")
+    m = r.within()
+    sig = np.hypot(r.radiance_error, np.asarray(ref["radiance_error"]))[m]
+    z = (r.radiance[m] - np.asarray(ref["radiance"])[m]) / sig
+    assert np.all(np.abs(z) < 4)
+    assert abs(r.unscattered_fraction - math.exp(-ref["T"])) < 4 * r.unscattered_error

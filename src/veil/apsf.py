@@ -1085,9 +1085,83 @@ def _hg_scatter(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, q: float,
     return nx * inv, ny * inv, nz * inv
 
 
+def _len_in_ball(px: np.ndarray, py: np.ndarray, pz: np.ndarray, dx: np.ndarray,
+                 dy: np.ndarray, dz: np.ndarray, s: np.ndarray, R: float) -> np.ndarray:
+    """Length of the segments ``p + t d``, ``t ∈ [0, s]``, inside the ball ``|x| < R``."""
+    b = px * dx + py * dy + pz * dz
+    c = px * px + py * py + pz * pz - R * R
+    disc = b * b - c
+    ok = disc > 0
+    sq = np.sqrt(np.where(ok, disc, 0.0))
+    return np.where(ok, np.clip(-b + sq, 0, s) - np.clip(-b - sq, 0, s), 0.0)
+
+
+def _forward_shell(T: float, q: float, n_total: int, rng: np.random.Generator,
+                   edges: np.ndarray, kill: float, max_orders: int, chunk: int
+                   ) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """Forward photons from the source; track-length tally in the shell r = T(1 ± 0.05).
+
+    By spherical symmetry the radiance on the sphere r = T is the radiance at the observer;
+    the tally is binned by the angle between the photon direction and the outward radius
+    where the track crosses r = T (the angle from the source direction seen there).
+    """
+    R1, R2 = 0.95 * T, 1.05 * T
+    vol = 4.0 / 3.0 * math.pi * (R2 ** 3 - R1 ** 3)
+    nb = edges.size - 1
+    s1 = np.zeros(nb)
+    s2 = np.zeros(nb)
+    unscat = 0
+    steps = 0
+    for start in range(0, n_total, chunk):
+        n = min(chunk, n_total - start)
+        mu = 2.0 * rng.random(n) - 1.0
+        ph = 2.0 * math.pi * rng.random(n)
+        st = np.sqrt(1.0 - mu * mu)
+        dx, dy, dz = st * np.cos(ph), st * np.sin(ph), mu
+        x, y, z = np.zeros(n), np.zeros(n), np.zeros(n)
+        idx = np.arange(n)
+        tally = np.zeros(n * nb)
+        for order in range(max_orders + 1):
+            s = rng.exponential(size=idx.size)
+            if order == 0:
+                unscat += int(np.count_nonzero(s > T))
+            else:                                    # scattered light only
+                L = (_len_in_ball(x, y, z, dx, dy, dz, s, R2)
+                     - _len_in_ball(x, y, z, dx, dy, dz, s, R1))
+                hit = np.nonzero(L > 0)[0]
+                if hit.size:
+                    hx, hy, hz = x[hit], y[hit], z[hit]
+                    ex, ey, ez = dx[hit], dy[hit], dz[hit]
+                    bq = hx * ex + hy * ey + hz * ez
+                    disc = np.maximum(bq * bq - (hx * hx + hy * hy + hz * hz) + T * T, 0.0)
+                    tm = np.clip(-bq + np.sqrt(disc), 0.0, s[hit])
+                    mx, my, mz = hx + tm * ex, hy + tm * ey, hz + tm * ez
+                    rn = np.maximum(np.sqrt(mx * mx + my * my + mz * mz), 1e-300)
+                    th = np.arccos(np.clip((mx * ex + my * ey + mz * ez) / rn, -1.0, 1.0))
+                    b = np.clip(np.searchsorted(edges, th, side="right") - 1, 0, nb - 1)
+                    np.add.at(tally, idx[hit] * nb + b, L[hit])
+            x, y, z = x + s * dx, y + s * dy, z + s * dz
+            steps += idx.size
+            dx, dy, dz = _hg_scatter(dx, dy, dz, q, rng)
+            keep = (x * x + y * y + z * z) < kill * kill
+            if not keep.all():
+                idx = idx[keep]
+                x, y, z, dx, dy, dz = x[keep], y[keep], z[keep], dx[keep], dy[keep], dz[keep]
+            if idx.size == 0:
+                break
+        t2 = tally.reshape(n, nb)
+        s1 += t2.sum(axis=0)
+        s2 += (t2 * t2).sum(axis=0)
+    omega = 2.0 * np.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
+    norm = 4.0 * math.pi * T * T / (vol * omega)          # per photon
+    mean = s1 / n_total
+    var = np.maximum(s2 / n_total - mean * mean, 0.0)
+    return mean * norm, np.sqrt(var / (n_total - 1)) * norm, unscat, steps / n_total
+
+
 def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0, *,
                 bins: Any = None, max_orders: int = 2000, kill_distance: float | None = None,
-                chunk: int = 65_536) -> MonteCarloResult:
+                chunk: int = 65_536, method: str = "backward") -> MonteCarloResult:
     """Photon Monte Carlo oracle of the APSF geometry (SPEC §4).
 
     An isotropic point source in an infinite homogeneous medium (extinction 1 per unit length,
@@ -1129,6 +1203,13 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
         Distance from the source beyond which the diffusion tail replaces the path.
     chunk : int
         Photons simulated at once (memory ~ 100 bytes × chunk).
+    method : {"backward", "forward"}
+        ``"backward"`` (default): the estimator above. ``"forward"``: photons leave the source
+        and a track-length tally in the shell ``r = T(1 ± 0.05)`` estimates the radiance at
+        distance T (spherical symmetry), binned by the angle between photon direction and
+        radius; no next-event estimation and no diffusion tail (paths stop at
+        ``kill_distance``, default ``T + 36``). An independent check (reciprocity) with much
+        smaller error bars; its shell averages the field over ±5 % in distance.
 
     Returns
     -------
@@ -1171,12 +1252,29 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
             or np.any(np.diff(edges) <= 0):
         raise VeilError("bins must be increasing edges in radians starting at 0 and ending at "
                         "most at pi, with at least one bin")
+    method = check_choice(method, "method", ("backward", "forward"))
     lstar = 1.0 / (1.0 - q)
-    if kill_distance is None:
-        kill = T + 4.0 * max(3.0, lstar)
+    if kill_distance is not None:
+        kill = check_scalar(kill_distance, "kill_distance", low=1.05 * T, low_open=True)
+    elif method == "forward":
+        kill = T + 36.0
     else:
-        kill = check_scalar(kill_distance, "kill_distance", low=T, low_open=True)
+        kill = T + 4.0 * max(3.0, lstar)
     nb = edges.size - 1
+    if method == "forward":
+        rng = np.random.default_rng(seed)
+        rad, err, unscat_n, mean_steps = _forward_shell(T, q, photons, rng, edges, kill,
+                                                        max_orders, chunk)
+        omega = 2.0 * np.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
+        p_un = unscat_n / photons
+        return MonteCarloResult(
+            T=T, q=q, photons=photons, seed=seed, edges=edges, radiance=rad,
+            radiance_error=err, solid_angle=omega,
+            scattered_fraction=float(np.sum(rad * omega)),
+            scattered_fraction_error=float(np.sqrt(np.sum((err * omega) ** 2))),
+            unscattered_fraction=float(p_un),
+            unscattered_error=float(math.sqrt(max(p_un * (1 - p_un), 1.0 / photons) / photons)),
+            max_orders=max_orders, orders_mean=float(mean_steps))
     inner = edges[1:] <= GLOW_CONE * (1 + 1e-12)
     # Within the cone photons go in proportion to the bin width in θ: the energy of a bin of
     # a glow with a 1/θ cusp is about proportional to it (the L1 measure weighs bins by energy).
