@@ -19,6 +19,19 @@ report is written for the others.
 What the report is *not*: a benchmark. The sizes are small so that the whole run takes a
 couple of minutes (``quick=True``: seconds); every number on the page is measured on the
 images and sizes stated next to it, on whatever machine ran the report.
+
+Warnings
+--------
+Choices the page states next to the results, because they shape them:
+
+- images are resized to 256 px (96 px in quick mode) and the APSF's pixel angle follows
+  from the camera (the motorcycle's ``1/f_x``) or an assumed 50° field of view;
+- images without a depth map get a synthetic ramp (3 m at the bottom to 12 m at the top);
+- atmospheric presets are shown with the scene's depth scaled to a median of 100 m (their
+  extinction is invisible over a few metres); water, glass and lens at the image's depth;
+- quick mode uses so few photons and queries that APSF distances sit near the oracle's
+  noise floor and top-1 accuracies move in steps of 1/5: use it to preview, not to conclude;
+- user images "as given" have no ground truth: their restorations are for the eye only.
 """
 
 from __future__ import annotations
