@@ -156,7 +156,8 @@ def estimation_md(df: pd.DataFrame) -> str:
                              np.abs(det.T2_hat - det.T2) / det.T2])
         dq = np.concatenate([np.abs(det.q1_hat - det.q1), np.abs(det.q2_hat - det.q2)])
         lines.append("")
-        lines.append(f"Fourier, only the pairs it reports as determined ({len(det)}): median "
+        lines.append(f"Fourier, only the pairs it reports as determined ({len(det)}, both "
+                     "SNRs pooled): median "
                      f"abs(ΔT)/T {100 * np.median(rt):.1f} %, median abs(Δq) "
                      f"{np.median(dq):.3f}.")
     return "\n".join(lines)
