@@ -297,6 +297,15 @@ def page(est: pd.DataFrame | None, rest: pd.DataFrame | None, inv: pd.DataFrame 
         "",
         invariance_md(inv) if inv is not None else "*(not run)*",
         "",
+        "Why Hu reads 0.0 under weather alone: a radially symmetric kernel that keeps the "
+        "mass adds the same variance to μ20 and μ02 and leaves μ11 and every third-order "
+        "central moment unchanged, so Hu's φ2 … φ7 are exactly invariant (checked: φ1 of "
+        "camera went 0.339 → 0.426, φ2, φ3 identical) and the median over the 7 features is "
+        "0; φ1 alone carries the change. The same argument makes the Flusser–Suk C and E1 "
+        "families exact (≈1e-14 here). With geometry and noise, the complex-moment family Z "
+        "and Hu keep the highest top-1 rates; k (Mellin) loses most (35–60 %), being "
+        "origin-dependent under the shift.",
+        "",
         "## Timings",
         "",
         START,
