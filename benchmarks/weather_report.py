@@ -302,9 +302,9 @@ def page(est: pd.DataFrame | None, rest: pd.DataFrame | None, inv: pd.DataFrame 
         "central moment unchanged, so Hu's φ2 … φ7 are exactly invariant (checked: φ1 of "
         "camera went 0.339 → 0.426, φ2, φ3 identical) and the median over the 7 features is "
         "0; φ1 alone carries the change. The same argument makes the Flusser–Suk C and E1 "
-        "families exact (≈1e-14 here). With geometry and noise, the complex-moment family Z "
-        "and Hu keep the highest top-1 rates; k (Mellin) loses most (35–60 %), being "
-        "origin-dependent under the shift.",
+        "families exact (≈1e-14 here). With geometry and noise (this run): Hu and C keep "
+        "100 % top-1 in every row, Z 85–100 %, E1 80–100 %, P 55–95 %, B 70–100 %, k (Mellin) "
+        "20–60 %, being origin-dependent under the shift.",
         "",
         "## Timings",
         "",
