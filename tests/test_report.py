@@ -110,6 +110,10 @@ def test_unknown_section_and_bad_arrays(tmp_path: Path) -> None:
         build_report({"nan": np.full((20, 20), np.nan)}, tmp_path / "b", progress=False,
                      log=open(tmp_path / "log.txt", "w"))
     assert "nan" in (tmp_path / "log.txt").read_text()
+    with pytest.raises(VeilError, match="none of"):
+        build_report({"tiny": np.ones((10, 10))}, tmp_path / "c", progress=False,
+                     log=open(tmp_path / "log2.txt", "w"))
+    assert "at least 32 pixels" in (tmp_path / "log2.txt").read_text()
 
 
 def test_missing_module_gives_visible_note_and_warning(tmp_path: Path,

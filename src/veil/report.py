@@ -69,6 +69,9 @@ __all__ = [
 #: Longest side (pixels) images are resized to before processing: full and quick runs.
 WORK_SIZE = 256
 QUICK_WORK_SIZE = 96
+#: Smallest image side (pixels) the report accepts (the two-image estimator needs 16; the
+#: 15-pixel dark-channel window and 7-pixel SSIM window need room too).
+MIN_SIDE = 32
 #: Depth (m) given to images without one: a ramp from the bottom row to the top row.
 SYNTHETIC_DEPTH = (3.0, 12.0)
 #: Horizontal field of view (radians) assumed for images without camera intrinsics.
@@ -183,9 +186,9 @@ def _as_rgb_float(image: Any, name: str) -> np.ndarray:
                             "gray, RGB or RGBA images")
     if arr.ndim == 2:
         arr = np.repeat(arr[..., None], 3, axis=-1)
-    if min(arr.shape[:2]) < 8:
+    if min(arr.shape[:2]) < MIN_SIDE:
         raise VeilError(f"{name} is {arr.shape[1]}x{arr.shape[0]} pixels; the report needs "
-                        "at least 8 pixels on each side")
+                        f"at least {MIN_SIDE} pixels on each side")
     return np.clip(arr, 0.0, 1.0)
 
 
