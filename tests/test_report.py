@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import warnings
@@ -106,14 +107,14 @@ def test_refuses_to_overwrite_without_flag(tmp_path: Path) -> None:
 def test_unknown_section_and_bad_arrays(tmp_path: Path) -> None:
     with pytest.raises(VeilError, match="sections"):
         build_report({"s": _scene()}, tmp_path / "a", sections=["nope"], progress=False)
-    with pytest.raises(VeilError, match="none of"):
-        build_report({"nan": np.full((20, 20), np.nan)}, tmp_path / "b", progress=False,
-                     log=open(tmp_path / "log.txt", "w"))
-    assert "nan" in (tmp_path / "log.txt").read_text()
-    with pytest.raises(VeilError, match="none of"):
-        build_report({"tiny": np.ones((10, 10))}, tmp_path / "c", progress=False,
-                     log=open(tmp_path / "log2.txt", "w"))
-    assert "at least 32 pixels" in (tmp_path / "log2.txt").read_text()
+    log = io.StringIO()
+    with pytest.raises(VeilError, match="none of the 2"):
+        build_report({"nan": np.full((40, 40), np.nan), "tiny": np.ones((10, 10))},
+                     tmp_path / "b", progress=False, log=log)
+    lines = log.getvalue().splitlines()
+    assert len(lines) == 2
+    assert "nan" in lines[0] and "non-finite" in lines[0]
+    assert "tiny" in lines[1] and "at least 32 pixels" in lines[1]
 
 
 def test_missing_module_gives_visible_note_and_warning(tmp_path: Path,
