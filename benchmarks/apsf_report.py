@@ -382,6 +382,14 @@ def main() -> int:
            + ", ".join(f"T={g['T']:.2f} q={g['q']:.2f}: L1 {g['l1_calibrated']:.3f} "
                        f"(floor {g['noise_floor']:.3f})" for g in (bad + bad_h)[:12])
            if bad or bad_h else ""))
+    lf = np.array(cal["l1_free"])
+    iw = int(np.argmax(lf))
+    add(f"- Where the target is missed the noise floor is far below the L1, so it is the GGD's "
+        f"shape: even the best GGD per node (free fit) reaches L1 {lf.max():.3f} "
+        f"(T = {cal['T'][iw // lf.shape[1]]:g}, q = {cal['q'][iw % lf.shape[1]]:g}); strongly "
+        "forward scattering (q ≥ 0.9) has a sharper cusp and a broader pedestal than one "
+        "generalized Gaussian follows. The smooth surface adds little on top of the free fits "
+        "(hold-outs: interpolated vs best GGD in the table).")
     pv = np.array(cal["p"])
     Tv = np.array(cal["T"])
     small = pv[Tv <= 3.5]

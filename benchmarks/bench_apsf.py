@@ -81,16 +81,16 @@ def main(argv: list[str] | None = None) -> int:
     if not ns.no_mc:
         out += ["", "| oracle | photons | wall s | CPU s (this process) | load average | "
                 "≤ 60 s |", "|---|---|---|---|---|---|"]
-        for Tm, qm in [(4.0, 0.9)]:
+        for Tm, qm, meth in [(4.0, 0.9, "backward"), (4.0, 0.9, "forward")]:
             t0, c0 = time.perf_counter(), time.process_time()
-            r = apsf.monte_carlo(Tm, qm, photons=ns.photons, seed=1)
+            r = apsf.monte_carlo(Tm, qm, photons=ns.photons, seed=1, method=meth)
             dt, dc = time.perf_counter() - t0, time.process_time() - c0
             load = os.getloadavg()[0]
             verdict = "yes" if dt <= 60 else "wall no, CPU " + ("yes" if dc <= 60 else "no")
-            out.append(f"| T = {Tm:g}, q = {qm:g} (mean {r.orders_mean:.0f} collisions per "
+            out.append(f"| {meth}, T = {Tm:g}, q = {qm:g} (mean {r.orders_mean:.0f} steps per "
                        f"path) | {r.photons:,} | {dt:.1f} | {dc:.1f} | {load:.1f} | {verdict} |")
         out.append("")
-        out.append("(one oracle run, not repeated: on this 2-core machine shared by several "
+        out.append("(one run of each, not repeated: on this 2-core machine shared by several "
                    "developers the wall time depends mostly on the load; the CPU time of the "
                    "process is the fairer number)")
     table = "\n".join(out)
