@@ -94,17 +94,21 @@ def bench_simulate(work: Path, quick: bool) -> dict:
                            "APSF, default pixel angle)",
                  "generate_s": round(gen, 1), "load_before": _load()}
 
-    def one(name: str, scheduler, extra=None) -> dict:
+    def one(name: str, scheduler, extra=None, workers=None) -> dict:
         out = work / f"sim_out_{name}"
         shutil.rmtree(out, ignore_errors=True)
         p = dict(params, **(extra or {}))
         r = batch.run("simulate", src, out, params=p, seed=0, scheduler=scheduler,
-                      progress=False)
+                      workers=workers, progress=False)
         assert r.failed == 0, r.failures[:3]
         return _summary(r)
 
     # Serial, as a user gets it (scipy.fft may use both cores inside one image).
     res["serial"] = one("serial", "serial")
+    # The default scheduler: run() starts (and closes) its own 2-process LocalCluster,
+    # start-up included in the time.
+    res["dask_2_workers_own_cluster"] = one("dask_own", None, None, workers=2)
+    # An existing cluster with Dask's defaults (MALLOC_TRIM_THRESHOLD_=65536 in the workers).
     t = time.perf_counter()
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                            dashboard_address=None, silence_logs=40)
@@ -120,11 +124,12 @@ def bench_simulate(work: Path, quick: bool) -> dict:
     finally:
         client.close()
         cluster.close()
-    d = res["dask_2_workers"]["images_per_s"]
-    res["speedup_vs_serial_wall"] = round(d / res["serial"]["images_per_s"], 2)
-    # Contention-free estimate: the same CPU seconds per image on 2 dedicated cores.
-    res["speedup_vs_serial_cpu_estimate"] = round(
-        res["serial"]["cpu_s_per_image"] / (res["dask_2_workers"]["cpu_s_per_image"] / 2), 2)
+    for key in ("dask_2_workers_own_cluster", "dask_2_workers"):
+        d = res[key]
+        d["speedup_vs_serial_wall"] = round(d["images_per_s"] / res["serial"]["images_per_s"], 2)
+        # Contention-free estimate: the same CPU seconds per image on 2 dedicated cores.
+        d["speedup_vs_serial_cpu_estimate"] = round(
+            res["serial"]["cpu_s_per_image"] / (d["cpu_s_per_image"] / 2), 2)
     # Where one image's time goes (serial, one thread), for the scaling estimate.
     from veil import io, simulate
 

@@ -926,10 +926,18 @@ def _executor(scheduler: Any, workers: int | None) -> _Serial | _Dask:
         cluster = LocalCluster(n_workers=1, threads_per_worker=n, processes=False,
                                dashboard_address=None)
     else:
+        import dask
+
         # One single-threaded process per core: no GIL contention, and NumPy's BLAS/OpenMP
         # pools pinned to 1 thread (Dask's nanny sets OMP/MKL/OPENBLAS_NUM_THREADS=1).
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+        # Dask's MALLOC_TRIM_THRESHOLD_=65536 freezes glibc's mmap threshold, so every large
+        # image temporary is a fresh, page-faulted mmap: measured 1.2-2x more CPU per image
+        # (docs/scale.md). Unset it for veil's own short-lived workers, unless the user set it.
+        cfg = {} if "MALLOC_TRIM_THRESHOLD_" in os.environ else {
+            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+        with dask.config.set(cfg):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
     client = Client(cluster)
     return _Dask(client, owned=[client, cluster])
 
@@ -1019,7 +1027,9 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
         Batch seed for sampled parameters (and for ``seeded`` jobs).
     scheduler : None, "serial", "threads", "processes", "tcp://HOST:PORT" or Client
         ``None`` / ``"processes"``: a Dask ``LocalCluster`` of ``workers`` single-threaded
-        processes (default: one per core), closed at the end. ``"threads"``: one process,
+        processes (default: one per core), closed at the end; its workers run without Dask's
+        ``MALLOC_TRIM_THRESHOLD_=65536`` unless that variable is set in the environment
+        (see ``docs/scale.md``). ``"threads"``: one process,
         ``workers`` threads (only for jobs that release the GIL). ``"serial"``: in this
         process, no Dask. An address or a ``distributed.Client``: that cluster (not closed).
     workers : int, optional
