@@ -3,7 +3,7 @@
 Runs :func:`veil.apsf.monte_carlo` over a grid of (T, q), fits a radial generalized Gaussian in
 angle (p, σ in radians) to each scattered-radiance profile within 40° by minimizing the
 normalized L1 distance, records the scattered fraction within several cones, and writes
-``src/veil/data/apsf_calibration.json``. Hold-out points between the grid nodes (not used for
+``src/veil/_resources/apsf_calibration.json``. Hold-out points between the grid nodes (not used for
 fitting) validate the interpolation. The raw profiles go to ``benchmarks/out/apsf_runs.json``
 for ``benchmarks/apsf_report.py``, which writes ``docs/apsf.md`` and the figure.
 

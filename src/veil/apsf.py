@@ -88,7 +88,7 @@ GLOW_CONE: float = math.radians(40.0)
 THESIS_PIXEL_SCALE: float = 100.0 / 12.0
 
 #: The packaged calibration table of the ``"calibrated"`` model.
-CALIBRATION_FILE: Path = Path(__file__).with_name("data") / "apsf_calibration.json"
+CALIBRATION_FILE: Path = Path(__file__).with_name("_resources") / "apsf_calibration.json"
 
 _MODELS = ("calibrated", "ggd", "thesis", "nn")
 _FORMS = ("radial", "separable")
