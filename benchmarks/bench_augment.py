@@ -63,18 +63,22 @@ def main() -> None:
     fog_alb = A.RandomFog(p=1.0)  # defaults: fog_coef_range=(0.3, 1), alpha_coef=0.08
     fog_alb.set_random_seed(0)
     fog_alb(image=img)
-    t_alb = timed(lambda: fog_alb(image=img), n)
-    rows.append(row("albumentations `RandomFog()` (defaults, p=1)", t_alb,
-                    note="white discs + blur, no depth"))
-
     fog = va.Fog(p=1.0, seed=0)
     cold = timed(lambda: fog(image=img), 5)     # kernels of new parameter bins being built
+    timed(lambda: fog(image=img), 40)           # warm the bins of the default ranges
+    # interleaved, so that both see the same load on a shared machine
+    t_alb, t_fog = [], []
+    for _ in range(2 * n):
+        t_alb += timed(lambda: fog_alb(image=img), 1)
+        t_fog += timed(lambda: fog(image=img), 1)
+    rows.append(row("albumentations `RandomFog()` (defaults, p=1)", t_alb,
+                    note="white discs + blur, no depth"))
     rows.append(row("veil `augment.Fog()` first 5 calls (cold kernel cache)", cold,
                     note="default ranges, synthetic ground-plane depth"))
-    timed(lambda: fog(image=img), 40)           # warm the bins of the default ranges
-    t_fog = timed(lambda: fog(image=img), n)
     rows.append(row("veil `augment.Fog()` (warm)", t_fog,
-                    note="default ranges, synthetic ground-plane depth, 4 layers"))
+                    note="default ranges, synthetic ground-plane depth, 4 layers; "
+                         "interleaved with RandomFog"))
+    ratios = sorted(a / b for a, b in zip(t_alb, t_fog))
 
     rng = np.random.default_rng(0)
     depth = va.synthetic_depth(img.shape) * (1.0 + 0.2 * rng.random(img.shape[:2]))
@@ -138,7 +142,9 @@ def main() -> None:
         "|---|---|---|---|---|",
         *rows, *torch_rows,
         "",
-        f"veil `Fog` (warm) / `RandomFog`: **{speedup:.1f}×** the throughput.",
+        f"veil `Fog` (warm) / `RandomFog`: **{speedup:.1f}×** the throughput (ratio of the "
+        f"medians; per interleaved pair: median {statistics.median(ratios):.1f}×, "
+        f"lowest {ratios[0]:.1f}×).",
         "",
         "Fast renderer vs `simulate.medium` (same medium, same ground-plane depth, 4 layers), "
         "in uint8 levels:",

@@ -66,6 +66,7 @@ mask target: ``A.Compose([...], additional_targets={"depth": "mask"})``.
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 import random
@@ -190,9 +191,19 @@ def synthetic_depth(shape: tuple[int, ...]) -> np.ndarray:
     >>> bool(np.isinf(d[:4]).all()), bool(d[5, 0] > d[9, 0] > 0)
     (True, True)
     """
+
+    return _synthetic_column(int(shape[0]), int(shape[1])).repeat(int(shape[1]), axis=1)
+
+
+@functools.lru_cache(maxsize=8)
+def _synthetic_column(H: int, W: int) -> np.ndarray:
+    # The ground-plane depth is constant along rows: the transforms pass this (H, 1) column
+    # (cached, read-only) so that the renderer skips per-pixel work.
     from .data import ground_plane_depth
 
-    return ground_plane_depth(tuple(shape[:2]))
+    col = np.ascontiguousarray(ground_plane_depth((H, W))[:, :1])
+    col.setflags(write=False)
+    return col
 
 
 # --------------------------------------------------------------------------------------------
@@ -283,7 +294,7 @@ class _VeilMixin:
         if depth is None:
             if distance is not None:
                 return distance
-            return synthetic_depth(shape)
+            return _synthetic_column(int(shape[0]), int(shape[1]))
         arr = np.asarray(depth, dtype=np.float64)
         if arr.ndim == 3 and arr.shape[-1] == 1:
             arr = arr[..., 0]
@@ -433,7 +444,9 @@ def _simulate_medium(image: np.ndarray, medium: Any, depth: Any, layers: int,
     from . import simulate
 
     if fast and medium.thickness is None and medium.magnification == 1.0:
-        return fast_medium(image, medium, depth, layers=layers)
+        return fast_medium(image, medium, depth, layers=layers, _trusted=True)
+    if np.ndim(depth) == 2 and np.shape(depth)[1] == 1 and image.shape[1] > 1:
+        depth = np.broadcast_to(depth, image.shape[:2])   # the synthetic road's column
     return simulate.medium(image, medium, depth, layers=layers)
 
 
@@ -524,8 +537,23 @@ def _glow_eig(T: float, q: float, pixel_angle: float, shape: tuple[int, int]) ->
     return out
 
 
+def _check_column(z: np.ndarray) -> np.ndarray:
+    if z.dtype.kind not in "biuf":
+        raise VeilError(f"depth must be numeric (metres), got dtype {z.dtype}")
+    z = z.astype(np.float64)
+    if np.any(z < 0):
+        raise VeilError("depth has negative values; depth is a distance in metres, >= 0 "
+                        "(use inf or NaN for sky)")
+    return np.where(np.isnan(z), np.inf, z)
+
+
 def _block_sum_cols(x: np.ndarray, s: int) -> np.ndarray:
     H, W = x.shape[:2]
+    cv2 = _cv2()
+    if cv2 is not None and W % s == 0 and x.ndim == 3 and x.shape[-1] <= 4 and s > 1:
+        # INTER_AREA with an integer factor along x only: the mean of s columns
+        return cv2.resize(x, (W // s, H), interpolation=cv2.INTER_AREA).reshape(
+            H, W // s, -1) * np.float32(s)
     wp = -(-W // s) * s
     if wp != W:
         x = np.concatenate([x, np.zeros((H, wp - W, *x.shape[2:]), x.dtype)], axis=1)
@@ -677,7 +705,7 @@ def fast_glow(image: Any, T: float, q: float, *, threshold: float = 0.95,
 
 
 def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
-                glow_scale: int | str = "auto") -> np.ndarray:
+                glow_scale: int | str = "auto", _trusted: bool = False) -> np.ndarray:
     """:func:`veil.simulate.medium` for depth media, in float32 with binned kernel shapes.
 
     The same image formation (SPEC §5: direct term, veil, layered glow of the contrast with
@@ -701,8 +729,9 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
         Clear image (channels last); float in [0, 1] or an integer type.
     medium : veil.media.Medium
         A depth medium (no constant ``thickness``, magnification 1).
-    depth : float or (H, W) array_like
-        z-depth in metres (``inf`` / NaN: sky); ``None``: ``medium.distance``.
+    depth : float, (H, W) or (H, 1) array_like
+        z-depth in metres (``inf`` / NaN: sky); an ``(H, 1)`` column is a depth constant
+        along rows (the synthetic road); ``None``: ``medium.distance``.
     layers : int
         Depth layers of the glow (default 4).
     glow_scale : int or "auto"
@@ -744,11 +773,10 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
         raise VeilError("fast_medium renders the 'calibrated' kernel model only")
     layers = _validate.check_int(layers, "layers", minimum=1)
     raw = np.asarray(image)
-    if raw.dtype == np.uint8 and raw.ndim in (2, 3) and raw.size:
-        # one pass from uint8 (the common case in pipelines) instead of astype + divide
-        arr = np.multiply(raw, np.float32(1.0 / 255.0), dtype=np.float32)
+    if raw.dtype == np.float32 and _trusted:
+        arr = raw   # from a transform: already validated and converted
     else:
-        arr = _validate.as_float_image(raw, "image", min_ndim=2, max_ndim=3, dtype=np.float32)
+        arr = _to_float32(raw)
     gray = arr.ndim == 2
     f = arr[..., None] if gray else arr
     H, W, C = f.shape
@@ -761,9 +789,15 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
         if medium.distance is None:
             raise VeilError("depth is required (metres: a scalar or an (H, W) map)")
         depth = medium.distance
-    z = np.asarray(simulate._check_depth(depth, (H, W)), dtype=np.float64)
+    z = np.asarray(depth)
+    if z.ndim == 2 and z.shape == (H, 1) and H > 1 and W > 1:
+        z = _check_column(z)                            # a depth constant along rows
+    else:
+        z = np.asarray(simulate._check_depth(depth, (H, W)), dtype=np.float64)
     scale = simulate._check_scale(glow_scale, (H, W))
-    if z.ndim == 2 and bool((z[:, 1:] == z[:, :1]).all()):
+    if z.ndim == 2 and z.shape[1] == 1:
+        ell = z
+    elif z.ndim == 2 and bool((z[:, 1:] == z[:, :1]).all()):
         ell = np.ascontiguousarray(z[:, :1])           # constant along rows: (H, 1)
     else:
         ell = z.reshape((H, W) if z.ndim else (1, 1))
@@ -840,7 +874,8 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
             acc[..., c] = np.einsum("kij,kij->ij", spec[..., c], done[b])
         glow = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1, overwrite_x=True)
         out += _upsample(glow.astype(np.float32, copy=False), (H, W), scale)
-    np.maximum(out, 0.0, out=out)
+    if not _trusted:   # transforms clip when they convert back
+        np.maximum(out, 0.0, out=out)
     return out[..., 0] if gray else out
 
 
