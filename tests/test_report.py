@@ -194,3 +194,25 @@ def test_help_shows_examples(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["report", "--help"]) == 0
     out = capsys.readouterr().out
     assert "Examples:" in out and "veil report" in out and "--quick" in out
+
+
+def test_demo_prints_the_table_then_writes_the_report(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import veil.report as rep
+
+    monkeypatch.setattr(rep, "SECTIONS", tuple(s for s in SECTIONS
+                                               if s[0] in ("inputs", "descriptors")))
+    out = tmp_path / "demo"
+    for _ in range(2):  # the second run replaces the demo's own report
+        assert main(["demo", "--quick", "--size", "32", "--out", str(out)]) == 0
+        text = capsys.readouterr().out
+        assert "k(13,3)" in text and "arg Z(2,1)" in text  # issue 2's descriptor table
+        assert text.index("k(13,3)") < text.index("report:")
+        assert f"report: {out / 'index.html'}" in text
+    assert (out / "index.html").is_file()
+    summary = json.loads((out / "report.json").read_text())
+    assert summary["images"][0]["name"] == "motorcycle"  # the bundled defaults
+    assert main(["demo", "--no-report", "--size", "32", "--out",
+                 str(tmp_path / "none")]) == 0
+    assert not (tmp_path / "none").exists()
