@@ -444,7 +444,7 @@ def _simulate_medium(image: np.ndarray, medium: Any, depth: Any, layers: int,
     from . import simulate
 
     if fast and medium.thickness is None and medium.magnification == 1.0:
-        return fast_medium(image, medium, depth, layers=layers, _trusted=True)
+        return _fast_medium(image, medium, depth, layers, "auto", trusted=True)
     if np.ndim(depth) == 2 and np.shape(depth)[1] == 1 and image.shape[1] > 1:
         depth = np.broadcast_to(depth, image.shape[:2])   # the synthetic road's column
     return simulate.medium(image, medium, depth, layers=layers)
@@ -705,7 +705,7 @@ def fast_glow(image: Any, T: float, q: float, *, threshold: float = 0.95,
 
 
 def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
-                glow_scale: int | str = "auto", _trusted: bool = False) -> np.ndarray:
+                glow_scale: int | str = "auto") -> np.ndarray:
     """:func:`veil.simulate.medium` for depth media, in float32 with binned kernel shapes.
 
     The same image formation (SPEC §5: direct term, veil, layered glow of the contrast with
@@ -759,6 +759,13 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
     >>> bool(np.abs(a - b).max() < 0.01)
     True
     """
+    return _fast_medium(image, medium, depth, layers, glow_scale, trusted=False)
+
+
+def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: int | str, *,
+                 trusted: bool) -> np.ndarray:
+    # trusted: called by a transform with an already validated float32 image; the result
+    # is clipped there when converting back
     from scipy import fft as sfft
 
     from . import apsf, simulate
@@ -773,7 +780,7 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
         raise VeilError("fast_medium renders the 'calibrated' kernel model only")
     layers = _validate.check_int(layers, "layers", minimum=1)
     raw = np.asarray(image)
-    if raw.dtype == np.float32 and _trusted:
+    if raw.dtype == np.float32 and trusted:
         arr = raw   # from a transform: already validated and converted
     else:
         arr = _to_float32(raw)
@@ -874,7 +881,7 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
             acc[..., c] = np.einsum("kij,kij->ij", spec[..., c], done[b])
         glow = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1, overwrite_x=True)
         out += _upsample(glow.astype(np.float32, copy=False), (H, W), scale)
-    if not _trusted:   # transforms clip when they convert back
+    if not trusted:   # transforms clip when they convert back
         np.maximum(out, 0.0, out=out)
     return out[..., 0] if gray else out
 
