@@ -225,6 +225,43 @@ def test_killed_worker_loses_nothing_and_duplicates_nothing(images, tmp_path, cl
     assert not [p for p in out.rglob(".*") if p.is_file()], "temporary files left behind"
 
 
+def poison_job(image, *, victim):
+    """Kill the worker process every time it meets ``victim`` (a poison image)."""
+    if image[0, 0] == victim:
+        from distributed import get_worker
+
+        get_worker()  # never kill the test process itself
+        os._exit(1)
+    return blur_job(image)
+
+
+batch.register_job("test_poison", poison_job, replace=True)
+
+
+def test_poison_image_is_recorded_failed_not_skipped(tmp_path):
+    import dask
+    import distributed
+
+    src = tmp_path / "in"
+    _make_images(src, 4)
+    # allowed-failures=0: the scheduler gives up at the first death (KilledWorker), so the
+    # resubmissions of run() are what is exercised, quickly.
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1,
+                                           dashboard_address=None, silence_logs=50)
+        client = distributed.Client(cluster)
+    try:
+        res = batch.run("test_poison", src, tmp_path / "out", params={"victim": 2},
+                        scheduler=client, progress=False)
+    finally:
+        client.close()
+        cluster.close()
+    assert (res.done, res.failed) == (3, 1)
+    (path, error), = res.failures
+    assert path.endswith("img02.png") and "task lost" in error and "KilledWorker" in error
+    assert batch.read_manifest(res.manifest)[path]["status"] == "failed"
+
+
 def test_rerun_after_interruption_does_only_the_rest(images, tmp_path):
     marker = tmp_path / "interrupt"
     marker.touch()
