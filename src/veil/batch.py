@@ -67,15 +67,20 @@ __all__ = [
     "LogUniform",
     "Uniform",
     "collect_inputs",
+    "describe_images",
     "image_params",
     "image_seed",
     "jobs",
+    "kernel_radius",
     "map_chunked",
     "read_manifest",
     "register_job",
     "restore_chunked",
+    "restore_image",
     "run",
+    "sha256_file",
     "simulate_chunked",
+    "simulate_image",
 ]
 
 MANIFEST_NAME = "manifest.jsonl"
