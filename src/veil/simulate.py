@@ -75,12 +75,18 @@ def _is_symmetric(kernel: np.ndarray) -> bool:
 
 
 def _separable(kernel: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    # Rank-1 test by SVD: h = u v^T exactly (up to 1e-10 of the leading singular value).
-    u, s, vt = np.linalg.svd(kernel)
-    if s.size > 1 and s[1] > 1e-10 * s[0]:
+    # Rank-1 test in O(n^2), not an O(n^3) SVD (seconds on the ~1300-px APSF kernels): a rank-1
+    # h equals its column through the largest tap times that tap's row, divided by the tap.
+    i, j = np.unravel_index(int(np.argmax(np.abs(kernel))), kernel.shape)
+    pivot = float(kernel[i, j])
+    if pivot == 0.0:
         return None
-    root = np.sqrt(s[0])
-    return u[:, 0] * root, vt[0] * root
+    col, row = kernel[:, j].astype(np.float64), kernel[i, :].astype(np.float64) / pivot
+    if np.max(np.abs(kernel - np.outer(col, row))) > 1e-10 * abs(pivot):
+        return None
+    # Split the scale evenly so both 1-D passes see taps of similar size.
+    scale = np.sqrt(np.abs(row).sum() / max(np.abs(col).sum(), 1e-300))
+    return col * scale, row / scale
 
 
 def _fold_axis(weights: np.ndarray, n: int, axis: int) -> np.ndarray:
