@@ -34,6 +34,10 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp", ".n
 #: decompression bombs and accidental multi-gigabyte loads (use :mod:`veil.batch` for those).
 MAX_PIXELS = 20_000 * 20_000
 
+#: zlib level for PNG output. OpenCV's default (1): ~3x faster to write than Pillow's 6 on a
+#: 1280x720 photo, for files ~15 % larger — batch jobs are otherwise dominated by PNG writing.
+PNG_COMPRESS_LEVEL = 1
+
 
 def to_gray(image: np.ndarray) -> np.ndarray:
     """Luminance of an RGB(A) image, float64 in [0, 1] for integer input.
@@ -206,13 +210,15 @@ def write_image(path: str | os.PathLike, image: np.ndarray, *,
                 if data is None:
                     raise VeilError("16-bit colour PNG is not supported by Pillow; "
                                     "write .tif for 16-bit colour")
-                Image.fromarray(data).save(tmp, format="PNG")
+                Image.fromarray(data).save(tmp, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
                 return
             if arr.dtype != np.uint8:
                 raise VeilError(f"{target}: {suffix} holds 8-bit data, got dtype {arr.dtype}; "
                                 "write .tif or .npy for floats")
             data = arr[..., 0] if arr.ndim == 3 and arr.shape[-1] == 1 else arr
             fmt = {".jpg": "JPEG", ".jpeg": "JPEG", ".tif": "TIFF"}.get(suffix)
-            Image.fromarray(data).save(tmp, format=fmt or suffix[1:].upper())
+            fmt = fmt or suffix[1:].upper()
+            extra = {"compress_level": PNG_COMPRESS_LEVEL} if fmt == "PNG" else {}
+            Image.fromarray(data).save(tmp, format=fmt, **extra)
 
     return atomic_write(target, writer, overwrite=overwrite)
