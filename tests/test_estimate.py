@@ -60,6 +60,35 @@ def test_recovers_calibrated_apsf_with_noise(scene):
     assert 0.5 < est.residual < 2.0
 
 
+@pytest.fixture(scope="module")
+def scene128():
+    return transform.resize(data.camera() / 255.0, (128, 128), anti_aliasing=True)
+
+
+@pytest.mark.parametrize("kind", ["uint8", "40dB"])
+def test_regression_uint8_and_40db_noise_estimated(scene128, kind):
+    # The lead's failing cases, at 128 px. Before the band-statistics fit (noise variances
+    # as intercepts): 40 dB biased T by ~10 %, uint8 ran T1 to the range edge (1.27 for 2.0).
+    # Measured after: uint8 T 1.946 / 3.942, q 0.846 / 0.848; 40 dB T 2.05 / 4.06.
+    rng = np.random.default_rng(0)
+    g1 = simulate.weather(scene128, 2.0, 0.85, pixel_angle=PA, precision="double")
+    g2 = simulate.weather(scene128, 4.0, 0.85, pixel_angle=PA, precision="double")
+    if kind == "uint8":
+        g1 = np.round(np.clip(g1, 0, 1) * 255).astype(np.uint8)
+        g2 = np.round(np.clip(g2, 0, 1) * 255).astype(np.uint8)
+    else:
+        g1 = g1 + rng.normal(0, g1.std() / 100, g1.shape)
+        g2 = g2 + rng.normal(0, g2.std() / 100, g2.shape)
+    est = estimate.from_pair(g1, g2, pixel_angle=PA)
+    assert est.determined, est.reason
+    np.testing.assert_allclose([est.T1, est.T2], [2.0, 4.0], rtol=0.05)
+    np.testing.assert_allclose([est.q1, est.q2], [0.85, 0.85], atol=0.01)
+    # the standard errors cover the truth within 5 sigma (quantization is not white noise)
+    for val, se, t in zip((est.T1, est.q1, est.T2, est.q2),
+                          (est.T1_se, est.q1_se, est.T2_se, est.q2_se), (2.0, 0.85, 4.0, 0.85)):
+        assert 0 < se < np.inf and abs(val - t) < 5 * se + 1e-3
+
+
 def test_identical_conditions_are_undetermined(scene):
     rng = np.random.default_rng(4)
     g = simulate.weather(scene, 2.0, 0.9, pixel_angle=PA)

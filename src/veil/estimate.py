@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -160,6 +161,7 @@ def from_pair(
     noise: tuple[float, float] | None = None,
     channel_axis: int | None = -1,
     min_ncc: float = 0.3,
+    fit_noise: bool = True,
 ) -> PairEstimate:
     """Estimate both images' weather (T, q) from two registered images of one scene.
 
@@ -205,7 +207,12 @@ def from_pair(
         energy split needs it for every model), or (0.3, 8) and (0.5, 0.98) for a callable
         ``model``.
     noise : (float, float) or None
-        Noise σ of each image (float units); ``None``: :func:`veil.restore.estimate_noise`.
+        Noise σ of each image (float units); ``None``: :func:`veil.restore.estimate_noise`
+        capped by the high-frequency band statistics. For ``"fourier"`` these only start
+        the weights unless ``fit_noise=False``: the fit re-estimates both noise variances.
+    fit_noise : bool
+        ``"fourier"``: estimate the two noise variances with the weather (default). False
+        with ``noise`` given: hold them at ``noise²`` (a wrong value then biases the fit).
     channel_axis : int or None
         Colour axis of 3-D images (channels are used together).
     min_ncc : float
@@ -244,8 +251,7 @@ def from_pair(
     ...     k[15, 15] += np.exp(-T)
     ...     return k
     >>> f = np.random.default_rng(0).random((64, 64))  # white texture: give the noise level
-    >>> est = from_pair(convolve(f, ggd(2.0, 0.8)), convolve(f, ggd(1.0, 0.7)), model=ggd,
-    ...                 noise=(1e-4, 1e-4))
+    >>> est = from_pair(convolve(f, ggd(2.0, 0.8)), convolve(f, ggd(1.0, 0.7)), model=ggd)
     >>> round(est.T1, 2), round(est.q1, 2), round(est.T2, 2), round(est.q2, 2)
     (2.0, 0.8, 1.0, 0.7)
     """
@@ -273,7 +279,8 @@ def from_pair(
                         f"(normalized cross-correlation {ncc:.2f}, needs >= {min_ncc:g}; "
                         f"phase-correlation offset {shift}, needs (0, 0)); register them "
                         "first")
-    b = b * (a.mean() / b.mean())
+    b0, gain = b, float(a.mean() / b.mean())
+    b = b * gain
     kfn = _kernel_fn(model, pixel_angle, pixel_scale, form, max_size)
     lo = np.array([t_lo, q_lo, t_lo, q_lo])
     hi = np.array([t_hi, q_hi, t_hi, q_hi])
@@ -288,7 +295,12 @@ def from_pair(
         sig2 = _validate.check_scalar(noise[1], "noise[1]", low=0.0)
     tm, qm = 0.5 * (t_lo + t_hi), 0.5 * (q_lo + q_hi)
     if method == "fourier":
-        return _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm)
+        vq = max(_quantization_variance(g1, a), _quantization_variance(g2, b0))
+        fixed = None if noise is None or fit_noise else (sig1**2, (sig2 * gain) ** 2)
+        gkey = None if callable(model) else (str(model), pixel_angle, pixel_scale, str(form),
+                                              max_size)
+        return _fit_fourier(a, b, kfn, lo, hi, sig1, sig2 * gain, tm, qm, v_floor=0.5 * vq,
+                            noise=fixed, grid_key=gkey)
     return _fit_mellin(a, b, kfn, lo, hi, sig1, sig2, tm, qm)
 
 
@@ -320,71 +332,322 @@ def _spectral_noise(spec: np.ndarray, shape: tuple[int, int], sigma: float) -> f
     return max(min(sigma, floor), 1e-7)
 
 
-def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm) -> PairEstimate:
+_BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, int]] = {}
+_GRID_LAMBDA: dict[tuple, np.ndarray] = {}
+
+
+def _bands(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, int]:
+    """Radial bands of DCT frequency ``ρ = hypot(k/H, l/W)`` (label 0: DC, dropped).
+
+    One DCT index wide at low frequencies, where the kernels' eigenvalues change fastest,
+    2 % of ρ wide above: 110–230 bands for 128–1024 px, so the fit works on a few hundred
+    band statistics instead of every coefficient.
+    """
+    hit = _BAND_CACHE.get(shape)
+    if hit is not None:
+        return hit
+    h, w = shape
+    rho = np.hypot(np.arange(h)[:, None] / h, np.arange(w)[None, :] / w).ravel()
+    d = 1.0 / max(h, w)
+    edges = [0.5 * d]
+    top = float(rho.max())
+    while edges[-1] <= top:
+        edges.append(edges[-1] + max(d, 0.02 * edges[-1]))
+    raw = np.searchsorted(np.asarray(edges), rho, side="right")  # 0 only for DC
+    counts = np.bincount(raw, minlength=len(edges) + 1)
+    used = np.flatnonzero(counts[1:]) + 1
+    remap = np.zeros(len(edges) + 1, dtype=np.intp)
+    remap[used] = np.arange(1, used.size + 1)
+    labels = remap[raw]
+    out = (labels, counts[used].astype(np.float64), int(used.size))
+    if len(_BAND_CACHE) > 8:
+        _BAND_CACHE.clear()
+    _BAND_CACHE[shape] = out
+    return out
+
+
+def _quantization_variance(image: Any, arr: np.ndarray) -> float:
+    """Variance of uniform quantization noise (step² / 12) for integer or quantized input."""
+    dt = np.asarray(image).dtype
+    if dt.kind in "iu":
+        step = 1.0 / float(np.iinfo(dt).max)
+        return step * step / 12.0
+    if dt.kind == "f":
+        # Float data on an 8- or 16-bit grid (e.g. read from a file and divided by 255).
+        sample = arr.ravel()[:: max(1, arr.size // 20000)]
+        for levels in (255.0, 65535.0):
+            if np.allclose(sample * levels, np.round(sample * levels), atol=1e-4, rtol=0):
+                return 1.0 / (levels * levels * 12.0)
+    return 0.0
+
+
+class _BandModel:
+    """Second-moment model of the band statistics of a pair (the weighted fit's data).
+
+    Per DCT coefficient ``G_i = λ_i F + n_i`` with white noise of variance ``v_i``. In a band
+    ``b`` (``n_b`` coefficients) the observed means ``m11, m22, m12`` of ``G1², G2², G1 G2``
+    give, with ``ρ = λ1 / λ2`` (band means of the eigenvalues), the scene-free statistics
+    ``d1 = m11 − ρ m12`` and ``d2 = m22 − m12 / ρ`` whose expectation is ``(v1, v2)`` in every
+    band. Their 2×2 covariance given F (derived from Gaussian noise moments) is
+    ``Var d1 = ((λ1² s + v1)(v1 + ρ² v2) + v1²) / n_b``,
+    ``Var d2 = ((λ2² s + v2)(v2 + v1 / ρ²) + v2²) / n_b``,
+    ``Cov = (v1 v2 − λ1 λ2 s (v1 / ρ + ρ v2)) / n_b``, ``s`` the scene power ``m12 / (λ1 λ2)``.
+    The noise variances are intercepts, solved in closed form for every trial kernel pair
+    (variable projection), so they need no separate estimate; the weights are refreshed
+    between rounds (iteratively reweighted least squares).
+    """
+
+    def __init__(self, g1: np.ndarray, g2: np.ndarray, shape: tuple[int, int],
+                 v_floor: float, noise: tuple[float, float] | None) -> None:
+        self.labels, counts, self.nb = _bands(shape)
+        nc = g1.shape[0]
+        self.counts = counts  # coefficients per band per channel (for eigenvalue means)
+        self.n = counts * nc
+        lab = self.labels
+
+        def band(x: np.ndarray) -> np.ndarray:
+            return np.bincount(lab, weights=x, minlength=self.nb + 1)[1:] / self.n
+
+        p11, p22 = (g1 * g1).sum(axis=0), (g2 * g2).sum(axis=0)
+        self.m11, self.m22 = band(p11), band(p22)
+        self.p11, self.p22 = p11, p22
+        p12 = (g1 * g2).sum(axis=0)
+        self.m12 = band(p12)
+        self.p12 = p12
+        self._band = band
+        self.v_floor = v_floor
+        h, w = shape
+        rho = np.hypot(np.arange(h)[:, None] / h, np.arange(w)[None, :] / w).ravel()
+        low = np.flatnonzero((rho < 16.0 / max(h, w)) & (rho > 0))
+        rest = np.flatnonzero(rho >= 16.0 / max(h, w))
+        self.subset = np.concatenate([low, rest[:: max(1, rest.size // 6000)]])
+        self.fixed = None if noise is None else np.array(noise, dtype=np.float64)
+        self.v = None if noise is None else self.fixed.copy()
+
+    def hf_intercept(self, mii: np.ndarray) -> float:
+        """Noise variance from the top half of the bands: ``m_ii = slope · m12 + v_i``.
+
+        There the glow has faded and ``λ1/λ2`` is nearly the flat direct-weight ratio, so the
+        scene's power enters both through ``m12``; the intercept is the noise (a start only).
+        """
+        top = slice(self.nb // 2, None)
+        x, y, wt = self.m12[top], mii[top], np.sqrt(self.n[top])
+        if x.size < 3:
+            return float("inf")
+        A = np.stack([x, np.ones_like(x)], axis=1) * wt[:, None]
+        coef = np.linalg.lstsq(A, y * wt, rcond=None)[0]
+        return float(coef[1]) if coef[1] > 0 else float("inf")
+
+    def lam(self, full: np.ndarray) -> np.ndarray:
+        return np.bincount(self.labels, weights=full.ravel(),
+                           minlength=self.nb + 1)[1:] / self.counts
+
+    def weights(self, l1: np.ndarray, l2: np.ndarray, v: np.ndarray,
+                full: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
+        v1, v2 = max(v[0], self.v_floor), max(v[1], self.v_floor)
+        if full is None:
+            rho = l1 / l2
+            s = np.maximum(self.m12 / (l1 * l2), 0.0)
+            c11 = (l1 * l1 * s + v1) * (v1 + rho * rho * v2) + v1 * v1
+            c22 = (l2 * l2 * s + v2) * (v2 + v1 / (rho * rho)) + v2 * v2
+            c12 = v1 * v2 - l1 * l2 * s * (v1 / rho + rho * v2)
+        else:
+            # Per coefficient, with the observed G1², G2², G1 G2 standing for
+            # λ1²F² + v1, λ2²F² + v2, λ1 λ2 F² (unbiased): the band's covariance keeps the
+            # spread of the ratio inside the band (it is far from rank one at low frequency).
+            rk = full[0] / full[1]
+            band = self._band
+            c11 = band(self.p11 * (v1 + rk * rk * v2)) + v1 * v1
+            c22 = band(self.p22 * (v2 + v1 / (rk * rk))) + v2 * v2
+            c12 = v1 * v2 - band(self.p12 * (v1 / rk + rk * v2))
+            c11 = np.maximum(c11, v1 * v1)
+            c22 = np.maximum(c22, v2 * v2)
+        det = np.maximum(c11 * c22 - c12 * c12, 1e-12 * c11 * c22)
+        # W = n C^-1, as (a, b, c) of [[a, b], [b, c]]
+        return self.n * c22 / det, -self.n * c12 / det, self.n * c11 / det
+
+    def resid(self, l1: np.ndarray, l2: np.ndarray, w: tuple[np.ndarray, ...],
+              full: tuple[np.ndarray, np.ndarray] | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+        if full is None:  # band-mean eigenvalues (quick, for ranking grid starts)
+            rho = l1 / l2
+            d1 = self.m11 - rho * self.m12
+            d2 = self.m22 - self.m12 / rho
+        else:  # every coefficient's own ratio: exact, whatever the width of the bands
+            rk = full[0] / full[1]
+            d1 = self.m11 - self._band(rk * self.p12)
+            d2 = self.m22 - self._band(self.p12 / rk)
+        a, b, c = w
+        if self.fixed is not None:
+            v = self.fixed
+        else:  # weighted least-squares intercepts, (Σ W) v = Σ W d
+            sa, sb, sc = a.sum(), b.sum(), c.sum()
+            r1, r2 = (a * d1 + b * d2).sum(), (b * d1 + c * d2).sum()
+            det = sa * sc - sb * sb
+            v = np.array([(sc * r1 - sb * r2) / det, (sa * r2 - sb * r1) / det])
+            v = np.maximum(v, self.v_floor)
+        e1, e2 = d1 - v[0], d2 - v[1]
+        ra = np.sqrt(a)
+        out = np.concatenate([ra * e1 + (b / ra) * e2,
+                              np.sqrt(np.maximum(c - b * b / a, 0.0)) * e2])
+        return out, v
+
+
+def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=None,
+                 grid_key=None) -> PairEstimate:
     from .simulate import _dct_forward, dct_eigenvalues
 
-    # Profile likelihood with the scene's spectrum as a nuisance: for each DCT coefficient
-    # G_i = λ_i F + n_i, and minimizing over F leaves
-    # r = (λ2 G1 − λ1 G2) / sqrt(λ2² σ1² + λ1² σ2²), pure unit noise at the true kernels.
-    # No division by a noisy spectrum (zero crossings of λ are harmless) and no binning.
     nc = 1 if a.ndim == 2 else a.shape[-1]
     g1 = _dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
     g2 = _dct_forward(b.astype(np.float64), -1).reshape(nc, -1)
     shape = a.shape[:2]
-    sig1 = _spectral_noise(g1, shape, sig1)
-    sig2 = _spectral_noise(g2, shape, sig2)
-    v1, v2 = sig1**2, sig2**2
-    n = g1.size
-
-    var = [v1, v2]
-
-    def res_of(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
-        den = np.sqrt(l2 * l2 * var[0] + l1 * l1 * var[1])
-        return ((l2 * g1 - l1 * g2) / den).ravel()
-
-    ones = np.ones(g1.shape[1])
-    chi_one = float(np.mean(res_of(ones, ones) ** 2))
-    if chi_one < 1.5:
-        return _undetermined("the two images are equally degraded (their difference is at "
-                             f"the noise level, chi2 per coefficient {chi_one:.3g}): identical "
-                             "conditions determine neither (T, q)", "fourier", n)
+    scale_v = float(max(np.var(a), np.var(b)))
+    floor = max(v_floor, 1e-14 * scale_v)
+    bm = _BandModel(g1, g2, shape, floor, noise)
+    m = 2 * bm.nb
+    memo: dict[tuple[float, float], np.ndarray] = {}
+    fmemo: OrderedDict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
     def lam(t: float, q: float) -> np.ndarray:
-        return dct_eigenvalues(kfn(t, q), shape).ravel()
+        key = (float(t), float(q))
+        hit = memo.get(key)
+        if hit is None:
+            gk = None if grid_key is None else (*grid_key, shape, key)
+            hit = _GRID_LAMBDA.get(gk) if gk is not None else None
+            if hit is None:
+                hit = lamf(t, q)[1]
+            memo[key] = hit
+        return hit
 
-    def resid(x: np.ndarray) -> np.ndarray:
-        return res_of(lam(x[0], x[1]), lam(x[2], x[3]))
+    def lamf(t: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+        # (every coefficient's eigenvalue, band means); a few kept (finite differences)
+        key = (float(t), float(q))
+        hit = fmemo.get(key)
+        if hit is None:
+            full = np.maximum(dct_eigenvalues(kfn(t, q), shape).ravel(), 1e-9)
+            hit = (full, np.maximum(bm.lam(full), 1e-9))
+            fmemo[key] = hit
+            while len(fmemo) > 8:
+                fmemo.popitem(last=False)
+        return hit
 
-    # Coarse grid search for starting points: 5 x 3 kernels give 210 ordered pairs, each a
-    # cheap residual once the 15 spectra are known (avoids local minima).
-    grid = [(t, q) for t in np.geomspace(lo[0], hi[0], 5) for q in np.linspace(lo[1], hi[1], 3)]
-    lams = [lam(t, q) for t, q in grid]
-    scored = sorted((float(np.sum(res_of(li, lj) ** 2)), i, j)
-                    for i, li in enumerate(lams) for j, lj in enumerate(lams) if i != j)
-    starts = [np.array([*grid[i], *grid[j]]) for _, i, j in scored[:3]]
-    res = _solve(resid, starts[:1], lo, hi)
-    # The other grid starts only when the first fit is not at the noise level or hits a bound
-    # (each fit costs ~70 kernel builds).
-    at_edge = np.any(np.isclose(res.x, lo, atol=1e-3 * (hi - lo))
-                     | np.isclose(res.x, hi, atol=1e-3 * (hi - lo)))
-    if np.sqrt(2 * res.cost / n) > 1.3 or at_edge:
-        other = _solve(resid, starts[1:], lo, hi)
-        res = other if other.cost < res.cost else res
-    se, ok, reason = _uncertainty(res, n)
-    rms = float(np.sqrt(2 * res.cost / n))
+    def exact(x: np.ndarray, wts: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+        f1, b1 = lamf(x[0], x[1])
+        f2, b2 = lamf(x[2], x[3])
+        return bm.resid(b1, b2, wts, (f1, f2))
+
+    # Starting noise variances: the wavelet/spectral estimates (only the weights of the
+    # first round use them; the fit re-estimates both variances).
+    v = np.array([max(sig1**2, floor), max(sig2**2, floor)]) if noise is None else bm.fixed
+    if noise is None:
+        v = np.array([min(v[0], bm.hf_intercept(bm.m11)), min(v[1], bm.hf_intercept(bm.m22))])
+        v = np.maximum(v, floor)
+    ones = np.ones(bm.nb)
+    # identical conditions: λ1 = λ2 explains the pair down to the noise
+    w1 = bm.weights(ones, ones, v)
+    r1, v = bm.resid(ones, ones, w1)
+    w1 = bm.weights(ones, ones, v)
+    r1, _ = bm.resid(ones, ones, w1)
+    chi_one = float(np.mean(r1**2))
+    if chi_one < 1.5:
+        return _undetermined("the two images are equally degraded (their difference is at "
+                             f"the noise level, chi2 per band statistic {chi_one:.3g}): "
+                             "identical conditions determine neither (T, q)", "fourier",
+                             bm.nb)
+
+    grid = [(t, q) for t in np.geomspace(lo[0], hi[0], 6) for q in np.linspace(lo[1], hi[1], 4)]
+    # Rank the grid pairs by the profile chi² (λ2 G1 − λ1 G2)² / (λ2² v1 + λ1² v2) on a
+    # subset of coefficients (every low-frequency one, a stride of the rest): cheap, and
+    # exact per coefficient (band means of λ are too coarse at low frequency for ranking).
+    sub = bm.subset
+    gs1, gs2 = g1[:, sub], g2[:, sub]
+    subl = [lamf(t, q)[0][sub] if (float(t), float(q)) in fmemo else None for t, q in grid]
+    subl = [x if x is not None else np.maximum(
+        dct_eigenvalues(kfn(t, q), shape).ravel()[sub], 1e-9) for x, (t, q) in zip(subl, grid)]
+    scored = []
+    for i, li in enumerate(subl):
+        for j, lj in enumerate(subl):
+            if i != j:
+                rr = (lj * gs1 - li * gs2) ** 2 / (lj * lj * v[0] + li * li * v[1])
+                scored.append((float(rr.sum()), i, j))
+    scored.sort()
+
+    from scipy.optimize import least_squares
+
+    xs = np.array([1.0, 0.05, 1.0, 0.05])
+
+    def fit(x0: np.ndarray, v0: np.ndarray, rounds: int = 2, nfev: int = 40):
+        x0 = np.clip(x0, lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
+        vv = v0
+        res = None
+        for _ in range(rounds):
+            f1, b1 = lamf(x0[0], x0[1])
+            f2, b2 = lamf(x0[2], x0[3])
+            wts = bm.weights(b1, b2, vv, (f1, f2))
+
+            def resid(x: np.ndarray, wts: tuple[np.ndarray, ...] = wts) -> np.ndarray:
+                return exact(x, wts)[0]
+
+            res = least_squares(resid, x0, bounds=(lo, hi), x_scale=xs, diff_step=1e-4,
+                                max_nfev=nfev, method="trf")
+            _, vv_new = exact(res.x, wts)
+            moved = np.max(np.abs(res.x - x0) / xs)
+            x0, vv = res.x, vv_new
+            if moved < 1e-3:
+                break
+        return res, vv
+
+    i0 = scored[0]
+    res, vfit = fit(np.array([*grid[i0[1]], *grid[i0[2]]]), v)
+    # A second basin: the best grid pair far from the first solution. A fit there that is
+    # nearly as good means the pair does not single out one answer.
+    alt = None
+    for _, i, j in scored[1:]:
+        x0 = np.array([*grid[i], *grid[j]])
+        if np.max(np.abs(np.log(x0[::2] / res.x[::2]))) > 0.4:
+            alt = x0
+            break
+    rms = float(np.sqrt(2 * res.cost / m))
+    other = None
+    if alt is not None:
+        other, vo = fit(alt, vfit, rounds=1, nfev=25)
+        if other.cost < res.cost:
+            res, other, vfit = other, res, vo
+            rms = float(np.sqrt(2 * res.cost / m))
+    se, ok, reason = _uncertainty(res, m)
+    # _uncertainty scales by the residual variance s²; keep s² ≥ 1 (never claim better than
+    # the noise model allows) and inflate it when s > 1 (excess scatter: model error).
+    s_u = float(np.sqrt(max(2.0 * res.cost / max(m - 4, 1), 1e-300)))
+    se = se / s_u * max(s_u, 1.0)
     edge = np.isclose(res.x, lo, rtol=0, atol=1e-3 * (hi - lo)) | np.isclose(
         res.x, hi, rtol=0, atol=1e-3 * (hi - lo))
+    names = ("T1", "q1", "T2", "q2")
     if ok and np.any(edge):
-        names = ", ".join(n for n, e in zip(("T1", "q1", "T2", "q2"), edge) if e)
-        ok, reason = False, (f"{names} at the edge of the search range (T_range, q_range): "
+        bad = ", ".join(nm for nm, e in zip(names, edge) if e)
+        ok, reason = False, (f"{bad} at the edge of the search range (T_range, q_range): "
                              "the optimum may lie outside, or the data cannot tell")
-    if ok and rms > 3.0:
+    if ok and other is not None:
+        dchi = 2 * (other.cost - res.cost) / max(rms, 1.0) ** 2
+        far = np.abs(other.x - res.x) > 3 * se + 1e-3 * (hi - lo)
+        if dchi < 9.0 and np.any(far):
+            alt_txt = ", ".join(f"{v:.3g}" for v in other.x)
+            ok, reason = False, (f"ambiguous: a second solution ({alt_txt}) fits nearly as "
+                                 f"well (chi2 difference {dchi:.2g} < 9)")
+    # Quantization error of smooth images is not white (flat areas keep one level), so a
+    # quantized pair leaves more scatter; the standard errors are inflated by it anyway.
+    rms_max = 10.0 if v_floor > 0 else 3.0
+    if ok and rms > rms_max:
         ok, reason = False, (f"poor fit (RMS residual {rms:.3g} noise units, about 1 "
                              "expected): the kernel model does not explain the pair — check "
                              "the model and pixel_angle, airlight (not modelled) and "
                              "registration")
+    rel = se / np.array([res.x[0], 1.0, res.x[2], 1.0])
+    if ok and (rel[0] > 0.25 or rel[2] > 0.25 or se[1] > 0.05 or se[3] > 0.05):
+        ok, reason = False, ("weakly determined: standard errors "
+                             + ", ".join(f"{nm} ±{s:.2g}" for nm, s in zip(names, se))
+                             + " (the glow differences are near the noise)")
     return PairEstimate(*map(float, res.x), *map(float, se), residual=rms, determined=ok,
-                        reason=reason, method="fourier", n_bands=n)
+                        reason=reason, method="fourier", n_bands=bm.nb)
 
 
 def _kernel_mellin(k: np.ndarray, orders: np.ndarray) -> np.ndarray:
