@@ -59,7 +59,8 @@ def run_report(images: tuple[str, ...] | None, out: str, *, quick: bool, overwri
 
 @click.command(epilog=EXAMPLES)
 @click.argument("images", nargs=-1, type=click.Path())
-@click.option("--out", "out", required=True, type=click.Path(file_okay=False),
+@click.option("--out", "out", default="out/report", show_default=True,
+              type=click.Path(file_okay=False),
               help="Folder for index.html, its figures and data.")
 @click.option("--quick", is_flag=True, help="Small sizes: a preview in seconds.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing report in --out.")
