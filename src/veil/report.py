@@ -189,6 +189,9 @@ def _as_rgb_float(image: Any, name: str) -> np.ndarray:
     if min(arr.shape[:2]) < MIN_SIDE:
         raise VeilError(f"{name} is {arr.shape[1]}x{arr.shape[0]} pixels; the report needs "
                         f"at least {MIN_SIDE} pixels on each side")
+    top = float(arr.max())
+    if top > 1.0:  # float data in other units (a radiance map, a 0-255 float image)
+        arr = arr / top
     return np.clip(arr, 0.0, 1.0)
 
 
@@ -321,7 +324,7 @@ def _default_inputs(size: int, quick: bool) -> tuple[list[_Input], list[str]]:
     return out, notes
 
 
-def _add_synthetic_depth(inputs: list[_Input]) -> str:
+def _add_synthetic_depth(inputs: list[_Input]) -> None:
     """Give inputs without depth a synthetic depth ramp (documented on the page)."""
     # A ramp, not a ground plane with sky: most photographs are not of an open horizon,
     # and a sky at infinite depth would show as pure ambient colour in every medium.
@@ -334,7 +337,6 @@ def _add_synthetic_depth(inputs: list[_Input]) -> str:
         inp.synthetic_depth = True
         inp.depth_note = (f"no depth known: a synthetic depth ramp from {SYNTHETIC_DEPTH[0]:g} m "
                           f"(bottom row) to {SYNTHETIC_DEPTH[1]:g} m (top row)")
-    return ""
 
 
 # --------------------------------------------------------------------------------------
@@ -353,7 +355,6 @@ class _Ctx:
         self.summary: dict[str, Any] = {}
         self.partial: list[str] = []      # sub-sections of the current section not shown
         self.sub_failed = False
-        self.timings: dict[str, float] = {}
         self._written: set[str] = set()
         self.input_src: dict[str, str] = {}
 
@@ -427,7 +428,7 @@ def _need(module: str, *names: str) -> Any:
     full = f"veil.{module}"
     try:
         mod = importlib.import_module(full)
-    except ModuleNotFoundError as exc:
+    except ImportError as exc:  # ModuleNotFoundError included
         if exc.name and (exc.name == full or full.startswith(exc.name + ".")):
             raise _Unavailable(f"{full} is not available yet") from None
         raise _Unavailable(f"{full} could not be imported ({exc})") from None
@@ -468,6 +469,7 @@ def _table(rows: Sequence[Mapping[str, Any]], caption: str = "",
         return f'<p class="empty">{h(caption)}: no rows</p>'
     cols = list(columns or rows[0].keys())
     head = "".join(f"<th>{h(c)}</th>" for c in cols)
+
     def cell(v: Any) -> str:
         # text left-aligned, numbers right-aligned (tabular figures)
         num = isinstance(v, (int, float, np.number)) and not isinstance(v, bool)
@@ -1475,8 +1477,10 @@ def build_report(
         and scikit-image's astronaut and coffee with a synthetic depth ramp, 3 m at the
         bottom to 12 m at the top).
         A folder contributes its files (not its sub-folders), sorted by name. Images are
-        read with :func:`veil.io.read_image`, converted to RGB float in [0, 1] and
-        resized so that their longest side is 256 px (96 px with ``quick``).
+        read with :func:`veil.io.read_image`, converted to RGB float in [0, 1] (float
+        data above 1 is divided by its maximum, negative values clipped) and resized so
+        that their longest side is 256 px (96 px with ``quick``). Images under 32 px a
+        side are refused (one line each, like unreadable files).
     out_dir : path
         The report folder; created if needed. ``out_dir/index.html`` is the page.
     quick : bool
