@@ -216,3 +216,31 @@ def test_demo_prints_the_table_then_writes_the_report(
     assert main(["demo", "--no-report", "--size", "32", "--out",
                  str(tmp_path / "none")]) == 0
     assert not (tmp_path / "none").exists()
+
+
+def test_media_gallery_covers_every_preset(tmp_path: Path) -> None:
+    media = pytest.importorskip("veil.media")
+    from veil.report import _distinct_presets
+
+    imgs = {"a": _scene(48, 64), "b": _scene(40, 40, seed=5)}
+    res = build_report(imgs, tmp_path / "r", quick=True, progress=False,
+                       sections=["media"])
+    assert {s.key: s.status for s in res.sections}["media"] == "ok", res.sections
+    presets = _distinct_presets(media)
+    # aliases (same parameters under two names) are shown once and named in the table
+    assert {n for n, _, _ in presets} <= set(media.PRESETS)
+    assert sum(1 + len(a) for _, _, a in presets) == len(media.PRESETS)
+    import csv as _csv
+
+    with open(res.out_dir / "assets" / "media_gallery.csv", encoding="utf-8") as fh:
+        rows = list(_csv.DictReader(fh))
+    assert {(r["image"], r["preset"]) for r in rows} == {
+        (i, n) for i in ("a", "b") for n, _, _ in presets}
+    for i in ("a", "b"):
+        for n, _, _ in presets:
+            assert (res.out_dir / "assets" / f"medium_{i}_{n.lower()}.png").is_file()
+    # clear air over 100 m changes almost nothing; dense fog hides the scene
+    psnr = {(r["image"], r["preset"]): float(r["psnr_db"]) for r in rows}
+    if "clear" in media.PRESETS and "dense_fog" in media.PRESETS:
+        assert psnr["a", "clear"] > 30.0
+        assert psnr["a", "dense_fog"] < psnr["a", "clear"] - 10.0
