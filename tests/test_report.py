@@ -244,3 +244,19 @@ def test_media_gallery_covers_every_preset(tmp_path: Path) -> None:
     if "clear" in media.PRESETS and "dense_fog" in media.PRESETS:
         assert psnr["a", "clear"] > 30.0
         assert psnr["a", "dense_fog"] < psnr["a", "clear"] - 10.0
+
+
+def test_restoration_with_the_true_medium_beats_the_degraded_image(tmp_path: Path) -> None:
+    pytest.importorskip("veil.media")
+    res = build_report({"a": _scene(48, 64)}, tmp_path / "r", quick=True, progress=False,
+                       sections=["restoration"])
+    assert {s.key: s.status for s in res.sections}["restoration"] == "ok", res.sections
+    summary = json.loads((res.out_dir / "report.json").read_text())["results"]
+    med = {r["result"]: r for r in summary["media_restoration"]}
+    assert {"degraded", "dark channel prior"} <= set(med)
+    # same depth and medium as the simulation: the inversion must recover much of the scene
+    known = med["veil, known medium + depth"]
+    assert known["psnr_db"] > med["degraded"]["psnr_db"] + 3.0
+    assert known["ssim"] > med["degraded"]["ssim"]
+    dec = {r["result"]: r for r in summary["deconvolution"]}
+    assert dec["Wiener"]["psnr_db"] > dec["degraded"]["psnr_db"]
