@@ -13,6 +13,7 @@ Usage::
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import sys
@@ -202,6 +203,110 @@ def oracle_checks(grid_runs: list[dict]) -> list[str]:
     return lines
 
 
+def shape_section(runs: dict) -> list[str]:
+    """Why the GGD misses at q ≥ 0.9: the measured checks of ``apsf_shape_check.py``."""
+    path = ROOT / "benchmarks" / "out" / "apsf_shape.json"
+    out = ["## Why the target is missed at q ≥ 0.9 (`benchmarks/apsf_shape_check.py`)", ""]
+    if not path.exists():
+        return [*out, "(run `python benchmarks/apsf_shape_check.py`)", ""]
+    sh = json.loads(path.read_text())
+    out.append("**What the L1 measures, and what the fit minimizes.** With bin energies "
+               "`E_i = ∫_bin L(θ) dΩ` (the angular energy distribution `2π sin θ L(θ)` "
+               "integrated over each bin), `L1 = Σ_i |E_i^model / ΣE^model − E_i^oracle / "
+               "ΣE^oracle|` over the bins within 40°: radiance per steradian weighted by the "
+               "bin solid angle is the same number. The fit (`calibrate_apsf.fit_ggd`, and the "
+               "smooth surface) minimizes exactly this quantity, through the same functions "
+               "(`apsf.bin_average` of the model on the oracle's own bins, `apsf.profile_l1`), "
+               "so there is no mismatch between objective and report; bins are weighted by "
+               "their energy, not by their count.")
+    out.append("")
+    out.append(f"**Bin averages at the cusp.** The model is averaged over each bin (8-node "
+               f"Gauss–Legendre on `L(θ) sin θ`), as the oracle tallies it, not sampled at the "
+               f"bin centre. Against adaptive quadrature for the fitted GGD at all "
+               f"{sh['n_grid']} grid points the largest relative error of a bin average is "
+               f"{sh['quadrature_max_rel_error']:.1e}: negligible for the L1.")
+    out.append("")
+    out.append("**Noise or shape?** The worst points rerun with 10× the photons and with the "
+               "other estimator; *best GGD* is a GGD fitted to that run alone; *floor* the L1 "
+               "its own noise alone would give.")
+    out.append("")
+    out.append("| T | q | estimator | photons | best GGD L1 | floor |")
+    out.append("|---|---|---|---|---|---|")
+    for r in sh["noise"]:
+        if "method" in r:
+            out.append(f"| {r['T']:.2f} | {r['q']:.2f} | {r['method']} | {r['photons']:,} | "
+                       f"{r['l1_best_ggd']:.3f} | {r['floor']:.4f} |")
+    out.append("")
+    for r in sh["noise"]:
+        if "compare" in r:
+            out.append(f"- T = {r['T']:.2f}, q = {r['q']:.2f}: L1 {r['compare']} = "
+                       f"{r['l1_between']:.3f} (the two floors combined: {r['floor_pair']:.3f})")
+    fw = [r for r in sh["noise"] if r.get("method") == "forward"]
+    bw = [r for r in sh["noise"] if r.get("method") == "backward"]
+    big = fw[1::2]                                   # the 1.5M-photon runs
+    out.append("")
+    out.append(f"Reading: with 10× the photons the forward floor falls to "
+               f"{min(r['floor'] for r in big):.4f}–{max(r['floor'] for r in big):.4f} while "
+               f"the best-GGD L1 stays at {min(r['l1_best_ggd'] for r in fw):.3f}–"
+               f"{max(r['l1_best_ggd'] for r in fw):.3f}, and the 150k run differs from the "
+               "1.5M run by its floor: the misses are not noise. The backward estimator's floor "
+               f"at q = 0.95 is {min(r['floor'] for r in bw):.3f}–"
+               f"{max(r['floor'] for r in bw):.3f} at 300k photons (its heavy-tailed weights); it "
+               "agrees with the forward run to about that level, so it confirms the profile but "
+               "cannot resolve shape at the 0.04 level there — one reason the calibration uses "
+               "the forward estimator.")
+    out.append("")
+    # Where the best GGD puts its energy wrong, at the worst grid point.
+    cal = runs["calibration"]
+    lf = np.array(cal["l1_free"])
+    iw = int(np.argmax(lf))
+    g = runs["grid"][iw]
+    res = result_from(g["result"])
+    m = res.within()
+    e = res.edges[: m.sum() + 1]
+    w = res.solid_angle[m]
+    A = apsf.GGDParams(g["p"], g["sigma"]).A
+    mod = apsf.bin_average(ggd_fun(apsf.GGDParams(g["p"], g["sigma"])), e) * w
+    ora = res.radiance[m] * w
+    mod, ora = mod / mod.sum(), ora / ora.sum()
+    groups = [0, 0.25, 0.5, 1, 2, 4, 6, 16, 22.5, 40]
+    cells, over, under = [], [], []
+    for a, b in itertools.pairwise(groups):
+        sel = (np.degrees(e[:-1]) >= a - 1e-9) & (np.degrees(e[1:]) <= b + 1e-9)
+        o, g_ = ora[sel].sum(), mod[sel].sum()
+        cells.append(f"{a:g}–{b:g}°: {o:.3f} vs {g_:.3f}")
+        (over if g_ > o else under).append(f"{a:g}–{b:g}°")
+    out.append(f"Energy shares at the worst node (T = {g['T']:g}, q = {g['q']:g}, best GGD "
+               f"p = {g['p']:.3f}, A = {A:.2e} rad, L1 {g['l1_fit']:.3f}), oracle vs GGD: "
+               + "; ".join(cells) + f". The oracle's bins 0–0.25° and 0.25–0.5° hold "
+               f"{ora[0]:.4f} and {ora[1]:.4f} of the energy (ratio {ora[1] / ora[0]:.2f}: 1 for "
+               "a `1/θ` cusp, 3 for a flat radiance), the GGD "
+               f"{mod[0]:.4f} and {mod[1]:.4f} (ratio {mod[1] / mod[0]:.2f}). The glow has a `1/θ` "
+               "cusp (SPEC §4) and, from multiple scattering, a broad pedestal; one GGD cannot "
+               "follow both: here it puts too much light at "
+               + ", ".join(over) + " and too little at " + ", ".join(under) + ".")
+    out.append("")
+    mix = sh["mixture"]
+    ng = sh["n_grid"]
+    mg = np.array([r["l1_mixture"] for r in mix[:ng]])
+    gg = np.array([r["l1_ggd"] for r in mix[:ng]])
+    mh = np.array([r["l1_mixture"] for r in mix[ng:]])
+    hi_q = np.array([r["q"] >= 0.9 for r in mix[:ng]])
+    out.append(f"**Could another shape do it?** A mixture `w·GGD(A₁, p) + (1 − w)·GGD(A₂, p)` "
+               f"(four parameters) fitted per run to the same stored runs reaches L1 median "
+               f"{np.median(mg):.3f}, at most {mg.max():.3f} over the grid "
+               f"({int(np.sum(mg <= 0.04))} of {ng} ≤ 0.04; at q ≥ 0.9 at most "
+               f"{mg[hi_q].max():.3f} against "
+               f"{gg[hi_q].max():.3f} for the best single GGD) and at most {mh.max():.3f} at the "
+               f"hold-out runs. So the misses are the single GGD's shape, not the oracle's noise "
+               "or the fit. The mixture is not shipped: at q ≤ 0.85 its per-run parameters are "
+               "degenerate (w → 0 or 1, one component vanishing), so they cannot be interpolated "
+               "as they stand; a calibrated mixture needs a smooth joint surface fit and its own "
+               "hold-out validation.")
+    out.append("")
+    return out
+
+
 def fmt(v: float | None, spec: str = ".3f") -> str:
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
 
@@ -319,17 +424,21 @@ def main() -> int:
     add("Normalized L1 distance `Σ|m̂ − ô| ΔΩ` within 40° (both profiles scaled to unit energy "
         "within 40°, range 0–2) and the angle enclosing half of the scattered energy within 40° "
         "(θ½, degrees). *floor*: the L1 expected from the oracle's own noise (from its error "
-        "bars). The calibrated GGD at a grid node is the fit itself. The series is undefined "
+        "bars). *p, σ calibrated*: the shipped table — the smooth surface over the grid, not "
+        "the free fit at the node; *best GGD*: the L1 of the free per-node fit (`l1_free` in "
+        "the table file), what any single GGD can reach on that run. The series is undefined "
         "for T ≤ 1.")
     add("")
-    add("| T | q | p fit | σ fit (rad) | L1 calibrated | L1 series | L1 thesis rule | floor | "
-        "θ½ oracle | θ½ calibrated | θ½ series | θ½ thesis | scattered fraction ≤40° |")
-    add("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    add("| T | q | p calibrated | σ calibrated (rad) | L1 calibrated | best GGD | L1 series | "
+        "L1 thesis rule | floor | θ½ oracle | θ½ calibrated | θ½ series | θ½ thesis | "
+        "scattered fraction ≤40° |")
+    add("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     nq = len(cal["q"])
     for k, g in enumerate(grid):
         i, j = divmod(k, nq)
         add(f"| {g['T']:.2f} | {g['q']:.2f} | {cal['p'][i][j]:.3f} | {cal['sigma'][i][j]:.4f} | "
-            f"{fmt(g.get('l1_calibrated'))} | {fmt(g.get('l1_nn'))} | {fmt(g['l1_thesis'])} | "
+            f"{fmt(g.get('l1_calibrated'))} | {cal['l1_free'][i][j]:.3f} | "
+            f"{fmt(g.get('l1_nn'))} | {fmt(g['l1_thesis'])} | "
             f"{g['noise_floor']:.3f} | {g['half_oracle']:.1f} | "
             f"{fmt(g.get('half_calibrated'), '.1f')} | {fmt(g.get('half_nn'), '.1f')} | "
             f"{g['half_thesis']:.1f} | {cal['fraction'][i][j][4]:.3f} |")
@@ -340,6 +449,15 @@ def main() -> int:
         return f"median {np.median(v):.3f}, range {v.min():.3f}–{v.max():.3f} ({v.size} points)"
 
     add(f"- calibrated GGD: L1 {summary(grid, 'l1_calibrated')}")
+    lfree = np.array(cal["l1_free"])
+    qv = np.array(cal["q"])
+    add(f"- best GGD per node (free fit): L1 median {np.median(lfree):.3f}, range "
+        f"{lfree.min():.3f}–{lfree.max():.3f}; at q ≤ 0.85 median "
+        f"{np.median(lfree[:, qv <= 0.85]):.3f} (max {lfree[:, qv <= 0.85].max():.3f}), at "
+        f"q ≥ 0.9 median {np.median(lfree[:, qv >= 0.9]):.3f} (max "
+        f"{lfree[:, qv >= 0.9].max():.3f}). SPEC §4's \"L1 ≈ 0.02 at a floor ≈ 0.01\" is "
+        "reproduced for haze to fog (q ≤ 0.85); SPEC does not say at which q it was measured, "
+        "and at q ≥ 0.9 (rain) it does not hold for any single GGD here.")
     add(f"- Narasimhan–Nayar series: L1 {summary(grid, 'l1_nn')}")
     add(f"- thesis rule: L1 {summary(grid, 'l1_thesis')}")
     add(f"- oracle noise floor: {summary(grid, 'noise_floor')}")
@@ -371,6 +489,8 @@ def main() -> int:
     add("*Figure: oracle (points, 1σ) against the calibrated GGD, the series and the thesis "
         "rule, each normalized to unit energy within 40°.*")
     add("")
+    for line in shape_section(runs):
+        add(line)
     target = 0.04
     bad = [g for g in grid if g.get("l1_calibrated", 1) > target]
     bad_h = [h for h in hold if h.get("l1_calibrated", 1) > target]
@@ -384,12 +504,16 @@ def main() -> int:
            if bad or bad_h else ""))
     lf = np.array(cal["l1_free"])
     iw = int(np.argmax(lf))
-    add(f"- Where the target is missed the noise floor is far below the L1, so it is the GGD's "
+    cost = np.array([g["l1_calibrated"] for g in grid]) - lf.ravel()
+    add(f"- Where the target is missed the noise floor is far below the L1 (and 10× the "
+        "photons do not lower the best-GGD L1, see above), so it is the GGD's "
         f"shape: even the best GGD per node (free fit) reaches L1 {lf.max():.3f} "
         f"(T = {cal['T'][iw // lf.shape[1]]:g}, q = {cal['q'][iw % lf.shape[1]]:g}); strongly "
         "forward scattering (q ≥ 0.9) has a sharper cusp and a broader pedestal than one "
-        "generalized Gaussian follows. The smooth surface adds little on top of the free fits "
-        "(hold-outs: interpolated vs best GGD in the table).")
+        "generalized Gaussian follows. The smooth surface costs "
+        f"{np.median(cost):.3f} (median; at most {cost.max():.3f}) over the free fits at the "
+        "grid nodes, and the interpolation at the hold-outs costs what the table there shows "
+        "(interpolated vs best GGD).")
     pv = np.array(cal["p"])
     Tv = np.array(cal["T"])
     small = pv[Tv <= 3.5]

@@ -609,8 +609,12 @@ def calibrated_apsf(theta: Any, T: float, q: float) -> np.ndarray:
 
     Warnings
     --------
-    Validated within 40° only (normalized L1 distances in ``docs/apsf.md``); the cusp at θ = 0
-    is finite here while the true glow grows like 1/θ — irrelevant once integrated over a pixel.
+    Validated within 40° only (normalized L1 distances in ``docs/apsf.md``). One generalized
+    Gaussian cannot follow both the ``1/θ`` cusp and the broad multiple-scattering pedestal of
+    strongly forward-scattering media: over the calibration grid at q ≥ 0.9 the normalized L1
+    to the oracle is 0.017–0.070 (median 0.045; up to 0.060 even for the best GGD fitted to
+    each run, and 10× the photons do not change it), at q ≤ 0.85 it is 0.014–0.047 (median
+    0.021). The cusp at θ = 0 is finite here while the true glow grows like 1/θ.
 
     Examples
     --------
