@@ -203,7 +203,13 @@ POSTSCRIPT = """
 Notes. veil computes each table as two matrix products with Vandermonde matrices of centred,
 L-normalized coordinates (SPEC §1); `all_invariants` does one central pass up to order
 2·(16 + 1) = 34 (needed by the complex moments of Z) and derives every family from it (the raw
-moments of k by the stable binomial shift from the centroid to the origin). scikit-image with
+moments of k by the stable binomial shift from the centroid to the origin). The pass reads the
+pixels twice: row sums (the y-centroid), then the one large product `Y · F` (35 powers of the
+centred y), whose row 0 gives the column sums and so the x-centroid; the small second product
+`· Xᵀ` computes only the triangle p + q ≤ 34 that the families use. Products of at most 2^26
+multiply-adds per image run on one BLAS thread (threadpoolctl), because on this loaded machine
+waking OpenBLAS's second thread cost more than the arithmetic: before that limit the table
+took a median 15–30 ms with default threads against 3.7 ms on one. scikit-image with
 `center=None` converts raw moments in pixel units to central ones by the binomial formula,
 which cancels catastrophically at high orders; with an explicit centre it is accurate but
 needs the centroid first. The precision reference is

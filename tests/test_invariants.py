@@ -384,3 +384,18 @@ def test_bad_n_and_normalize():
         inv.all_invariants(np.ones((4, 4)), max_order=0)
     with pytest.raises(VeilError):
         inv.mellin_invariant(np.ones((4, 4)), [(np.nan, 1.0)])
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_all_invariants_agree_with_each_family_signed_image(n):
+    # a signed image (|f| marginals for the zero bounds) and n = 2 (a wider triangle of moments)
+    img = np.random.default_rng(8).standard_normal((11, 13)) + 0.4
+    table = inv.all_invariants(img, max_order=4, n=n)
+    for name, func in (("central", inv.central_invariant), ("blur", inv.blur_invariants),
+                       ("blur_ratio", inv.blur_ratio_invariant)):
+        orders, values = table[name]
+        _close(values, func(img, orders), rtol=1e-9)
+    for name, func in (("combined", inv.combined_invariant), ("complex", inv.complex_invariant),
+                       ("blur_combined", inv.blur_combined_invariant)):
+        orders, values = table[name]
+        _close(values, func(img, orders, n=n), rtol=1e-9)

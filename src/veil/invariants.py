@@ -78,15 +78,13 @@ from scipy.special import comb
 from ._errors import VeilError
 from ._validate import check_choice, check_int, check_orders
 from .moments import (
-    _central_coords,
+    _central_pass,
     _complex_from_central,
     _grid,
-    _marginals,
     _powers,
     _prepare,
     _table,
     _to_pixel_units,
-    _zero_first_order,
 )
 
 __all__ = [
@@ -162,21 +160,37 @@ class _Pack:
     acols: np.ndarray  # (N, W) Σ_i |f_ij|
     arows: np.ndarray  # (N, H) Σ_j |f_ij|
 
+    @functools.cached_property
+    def _mu_bounds(self) -> np.ndarray:
+        # all Cauchy–Schwarz bounds at once: the families index them a dozen times per call
+        return np.sqrt(self.ex[:, 0::2, None] * self.ey[:, None, 0::2])
+
     def mu_bound(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-        return np.sqrt(self.ex[:, 2 * p] * self.ey[:, 2 * q])
+        return self._mu_bounds[:, p, q]
 
     def c_bound(self, d: np.ndarray) -> np.ndarray:
         return 2.0 ** np.maximum(d / 2 - 1, 0) * (self.ex[:, d] + self.ey[:, d])
 
 
-def _pack(F: np.ndarray, order: int) -> _Pack:
-    marg = _marginals(F)
-    u, w, L, m00 = _central_coords(F, marg=marg)
-    mu = _table(F, _powers(u, order), _powers(w, order))
-    _zero_first_order(mu)
-    ex = np.einsum("naw,nw->na", _powers(np.abs(u), 2 * order), marg[2])
-    ey = np.einsum("nah,nh->na", _powers(np.abs(w), 2 * order), marg[3])
-    return _Pack(mu, L, m00, ex, ey, 0.5 / L - u[:, 0], 0.5 / L - w[:, 0], marg[2], marg[3])
+def _pack(F: np.ndarray, order: int, total: int | None = None, bound: int | None = None
+          ) -> _Pack:
+    """One central pass up to ``order`` (only ``p + q ≤ total`` when given) and the bounds.
+
+    ``bound`` is the highest power in ``ex``/``ey`` that the caller indexes (default
+    ``2·order``, what ``mu_bound`` needs at ``p, q ≤ order``); up to ``order`` the powers of
+    the pass are reused.
+    """
+    c = _central_pass(F, order, total)
+    bound = 2 * order if bound is None else bound
+    if bound <= order:
+        PX, PY = np.abs(c.X[:, :bound + 1]), np.abs(c.Y[:, :bound + 1])
+    else:
+        PX, PY = _powers(np.abs(c.u), bound), _powers(np.abs(c.w), bound)
+    # einsum, not `@`: no BLAS call (a small multi-threaded GEMV costs more than it computes)
+    ex = np.einsum("naw,nw->na", PX, c.acols)
+    ey = np.einsum("nah,nh->na", PY, c.arows)
+    return _Pack(c.mu, c.L, c.m00, ex, ey, 0.5 / c.L - c.u[:, 0], 0.5 / c.L - c.w[:, 0],
+                 c.acols, c.arows)
 
 
 def _ratio(num: np.ndarray, den: np.ndarray, num_bound: np.ndarray,
@@ -241,32 +255,39 @@ def _flusser_weights(p: int, q: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=64)
-def _flusser_plan(pmax: int, qmax: int) -> tuple[tuple[np.ndarray, ...], ...]:
-    """Index arrays of the recursion, one entry per odd total order d ≥ 3.
+def _flusser_plan(pmax: int, qmax: int, K: int) -> tuple[Any, ...]:
+    """Index arrays of the recursion for a ``(K, K)`` moment table, one level per odd d ≥ 3.
 
-    For every target (p, q) of total order d, its terms ``w · C(p−n, q−m) · μ_nm`` are listed
-    contiguously: ``(tp, tq, starts, sp, sq, n, m, w)``.
+    Flat indices: targets ``(p, q)`` and sources ``C(p−n, q−m)`` into the ``(pmax+1, qmax+1)``
+    result; ``μ_pq`` (``t_all``) and ``μ_nm`` (``nm_all``) into the table. For every target of
+    total order d its terms ``w · C(p−n, q−m) · μ_nm`` are listed contiguously; ``levels``
+    holds, per d, ``(targets, starts, sources, term slice, target slice)``, the slices into
+    ``nm_all``, ``w_all`` and ``t_all``.
     """
-    plan = []
+    Q1 = qmax + 1
+    levels, t_all, nm_all, w_all = [], [], [], []
+    nt = nterm = 0
     for d in range(3, pmax + qmax + 1, 2):
-        tp, tq, starts, sp, sq, nn, mm, ww = [], [], [], [], [], [], [], []
+        tf, starts, sf = [], [], []
         count = 0
         for p in range(max(0, d - qmax), min(pmax, d) + 1):
             q = d - p
-            n, m = np.nonzero(_flusser_weights(p, q))
-            tp.append(p)
-            tq.append(q)
+            wts = _flusser_weights(p, q)
+            n, m = np.nonzero(wts)
+            tf.append(p * Q1 + q)
+            t_all.append(p * K + q)
             starts.append(count)
             count += len(n)
-            sp.append(p - n)
-            sq.append(q - m)
-            nn.append(n)
-            mm.append(m)
-            ww.append(_flusser_weights(p, q)[n, m])
-        plan.append((np.array(tp), np.array(tq), np.array(starts), np.concatenate(sp),
-                     np.concatenate(sq), np.concatenate(nn), np.concatenate(mm),
-                     np.concatenate(ww)))
-    return tuple(plan)
+            sf.append((p - n) * Q1 + (q - m))
+            nm_all.append(n * K + m)
+            w_all.append(wts[n, m])
+        levels.append((np.array(tf), np.array(starts), np.concatenate(sf),
+                       slice(nterm, nterm + count), slice(nt, nt + len(tf))))
+        nt += len(tf)
+        nterm += count
+    if not levels:
+        return (), np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), np.zeros(0)
+    return (tuple(levels), np.array(t_all), np.concatenate(nm_all), np.concatenate(w_all))
 
 
 def _flusser(pk: _Pack, pmax: int, qmax: int) -> np.ndarray:
@@ -274,17 +295,22 @@ def _flusser(pk: _Pack, pmax: int, qmax: int) -> np.ndarray:
 
     ``C(p,q) = μ_pq − (1/μ00) Σ_n Σ_m C(p,n) C(q,m) C(p−n, q−m) μ_nm`` (0 < n+m < p+q) for p+q
     odd, 0 for p+q even. All targets of one total order depend only on lower orders, so each
-    order is one vectorized gather-multiply-reduce over the batch and the targets.
+    order is one vectorized gather-multiply-reduce over the batch and the targets; the factors
+    ``C(p,n) C(q,m) μ_nm`` of every order are gathered once before the recursion.
     """
-    N = pk.mu.shape[0]
-    C = np.zeros((N, pmax + 1, qmax + 1))
-    mu = pk.mu
+    N, K = pk.mu.shape[0], pk.mu.shape[-1]
+    Cf = np.zeros((N, (pmax + 1) * (qmax + 1)))
+    levels, t_all, nm_all, w_all = _flusser_plan(pmax, qmax, K)
     # total order 1: C(1,0) = μ10 = 0 and C(0,1) = μ01 = 0 (no terms)
-    for tp, tq, starts, sp, sq, n, m, w in _flusser_plan(pmax, qmax):
-        terms = w * C[:, sp, sq] * mu[:, n, m]
-        acc = np.add.reduceat(terms, starts, axis=1)
-        C[:, tp, tq] = mu[:, tp, tq] - acc / pk.m00[:, None]
-    return C
+    if levels:
+        muf = pk.mu.reshape(N, K * K)
+        WM = w_all * muf[:, nm_all]
+        base = muf[:, t_all]
+        m00 = pk.m00[:, None]
+        for tf, starts, sf, terms, targets in levels:
+            acc = np.add.reduceat(Cf[:, sf] * WM[:, terms], starts, axis=1)
+            Cf[:, tf] = base[:, targets] - acc / m00
+    return Cf.reshape(N, pmax + 1, qmax + 1)
 
 
 def _blur_ratio(pk: _Pack, C: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -428,7 +454,7 @@ def central_invariant(image: Any, orders: Any = DEFAULT_CENTRAL_ORDERS, *,
     True
     """
     o = _orders(orders)
-    F, lead = _prepare(image, channel_axis)
+    F, lead = _prepare(image, channel_axis, defer_finite=True)
     pk = _pack(F, int(o.max()))
     return _out(_central_ratio(pk, o[:, 0], o[:, 1]), lead)
 
@@ -483,7 +509,7 @@ def combined_invariant(image: Any, orders: Any = DEFAULT_COMBINED_ORDERS, *, n: 
     """
     o = _orders(orders)
     n = _n(n)
-    F, lead = _prepare(image, channel_axis)
+    F, lead = _prepare(image, channel_axis, defer_finite=True)
     pk = _pack(F, int(o.max()) + n)
     return _out(_combined(pk, o, n), lead)
 
@@ -544,9 +570,9 @@ def complex_invariant(image: Any, orders: Any = DEFAULT_COMPLEX_ORDERS, *, n: in
     """
     o = _orders(orders)
     n = _n(n)
-    F, lead = _prepare(image, channel_axis)
+    F, lead = _prepare(image, channel_axis, defer_finite=True)
     kmax = int(o.max()) + n
-    pk = _pack(F, 2 * kmax)
+    pk = _pack(F, 2 * kmax, total=2 * kmax, bound=2 * kmax)  # c_pq needs p + q ≤ 2·kmax only
     z = _complex(pk, o, n, kmax)
     return _out(np.angle(z) if phase else z, lead)
 
@@ -594,7 +620,7 @@ def hu_invariants(image: Any, *, channel_axis: int | None = None) -> np.ndarray:
     >>> bool(np.allclose(hu_invariants(np.rot90(img)), hu_invariants(img)))
     True
     """
-    F, lead = _prepare(image, channel_axis)
+    F, lead = _prepare(image, channel_axis, defer_finite=True)
     pk = _pack(F, 3)
     return _out(_hu(_to_pixel_units(pk.mu, pk.L)), lead)
 
@@ -665,7 +691,7 @@ def blur_invariants(image: Any, orders: Any = DEFAULT_BLUR_ORDERS, *,
         mode = "contrast" if normalize else "none"
     else:
         mode = check_choice(normalize, "normalize", sorted(_NORMALIZE))
-    F, lead = _prepare(image, channel_axis)
+    F, lead = _prepare(image, channel_axis, defer_finite=True)
     pmax, qmax = int(o[:, 0].max()), int(o[:, 1].max())
     pk = _pack(F, max(pmax, qmax))
     Cn = _flusser(pk, pmax, qmax)
@@ -735,7 +761,7 @@ def blur_ratio_invariant(image: Any, orders: Any = DEFAULT_BLUR_RATIO_ORDERS, *,
     True
     """
     o = _orders(orders, odd=True)
-    F, lead = _prepare(image, channel_axis)
+    F, lead = _prepare(image, channel_axis, defer_finite=True)
     m = int(o.max())
     pk = _pack(F, m)
     C = _flusser(pk, m, m)
@@ -790,7 +816,7 @@ def blur_combined_invariant(image: Any, orders: Any = DEFAULT_BLUR_COMBINED_ORDE
     """
     o = _orders(orders, odd=True)
     n = _n(n)
-    F, lead = _prepare(image, channel_axis)
+    F, lead = _prepare(image, channel_axis, defer_finite=True)
     m = int(o.max()) + n
     pk = _pack(F, m)
     C = _flusser(pk, m, m)
@@ -842,31 +868,28 @@ def all_invariants(image: Any, max_order: int = 16, *, n: int = 1,
     """
     N_ = check_int(max_order, "max_order", minimum=1, maximum=60)
     n = _n(n)
-    F, lead = _prepare(image, channel_axis)
-    rng = np.arange(N_ + 1)
-    S, V = np.meshgrid(rng, rng, indexing="ij")
-    every = np.stack([S.ravel(), V.ravel()], axis=1)
-    odd = every[every.sum(axis=1) % 2 == 1]
+    F, lead = _prepare(image, channel_axis, defer_finite=True)
+    every, odd, mel, binom, expo = _table_constants(N_)
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     kmax = N_ + n
-    pk = _pack(F, 2 * kmax)
+    # Z needs complex moments up to total order 2·kmax (35 powers of y per pixel at
+    # max_order 16), but only μ_ab with a + b ≤ 2·kmax; the other families need p, q ≤ kmax,
+    # inside that triangle; no bound of order above 2·kmax is ever indexed.
+    pk = _pack(F, 2 * kmax, total=2 * kmax, bound=2 * kmax)
 
     # k: M(s, v) = m_{s−1, v−1} for integer orders ≥ 1. The raw moments come from the central
     # ones by the binomial shift to the origin, m = Sx μ Syᵀ with Sx[p, a] = C(p, a) x_c^{p−a}:
     # the stable direction (all shifted coordinates x = x_c + X ≥ 0 stay ≤ 1 after dividing by
     # L; the unstable one, central from raw, is scikit-image's center=None), and it saves a
     # second pass over the pixels.
-    mel = every[(every[:, 0] >= 1) & (every[:, 1] >= 1)]
-    a = np.arange(N_)
-    binom = comb(a[:, None], a[None, :])
-    expo = np.clip(a[:, None] - a[None, :], 0, None)
     Sx = binom * pk.xc[:, None, None] ** expo
     Sy = binom * pk.yc[:, None, None] ** expo
     G = Sx @ pk.mu[:, :N_, :N_] @ np.swapaxes(Sy, -1, -2)
     x, y, L = _grid(F)
     X2, Y2 = _powers((x / L) ** 2, N_ - 1), _powers((y / L) ** 2, N_ - 1)
-    bx, by = pk.acols @ X2.T, pk.arows @ Y2.T
+    bx = np.einsum("nw,aw->na", pk.acols, X2)
+    by = np.einsum("nh,ah->na", pk.arows, Y2)
     s1, v1 = mel[:, 0] - 1, mel[:, 1] - 1
     k = _ratio(G[:, s1, v1], G[:, v1, s1], np.sqrt(bx[:, s1] * by[:, v1]),
                np.sqrt(bx[:, v1] * by[:, s1]))
@@ -882,4 +905,19 @@ def all_invariants(image: Any, max_order: int = 16, *, n: int = 1,
     out["blur"] = (odd, np.where(keep, Cpx[:, p, q], 0.0))
     out["blur_ratio"] = (odd, _blur_ratio(pk, C, p, q))
     out["blur_combined"] = (odd, _blur_ratio(pk, C, p, q) * _blur_ratio(pk, C, q + n, p + n))
-    return {name: (o, _out(v, lead)) for name, (o, v) in out.items()}
+    # the order arrays are cached: hand out copies
+    return {name: (o.copy(), _out(v, lead)) for name, (o, v) in out.items()}
+
+
+@functools.lru_cache(maxsize=16)
+def _table_constants(N_: int) -> tuple[np.ndarray, ...]:
+    """Orders of :func:`all_invariants` and the binomial shift of k, for ``max_order = N_``."""
+    rng = np.arange(N_ + 1)
+    S, V = np.meshgrid(rng, rng, indexing="ij")
+    every = np.stack([S.ravel(), V.ravel()], axis=1)
+    odd = every[every.sum(axis=1) % 2 == 1]
+    mel = every[(every[:, 0] >= 1) & (every[:, 1] >= 1)]
+    a = np.arange(N_)
+    binom = comb(a[:, None], a[None, :])
+    expo = np.clip(a[:, None] - a[None, :], 0, None)
+    return every, odd, mel, binom, expo
