@@ -381,6 +381,39 @@ def _quantization_variance(image: Any, arr: np.ndarray) -> float:
     return 0.0
 
 
+_COS_CACHE: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
+
+
+def _cos_matrix(n: int, r: int) -> np.ndarray:
+    # C[k, m] = c_m cos(π k m / n), c_0 = 1, c_m = 2 (offsets ±m of a symmetric kernel)
+    hit = _COS_CACHE.get((n, r))
+    if hit is None:
+        c = np.cos(np.pi * np.outer(np.arange(n), np.arange(r + 1)) / n)
+        c[:, 1:] *= 2.0
+        hit = _COS_CACHE[(n, r)] = c
+        while len(_COS_CACHE) > 8:
+            _COS_CACHE.popitem(last=False)
+    return hit
+
+
+def _eigenvalues(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """:func:`veil.simulate.dct_eigenvalues` as two small matrix products.
+
+    ``λ[k, l] = Σ h[m, n] cos(π k m / H) cos(π l n / W)`` over the kernel's quadrant (exact
+    for any kernel size: the cosines are 2H-periodic); for kernels much smaller than the
+    image this is several times cheaper than the DCT-I of the folded kernel.
+    """
+    from .simulate import _check_kernel, _is_symmetric, dct_eigenvalues
+
+    k = _check_kernel(kernel)
+    rh, rw = k.shape[0] // 2, k.shape[1] // 2
+    h, w = shape
+    if not _is_symmetric(k) or 4 * (rh + rw) > h + w:
+        return dct_eigenvalues(k, shape)  # validates, or folds a kernel as wide as the image
+    quad = k[rh:, rw:]
+    return (_cos_matrix(h, rh) @ quad) @ _cos_matrix(w, rw).T
+
+
 class _BandModel:
     """Second-moment model of the band statistics of a pair (the weighted fit's data).
 
@@ -495,7 +528,7 @@ class _BandModel:
 
 def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=None,
                  grid_key=None) -> PairEstimate:
-    from .simulate import _dct_forward, dct_eigenvalues
+    from .simulate import _dct_forward
 
     nc = 1 if a.ndim == 2 else a.shape[-1]
     g1 = _dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
@@ -524,7 +557,7 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
         key = (float(t), float(q))
         hit = fmemo.get(key)
         if hit is None:
-            full = np.maximum(dct_eigenvalues(kfn(t, q), shape).ravel(), 1e-9)
+            full = np.maximum(_eigenvalues(kfn(t, q), shape).ravel(), 1e-9)
             hit = (full, np.maximum(bm.lam(full), 1e-9))
             fmemo[key] = hit
             while len(fmemo) > 8:
@@ -563,7 +596,7 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
     gs1, gs2 = g1[:, sub], g2[:, sub]
     subl = [lamf(t, q)[0][sub] if (float(t), float(q)) in fmemo else None for t, q in grid]
     subl = [x if x is not None else np.maximum(
-        dct_eigenvalues(kfn(t, q), shape).ravel()[sub], 1e-9) for x, (t, q) in zip(subl, grid)]
+        _eigenvalues(kfn(t, q), shape).ravel()[sub], 1e-9) for x, (t, q) in zip(subl, grid)]
     scored = []
     for i, li in enumerate(subl):
         for j, lj in enumerate(subl):
