@@ -148,7 +148,14 @@ def sample_range(rng: np.random.Generator, bounds: tuple[float, float], *,
     >>> sample_range(rng, (3.0, 3.0))
     3.0
     """
-    lo, hi = bounds
+    if not isinstance(rng, np.random.Generator):
+        raise VeilError(f"rng must be a numpy.random.Generator, got {rng!r}")
+    try:
+        lo, hi = bounds
+    except (TypeError, ValueError):
+        raise VeilError(f"bounds must be a (low, high) pair, got {bounds!r}") from None
+    lo = _validate.check_scalar(lo, "bounds[0]")
+    hi = _validate.check_scalar(hi, "bounds[1]", low=lo)
     u = float(rng.random())
     if lo == hi:
         return float(lo)
@@ -192,7 +199,11 @@ def synthetic_depth(shape: tuple[int, ...]) -> np.ndarray:
     (True, True)
     """
 
-    return _synthetic_column(int(shape[0]), int(shape[1])).repeat(int(shape[1]), axis=1)
+    if isinstance(shape, (str, bytes)) or not isinstance(shape, Sequence) or len(shape) < 2:
+        raise VeilError(f"shape must be (H, W) or (H, W, C), got {shape!r}")
+    h = _validate.check_int(shape[0], "shape[0]", minimum=1)
+    w = _validate.check_int(shape[1], "shape[1]", minimum=1)
+    return _synthetic_column(h, w).repeat(w, axis=1)
 
 
 @functools.lru_cache(maxsize=8)

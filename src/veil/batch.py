@@ -58,7 +58,7 @@ import numpy as np
 
 from . import io as vio
 from ._errors import VeilError
-from ._validate import check_choice, check_int, check_scalar
+from ._validate import check_choice, check_finite, check_int, check_scalar
 
 __all__ = [
     "BatchResult",
@@ -150,7 +150,9 @@ class Choice:
     values: tuple[Any, ...]
 
     def __post_init__(self) -> None:
-        if len(self.values) == 0:
+        if isinstance(self.values, (str, bytes)) or not isinstance(self.values, Iterable):
+            raise VeilError(f"Choice values must be a sequence of values, got {self.values!r}")
+        if len(tuple(self.values)) == 0:
             raise VeilError("Choice values is empty; give at least one value")
         object.__setattr__(self, "values", tuple(self.values))
 
@@ -187,6 +189,8 @@ def image_seed(seed: int, relpath: str) -> np.random.SeedSequence:
     (True, False)
     """
     seed = check_int(seed, "seed", minimum=0)
+    if not isinstance(relpath, (str, os.PathLike)):
+        raise VeilError(f"relpath must be a relative path (str), got {relpath!r}")
     digest = hashlib.sha256(Path(relpath).as_posix().encode("utf-8")).digest()
     return np.random.SeedSequence([seed, int.from_bytes(digest[:16], "little")])
 
@@ -217,6 +221,9 @@ def image_params(params: Mapping[str, Any] | None, seed: int, relpath: str) -> d
     'fog'
     """
     out: dict[str, Any] = {}
+    if params is not None and not isinstance(params, Mapping):
+        raise VeilError(f"params must be a mapping name -> value or distribution, got "
+                        f"{params!r}")
     if not params:
         return out
     rng = np.random.default_rng(image_seed(seed, relpath))
@@ -406,6 +413,17 @@ def _fft_threads() -> int:
         return -1
 
 
+def _check_keywords(func: Callable[..., Any], params: Mapping[str, Any], job: str) -> None:
+    import inspect
+
+    accepted = [n for n, p in inspect.signature(func).parameters.items()
+                if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and n != "image"]
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        raise VeilError(f"{job}: unknown parameter(s) {', '.join(unknown)}; accepted: "
+                        + ", ".join(accepted))
+
+
 def simulate_image(image: np.ndarray, **params: Any) -> np.ndarray:
     """The ``"simulate"`` job on one image.
 
@@ -429,6 +447,7 @@ def simulate_image(image: np.ndarray, **params: Any) -> np.ndarray:
                         + (", ".join(sorted(params)) or "no parameters"))
     params = dict(params)
     params.setdefault("workers", _fft_threads())
+    _check_keywords(simulate.weather, params, "simulate")
     return simulate.weather(image, params.pop("T"), params.pop("q"), **params)
 
 
@@ -454,6 +473,7 @@ def restore_image(image: np.ndarray, **params: Any) -> np.ndarray:
                         + (", ".join(sorted(params)) or "no parameters"))
     params = dict(params)
     params.setdefault("workers", _fft_threads())
+    _check_keywords(restore.unweather, params, "restore")
     result: Any = restore.unweather(image, params.pop("T"), params.pop("q"), **params)
     return np.asarray(getattr(result, "image", result))
 
@@ -658,12 +678,18 @@ def read_manifest(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
     latest: dict[str, dict[str, Any]] = {}
     if not p.exists():
         return latest
-    lines = p.read_text(encoding="utf-8").splitlines()
+    try:
+        lines = p.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VeilError(f"manifest {p}: not a readable text file ({_error_text(exc)})"
+                        ) from None
     for i, line in enumerate(lines):
         if not line.strip():
             continue
         try:
             rec = json.loads(line)
+            if not isinstance(rec, dict) or not isinstance(rec.get("input"), str):
+                raise json.JSONDecodeError("not a record with an 'input' path", line, 0)
         except json.JSONDecodeError:
             if i == len(lines) - 1:
                 break  # an interrupted write
@@ -700,9 +726,12 @@ class _Manifest:
 def sha256_file(path: str | os.PathLike) -> str:
     """Hex SHA-256 of a file's bytes."""
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except (OSError, TypeError) as exc:
+        raise VeilError(f"{path}: cannot be read for hashing ({_error_text(exc)})") from None
     return h.hexdigest()
 
 
@@ -1398,7 +1427,12 @@ def _open_chunked(src: str | os.PathLike | np.ndarray, chunks: int) -> Any:
     import dask.array as da
 
     if isinstance(src, np.ndarray):
+        if src.dtype.kind not in "biuf":
+            raise VeilError(f"src must be a real numeric array, got dtype {src.dtype}")
+        check_finite(src, "src")
         return da.from_array(src, chunks=_chunk_spec(src.shape, chunks))
+    if not isinstance(src, (str, os.PathLike)):
+        raise VeilError(f"src must be an array or a .zarr/.tif/.npy path, got {src!r}")
     p = Path(src)
     if not p.exists():
         raise VeilError(f"{p}: no such file or Zarr store")
@@ -1432,6 +1466,8 @@ def _open_chunked(src: str | os.PathLike | np.ndarray, chunks: int) -> Any:
 def _chunk_spec(shape: tuple[int, ...], chunks: int) -> tuple[int, ...]:
     if len(shape) not in (2, 3):
         raise VeilError(f"a chunked image must be (H, W) or (H, W, C), got shape {shape}")
+    if 0 in shape:
+        raise VeilError(f"the chunked image is empty (shape {shape})")
     return (chunks, chunks) + ((shape[2],) if len(shape) == 3 else ())
 
 
@@ -1503,8 +1539,11 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     """
     import dask.array as da
 
+    if not callable(func):
+        raise VeilError(f"func must be a callable block -> block, got {func!r}")
     radius = check_int(radius, "radius", minimum=0)
     chunks = check_int(chunks, "chunks", minimum=max(16, radius))
+    tile = check_int(tile, "tile", minimum=16)
     check_choice(boundary, "boundary", ("symmetric", "reflect", "edge", "wrap", "constant"))
     target = None if dst is None else Path(dst)
     if target is not None:
@@ -1518,7 +1557,12 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     h, w = arr.shape[:2]
     if radius > 0:
         pad = [(radius, radius), (radius, radius)] + [(0, 0)] * (arr.ndim - 2)
-        padded = da.pad(arr, pad, mode=boundary)
+        if radius >= min(h, w):
+            # dask pads by at most the array's own size; an image side shorter than the
+            # overlap is small, so pad it in memory (NumPy repeats the reflection).
+            padded = da.from_array(np.pad(np.asarray(arr), pad, mode=boundary))
+        else:
+            padded = da.pad(arr, pad, mode=boundary)
         # Chunks of the padded array: interior chunks of `chunks` plus the padding glued to
         # the outer ones, so no chunk is thinner than the overlap.
         spec = tuple(_pad_chunks(n, chunks, radius) for n in (h, w))
@@ -1735,6 +1779,7 @@ def restore_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike 
     from . import restore
 
     balance = check_scalar(balance, "balance", low=0.0, low_open=True)
+    chunks = check_int(chunks, "chunks", minimum=16)
     method = params.pop("method", "wiener")
     check_choice(method, "method", ("wiener", "tikhonov"))
     kernel_kw = {k: v for k, v in params.items() if k in _KERNEL_KW}

@@ -130,6 +130,9 @@ def motorcycle(*, as_float: bool = False, fill_invalid: bool = False
     from scipy import ndimage
     from skimage import data as skdata
 
+    for flag, value in (("as_float", as_float), ("fill_invalid", fill_invalid)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise VeilError(f"{flag} must be True or False, got {value!r}")
     left, _right, disp = skdata.stereo_motorcycle()
     disp = np.asarray(disp, dtype=np.float64)
     valid = np.isfinite(disp)  # scikit-image marks missing ground truth with +inf (or NaN)
@@ -275,6 +278,9 @@ def images(names: Any = None) -> dict[str, np.ndarray]:
         names = IMAGE_NAMES
     elif isinstance(names, str):
         names = [names]
+    elif not isinstance(names, (list, tuple)):
+        raise VeilError(f"names must be a name or a list of names from {IMAGE_NAMES}, "
+                        f"got {names!r}")
     out = {}
     for n in names:
         check_choice(n, "names entry", IMAGE_NAMES)

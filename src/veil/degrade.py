@@ -542,6 +542,13 @@ def rotate(image: Any, angle: float, *, center: Any = None, pad: Pad = "auto",
 # --------------------------------------------------------------------------------------------
 # blur
 # --------------------------------------------------------------------------------------------
+def _rng(seed: Any) -> np.random.Generator:
+    """A Generator from ``seed`` (None, a Generator, or an integer >= 0)."""
+    if seed is None or isinstance(seed, np.random.Generator):
+        return np.random.default_rng(seed)
+    return np.random.default_rng(check_int(seed, "seed", minimum=0))
+
+
 def blur(image: Any, kernel: Any, *, pad: Pad = "auto",
          channel_axis: int | None = None) -> np.ndarray:
     """Convolve with a given kernel, zero outside the frame (e.g. an APSF kernel).
@@ -799,7 +806,7 @@ def add_noise(image: Any, sigma: float | None = None, *, snr_db: float | None = 
             raise VeilError("snr_db needs a non-zero image (its mean power is 0); "
                             "give sigma instead")
         s = math.sqrt(power / 10.0 ** (snr / 10.0))
-    rng = np.random.default_rng(seed)
+    rng = _rng(seed)
     noise = rng.normal(0.0, s, size=work.shape) if s > 0 else np.zeros_like(work)
     if mask is not None:
         noise *= mask[..., None]
@@ -908,7 +915,7 @@ def compose(image: Any, steps: Sequence[Step], *,
     if isinstance(steps, (Degradation, str)) or not isinstance(steps, Sequence):
         raise VeilError("steps must be a list of Degradation objects or (function, kwargs) "
                         "pairs")
-    rng = np.random.default_rng(seed)
+    rng = _rng(seed)
     out = image
     for i, step in enumerate(steps):
         if isinstance(step, Degradation):

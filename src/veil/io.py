@@ -65,6 +65,12 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return arr @ np.array([0.2125, 0.7154, 0.0721])
 
 
+def _as_path(path: Any, name: str = "path") -> Path:
+    if not isinstance(path, (str, os.PathLike)) or str(path) == "":
+        raise VeilError(f"{name} must be a file name (str or path-like), got {path!r}")
+    return Path(path)
+
+
 def read_image(path: str | os.PathLike, *, as_gray: bool = False,
                max_pixels: int = MAX_PIXELS) -> np.ndarray:
     """Read an image file into a NumPy array.
@@ -89,7 +95,7 @@ def read_image(path: str | os.PathLike, *, as_gray: bool = False,
     VeilError
         Missing, unreadable, non-image or oversized file.
     """
-    p = Path(path)
+    p = _as_path(path)
     if not p.exists():
         raise VeilError(f"{p}: no such file")
     if p.is_dir():
@@ -148,7 +154,9 @@ def atomic_write(path: str | os.PathLike, writer: Any, *, overwrite: bool = Fals
     The temporary file lives in the destination folder (same file system, so the rename is
     atomic) and is removed if ``writer`` fails.
     """
-    target = Path(path)
+    target = _as_path(path)
+    if not callable(writer):
+        raise VeilError(f"writer must be a callable writer(tmp_path), got {writer!r}")
     if target.exists() and not overwrite:
         raise VeilError(f"{target}: already exists; pass overwrite=True (--overwrite) "
                         "to replace it")
@@ -182,7 +190,7 @@ def write_image(path: str | os.PathLike, image: np.ndarray, *,
     VeilError
         Existing file without ``overwrite``, unknown suffix, or a dtype the format cannot hold.
     """
-    target = Path(path)
+    target = _as_path(path)
     suffix = target.suffix.lower()
     if suffix not in IMAGE_SUFFIXES:
         raise VeilError(f"{target}: unknown image suffix {target.suffix!r}; accepted: "

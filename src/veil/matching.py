@@ -297,11 +297,23 @@ def signed_log(x: Any, floor: Any = 1.0) -> np.ndarray:
     >>> signed_log([-1e3, -1.0, 0.0, 1.0, 1e3], 1.0).round(3)
     array([-6.909, -0.693,  0.   ,  0.693,  6.909])
     """
-    x = np.asarray(x, dtype=np.float64)
-    s = np.asarray(floor, dtype=np.float64)
-    if not np.all(np.isfinite(s)) or np.any(s <= 0):
+    x = _real_array(x, "x")
+    s = _real_array(floor, "floor")
+    if np.any(s <= 0):
         raise VeilError("floor must be positive and finite")
     return np.sign(x) * np.log1p(np.abs(x) / s)
+
+
+def _real_array(x: Any, name: str) -> np.ndarray:
+    if isinstance(x, (str, bytes)) or x is None:
+        raise VeilError(f"{name} must be real numbers, got {x!r}")
+    arr = np.asarray(x)
+    if arr.dtype.kind not in "biuf":
+        raise VeilError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
+    arr = arr.astype(np.float64)
+    if not np.all(np.isfinite(arr)):
+        raise VeilError(f"{name} contains NaN or Inf; only finite values are accepted")
+    return arr
 
 
 def _check_features(x: Any, name: str, n_cols: int | None = None) -> np.ndarray:

@@ -82,6 +82,8 @@ def estimate_noise(image: Any, *, channel_axis: int | None = -1,
     """
     from .simulate import _check_image
 
+    if not isinstance(average, (bool, np.bool_)):
+        raise VeilError(f"average must be True or False, got {average!r}")
     arr = _check_image(image, channel_axis)
     if arr.ndim == 2:
         return _haar_mad(arr)
@@ -469,7 +471,9 @@ def _guided_subsample(subsample: Any, shape: tuple[int, int], radius: int) -> in
 
 
 def _check_ambient(ambient: Any, n: int) -> np.ndarray:
-    a = np.asarray(ambient, dtype=np.float64).reshape(-1)
+    from .simulate import _channel_values
+
+    a = _channel_values(ambient, "ambient")
     if a.size not in (1, n):
         raise VeilError(f"ambient must be a scalar or {n} values (one per channel), "
                         f"got {ambient!r}")

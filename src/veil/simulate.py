@@ -151,6 +151,8 @@ def dct_eigenvalues(kernel: Any, shape: tuple[int, int]) -> np.ndarray:
     if not _is_symmetric(k):
         raise VeilError("kernel must be symmetric about both axes for the DCT method "
                         "(h[::-1, :] == h == h[:, ::-1]); use method='fft' otherwise")
+    if not isinstance(shape, (tuple, list)) or len(shape) != 2:
+        raise VeilError(f"shape must be an (H, W) pair of integers, got {shape!r}")
     h = _validate.check_int(shape[0], "shape[0]", minimum=1)
     w = _validate.check_int(shape[1], "shape[1]", minimum=1)
     rh, rw = k.shape[0] // 2, k.shape[1] // 2
@@ -293,6 +295,9 @@ def _convolve(arr: np.ndarray, kernel: np.ndarray, *, method: str = "auto",
 def _check_image(image: Any, channel_axis: int | None, name: str = "image",
                  dtype: type = np.float64) -> np.ndarray:
     arr = _validate.as_float_image(image, name, min_ndim=2, max_ndim=3, dtype=dtype)
+    if channel_axis is not None:
+        # Checked for gray images too: a wrong value is a mistake even where it is unused.
+        _validate.check_int(channel_axis, "channel_axis", minimum=-3, maximum=2)
     if arr.ndim == 3:
         if channel_axis is None:
             raise VeilError(f"{name} has 3 dimensions {arr.shape}; give channel_axis= for "
@@ -728,6 +733,16 @@ def _check_camera(camera: Any) -> tuple[float, float, float, float]:
     cx = _validate.check_scalar(vals[2], "camera cx")
     cy = _validate.check_scalar(vals[3], "camera cy")
     return fx, fy, cx, cy
+
+
+def _channel_values(value: Any, name: str) -> np.ndarray:
+    """A scalar or per-channel sequence of real numbers as a flat float array."""
+    if isinstance(value, (str, bytes)) or value is None:
+        raise VeilError(f"{name} must be a number or one number per channel, got {value!r}")
+    arr = np.asarray(value)
+    if arr.dtype == object or arr.dtype.kind not in "biuf":
+        raise VeilError(f"{name} must be real numbers, got dtype {arr.dtype}")
+    return arr.astype(np.float64).reshape(-1)
 
 
 def _check_depth(depth: Any, shape: tuple[int, int], name: str = "depth") -> np.ndarray | float:
@@ -1312,7 +1327,7 @@ def single_scattering(
     gray = arr.ndim == 2
     f = arr[..., None] if gray else arr
     h, w, nch = f.shape
-    b = np.asarray(beta, dtype=np.float64).reshape(-1)
+    b = _channel_values(beta, "beta")
     if b.size not in (1, nch):
         raise VeilError(f"beta must be a scalar or one value per channel ({nch}), got {beta!r}")
     for v in b:
@@ -1325,7 +1340,7 @@ def single_scattering(
     if ambient is None:
         amb = _airlight(f, _dark_channel(f, patch))
     else:
-        amb = np.asarray(ambient, dtype=np.float64).reshape(-1)
+        amb = _channel_values(ambient, "ambient")
         if amb.size not in (1, nch):
             raise VeilError(f"ambient must be a scalar or one value per channel ({nch})")
         for v in amb:

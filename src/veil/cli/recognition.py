@@ -105,6 +105,8 @@ def _expand(paths: list[str], what: str) -> tuple[list[Path], list[str]]:
 
 
 def _fail_if(problems: list[str], what: str) -> None:
+    if len(problems) == 1:     # one problem, one line (no separate summary)
+        raise VeilError(f"{problems[0]}; nothing was written")
     if problems:
         for line in problems:
             echo_err(f"veil: error: {line}")
