@@ -1517,6 +1517,12 @@ def build_report(
     each is written as one line to ``log`` and listed at the top of the page, and the
     report covers the other images. Only when nothing at all can be read is it an error.
 
+    The report runs with one BLAS thread (threadpoolctl, restored afterwards) unless
+    ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` / ``MKL_NUM_THREADS`` is set: its
+    matrices are small, and on a loaded machine spinning BLAS threads cost more than they
+    give. The run time grows linearly with the number of images (every medium preset is
+    rendered on each).
+
     Examples
     --------
     >>> import tempfile, warnings, numpy as np
@@ -1563,6 +1569,33 @@ def build_report(
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "assets").mkdir(exist_ok=True)
+    with _one_blas_thread():
+        return _render(out, index, inputs, failed, notes, quick, progress, chosen, t_start,
+                       t_inputs)
+
+
+def _one_blas_thread() -> Any:
+    """One BLAS thread while the report runs, unless the user set a thread count.
+
+    The report's linear algebra is on small matrices (kernel SVDs, moment tables), where
+    BLAS threads only spin; on the loaded 2-core development machine their oversubscription
+    made a 153×153 SVD take 2.7 s instead of 0.01 s (measured). FFTs keep their workers.
+    """
+    import contextlib
+
+    if any(os.environ.get(v) for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                       "MKL_NUM_THREADS")):
+        return contextlib.nullcontext()
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _render(out: Path, index: Path, inputs: list[_Input], failed: list[tuple[str, str]],
+            notes: list[str], quick: bool, progress: bool, chosen: Sequence[str],
+            t_start: float, t_inputs: float) -> ReportResult:
     ctx = _Ctx(out, quick, progress, inputs)
     for inp in inputs:  # every section may show the clear images
         ctx.input_src[inp.name] = ctx.save_png(f"input_{inp.name}.png", inp.image)

@@ -32,10 +32,8 @@ The demo replaces its own earlier report in --out (default out/demo).
 @click.option("--no-report", is_flag=True, help="Print the descriptor table only.")
 def demo(size: int, out: str, quick: bool, no_report: bool) -> None:
     """Run the main job on data embedded in scikit-image and print where the results are."""
-    from .report import limit_blas_threads, run_report
-
-    limit_blas_threads()  # before NumPy loads (see veil.cli.report)
     from .._demo_table import descriptor_table, format_table
+    from .report import run_report
 
     click.echo("veil demo — invariant descriptors (thesis ch. 1) on scikit-image 'camera', "
                f"{size}x{size} in a {2 * size}x{2 * size} zero canvas")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import sys
 import warnings
 
@@ -20,23 +19,9 @@ are reported one per line; the exit status is non-zero only if none could be rea
 """
 
 
-def limit_blas_threads() -> None:
-    """One BLAS thread for this process, unless the user chose (call before NumPy loads).
-
-    The report's linear algebra is on small matrices (kernel SVDs, moment tables), where
-    BLAS threads only spin; on a loaded 2-core machine their oversubscription made a
-    153×153 SVD take 2.7 s instead of 0.01 s (measured here). FFTs keep their own workers.
-    """
-    if "numpy" in sys.modules:
-        return
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-
-
 def run_report(images: tuple[str, ...] | None, out: str, *, quick: bool, overwrite: bool,
                progress: bool | None = None) -> int:
     """Build the report, print its problems one line each and where it is; return 0."""
-    limit_blas_threads()
     from ..report import ReportWarning, build_report
 
     if progress is None:
