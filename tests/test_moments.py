@@ -410,3 +410,12 @@ def test_blas_thread_setting_is_restored_after_concurrent_calls():
     assert blas_threads() == before
     for out in outs:
         np.testing.assert_array_equal(out, ref)
+
+
+@pytest.mark.parametrize("func", [geometric_moments, central_moments, complex_moments])
+def test_normalized_must_be_a_bool(func):
+    with pytest.raises(VeilError, match="normalized"):
+        func(np.ones((3, 3)), 2, normalized="no")
+    with pytest.raises(VeilError, match="normalized"):
+        mellin_transform(np.ones((3, 3)), 2.0, 1.0, normalized=1)
+    assert func(np.ones((3, 3)), 1, normalized=np.bool_(True)).shape == (2, 2)

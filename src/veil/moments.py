@@ -357,6 +357,13 @@ def _check_order(order: Any) -> int:
     return check_int(order, "order", minimum=0, maximum=MAX_ORDER)
 
 
+def _check_normalized(normalized: Any) -> bool:
+    # a truthy string such as "no" must not silently pick normalized units
+    if not isinstance(normalized, (bool, np.bool_)):
+        raise VeilError(f"normalized must be True or False, got {normalized!r}")
+    return bool(normalized)
+
+
 def _finish(m: np.ndarray, lead: tuple[int, ...]) -> np.ndarray:
     return m.reshape((*lead, *m.shape[-2:]))
 
@@ -408,6 +415,7 @@ def geometric_moments(image: Any, order: int = 3, *, channel_axis: int | None = 
     array([2., 7., 3.])
     """
     order = _check_order(order)
+    normalized = _check_normalized(normalized)
     F, lead = _prepare(image, channel_axis)
     x, y, L = _grid(F)
     m = _table(F, _powers(x / L, order), _powers(y / L, order))
@@ -461,6 +469,7 @@ def central_moments(image: Any, order: int = 3, *, channel_axis: int | None = No
     array([2., 0., 0.])
     """
     order = _check_order(order)
+    normalized = _check_normalized(normalized)
     F, lead = _prepare(image, channel_axis, defer_finite=True)
     mu, L, _, _ = _central_normalized(F, order)
     if not normalized:
@@ -517,6 +526,7 @@ def complex_moments(image: Any, order: int = 3, *, channel_axis: int | None = No
     array([2.+0.j, 2.+0.j])
     """
     order = check_int(order, "order", minimum=0, maximum=MAX_ORDER // 2)
+    normalized = _check_normalized(normalized)
     F, lead = _prepare(image, channel_axis, defer_finite=True)
     # c_pq needs μ_ab with a + b = p + q ≤ 2·order only: half of the (2·order+1)² table
     mu, L, _, _ = _central_normalized(F, 2 * order, total=2 * order)
@@ -568,6 +578,7 @@ def mellin_transform(image: Any, s: Any, v: Any, *, channel_axis: int | None = N
     >>> float(mellin_transform(img, 3, 2))          # 1.5² · 0.5
     1.125
     """
+    normalized = _check_normalized(normalized)
     F, lead = _prepare(image, channel_axis)
     sv = []
     for name, val in (("s", s), ("v", v)):
