@@ -14,7 +14,6 @@ into a failure and the mark must be removed.
 
 from __future__ import annotations
 
-import inspect
 import os
 import warnings
 from collections.abc import Callable
@@ -56,6 +55,14 @@ OWNER_MODULES = {"moments", "invariants", "apsf", "estimate"}
 
 # ids (without the module prefix) of cases that fail in owner modules; strict xfail.
 OWNER_XFAIL: set[str] = {
+    # silent NaN on an image where the invariant is undefined
+    'mellin_invariant[image=zero]',
+    'central_invariant[image=constant]',
+    'combined_invariant[image=constant]',
+    'complex_invariant[image=constant]',
+    'blur_ratio_invariant[image=constant]',
+    'blur_combined_invariant[image=constant]',
+    # bad argument types / values accepted or raising a non-VeilError
     'bin_average[edges=complex]',
     'bin_average[edges=decreasing]',
     'bin_average[edges=object]',
@@ -63,9 +70,6 @@ OWNER_XFAIL: set[str] = {
     'bin_average[profile=int]',
     'calibrated_apsf[theta=complex]',
     'calibrated_apsf[theta=object]',
-    'central_moments[normalized=str]',
-    'complex_moments[normalized=str]',
-    'geometric_moments[normalized=str]',
     'ggd[x=complex]',
     'ggd[x=object]',
     'ggd_apsf[theta=complex]',
@@ -190,6 +194,18 @@ for _f in ("mellin_invariant", "central_invariant", "blur_invariants", "blur_rat
 for _f in ("combined_invariant", "complex_invariant", "blur_combined_invariant"):
     add("invariants", _f, {"image": IMG}, images={"image": IMG}, allow_5d=True,
         scalars={"n": POS_INT, "channel_axis": [5]}, extra=_ORDERS_BAD)
+# Images where an invariant is undefined: a zero image has no mass, and a constant (hence
+# symmetric) image has vanishing odd central moments, so ratio invariants are 0/0. (Hu, the
+# blur invariants and the Mellin invariant stay finite on a constant image: not listed.)
+_ZERO = {"image=zero": {"image": np.zeros((16, 16))}}
+_CONST = {"image=constant": {"image": np.full((16, 16), 0.5)}}
+for _f in ("mellin_invariant", "central_invariant", "combined_invariant", "complex_invariant",
+           "hu_invariants", "blur_invariants", "blur_ratio_invariant",
+           "blur_combined_invariant", "all_invariants"):
+    add("invariants", _f, {"image": IMG}, extra=_ZERO)
+for _f in ("central_invariant", "combined_invariant", "complex_invariant",
+           "blur_ratio_invariant", "blur_combined_invariant"):
+    add("invariants", _f, {"image": IMG}, extra=_CONST)
 add("invariants", "hu_invariants", {"image": IMG}, images={"image": IMG}, allow_5d=True,
     scalars={"channel_axis": [5]})
 add("invariants", "all_invariants", {"image": IMG, "max_order": 4}, images={"image": IMG},
@@ -458,6 +474,21 @@ add("augment", "fast_medium", {"image": RGB, "medium": _MED, "depth": DEPTH},
 add("augment", "sample_range", {"rng": np.random.default_rng(0), "bounds": (0.1, 1.0)},
     scalars={"bounds": [(1.0, 0.1), (NAN, 1.0), (0.1, INF), "x", (1.0,), None]},
     extra={"rng=int": {"rng": 3}})       # log with lo <= 0 falls back to uniform
+_RANGE_BAD = [(-1.0, 5.0), (5.0, 1.0), (NAN, 1.0), "x", None]
+for _cls, _kw in (("Fog", {"visibility": _RANGE_BAD, "q": [(0.5, 1.5), 1.0, NAN],
+                          "ambient": [(NAN, 0.5), "x"], "layers": POS_INT}),
+                  ("Haze", {"visibility": _RANGE_BAD, "wavelength_exponent": [(NAN, 1.0), "x"]}),
+                  ("Mist", {"visibility": _RANGE_BAD, "illumination": [(-1.0, 0.5), "x"]}),
+                  ("RainVeil", {"visibility": _RANGE_BAD, "distance": [(-1.0, 5.0), "x"]}),
+                  ("NightGlow", {"T": _RANGE_BAD, "q": [(0.5, 1.5)],
+                                 "threshold": [(NAN, 0.9), (-0.5, 0.9), "x"]}),
+                  ("Underwater", {"jerlov": ["bogus", ("I", "bogus"), 3, ()],
+                                  "distance": _RANGE_BAD, "backscatter": [NAN, -1.0, "x"]}),
+                  ("MistyGlass", {"density": _RANGE_BAD, "q": [(0.5, 1.5)]}),
+                  ("LensBlur", {"blur": _RANGE_BAD, "glare": [(0.0, 2.0), (NAN, 0.1), "x"]})):
+    add("augment", _cls, {}, fn=getattr(augment, _cls),
+        scalars={**_kw, "p": [NAN, -0.1, 1.5, "x"], "fov": [NAN, 0.0, -1.0, 4.0, "x"],
+                 "seed": ["x", 2.5]})
 add("augment", "synthetic_depth", {"shape": (16, 16)},
     scalars={"shape": [(0, 16), (16,), "x", None, (-4, 4)]})
 
@@ -606,8 +637,8 @@ def test_sweep_covers_every_public_function() -> None:
             and getattr(o, "__module__", "") == mod.__name__]
         for n in names:
             obj = getattr(mod, n)
-            if not callable(obj) or (inspect.isclass(obj) and short == "augment"):
-                continue      # constants; albumentations transforms are tested in test_augment
+            if not callable(obj):
+                continue      # constants
             key = f"{short}.{n}"
             if key not in covered and key not in exempt:
                 missing.append(key)

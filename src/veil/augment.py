@@ -1106,6 +1106,8 @@ class _Underwater(_VeilMixin):
         from . import media
 
         super().__init__(p=p)
+        if not isinstance(jerlov, (str, Sequence)):
+            raise VeilError(f"jerlov must be a Jerlov type or a list of them, got {jerlov!r}")
         types = (jerlov,) if isinstance(jerlov, str) else tuple(jerlov)
         if not types:
             raise VeilError("jerlov is empty; give a Jerlov type such as 'II' or a list")
