@@ -76,6 +76,7 @@ def as_float_image(
         raise VeilError(f"{name} must have {want} dimensions, got shape {arr.shape}")
     if arr.size == 0:
         raise VeilError(f"{name} is empty (shape {arr.shape}); every axis needs length >= 1")
+    out: np.ndarray
     if arr.dtype.kind == "b":
         out = arr.astype(dtype)
     elif arr.dtype.kind in "iu":
@@ -188,7 +189,7 @@ def check_orders(orders: Any, name: str = "orders", *, integer: bool = True,
                         ) from None
     if not pairs:
         raise VeilError(f"{name} is empty; give at least one (s, v) pair")
-    out = []
+    out: list[Any] = []     # (int, int) pairs, or (float, float) with integer=False
     for p in pairs:
         if len(p) != 2:
             raise VeilError(f"{name} must hold (s, v) pairs, got {p!r}")

@@ -1560,7 +1560,8 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
         if radius >= min(h, w):
             # dask pads by at most the array's own size; an image side shorter than the
             # overlap is small, so pad it in memory (NumPy repeats the reflection).
-            padded = da.from_array(np.pad(np.asarray(arr), pad, mode=boundary))
+            np_mode: Any = boundary      # one of NumPy's pad modes (checked above)
+            padded = da.from_array(np.pad(np.asarray(arr), pad, mode=np_mode))
         else:
             padded = da.pad(arr, pad, mode=boundary)
         # Chunks of the padded array: interior chunks of `chunks` plus the padding glued to

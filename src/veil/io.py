@@ -119,7 +119,8 @@ def read_image(path: str | os.PathLike, *, as_gray: bool = False,
             from PIL import Image
 
             Image.MAX_IMAGE_PIXELS = None  # we check the size ourselves, with a clear error
-            with Image.open(p) as im:
+            with Image.open(p) as opened:
+                im: Image.Image = opened   # .convert() gives an Image, not an ImageFile
                 if im.width * im.height > max_pixels:
                     raise VeilError(f"{p}: {im.width}x{im.height} pixels exceeds max_pixels="
                                     f"{max_pixels}; use veil.batch for huge images")
@@ -214,11 +215,10 @@ def write_image(path: str | os.PathLike, image: np.ndarray, *,
             from PIL import Image
 
             if arr.dtype == np.uint16 and suffix == ".png":
-                data = arr if arr.ndim == 2 else None
-                if data is None:
+                if arr.ndim != 2:
                     raise VeilError("16-bit colour PNG is not supported by Pillow; "
                                     "write .tif for 16-bit colour")
-                Image.fromarray(data).save(tmp, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
+                Image.fromarray(arr).save(tmp, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
                 return
             if arr.dtype != np.uint8:
                 raise VeilError(f"{target}: {suffix} holds 8-bit data, got dtype {arr.dtype}; "
