@@ -17,6 +17,8 @@ from ._errors import VeilError
 # ---------------------------------------------------------------------------------------------
 
 #: Methods accepted by :func:`from_pair`.
+#: Fits from this many grid starts in distinct basins (see ``from_pair``).
+_N_STARTS = 3
 PAIR_METHODS = ("fourier", "mellin")
 #: Mellin orders (s, v) used by the thesis-style variant (real orders, pixel units).
 MELLIN_PAIR_ORDERS = ((1.5, 1.5), (2.0, 2.0), (2.5, 2.5), (3.0, 3.0), (2.0, 3.0), (1.5, 3.0),
@@ -588,7 +590,7 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
                              "identical conditions determine neither (T, q)", "fourier",
                              bm.nb)
 
-    grid = [(t, q) for t in np.geomspace(lo[0], hi[0], 6) for q in np.linspace(lo[1], hi[1], 4)]
+    grid = [(t, q) for t in np.geomspace(lo[0], hi[0], 8) for q in np.linspace(lo[1], hi[1], 5)]
     # Rank the grid pairs by the profile chi² (λ2 G1 − λ1 G2)² / (λ2² v1 + λ1² v2) on a
     # subset of coefficients (every low-frequency one, a stride of the rest): cheap, and
     # exact per coefficient (band means of λ are too coarse at low frequency for ranking).
@@ -630,23 +632,22 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
                 break
         return res, vv
 
-    i0 = scored[0]
-    res, vfit = fit(np.array([*grid[i0[1]], *grid[i0[2]]]), v)
-    # A second basin: the best grid pair far from the first solution. A fit there that is
-    # nearly as good means the pair does not single out one answer.
-    alt = None
-    for _, i, j in scored[1:]:
+    # Fit from the best grid pairs in distinct basins (the pair nearly fixes only the ratio
+    # λ1/λ2, so a common change of both kernels is a long shallow valley with local minima);
+    # keep the best, and the best far one for the ambiguity test below.
+    starts: list[np.ndarray] = []
+    for _, i, j in scored:
         x0 = np.array([*grid[i], *grid[j]])
-        if np.max(np.abs(np.log(x0[::2] / res.x[::2]))) > 0.4:
-            alt = x0
+        if all(np.max(np.abs(np.log(x0[::2] / s0[::2]))) > 0.3
+               or np.max(np.abs(x0[1::2] - s0[1::2])) > 0.1 for s0 in starts):
+            starts.append(x0)
+        if len(starts) >= _N_STARTS:
             break
+    fits = [fit(x0, v) for x0 in starts]
+    fits.sort(key=lambda fv: fv[0].cost)
+    res = fits[0][0]
     rms = float(np.sqrt(2 * res.cost / m))
-    other = None
-    if alt is not None:
-        other, vo = fit(alt, vfit, rounds=1, nfev=25)
-        if other.cost < res.cost:
-            res, other, vfit = other, res, vo
-            rms = float(np.sqrt(2 * res.cost / m))
+    other = fits[1][0] if len(fits) > 1 else None
     se, ok, reason = _uncertainty(res, m)
     # _uncertainty scales by the residual variance s²; keep s² ≥ 1 (never claim better than
     # the noise model allows) and inflate it when s > 1 (excess scatter: model error).
