@@ -114,7 +114,13 @@ def test_unknown_section_and_bad_arrays(tmp_path: Path) -> None:
     lines = log.getvalue().splitlines()
     assert len(lines) == 2
     assert "nan" in lines[0] and "non-finite" in lines[0]
-    assert "tiny" in lines[1] and "at least 32 pixels" in lines[1]
+    assert "tiny" in lines[1] and "at least 16 pixels" in lines[1]
+    # a single bad input: its problem is the error itself, nothing else is printed
+    log = io.StringIO()
+    with pytest.raises(VeilError, match=r"tiny.*at least 16 pixels.*no report written"):
+        build_report({"tiny": np.ones((10, 10))}, tmp_path / "c", progress=False, log=log)
+    assert log.getvalue() == ""
+    assert not (tmp_path / "c").exists()
 
 
 def test_missing_module_gives_visible_note_and_warning(tmp_path: Path,

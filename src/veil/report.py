@@ -69,9 +69,8 @@ __all__ = [
 #: Longest side (pixels) images are resized to before processing: full and quick runs.
 WORK_SIZE = 256
 QUICK_WORK_SIZE = 96
-#: Smallest image side (pixels) the report accepts (the two-image estimator needs 16; the
-#: 15-pixel dark-channel window and 7-pixel SSIM window need room too).
-MIN_SIDE = 32
+#: Smallest image side (pixels) the report accepts (the two-image estimator needs 16).
+MIN_SIDE = 16
 #: Depth (m) given to images without one: a ramp from the bottom row to the top row.
 SYNTHETIC_DEPTH = (3.0, 12.0)
 #: Horizontal field of view (radians) assumed for images without camera intrinsics.
@@ -1479,7 +1478,7 @@ def build_report(
         A folder contributes its files (not its sub-folders), sorted by name. Images are
         read with :func:`veil.io.read_image`, converted to RGB float in [0, 1] (float
         data above 1 is divided by its maximum, negative values clipped) and resized so
-        that their longest side is 256 px (96 px with ``quick``). Images under 32 px a
+        that their longest side is 256 px (96 px with ``quick``). Images under 16 px a
         side are refused (one line each, like unreadable files).
     out_dir : path
         The report folder; created if needed. ``out_dir/index.html`` is the page.
@@ -1515,7 +1514,8 @@ def build_report(
     -----
     Input problems (missing, non-image, unreadable or unusable files) are not fatal:
     each is written as one line to ``log`` and listed at the top of the page, and the
-    report covers the other images. Only when nothing at all can be read is it an error.
+    report covers the other images. Only when nothing at all can be read is it an error
+    (with a single input, its problem is the error message itself: one line).
 
     The report runs with one BLAS thread (threadpoolctl, restored afterwards) unless
     ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` / ``MKL_NUM_THREADS`` is set: its
@@ -1559,11 +1559,15 @@ def build_report(
         failed: list[tuple[str, str]] = []
     else:
         inputs, failed = _read_inputs(images, size)
-    for _, msg in failed:
-        print(f"veil report: {msg}", file=log)
     if not inputs:
+        if len(failed) == 1:  # one input, one problem: one line (the CLI's error line)
+            raise VeilError(f"{failed[0][1]}; no report written")
+        for _, msg in failed:
+            print(f"veil report: {msg}", file=log)
         raise VeilError(f"none of the {len(failed)} input(s) could be read; no report "
                         "written")
+    for _, msg in failed:
+        print(f"veil report: {msg}", file=log)
     _add_synthetic_depth(inputs)
     t_inputs = time.perf_counter() - t0
 
