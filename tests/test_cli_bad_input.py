@@ -69,8 +69,10 @@ BAD_OPTION: dict[str, list[list[str]]] = {
     "simulate weather": [["--model", "bogus"], ["--q", "1.5"], ["--T", "abc"], ["--T", "-1"]],
     "simulate glow": [["--threshold", "nan"], ["--gain", "-1"], ["--light", "a,b"]],
     "simulate medium": [["--medium", "bogus"], ["--layers", "0"], ["--ambient", "x,y,z"],
-                        ["--visibility", "-5"]],
-    "restore": [["--method", "bogus"], ["--balance", "-1"], ["--q", "nan"]],
+                        ["--visibility", "-5"], ["--depth", "no_such_depth.npy"],
+                        ["--depth", "-3"], ["--camera", "1,2"], ["--depth-scale", "0"]],
+    "restore": [["--method", "bogus"], ["--balance", "-1"], ["--q", "nan"],
+                ["--iterations", "0"], ["--form", "bogus"]],
     "describe": [["--descriptor", "bogus"], ["--orders", "a,b"], ["--n", "-3"]],
     "match": [["--top", "0"], ["--descriptor", "bogus"]],
     "estimate": [["--model", "bogus"], ["--method", "bogus"], ["--pixel-angle", "-1"]],
@@ -79,12 +81,7 @@ BAD_OPTION: dict[str, list[list[str]]] = {
 }
 
 # Commands whose code other developers are editing now; strict xfail, fixed by the owners.
-# `veil report` prints a line per unreadable input, then a summary: two lines for one input.
-OWNER_XFAIL: dict[tuple[str, str], str] = {
-    ("report", "missing"): "owner: veil.cli.report",
-    ("report", "text"): "owner: veil.cli.report",
-    ("report", "nan"): "owner: veil.cli.report",
-}
+OWNER_XFAIL: dict[tuple[str, str], str] = {}
 
 
 def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
@@ -204,3 +201,35 @@ def test_subprocess_missing_file_one_line(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=120)
     _assert_one_line_error(proc.returncode, proc.stderr)
     assert not (tmp_path / "out.png").exists()
+
+
+@pytest.mark.parametrize("cmd", sorted(OUTPUT_COMMANDS))
+@pytest.mark.parametrize("where", ["bad_suffix", "missing_folder", "folder"])
+def test_bad_output_path(cmd: str, where: str, files: dict[str, Path],
+                         capsys: pytest.CaptureFixture[str]) -> None:
+    target = {"bad_suffix": files["tmp"] / "out.xyz",
+              "missing_folder": files["tmp"] / "nowhere" / "out.png",
+              "folder": files["folder"]}[where]
+    if cmd in ("describe", "match") and where != "folder":
+        target = target.with_suffix(".csv")
+        if where == "bad_suffix":
+            pytest.skip("tables go to any file name (the format comes from --format)")
+    code, err = _run(OUTPUT_COMMANDS[cmd](files, files["good"], target), capsys)
+    _assert_one_line_error(code, err)
+    assert not (files["tmp"] / "nowhere").exists()
+    assert list(files["folder"].iterdir()) == []
+
+
+def test_batch_out_is_a_file(files: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    argv = COMMANDS["batch"](files, files["good"], files["out"])
+    argv[argv.index("--out") + 1] = str(files["existing"])
+    code, err = _run(argv, capsys)
+    _assert_one_line_error(code, err)
+    assert files["existing"].read_bytes() == b"keep me"
+
+
+def test_estimate_shape_mismatch(files: dict[str, Path], tmp_path: Path,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    small = io.write_image(tmp_path / "small.png", np.zeros((8, 8), np.uint8))
+    code, err = _run(["estimate", str(files["good"]), str(small), *PA], capsys)
+    _assert_one_line_error(code, err)

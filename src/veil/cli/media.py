@@ -52,6 +52,9 @@ def read_depth(spec: str | None, scale: float = 1.0, *, zero_is_missing: bool = 
 
     if spec is None:
         return None
+    if not (isinstance(scale, (int, float)) and 0 < scale < float("inf")):
+        raise VeilError(f"--depth-scale must be a positive number of metres per unit, "
+                        f"got {scale!r}")
     try:
         return float(spec) * scale
     except ValueError:
