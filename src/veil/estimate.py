@@ -299,18 +299,23 @@ def from_pair(
     if method == "fourier":
         vq = max(_quantization_variance(g1, a), _quantization_variance(g2, b0))
         fixed = None if noise is None or fit_noise else (sig1**2, (sig2 * gain) ** 2)
-        gkey = None if callable(model) else (str(model), pixel_angle, pixel_scale, str(form),
-                                              max_size)
         return _fit_fourier(a, b, kfn, lo, hi, sig1, sig2 * gain, tm, qm, v_floor=0.5 * vq,
-                            noise=fixed, grid_key=gkey)
+                            noise=fixed)
     return _fit_mellin(a, b, kfn, lo, hi, sig1, sig2, tm, qm)
 
 
 def _undetermined(reason: str, method: str, n: int, residual: float = float("nan"),
                   x: np.ndarray | None = None) -> PairEstimate:
     v = np.full(4, np.nan) if x is None else x
-    return PairEstimate(*map(float, v), *([float("inf")] * 4), residual=residual,
-                        determined=False, reason=reason, method=method, n_bands=n)
+    return _estimate(v, np.full(4, np.inf), residual=residual, determined=False,
+                     reason=reason, method=method, n_bands=n)
+
+
+def _estimate(x: Any, se: Any, **kw: Any) -> PairEstimate:
+    t1, q1, t2, q2 = (float(v) for v in x)
+    s1, sq1, s2, sq2 = (float(v) for v in se)
+    return PairEstimate(T1=t1, q1=q1, T2=t2, q2=q2, T1_se=s1, q1_se=sq1, T2_se=s2,
+                        q2_se=sq2, **kw)
 
 
 def _spectral_noise(spec: np.ndarray, shape: tuple[int, int], sigma: float) -> float:
@@ -335,7 +340,6 @@ def _spectral_noise(spec: np.ndarray, shape: tuple[int, int], sigma: float) -> f
 
 
 _BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, int]] = {}
-_GRID_LAMBDA: dict[tuple, np.ndarray] = {}
 
 
 def _bands(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, int]:
@@ -457,7 +461,6 @@ class _BandModel:
         rest = np.flatnonzero(rho >= 16.0 / max(h, w))
         self.subset = np.concatenate([low, rest[:: max(1, rest.size // 6000)]])
         self.fixed = None if noise is None else np.array(noise, dtype=np.float64)
-        self.v = None if noise is None else self.fixed.copy()
 
     def hf_intercept(self, mii: np.ndarray) -> float:
         """Noise variance from the top half of the bands: ``m_ii = slope · m12 + v_i``.
@@ -528,8 +531,8 @@ class _BandModel:
         return out, v
 
 
-def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=None,
-                 grid_key=None) -> PairEstimate:
+def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=None
+                 ) -> PairEstimate:
     from .simulate import _dct_forward
 
     nc = 1 if a.ndim == 2 else a.shape[-1]
@@ -540,19 +543,7 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
     floor = max(v_floor, 1e-14 * scale_v)
     bm = _BandModel(g1, g2, shape, floor, noise)
     m = 2 * bm.nb
-    memo: dict[tuple[float, float], np.ndarray] = {}
     fmemo: OrderedDict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = OrderedDict()
-
-    def lam(t: float, q: float) -> np.ndarray:
-        key = (float(t), float(q))
-        hit = memo.get(key)
-        if hit is None:
-            gk = None if grid_key is None else (*grid_key, shape, key)
-            hit = _GRID_LAMBDA.get(gk) if gk is not None else None
-            if hit is None:
-                hit = lamf(t, q)[1]
-            memo[key] = hit
-        return hit
 
     def lamf(t: float, q: float) -> tuple[np.ndarray, np.ndarray]:
         # (every coefficient's eigenvalue, band means); a few kept (finite differences)
@@ -573,8 +564,10 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
 
     # Starting noise variances: the wavelet/spectral estimates (only the weights of the
     # first round use them; the fit re-estimates both variances).
-    v = np.array([max(sig1**2, floor), max(sig2**2, floor)]) if noise is None else bm.fixed
-    if noise is None:
+    v = np.array([max(sig1**2, floor), max(sig2**2, floor)])
+    if bm.fixed is not None:
+        v = bm.fixed
+    else:
         v = np.array([min(v[0], bm.hf_intercept(bm.m11)), min(v[1], bm.hf_intercept(bm.m22))])
         v = np.maximum(v, floor)
     ones = np.ones(bm.nb)
@@ -596,9 +589,8 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
     # exact per coefficient (band means of λ are too coarse at low frequency for ranking).
     sub = bm.subset
     gs1, gs2 = g1[:, sub], g2[:, sub]
-    subl = [lamf(t, q)[0][sub] if (float(t), float(q)) in fmemo else None for t, q in grid]
-    subl = [x if x is not None else np.maximum(
-        _eigenvalues(kfn(t, q), shape).ravel()[sub], 1e-9) for x, (t, q) in zip(subl, grid)]
+    subl: list[np.ndarray] = [np.maximum(_eigenvalues(kfn(t, q), shape).ravel()[sub], 1e-9)
+                              for t, q in grid]
     scored = []
     for i, li in enumerate(subl):
         for j, lj in enumerate(subl):
@@ -680,8 +672,8 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
         ok, reason = False, ("weakly determined: standard errors "
                              + ", ".join(f"{nm} ±{s:.2g}" for nm, s in zip(names, se))
                              + " (the glow differences are near the noise)")
-    return PairEstimate(*map(float, res.x), *map(float, se), residual=rms, determined=ok,
-                        reason=reason, method="fourier", n_bands=bm.nb)
+    return _estimate(res.x, se, residual=rms, determined=ok, reason=reason,
+                     method="fourier", n_bands=bm.nb)
 
 
 def _kernel_mellin(k: np.ndarray, orders: np.ndarray) -> np.ndarray:
@@ -723,6 +715,5 @@ def _fit_mellin(a, b, kfn, lo, hi, sig1, sig2, tm, qm) -> PairEstimate:
     starts = [np.array(s) for s in ((tm * 1.3, qm, tm * 0.6, qm), (tm * 0.6, qm, tm * 1.3, qm))]
     res = _solve(resid, starts, lo, hi)
     se, ok, reason = _uncertainty(res, n)
-    return PairEstimate(*map(float, res.x), *map(float, se),
-                        residual=float(np.sqrt(2 * res.cost / n)), determined=ok,
-                        reason=reason, method="mellin", n_bands=n)
+    return _estimate(res.x, se, residual=float(np.sqrt(2 * res.cost / n)), determined=ok,
+                     reason=reason, method="mellin", n_bands=n)
