@@ -39,6 +39,7 @@ def run_report(images: tuple[str, ...] | None, out: str, *, quick: bool, overwri
     click.echo(f"report: {res.index}  ({len(res.images)} image(s), {n_ok}/"
                f"{len(res.sections)} sections, {len(res.failed)} input problem(s), "
                f"{res.timings['total']:.1f} s)")
+    click.echo(f"open it in a browser: {res.index.resolve().as_uri()}")
     return 0
 
 
