@@ -531,6 +531,21 @@ add("batch", "register_job", {"name": "sweep_job", "func": lambda a: a},
              "kind": ["bogus"], "chunk_size": [0, -1, "x"]},
     extra={"name=builtin": {"name": "simulate"}})
 
+# ----------------------------------------------------------------- flags given a non-bool
+_FLAG = ["yes", 2]
+add("degrade", "anisotropic_scale", {"image": IMG, "r": 1.2, "t": 0.8},
+    scalars={"preserve_mass": _FLAG})
+add("degrade", "add_noise", {"image": IMG, "sigma": 0.1}, scalars={"clip": _FLAG})
+add("restore", "dark_channel", {"image": RGB, "radius": 4, "patch": 3},
+    scalars={"refine": _FLAG, "return_estimates": _FLAG})
+add("restore", "medium", {"image": RGB, "medium": _MED, "depth": DEPTH},
+    scalars={"deconvolve": _FLAG})
+add("simulate", "single_scattering", {"image": RGB, "depth": DEPTH, "beta": 0.05,
+                                      "ambient": 0.8}, scalars={"guided": _FLAG})
+add("media", "water", {}, scalars={"flat_port": _FLAG})
+add("io", "write_image", {"path": "flag.png", "image": (IMG * 255).astype(np.uint8)},
+    scalars={"overwrite": _FLAG})
+
 
 def _call(func: Callable[..., Any], kwargs: dict[str, Any]) -> Any:
     with warnings.catch_warnings():

@@ -19,6 +19,7 @@ from ._errors import VeilError
 __all__ = [
     "as_float_image",
     "channels_last",
+    "check_bool",
     "check_choice",
     "check_finite",
     "check_int",
@@ -163,6 +164,13 @@ def check_int(value: Any, name: str, *, minimum: int | None = None,
         raise VeilError(f"{name}={v} is too large; accepted: integers <= {maximum}"
                         + ("" if minimum is None else f" and >= {minimum}"))
     return v
+
+
+def check_bool(value: Any, name: str) -> bool:
+    """Validate a flag: ``True`` / ``False`` (NumPy booleans too), not a truthy string."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise VeilError(f"{name} must be True or False, got {_describe(value)}")
+    return bool(value)
 
 
 def check_choice(value: Any, name: str, choices: Iterable[str]) -> str:

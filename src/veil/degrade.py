@@ -64,7 +64,14 @@ import numpy as np
 from scipy import ndimage, signal
 
 from ._errors import VeilError
-from ._validate import as_float_image, check_choice, check_int, check_scalar, restore_dtype
+from ._validate import (
+    as_float_image,
+    check_bool,
+    check_choice,
+    check_int,
+    check_scalar,
+    restore_dtype,
+)
 
 __all__ = [
     "FUNCTIONS",
@@ -446,7 +453,7 @@ def anisotropic_scale(image: Any, r: float, t: float, *, center: Any = None,
     pad = _check_pad(pad)
     work, finish = _prepare(image, channel_axis)
     out = _affine(work, np.diag([r, t]), center=center, pad=pad, order=order)
-    if preserve_mass:
+    if check_bool(preserve_mass, "preserve_mass"):
         out /= r * t
     return finish(out)
 
@@ -811,7 +818,7 @@ def add_noise(image: Any, sigma: float | None = None, *, snr_db: float | None = 
     if mask is not None:
         noise *= mask[..., None]
     out = work + noise
-    if clip:
+    if check_bool(clip, "clip"):
         np.maximum(out, 0.0, out=out)
     return finish(out)
 

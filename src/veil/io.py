@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ._errors import VeilError
-from ._validate import as_float_image
+from ._validate import as_float_image, check_bool
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -143,7 +143,7 @@ def read_image(path: str | os.PathLike, *, as_gray: bool = False,
         raise VeilError(f"{p}: expected a 2-D or 3-D image, got shape {arr.shape}")
     if arr.ndim == 2 and arr.shape[0] * arr.shape[1] > max_pixels:
         raise VeilError(f"{p}: {arr.shape[1]}x{arr.shape[0]} pixels exceeds max_pixels")
-    if as_gray:
+    if check_bool(as_gray, "as_gray"):
         return to_gray(arr)
     return arr
 
@@ -158,6 +158,7 @@ def atomic_write(path: str | os.PathLike, writer: Any, *, overwrite: bool = Fals
     target = _as_path(path)
     if not callable(writer):
         raise VeilError(f"writer must be a callable writer(tmp_path), got {writer!r}")
+    overwrite = check_bool(overwrite, "overwrite")
     if target.exists() and not overwrite:
         raise VeilError(f"{target}: already exists; pass overwrite=True (--overwrite) "
                         "to replace it")

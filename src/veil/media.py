@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ._errors import VeilError
-from ._validate import check_choice, check_scalar
+from ._validate import check_bool, check_choice, check_scalar
 
 __all__ = [
     "AMBIENT",
@@ -455,7 +455,8 @@ def water(jerlov: str = "II", depth_of_view: float | None = None, *, flat_port: 
                                                             low=0.0)
     return Medium(beta=kd, beta_backscatter=bb, q=q, ambient=ambient, illumination=light,
                   model=model, pixel_angle=pixel_angle,
-                  magnification=1.333 if flat_port else 1.0, distance=dist, kind="water",
+                  magnification=1.333 if check_bool(flat_port, "flat_port") else 1.0,
+                  distance=dist, kind="water",
                   name=f"water_{jerlov}")
 
 

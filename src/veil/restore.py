@@ -583,6 +583,8 @@ def dark_channel(
     from .simulate import _airlight, _check_image, _dark_channel
 
     arr = _check_image(image, channel_axis)
+    refine = _validate.check_bool(refine, "refine")
+    return_estimates = _validate.check_bool(return_estimates, "return_estimates")
     gray = arr.ndim == 2
     f = arr[..., None] if gray else arr
     patch = _validate.check_int(patch, "patch", minimum=1)
@@ -814,6 +816,7 @@ def medium(
     f = arr[..., None] if gray else arr
     h, w, nch = f.shape
     layers = _validate.check_int(layers, "layers", minimum=1)
+    deconvolve = _validate.check_bool(deconvolve, "deconvolve")
     iterations = _validate.check_int(iterations, "iterations", minimum=0)
     t0 = _validate.check_scalar(t0, "t0", low=0.0, high=1.0, low_open=True)
     patch = _validate.check_int(patch, "patch", minimum=1)

@@ -1349,7 +1349,7 @@ def single_scattering(
     with np.errstate(over="ignore", invalid="ignore"):
         t = np.exp(-ell[..., None] * b)
     t = np.where(np.isfinite(ell)[..., None], t, 0.0)
-    if guided and np.ptp(t) > 0:
+    if _validate.check_bool(guided, "guided") and np.ptp(t) > 0:
         guide = f if nch == 3 else f.mean(axis=-1)
         sub = auto_subsample((h, w), radius)
         t = np.stack([guided_filter(guide, t[..., c], radius, eps, subsample=sub)
