@@ -1058,6 +1058,12 @@ def _section_estimation(ctx: _Ctx) -> str:
     from .io import to_gray
 
     f = to_gray(inp.image)
+    if max(f.shape) > 160:
+        # the fit's cost grows with the pixel count: half size (and pixels twice the angle)
+        from skimage.transform import resize
+
+        f = resize(f, (f.shape[0] // 2, f.shape[1] // 2), anti_aliasing=True)
+        pa = 2.0 * pa
     pairs = [((1.5, 0.8), (3.0, 0.8), "fourier")]
     if not ctx.quick:
         pairs += [((2.0, 0.9), (4.0, 0.9), "fourier"), ((2.0, 0.9), (4.0, 0.9), "mellin")]
@@ -1086,8 +1092,9 @@ def _section_estimation(ctx: _Ctx) -> str:
         shown.append(view)
     csv_ = ctx.save_csv("estimation.csv", rows)
     ctx.summary["estimation"] = rows
-    html_ = _table(shown, f"Two-image estimation on {inp.name} (gray): true and estimated "
-                   "weather parameters (± standard error from the Jacobian)")
+    html_ = _table(shown, f"Two-image estimation on {inp.name} (gray, {f.shape[1]}×"
+                   f"{f.shape[0]} px): true and estimated weather parameters (± standard "
+                   "error from the Jacobian)")
     keys = [("T1", "true T1"), ("T2", "true T2"), ("q1", "true q1"), ("q2", "true q2")]
     have = [(p, t) for p, t in keys if f"est {p}" in rows[0]]
     if have:
