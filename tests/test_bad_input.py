@@ -545,6 +545,15 @@ add("simulate", "single_scattering", {"image": RGB, "depth": DEPTH, "beta": 0.05
 add("media", "water", {}, scalars={"flat_port": _FLAG})
 add("io", "write_image", {"path": "flag.png", "image": (IMG * 255).astype(np.uint8)},
     scalars={"overwrite": _FLAG})
+add("matching", "standardize", {"query": _FEAT[:2], "database": _FEAT}, scalars={"log": _FLAG})
+add("matching", "match", {"query": _FEAT[:2], "database": _FEAT}, scalars={"log": _FLAG})
+add("experiments", "register_degradation",
+    {"name": "rotation", "apply": lambda im, s, rng: im, "strengths": [1.0]},
+    scalars={"overwrite": _FLAG})
+add("batch", "register_job", {"name": "sweep_flag_job", "func": lambda a: a},
+    scalars={"as_gray": _FLAG, "seeded": _FLAG, "replace": _FLAG})
+add("batch", "map_chunked", {"src": IMG, "dst": None, "func": lambda a: a, "radius": 2,
+                             "chunks": 16}, scalars={"overwrite": _FLAG})
 
 
 def _call(func: Callable[..., Any], kwargs: dict[str, Any]) -> Any:

@@ -58,7 +58,7 @@ import numpy as np
 
 from . import io as vio
 from ._errors import VeilError
-from ._validate import check_choice, check_finite, check_int, check_scalar
+from ._validate import check_bool, check_choice, check_finite, check_int, check_scalar
 
 __all__ = [
     "BatchResult",
@@ -324,6 +324,9 @@ def register_job(name: str, func: Callable[..., Any] | str, *, kind: str = "imag
     """
     if not isinstance(name, str) or not name.strip():
         raise VeilError(f"name must be a non-empty string, got {name!r}")
+    as_gray = check_bool(as_gray, "as_gray")
+    seeded = check_bool(seeded, "seeded")
+    replace = check_bool(replace, "replace")
     if name in _JOBS and not replace:
         raise VeilError(f"job {name!r} is already registered; pass replace=True to replace it")
     if chunk_size is None:
@@ -1544,6 +1547,7 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     radius = check_int(radius, "radius", minimum=0)
     chunks = check_int(chunks, "chunks", minimum=max(16, radius))
     tile = check_int(tile, "tile", minimum=16)
+    overwrite = check_bool(overwrite, "overwrite")
     check_choice(boundary, "boundary", ("symmetric", "reflect", "edge", "wrap", "constant"))
     target = None if dst is None else Path(dst)
     if target is not None:

@@ -46,7 +46,7 @@ import numpy as np
 
 from . import degrade
 from ._errors import VeilError
-from ._validate import as_float_image, check_choice, check_int, check_scalar
+from ._validate import as_float_image, check_bool, check_choice, check_int, check_scalar
 from .matching import FAMILIES, Descriptor, match, signed_log, variance_ratio
 
 __all__ = [
@@ -249,7 +249,7 @@ def register_degradation(name: str, apply: DegradeFn, strengths: Sequence[float]
     """
     if not isinstance(name, str) or not name.strip():
         raise VeilError(f"name must be a non-empty string, got {name!r}")
-    if name in DEGRADATIONS and not overwrite:
+    if name in DEGRADATIONS and not check_bool(overwrite, "overwrite"):
         raise VeilError(f"degradation {name!r} is already registered; pass overwrite=True")
     if not callable(apply):
         raise VeilError("apply must be callable as apply(image, strength, rng)")

@@ -50,7 +50,14 @@ from typing import Any
 import numpy as np
 
 from ._errors import VeilError
-from ._validate import as_float_image, check_choice, check_int, check_orders, check_scalar
+from ._validate import (
+    as_float_image,
+    check_bool,
+    check_choice,
+    check_int,
+    check_orders,
+    check_scalar,
+)
 
 __all__ = [
     "FAMILIES",
@@ -380,6 +387,7 @@ def standardize(query: Any, database: Any, *, periodic: Any = False, log: bool =
     q = _check_features(query, "query", db.shape[1])
     mask = _periodic_mask(periodic, db.shape[1])
     log_floor = check_scalar(log_floor, "log_floor", low=0.0, high=1e6, low_open=True)
+    log = check_bool(log, "log")
     qs, ds = [], []
     lin = ~mask
     if lin.any():
