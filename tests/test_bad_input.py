@@ -63,6 +63,8 @@ OWNER_XFAIL: set[str] = {
     'blur_ratio_invariant[image=constant]',
     'blur_combined_invariant[image=constant]',
     # bad argument types / values accepted or raising a non-VeilError
+    "complex_invariant[phase='yes']",
+    'complex_invariant[phase=2]',
     'bin_average[edges=complex]',
     'bin_average[edges=decreasing]',
     'bin_average[edges=object]',
@@ -545,6 +547,10 @@ add("simulate", "single_scattering", {"image": RGB, "depth": DEPTH, "beta": 0.05
 add("media", "water", {}, scalars={"flat_port": _FLAG})
 add("io", "write_image", {"path": "flag.png", "image": (IMG * 255).astype(np.uint8)},
     scalars={"overwrite": _FLAG})
+add("estimate", "from_pair", {"g1": IMG, "g2": IMG2, "pixel_angle": PA},
+    scalars={"fit_noise": _FLAG})
+add("invariants", "complex_invariant", {"image": IMG}, scalars={"phase": _FLAG})
+add("moments", "geometric_moments", {"image": IMG}, scalars={"normalized": [2]})
 add("matching", "standardize", {"query": _FEAT[:2], "database": _FEAT}, scalars={"log": _FLAG})
 add("matching", "match", {"query": _FEAT[:2], "database": _FEAT}, scalars={"log": _FLAG})
 add("experiments", "register_degradation",
