@@ -76,7 +76,9 @@ BAD_OPTION: dict[str, list[list[str]]] = {
     "describe": [["--descriptor", "bogus"], ["--orders", "a,b"], ["--n", "-3"]],
     "match": [["--top", "0"], ["--descriptor", "bogus"]],
     "estimate": [["--model", "bogus"], ["--method", "bogus"], ["--pixel-angle", "-1"]],
-    "batch": [["--seed", "-1"], ["--T", "5:1"], ["--param", "nonsense"]],
+    "batch": [["--seed", "-1"], ["--T", "5:1"], ["--param", "nonsense"],
+              ["--param", "bogus=1"], ["--workers", "0"], ["--scheduler", "bogus"],
+              ["--params", "no_such.csv"], ["--medium", "bogus"]],
     "report": [["--bogus-flag"]],
 }
 

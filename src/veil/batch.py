@@ -391,6 +391,11 @@ def _check_medium(func_name: str, params: Mapping[str, Any]) -> None:
             raise VeilError(f"{func_name.split('.')[-1]} needs medium=NAME (--medium), or T= "
                             "and q= (--T, --q); got " + (", ".join(sorted(params)) or
                                                          "no parameters"))
+        # An unknown keyword would fail every image alike: say so before the run.
+        from . import restore, simulate
+
+        func = simulate.weather if func_name.startswith("veil.simulate") else restore.unweather
+        _check_keywords(func, params, func_name.split(".")[1])
         return
     module = importlib.import_module(func_name.rsplit(".", 1)[0])
     medium, call = _split_medium(module.medium, dict(params))
