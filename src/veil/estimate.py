@@ -490,14 +490,18 @@ class _BandModel:
             c22 = (l2 * l2 * s + v2) * (v2 + v1 / (rho * rho)) + v2 * v2
             c12 = v1 * v2 - l1 * l2 * s * (v1 / rho + rho * v2)
         else:
-            # Per coefficient, with the observed G1², G2², G1 G2 standing for
-            # λ1²F² + v1, λ2²F² + v2, λ1 λ2 F² (unbiased): the band's covariance keeps the
-            # spread of the ratio inside the band (it is far from rank one at low frequency).
+            # Per coefficient with its own λ1, λ2: the band's covariance keeps the spread of
+            # the ratio inside the band (it is far from rank one at low frequency).
+            # The scene power enters per band (F² ≈ m12 / (λ1 λ2) of the band), not per
+            # coefficient: weights built from each coefficient's own G² follow the noise of
+            # the statistics they weight, which biased T and q low at 30 dB (measured).
             rk = full[0] / full[1]
             band = self._band
-            c11 = band(self.p11 * (v1 + rk * rk * v2)) + v1 * v1
-            c22 = band(self.p22 * (v2 + v1 / (rk * rk))) + v2 * v2
-            c12 = v1 * v2 - band(self.p12 * (v1 / rk + rk * v2))
+            sk = np.concatenate([[0.0], np.maximum(self.m12 / (l1 * l2), 0.0)])[self.labels]
+            k1, k2 = full[0], full[1]
+            c11 = band((k1 * k1 * sk + v1) * (v1 + rk * rk * v2)) + v1 * v1
+            c22 = band((k2 * k2 * sk + v2) * (v2 + v1 / (rk * rk))) + v2 * v2
+            c12 = v1 * v2 - band(k1 * k2 * sk * (v1 / rk + rk * v2))
             c11 = np.maximum(c11, v1 * v1)
             c22 = np.maximum(c22, v2 * v2)
         det = np.maximum(c11 * c22 - c12 * c12, 1e-12 * c11 * c22)
@@ -529,6 +533,42 @@ class _BandModel:
         out = np.concatenate([ra * e1 + (b / ra) * e2,
                               np.sqrt(np.maximum(c - b * b / a, 0.0)) * e2])
         return out, v
+
+
+def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
+                   exact: Any, lamf: Any, bm: _BandModel, v: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray, s: float) -> np.ndarray:
+    """Standard errors that also cover the shallow valley of the fit.
+
+    The pair nearly fixes only ``λ1/λ2``, so a common change of both kernels is a curved,
+    flat-bottomed valley where the linearized ``(JᵀJ)⁻¹`` is far too small (measured: truths
+    at Δχ² ≈ 5 lay 6 linear SE away). Two profile fits hold T1 at ±15 % and refit the other
+    three (they follow the curved valley); every solution found (these and the other
+    starts'), at Δχ² = D (all under the weights at the best fit) and offset d, bounds the
+    error from below by ``|d| / sqrt(max(D, 1))`` (a quadratic through both points).
+    """
+    probes = []
+    for f in (1.15, 1 / 1.15):
+        t1 = float(np.clip(res.x[0] * f, lo[0], hi[0]))
+        if abs(t1 - res.x[0]) < 1e-3:
+            continue
+        blo, bhi = lo.copy(), hi.copy()
+        blo[0], bhi[0] = t1 - 1e-6, t1 + 1e-6
+        x0 = res.x.copy()
+        x0[0] = t1
+        x0[2] = float(np.clip(res.x[2] * f, lo[2], hi[2]))  # the valley moves both T
+        probes.append(fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x)
+    f1, b1 = lamf(res.x[0], res.x[1])
+    f2, b2 = lamf(res.x[2], res.x[3])
+    wts = bm.weights(b1, b2, v, (f1, f2))
+    c0 = float(np.sum(exact(res.x, wts)[0] ** 2))
+    out = se.copy()
+    for x in [*others, *probes]:
+        d = np.abs(np.asarray(x) - res.x)
+        dchi = (float(np.sum(exact(x, wts)[0] ** 2)) - c0) / (s * s)
+        if dchi < 25.0:  # beyond 5 σ the point says nothing about the valley
+            out = np.maximum(out, d / np.sqrt(max(dchi, 1.0)))
+    return out
 
 
 def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=None
@@ -603,8 +643,10 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
 
     xs = np.array([1.0, 0.05, 1.0, 0.05])
 
-    def fit(x0: np.ndarray, v0: np.ndarray, rounds: int = 2, nfev: int = 40):
-        x0 = np.clip(x0, lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
+    def fit(x0: np.ndarray, v0: np.ndarray, rounds: int = 2, nfev: int = 40,
+            bounds: tuple[np.ndarray, np.ndarray] | None = None):
+        blo, bhi = (lo, hi) if bounds is None else bounds
+        x0 = np.clip(x0, blo + 1e-6 * (bhi - blo), bhi - 1e-6 * (bhi - blo))
         vv = v0
         res = None
         for _ in range(rounds):
@@ -615,7 +657,7 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
             def resid(x: np.ndarray, wts: tuple[np.ndarray, ...] = wts) -> np.ndarray:
                 return exact(x, wts)[0]
 
-            res = least_squares(resid, x0, bounds=(lo, hi), x_scale=xs, diff_step=1e-4,
+            res = least_squares(resid, x0, bounds=(blo, bhi), x_scale=xs, diff_step=1e-4,
                                 max_nfev=nfev, method="trf")
             _, vv_new = exact(res.x, wts)
             moved = np.max(np.abs(res.x - x0) / xs)
@@ -637,7 +679,7 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
             break
     fits = [fit(x0, v) for x0 in starts]
     fits.sort(key=lambda fv: fv[0].cost)
-    res = fits[0][0]
+    res, vfit_main = fits[0]
     rms = float(np.sqrt(2 * res.cost / m))
     other = fits[1][0] if len(fits) > 1 else None
     se, ok, reason = _uncertainty(res, m)
@@ -645,6 +687,10 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
     # the noise model allows) and inflate it when s > 1 (excess scatter: model error).
     s_u = float(np.sqrt(max(2.0 * res.cost / max(m - 4, 1), 1e-300)))
     se = se / s_u * max(s_u, 1.0)
+    se_lin = se.copy()
+    if ok:
+        se = _valley_errors(res, se, [f[0].x for f in fits[1:]], fit, exact, lamf, bm,
+                            vfit_main, lo, hi, max(rms, 1.0))
     edge = np.isclose(res.x, lo, rtol=0, atol=1e-3 * (hi - lo)) | np.isclose(
         res.x, hi, rtol=0, atol=1e-3 * (hi - lo))
     names = ("T1", "q1", "T2", "q2")
@@ -654,7 +700,7 @@ def _fit_fourier(a, b, kfn, lo, hi, sig1, sig2, tm, qm, *, v_floor=0.0, noise=No
                              "the optimum may lie outside, or the data cannot tell")
     if ok and other is not None:
         dchi = 2 * (other.cost - res.cost) / max(rms, 1.0) ** 2
-        far = np.abs(other.x - res.x) > 3 * se + 1e-3 * (hi - lo)
+        far = np.abs(other.x - res.x) > 3 * se_lin + 1e-3 * (hi - lo)
         if dchi < 9.0 and np.any(far):
             alt_txt = ", ".join(f"{v:.3g}" for v in other.x)
             ok, reason = False, (f"ambiguous: a second solution ({alt_txt}) fits nearly as "
