@@ -25,7 +25,9 @@ Book-keeping rules (no data lost, nothing done twice):
 - A failed image is recorded with its error and counted in :class:`BatchResult`; the command
   line exits non-zero when any failed. Nothing is skipped silently.
 - An image whose worker process died is recomputed elsewhere (Dask reschedules the tasks of a
-  lost worker; :func:`run` resubmits once more if the scheduler gives up on it).
+  lost worker; when the scheduler gives up on a task, :func:`run` retries it up to twice more,
+  alone, after the rest — so an image that kills its worker fails by itself, never its
+  neighbours).
 
 Per-image parameters are fixed values, random draws (:class:`Uniform`, :class:`LogUniform`,
 :class:`Choice`) made with a seed derived from ``(seed, relative path)`` — so an image gets
@@ -912,26 +914,34 @@ class _Dask:
         keys = [f"veil-{job.name}-{tag}-{i}" for i in range(len(chunks))]
         futures = self.client.map(func, [job] * len(chunks), chunks, key=keys, pure=False)
         chunk_of = {f.key: c for f, c in zip(futures, chunks)}
-        tries = dict.fromkeys(chunk_of, 0)
-        ac = as_completed(futures)
-        del futures
-        for fut in ac:
+        lost: list[tuple[str, list[_Item]]] = []
+        for fut in as_completed(futures):
             chunk = chunk_of.pop(fut.key)
             if fut.status == "finished":
                 result = fut.result()
                 fut.release()
                 yield chunk, result
-                continue
-            # The task itself never raises for a bad image, so an error here is the machinery
-            # (KilledWorker after repeated worker deaths, a lost connection): resubmit.
-            exc = fut.exception() if fut.status == "error" else RuntimeError(fut.status)
-            n = tries.pop(fut.key) + 1
-            fut.release()
-            if n <= _MAX_RESUBMITS:
-                key = f"{fut.key}-retry{n}"
-                new = self.client.submit(func, job, chunk, key=key, pure=False)
-                chunk_of[key], tries[key] = chunk, n
-                ac.add(new)
+            else:
+                # The task itself never raises for a bad image, so an error here is the
+                # machinery (KilledWorker after worker deaths, a lost connection).
+                lost.append((fut.key, chunk))
+                fut.release()
+        del futures
+        # Retry lost chunks one at a time, after everything else: a chunk that kills its
+        # worker (a poison image) then takes no innocent chunk down with it.
+        for key, chunk in lost:
+            exc: BaseException = RuntimeError("lost")
+            for n in range(1, _MAX_RESUBMITS + 1):
+                new = self.client.submit(func, job, chunk, key=f"{key}-retry{n}", pure=False)
+                try:
+                    result = new.result()
+                except Exception as err:  # KilledWorker, CommClosedError, ...
+                    exc = err
+                    continue
+                finally:
+                    new.release()
+                yield chunk, result
+                break
             else:
                 yield chunk, exc
 
