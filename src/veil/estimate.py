@@ -276,6 +276,17 @@ def from_pair(
     min_ncc = _validate.check_scalar(min_ncc, "min_ncc", low=-1.0, high=1.0)
     a, b = _check_pair(g1, g2, channel_axis)
     ncc, shift = _registration(a, b)
+    if shift != (0, 0) and ncc >= min_ncc:
+        # Phase correlation of two strongly blurred, quantized images can peak one pixel off
+        # (measured on an 8-bit pair with correlation 1.00); refuse only if the images
+        # really agree better at that offset than unshifted.
+        ga = a if a.ndim == 2 else a.mean(axis=-1)
+        gb = b if b.ndim == 2 else b.mean(axis=-1)
+        moved = np.roll(gb, shift, axis=(0, 1))
+        da, dm = ga - ga.mean(), moved - moved.mean()
+        ncc_shift = float((da * dm).sum() / np.sqrt((da**2).sum() * (dm**2).sum()))
+        if ncc_shift <= ncc:
+            shift = (0, 0)
     if ncc < min_ncc or shift != (0, 0):
         raise VeilError(f"g1 and g2 do not look like a registered pair of one scene "
                         f"(normalized cross-correlation {ncc:.2f}, needs >= {min_ncc:g}; "
