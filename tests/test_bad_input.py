@@ -54,56 +54,8 @@ NAN, INF = float("nan"), float("inf")
 OWNER_MODULES = {"moments", "invariants", "apsf", "estimate"}
 
 # ids (without the module prefix) of cases that fail in owner modules; strict xfail.
-OWNER_XFAIL: set[str] = {
-    # silent NaN on an image where the invariant is undefined
-    'mellin_invariant[image=zero]',
-    'central_invariant[image=constant]',
-    'combined_invariant[image=constant]',
-    'complex_invariant[image=constant]',
-    'blur_ratio_invariant[image=constant]',
-    'blur_combined_invariant[image=constant]',
-    # bad argument types / values accepted or raising a non-VeilError
-    "complex_invariant[phase='yes']",
-    'complex_invariant[phase=2]',
-    'bin_average[edges=complex]',
-    'bin_average[edges=decreasing]',
-    'bin_average[edges=object]',
-    'bin_average[edges=one]',
-    'bin_average[profile=int]',
-    'calibrated_apsf[theta=complex]',
-    'calibrated_apsf[theta=object]',
-    'ggd[x=complex]',
-    'ggd[x=object]',
-    'ggd_apsf[theta=complex]',
-    'ggd_apsf[theta=object]',
-    "ggd_mellin[s='2']",
-    'half_energy_angle[profile=3]',
-    'half_energy_angle[profile=None]',
-    "half_energy_angle[within='1']",
-    'half_energy_angle[within=-1.0]',
-    'half_energy_angle[within=0.0]',
-    'half_energy_angle[within=inf]',
-    'half_energy_angle[within=nan]',
-    'hg_phase[theta=complex]',
-    'hg_phase[theta=object]',
-    "kernel[include_direct='yes']",
-    'profile_l1[model=complex]',
-    'profile_l1[model=nan]',
-    'profile_l1[model=none]',
-    'profile_l1[model=object]',
-    'profile_l1[model=str]',
-    'profile_l1[reference=complex]',
-    'profile_l1[reference=nan]',
-    'profile_l1[reference=none]',
-    'profile_l1[reference=object]',
-    'profile_l1[reference=str]',
-    'profile_l1[reference=wrong_length]',
-    'profile_l1[solid_angle=complex]',
-    'profile_l1[solid_angle=nan]',
-    'profile_l1[solid_angle=none]',
-    'profile_l1[solid_angle=object]',
-    'profile_l1[solid_angle=str]',
-}
+# Empty: the veil.apsf and veil.invariants cases listed here were fixed in the library.
+OWNER_XFAIL: set[str] = set()
 
 
 def bad_images(template: np.ndarray, *, allow_5d: bool = False) -> list[tuple[str, Any]]:
@@ -673,3 +625,80 @@ def test_sweep_covers_every_public_function() -> None:
             if key not in covered and key not in exempt:
                 missing.append(key)
     assert not missing, f"public functions without bad-input cases: {missing}"
+
+
+# ------------------------------------------------ constant images (veil.invariants notes)
+_RATIO_FAMILIES = [invariants.central_invariant, invariants.combined_invariant,
+                   invariants.complex_invariant, invariants.blur_ratio_invariant,
+                   invariants.blur_combined_invariant]
+
+
+@pytest.mark.parametrize("func", _RATIO_FAMILIES)
+def test_constant_image_in_batch_names_its_index(func: Callable[..., Any]) -> None:
+    batch_ = np.stack([IMG, IMG2, np.full((16, 16), 0.25)]).reshape(3, 1, 16, 16)
+    with pytest.raises(VeilError, match=r"batch index \(2, 0\) is a constant image.*odd order"):
+        _call(func, {"image": batch_})
+    # the same call without the constant image is valid and unchanged per image
+    good = _call(func, {"image": batch_[:2]})
+    np.testing.assert_array_equal(good[1, 0], _call(func, {"image": IMG2}))
+
+
+def test_constant_image_keeps_defined_orders_and_the_nan_convention() -> None:
+    const = np.full((8, 12), 2.0)
+    # P(s, v) with s, v even is a ratio of non-zero moments of a constant rectangle
+    x, y = np.arange(12) + 0.5 - 6.0, np.arange(8) + 0.5 - 4.0
+    mu24, mu42 = np.sum(x**2) * np.sum(y**4), np.sum(x**4) * np.sum(y**2)
+    got = _call(invariants.central_invariant, {"image": const, "orders": [(2, 4)]})
+    np.testing.assert_allclose(got, [mu24 / mu42], rtol=1e-12)
+    # a constant rectangle on a zero background is not a constant image: NaN, no error
+    sym = np.zeros((21, 21))
+    sym[5:16, 4:17] = 1.0
+    assert np.isnan(_call(invariants.central_invariant, {"image": sym, "orders": [(3, 2)]})[0])
+    # families defined on a constant image stay defined
+    assert np.all(np.isfinite(_call(invariants.mellin_invariant, {"image": const})))
+    assert np.all(_call(invariants.blur_invariants, {"image": const}) == 0)
+
+
+def test_constant_channel_is_rejected_with_channel_axis() -> None:
+    rgb = RGB.copy()
+    rgb[..., 1] = 0.3
+    with pytest.raises(VeilError, match=r"batch index \(1,\) \(channel index last\)"):
+        _call(invariants.central_invariant, {"image": rgb, "channel_axis": -1})
+
+
+def test_mellin_zero_image_in_batch_names_its_index() -> None:
+    with pytest.raises(VeilError, match=r"batch index \(1,\) has no mass"):
+        _call(invariants.mellin_invariant, {"image": np.stack([IMG, np.zeros((16, 16))])})
+
+
+# ------------------------------------------------------ apsf: valid input still accepted
+def test_apsf_accepts_real_lists_ints_and_bools() -> None:
+    np.testing.assert_allclose(apsf.hg_phase([0, 1], 0.5),
+                               apsf.hg_phase(np.array([0.0, 1.0]), 0.5))
+    assert apsf.ggd_mellin(2, 1.5, 0.3) == apsf.ggd_mellin(2.0, 1.5, 0.3)
+    e = np.array([0.0, 0.5, 1.0])
+    np.testing.assert_allclose(apsf.bin_average(lambda t: 1.0, e), [1.0, 1.0])
+    assert apsf.profile_l1([1, 1], [2, 2], [0.5, 0.5]) == 0.0
+    h = apsf.kernel(1.0, 0.9, pixel_angle=PA, include_direct=np.bool_(True))
+    np.testing.assert_array_equal(h, apsf.kernel(1.0, 0.9, pixel_angle=PA,
+                                                 include_direct=True))
+
+
+@pytest.mark.parametrize(("func", "kwargs", "match"), [
+    (apsf.bin_average, {"profile": lambda t: np.full_like(t, np.nan), "edges": [0.0, 0.5]},
+     "non-finite"),
+    (apsf.bin_average, {"profile": lambda t: t.astype(complex), "edges": [0.0, 0.5]}, "real"),
+    (apsf.bin_average, {"profile": lambda t: np.ones(3), "edges": [0.0, 0.5]}, "shaped"),
+    (apsf.bin_average, {"profile": np.exp, "edges": [-0.1, 0.5]}, r"\[0, pi\]"),
+    (apsf.bin_average, {"profile": np.exp, "edges": [0.0, 4.0]}, r"\[0, pi\]"),
+    (apsf.half_energy_angle, {"profile": lambda t: np.zeros_like(t)}, "positive energy"),
+    (apsf.profile_l1, {"model": [0.0, 0.0], "reference": [1.0, 1.0],
+                       "solid_angle": [1.0, 1.0]}, "positive"),
+    (apsf.profile_l1, {"model": [1.0, 1.0], "reference": [1.0, 1.0],
+                       "solid_angle": [1.0, -1.0]}, "non-negative"),
+    (apsf.profile_l1, {"model": [], "reference": [], "solid_angle": []}, "non-empty"),
+])
+def test_apsf_profile_helpers_reject(func: Callable[..., Any], kwargs: dict[str, Any],
+                                     match: str) -> None:
+    with pytest.raises(VeilError, match=match):
+        _call(func, kwargs)

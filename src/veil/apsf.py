@@ -41,7 +41,7 @@ import numpy as np
 from scipy import special
 
 from ._errors import VeilError
-from ._validate import check_choice, check_int, check_scalar
+from ._validate import check_bool, check_choice, check_finite, check_int, check_scalar
 
 __all__ = [
     "CALIBRATION_FILE",
@@ -163,15 +163,50 @@ def _check_q(q: Any, name: str = "q") -> float:
     return check_scalar(q, name, low=0.0, high=1.0, low_open=True, high_open=True)
 
 
-def _angles(theta: Any, name: str = "theta") -> np.ndarray:
+def _real(value: Any, name: str, what: str) -> np.ndarray:
+    """``value`` as a finite float64 array; ``what`` says what the numbers are."""
+    # Check the dtype before converting: np.asarray(..., float) would turn '2' into 2.0, drop
+    # the imaginary part of complex input (a ComplexWarning) and unpack object arrays.
+    if isinstance(value, (str, bytes)) or value is None:
+        raise VeilError(f"{name} must be a real number or array of {what}, "
+                        f"got {value!r}")
     try:
-        arr = np.asarray(theta, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise VeilError(f"{name} must be a real number or array of angles in radians, "
-                        f"got {theta!r}") from None
-    if not np.all(np.isfinite(arr)):
-        raise VeilError(f"{name} contains non-finite values; angles must be finite radians")
+        arr = np.asarray(value)
+    except (TypeError, ValueError):       # ragged sequences
+        raise VeilError(f"{name} must be a real number or array of {what}, "
+                        f"got {value!r}") from None
+    if arr.dtype.kind not in "biuf":
+        raise VeilError(f"{name} must be a real number or array of {what} (bool, integer "
+                        f"or float), got dtype {arr.dtype}")
+    arr = arr.astype(np.float64, copy=False)
+    check_finite(arr, name)
     return arr
+
+
+def _angles(theta: Any, name: str = "theta") -> np.ndarray:
+    return _real(theta, name, "angles in radians")
+
+
+def _profile_values(profile: Any, t: np.ndarray) -> np.ndarray:
+    """``profile(t)`` checked: a callable returning finite reals broadcastable to ``t``."""
+    vals = np.asarray(profile(t))
+    if vals.dtype.kind not in "biuf":
+        raise VeilError(f"profile must return real values, got dtype {vals.dtype}")
+    try:
+        vals = np.broadcast_to(vals.astype(np.float64, copy=False), t.shape)
+    except ValueError:
+        raise VeilError(f"profile must return an array shaped like its argument {t.shape}, "
+                        f"got shape {vals.shape}") from None
+    if not np.all(np.isfinite(vals)):
+        raise VeilError("profile returned non-finite values (NaN or Inf); it must be finite "
+                        "on the angles asked for")
+    return vals
+
+
+def _check_profile(profile: Any) -> None:
+    if not callable(profile):
+        raise VeilError(f"profile must be a callable profile(theta) -> array, "
+                        f"got {profile!r}")
 
 
 # --------------------------------------------------------------------------- phase function
@@ -196,7 +231,7 @@ def hg_phase(theta: Any, q: float) -> np.ndarray:
     Raises
     ------
     VeilError
-        ``q`` outside (0, 1) or a non-finite angle.
+        ``q`` outside (0, 1), or a non-finite or non-real (complex, object, string) angle.
 
     References
     ----------
@@ -299,7 +334,7 @@ def nn_apsf(theta: Any, T: float, q: float, terms: int | None = None, *,
     ------
     VeilError
         ``T ≤ 1`` (the series diverges for T < 1 and is degenerate at 1), ``q`` outside
-        (0, 1), a non-finite angle, or ``terms < 1``.
+        (0, 1), a non-finite or non-real angle, or ``terms < 1``.
 
     Warnings
     --------
@@ -378,7 +413,8 @@ def ggd(x: Any, p: float, sigma: float, *, y: Any = None, form: str = "radial") 
     Raises
     ------
     VeilError
-        Non-positive ``p`` or ``sigma``, non-finite coordinates, separable without ``y``.
+        Non-positive ``p`` or ``sigma``, non-finite or non-real coordinates, separable
+        without ``y``.
 
     Examples
     --------
@@ -419,7 +455,7 @@ def ggd_mellin(s: Any, p: float, sigma: float) -> np.ndarray:
     Raises
     ------
     VeilError
-        ``s ≤ 0`` (the integral diverges), non-positive ``p`` or ``sigma``.
+        ``s ≤ 0`` (the integral diverges), a non-real ``s``, non-positive ``p`` or ``sigma``.
 
     Examples
     --------
@@ -431,7 +467,7 @@ def ggd_mellin(s: Any, p: float, sigma: float) -> np.ndarray:
     """
     prm = GGDParams(float(check_scalar(p, "p", low=0.0, low_open=True)),
                     float(check_scalar(sigma, "sigma", low=0.0, low_open=True)))
-    sa = _angles(s, "s")
+    sa = _real(s, "s", "real Mellin orders")
     if np.any(sa <= 0):
         raise VeilError("s must be > 0: the Mellin transform of the generalized Gaussian "
                         "diverges at x = 0 for s <= 0")
@@ -605,7 +641,7 @@ def calibrated_apsf(theta: Any, T: float, q: float) -> np.ndarray:
     Raises
     ------
     VeilError
-        Outside the calibrated grid, or a non-finite angle.
+        Outside the calibrated grid, or a non-finite or non-real angle.
 
     Warnings
     --------
@@ -653,16 +689,43 @@ def bin_average(profile: Callable[[np.ndarray], np.ndarray], edges: Any) -> np.n
     Gauss–Legendre (8 nodes per bin) on ``profile(θ) sin θ``; used to compare models with the
     binned oracle on equal terms.
 
+    Parameters
+    ----------
+    profile : callable
+        ``profile(theta) -> array``: finite real values, shaped like (or broadcastable to) its
+        argument of angles in radians.
+    edges : array_like
+        Bin edges in radians: 1-D, at least two, strictly increasing, within [0, π].
+
+    Returns
+    -------
+    ndarray
+        ``len(edges) − 1`` bin averages (per steradian, like ``profile``).
+
+    Raises
+    ------
+    VeilError
+        ``profile`` not callable or returning non-finite / non-real values; ``edges`` not
+        real, not finite, not 1-D, fewer than two, not strictly increasing or outside [0, π].
+
     Examples
     --------
     >>> e = np.array([0.0, 0.5, 1.0])
     >>> np.round(bin_average(lambda t: np.ones_like(t), e), 12)
     array([1., 1.])
     """
+    _check_profile(profile)
     e = _angles(edges, "edges")
+    if e.ndim != 1 or e.size < 2:
+        raise VeilError(f"edges must be a 1-D array of at least 2 bin edges, got shape "
+                        f"{e.shape}")
+    if np.any(np.diff(e) <= 0) or e[0] < 0.0 or e[-1] > math.pi:
+        raise VeilError("edges must be strictly increasing angles in radians within "
+                        f"[0, pi], got {e[0]:g} .. {e[-1]:g}"
+                        + (" (not increasing)" if np.any(np.diff(e) <= 0) else ""))
     lo, hi = e[:-1, None], e[1:, None]
     t = 0.5 * (hi + lo) + 0.5 * (hi - lo) * _GL_X
-    num = 0.5 * (hi[:, 0] - lo[:, 0]) * ((profile(t) * np.sin(t)) @ _GL_W)
+    num = 0.5 * (hi[:, 0] - lo[:, 0]) * ((_profile_values(profile, t) * np.sin(t)) @ _GL_W)
     return num / (np.cos(e[:-1]) - np.cos(e[1:]))
 
 
@@ -670,22 +733,70 @@ def profile_l1(model: Any, reference: Any, solid_angle: Any) -> float:
     """Normalized L1 distance ``Σ |m̂ − r̂| ΔΩ`` between two binned profiles (each scaled to
     unit energy over the bins given), in [0, 2]; the fidelity measure of ``docs/apsf.md``.
 
+    Parameters
+    ----------
+    model, reference : array_like
+        Binned profiles (1-D, finite, real), one value per bin, each with a positive energy
+        ``Σ profile · solid_angle``.
+    solid_angle : array_like
+        Solid angle of each bin (sr): 1-D, finite, non-negative, the same length.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    VeilError
+        Non-real, non-finite, empty or not 1-D input, lengths that differ, a negative solid
+        angle, or a profile whose energy over the bins is not positive (it cannot be scaled to
+        unit energy).
+
     Examples
     --------
     >>> profile_l1([1, 1], [2, 2], [0.5, 0.5])
     0.0
     """
-    m = np.asarray(model, float)
-    r = np.asarray(reference, float)
-    w = np.asarray(solid_angle, float)
-    mn = m / np.sum(m * w)
-    rn = r / np.sum(r * w)
-    return float(np.sum(np.abs(mn - rn) * w))
+    m = _real(model, "model", "binned profile values")
+    r = _real(reference, "reference", "binned profile values")
+    w = _real(solid_angle, "solid_angle", "bin solid angles (sr)")
+    for name, a in (("model", m), ("reference", r), ("solid_angle", w)):
+        if a.ndim != 1 or a.size == 0:
+            raise VeilError(f"{name} must be a non-empty 1-D array (one value per bin), "
+                            f"got shape {a.shape}")
+    if not m.size == r.size == w.size:
+        raise VeilError(f"model, reference and solid_angle must have the same length (one "
+                        f"value per bin), got {m.size}, {r.size} and {w.size}")
+    if np.any(w < 0):
+        raise VeilError("solid_angle must be non-negative (sr)")
+    em, er = float(np.sum(m * w)), float(np.sum(r * w))
+    for name, en in (("model", em), ("reference", er)):
+        if not en > 0:
+            raise VeilError(f"{name} has energy sum({name} * solid_angle) = {en:g}; it must "
+                            "be positive to scale the profile to unit energy")
+    return float(np.sum(np.abs(m / em - r / er) * w))
 
 
 def half_energy_angle(profile: Callable[[np.ndarray], np.ndarray], within: float = GLOW_CONE
                       ) -> float:
     """Angle (radians) enclosing half of a profile's energy within the cone ``within``.
+
+    Parameters
+    ----------
+    profile : callable
+        ``profile(theta) -> array`` of finite real values (angles in radians).
+    within : float
+        Cone half-angle in radians, in (0, π]; default :data:`GLOW_CONE` (40°).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    VeilError
+        ``profile`` not callable or returning non-finite values, ``within`` outside (0, π],
+        or a profile with no positive energy within the cone.
 
     Examples
     --------
@@ -693,8 +804,13 @@ def half_energy_angle(profile: Callable[[np.ndarray], np.ndarray], within: float
     >>> round(float(np.degrees(flat)), 2)  # arccos((1 + cos 40°) / 2)
     27.99
     """
+    _check_profile(profile)
+    within = check_scalar(within, "within", low=0.0, high=math.pi, low_open=True)
     edges = np.concatenate([[0.0], np.geomspace(within * 1e-6, within, 2000)])
-    cum = _integrate_sphere(profile, edges)
+    cum = _integrate_sphere(lambda t: _profile_values(profile, t), edges)
+    if not cum[-1] > 0:
+        raise VeilError(f"profile has energy {cum[-1]:g} within {within:g} rad; the "
+                        "half-energy angle needs a positive energy")
     return float(np.interp(0.5 * cum[-1], np.concatenate([[0.0], cum]), edges))
 
 
@@ -790,6 +906,7 @@ def kernel(T: float, q: float, *, model: str = "calibrated",
     form = check_choice(form, "form", _FORMS)
     energy = check_scalar(energy, "energy", low=0.0, high=1.0, low_open=True)
     max_size = check_int(max_size, "max_size", minimum=1)
+    include_direct = check_bool(include_direct, "include_direct")
     k = check_scalar(k, "k", low=0.0, low_open=True)
     cone = check_scalar(cone, "cone", low=0.0, high=math.pi / 2, low_open=True)
     if pixel_scale is not None:

@@ -51,6 +51,24 @@ about a vertical axis; ``0/0`` too); a zero **numerator** over a non-zero denomi
 exact 0. No warnings are emitted; callers test ``np.isnan``. The rule is invariant to contrast,
 translation and scaling, so it never breaks an exact invariance.
 
+Constant images
+---------------
+A constant image (every pixel the same value) is symmetric about both axes through its centre,
+so its central moments of odd order (``μ_pq`` with ``p`` or ``q`` odd) vanish, and so do its
+Flusser–Suk ``C(p, q)``: the ratio invariants are ``0/0`` there, which says nothing about the
+image and usually means a blank frame or a bug upstream. ``central_invariant``,
+``combined_invariant``, ``complex_invariant``, ``blur_ratio_invariant`` and
+``blur_combined_invariant`` therefore raise :class:`~veil.VeilError` ("constant image: its
+central moments of odd order vanish, so the ratio invariants are undefined") instead of
+returning NaN when an image is constant and a requested value is undefined on it; for a batch
+the message names the index of the first such image. Orders that stay defined on a constant
+image (``P(s, v)`` with ``s`` and ``v`` both even) return their value, and every other image
+keeps the NaN convention above. The test runs only on images whose result holds a NaN, so
+valid input pays nothing for it. ``mellin_invariant`` is defined on a constant image (k is taken
+about the origin, not the centroid) but raises on an all-zero one (every ``M(s, v)`` vanishes);
+``hu_invariants`` and ``blur_invariants`` stay finite on it; ``all_invariants`` keeps NaN (its
+table holds orders undefined for every image, e.g. ``P(1, 0)``).
+
 Coordinates are those of :mod:`veil.moments` (SPEC §0: ``x = j + 0.5``, ``y = i + 0.5``, centred
 and divided by ``L = max(H, W)``); the ratios do not depend on ``L`` (the factors cancel).
 
@@ -76,7 +94,7 @@ import numpy as np
 from scipy.special import comb
 
 from ._errors import VeilError
-from ._validate import check_choice, check_int, check_orders
+from ._validate import check_bool, check_choice, check_int, check_orders
 from .moments import (
     _central_pass,
     _complex_from_central,
@@ -213,6 +231,32 @@ def _orders(orders: Any, name: str = "orders", *, odd: bool = False) -> np.ndarr
                             f"(Flusser–Suk C(p, q) vanishes for p + q even), got "
                             f"{tuple(map(int, even[0]))}")
     return arr
+
+
+def _reject_constant(F: np.ndarray, values: np.ndarray, lead: tuple[int, ...],
+                     orders: np.ndarray, channel_axis: int | None = None) -> None:
+    """Raise if an image whose result holds NaN is constant (module notes: constant images).
+
+    Only images with an undefined value are looked at (a cheap scan of the result), so valid
+    input pays nothing more; the min/max pass runs on those images alone.
+    """
+    undefined = np.isnan(values).any(axis=-1)
+    if not undefined.any():
+        return
+    for idx in np.flatnonzero(undefined):
+        img = F[idx]
+        lo = img.min()
+        if lo != img.max():
+            continue
+        where = "image" if not lead else (
+            f"image at batch index {tuple(int(i) for i in np.unravel_index(idx, lead))}"
+            + ("" if channel_axis is None else " (channel index last)"))
+        bad = [tuple(int(x) for x in o) for o in orders[np.isnan(values[idx])][:3]]
+        raise VeilError(f"{where} is a constant image (every value {float(lo):g}): its central "
+                        "moments of odd order vanish, so the ratio invariants are undefined "
+                        f"(0/0 at orders {', '.join(map(str, bad))}"
+                        f"{', ...' if np.isnan(values[idx]).sum() > 3 else ''}); "
+                        "give an image with some variation")
 
 
 def _n(n: Any) -> int:
@@ -363,7 +407,8 @@ def mellin_invariant(image: Any, orders: Any = DEFAULT_MELLIN_ORDERS, *,
     Raises
     ------
     VeilError
-        Bad image or orders.
+        Bad image or orders, or an all-zero image (every ``M(s, v)`` is 0; for a batch the
+        message names its index).
 
     Warnings
     --------
@@ -402,7 +447,17 @@ def mellin_invariant(image: Any, orders: Any = DEFAULT_MELLIN_ORDERS, *,
     si = np.searchsorted(ex_all, s)
     vi = np.searchsorted(ex_all, v)
     A = np.abs(F) if F.min() < 0 else F
-    bx = (A.sum(axis=-2)) @ (X ** 2).T  # Σ x^{2(a−1)} |f|
+    acols = A.sum(axis=-2)
+    empty = acols.sum(axis=-1) == 0
+    if empty.any():
+        # every M(s, v) of an all-zero image is 0: each k is 0/0
+        idx = int(np.flatnonzero(empty)[0])
+        where = "image" if not lead else (
+            f"image at batch index {tuple(int(i) for i in np.unravel_index(idx, lead))}")
+        raise VeilError(f"{where} has no mass (every value is 0): every Mellin transform "
+                        "M(s, v) vanishes, so k(s, v) = M(s, v)/M(v, s) is undefined; give "
+                        "an image with non-zero values")
+    bx = acols @ (X ** 2).T  # Σ x^{2(a−1)} |f|
     by = (A.sum(axis=-1)) @ (Y ** 2).T
     num, den = T[:, si, vi], T[:, vi, si]
     nb = np.sqrt(bx[:, si] * by[:, vi])
@@ -431,7 +486,8 @@ def central_invariant(image: Any, orders: Any = DEFAULT_CENTRAL_ORDERS, *,
     Raises
     ------
     VeilError
-        Bad image or orders (negative or non-integer), or an image with no mass.
+        Bad image or orders (negative or non-integer), an image with no mass, or a constant
+        image where a requested ratio is 0/0 (module notes: constant images).
 
     Warnings
     --------
@@ -456,7 +512,9 @@ def central_invariant(image: Any, orders: Any = DEFAULT_CENTRAL_ORDERS, *,
     o = _orders(orders)
     F, lead = _prepare(image, channel_axis, defer_finite=True)
     pk = _pack(F, int(o.max()))
-    return _out(_central_ratio(pk, o[:, 0], o[:, 1]), lead)
+    val = _central_ratio(pk, o[:, 0], o[:, 1])
+    _reject_constant(F, val, lead, o, channel_axis)
+    return _out(val, lead)
 
 
 def combined_invariant(image: Any, orders: Any = DEFAULT_COMBINED_ORDERS, *, n: int = 1,
@@ -485,7 +543,8 @@ def combined_invariant(image: Any, orders: Any = DEFAULT_COMBINED_ORDERS, *, n: 
     Raises
     ------
     VeilError
-        Bad image, orders or ``n``, or an image with no mass.
+        Bad image, orders or ``n``, an image with no mass, or a constant image where a
+        requested ratio is 0/0 (module notes: constant images).
 
     Warnings
     --------
@@ -511,7 +570,9 @@ def combined_invariant(image: Any, orders: Any = DEFAULT_COMBINED_ORDERS, *, n: 
     n = _n(n)
     F, lead = _prepare(image, channel_axis, defer_finite=True)
     pk = _pack(F, int(o.max()) + n)
-    return _out(_combined(pk, o, n), lead)
+    val = _combined(pk, o, n)
+    _reject_constant(F, val, lead, o, channel_axis)
+    return _out(val, lead)
 
 
 def complex_invariant(image: Any, orders: Any = DEFAULT_COMPLEX_ORDERS, *, n: int = 1,
@@ -544,7 +605,8 @@ def complex_invariant(image: Any, orders: Any = DEFAULT_COMPLEX_ORDERS, *, n: in
     Raises
     ------
     VeilError
-        Bad image, orders or ``n``, or an image with no mass.
+        Bad image, orders, ``n`` or ``phase`` (not a bool), an image with no mass, or a
+        constant image where a requested ratio is 0/0 (module notes: constant images).
 
     Warnings
     --------
@@ -570,10 +632,12 @@ def complex_invariant(image: Any, orders: Any = DEFAULT_COMPLEX_ORDERS, *, n: in
     """
     o = _orders(orders)
     n = _n(n)
+    phase = check_bool(phase, "phase")
     F, lead = _prepare(image, channel_axis, defer_finite=True)
     kmax = int(o.max()) + n
     pk = _pack(F, 2 * kmax, total=2 * kmax, bound=2 * kmax)  # c_pq needs p + q ≤ 2·kmax only
     z = _complex(pk, o, n, kmax)
+    _reject_constant(F, z, lead, o, channel_axis)
     return _out(np.angle(z) if phase else z, lead)
 
 
@@ -737,7 +801,8 @@ def blur_ratio_invariant(image: Any, orders: Any = DEFAULT_BLUR_RATIO_ORDERS, *,
     Raises
     ------
     VeilError
-        Bad image, orders with ``p + q`` even, or an image with no mass.
+        Bad image, orders with ``p + q`` even, an image with no mass, or a constant image
+        (every C of odd order vanishes on it: module notes, constant images).
 
     Warnings
     --------
@@ -765,7 +830,9 @@ def blur_ratio_invariant(image: Any, orders: Any = DEFAULT_BLUR_RATIO_ORDERS, *,
     m = int(o.max())
     pk = _pack(F, m)
     C = _flusser(pk, m, m)
-    return _out(_blur_ratio(pk, C, o[:, 0], o[:, 1]), lead)
+    val = _blur_ratio(pk, C, o[:, 0], o[:, 1])
+    _reject_constant(F, val, lead, o, channel_axis)
+    return _out(val, lead)
 
 
 def blur_combined_invariant(image: Any, orders: Any = DEFAULT_BLUR_COMBINED_ORDERS, *,
@@ -791,7 +858,8 @@ def blur_combined_invariant(image: Any, orders: Any = DEFAULT_BLUR_COMBINED_ORDE
     Raises
     ------
     VeilError
-        Bad image, orders with ``p + q`` even, bad ``n``, or an image with no mass.
+        Bad image, orders with ``p + q`` even, bad ``n``, an image with no mass, or a
+        constant image (module notes: constant images).
 
     Warnings
     --------
@@ -822,6 +890,7 @@ def blur_combined_invariant(image: Any, orders: Any = DEFAULT_BLUR_COMBINED_ORDE
     C = _flusser(pk, m, m)
     p, q = o[:, 0], o[:, 1]
     val = _blur_ratio(pk, C, p, q) * _blur_ratio(pk, C, q + n, p + n)
+    _reject_constant(F, val, lead, o, channel_axis)
     return _out(val, lead)
 
 
