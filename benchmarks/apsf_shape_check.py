@@ -33,7 +33,7 @@ from scipy import integrate, optimize, special
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from calibrate_apsf import fit_ggd, ggd_shape
-from veil import apsf
+from veil import VeilError, apsf
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "out"
@@ -116,7 +116,10 @@ def mixture_fit(r: apsf.MonteCarloResult) -> tuple[float, list[float]]:
         if not (0.05 < math.exp(x[2]) < 10 and -8 < x[3] < 8 and -14 < x[0] < 2
                 and -14 < x[1] < 2):
             return 10.0
-        return apsf.profile_l1(apsf.bin_average(prof(x), e), ref, w)
+        try:
+            return apsf.profile_l1(apsf.bin_average(prof(x), e), ref, w)
+        except VeilError:  # the profile underflowed to zero energy: worst possible
+            return 2.0
 
     best = None
     for a1 in (1e-4, 1e-3, 1e-2):

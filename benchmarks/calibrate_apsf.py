@@ -29,12 +29,20 @@ import numpy as np
 from scipy import optimize
 
 import veil
-from veil import apsf
+from veil import VeilError, apsf
 
 ROOT = Path(__file__).resolve().parents[1]
 CONES_DEG = [5, 10, 20, 30, 40, 60, 90, 120, 180]
 HOLDOUT = [(1.25, 0.725), (2.8, 0.825), (4.3, 0.875), (6.5, 0.925), (1.8, 0.93), (3.9, 0.74)]
 
+
+
+def _safe_l1(profile, edges, ref, w) -> float:
+    """L1 of a trial GGD; 2 (disjoint) when it underflows to zero energy in the cone."""
+    try:
+        return apsf.profile_l1(apsf.bin_average(profile, edges), ref, w)
+    except VeilError:
+        return 2.0
 
 def ggd_shape(p: float, A: float):
     return lambda t: np.exp(-((t / A) ** p))
@@ -52,7 +60,7 @@ def fit_ggd(res: apsf.MonteCarloResult) -> tuple[float, float, float]:
         if not (0.02 < p < 20 and 1e-7 < s < 50):
             return 10.0
         A = apsf.GGDParams(p, s).A
-        return apsf.profile_l1(apsf.bin_average(ggd_shape(p, A), e), ref, w)
+        return _safe_l1(ggd_shape(p, A), e, ref, w)
 
     best = None
     for p0 in (0.2, 0.35, 0.6, 1.0):
@@ -127,7 +135,7 @@ def smooth_refit(grid: list[dict]) -> np.ndarray:
         for (e, w, ref), a, b in zip(data, lp, ls):
             p, s = math.exp(np.clip(a, -4, 3)), math.exp(np.clip(b, -8, 4))
             A = apsf.GGDParams(p, s).A
-            out += apsf.profile_l1(apsf.bin_average(ggd_shape(p, A), e), ref, w)
+            out += _safe_l1(ggd_shape(p, A), e, ref, w)
         return out
 
     # start: least squares on the free fits (σ clipped where it ran to its bound)
