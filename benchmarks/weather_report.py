@@ -52,10 +52,16 @@ def add_noise(g: np.ndarray, snr_db: float, rng: np.random.Generator) -> tuple[n
     return np.clip(g + rng.normal(0, sigma, g.shape), 0, None), sigma
 
 
-def stage_estimation(size: int, seed: int = 0, snrs: tuple[float, ...] = (40.0, 30.0)
-                     ) -> pd.DataFrame:
+def quantize8(g: np.ndarray) -> np.ndarray:
+    """What an 8-bit file of the weathered image holds (clipped, rounded)."""
+    return np.round(np.clip(g, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def stage_estimation(size: int, seed: int = 0, snrs: tuple[float, ...] = (40.0, 30.0),
+                     methods: tuple[str, ...] = ("fourier", "mellin"), uint8: bool = False,
+                     n_images: int = 8) -> pd.DataFrame:
     rng = np.random.default_rng(seed)
-    imgs = experiments.bundled_images(IMAGES[:8], size=size)
+    imgs = experiments.bundled_images(IMAGES[:n_images], size=size)
     pre = presets()
     names = list(pre)
     rows = []
@@ -74,17 +80,23 @@ def stage_estimation(size: int, seed: int = 0, snrs: tuple[float, ...] = (40.0, 
                                                    precision="double"), snr, rng)
                 g2, _ = add_noise(simulate.weather(f, T2, q2, pixel_angle=PA,
                                                    precision="double"), snr, rng)
-                for method in ("fourier", "mellin"):
+                if uint8:
+                    g1, g2 = quantize8(g1), quantize8(g2)
+                for method in methods:
                     t0 = time.perf_counter()
                     try:
                         e = estimate.from_pair(g1, g2, pixel_angle=PA, method=method)
                         vals = (e.T1, e.q1, e.T2, e.q2, e.determined, e.reason)
+                        ses = (e.T1_se, e.q1_se, e.T2_se, e.q2_se)
                     except Exception as exc:
                         vals = (np.nan, np.nan, np.nan, np.nan, False, repr(exc))
-                    rows.append(dict(snr_db=snr, image=img_name, preset1=p1, preset2=p2,
+                        ses = (np.inf,) * 4
+                    rows.append(dict(snr_db=snr, size=size, input="uint8" if uint8 else
+                                     "float", image=img_name, preset1=p1, preset2=p2,
                                      method=method, T1=T1, q1=q1, T2=T2, q2=q2,
                                      T1_hat=vals[0], q1_hat=vals[1], T2_hat=vals[2],
                                      q2_hat=vals[3], determined=vals[4], reason=vals[5],
+                                     T1_se=ses[0], q1_se=ses[1], T2_se=ses[2], q2_se=ses[3],
                                      seconds=time.perf_counter() - t0))
                 print(f"estimation {snr:g} dB {img_name} {p1}/{p2}", file=sys.stderr)
     return pd.DataFrame(rows)
@@ -137,27 +149,53 @@ def fmt(x: float, digits: int = 1) -> str:
 
 
 def estimation_md(df: pd.DataFrame) -> str:
-    lines = ["| SNR | method | pairs | determined | median abs(ΔT)/T | 90th pct abs(ΔT)/T | "
-             "median abs(Δq) | 90th pct abs(Δq) | median s / pair |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    df = df.sort_values("snr_db", ascending=False, kind="stable")
-    for (snr, method), g in df.groupby(["snr_db", "method"], sort=False):
+    lines = ["| SNR | input | size | method | pairs | determined | median abs(ΔT)/T | "
+             "90th pct abs(ΔT)/T | median abs(Δq) | 90th pct abs(Δq) | determined: median "
+             "abs(ΔT)/T | SE coverage (2σ, determined) | median s / pair |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    df = df.copy()
+    if "size" not in df:
+        df["size"] = 128
+    if "input" not in df:
+        df["input"] = "float"
+    df["size"] = df["size"].fillna(128).astype(int)
+    df["input"] = df["input"].fillna("float")
+    df = df.sort_values(["size", "input", "snr_db"], ascending=[True, True, False],
+                        kind="stable")
+    for (size, inp, snr, method), g in df.groupby(["size", "input", "snr_db", "method"],
+                                                 sort=False):
         rt = np.concatenate([np.abs(g.T1_hat - g.T1) / g.T1, np.abs(g.T2_hat - g.T2) / g.T2])
         dq = np.concatenate([np.abs(g.q1_hat - g.q1), np.abs(g.q2_hat - g.q2)])
         rt = np.where(np.isfinite(rt), rt, np.inf)
         dq = np.where(np.isfinite(dq), dq, np.inf)
-        lines.append(f"| {snr:g} dB | {method} | {len(g)} | {100 * g.determined.mean():.0f} % | "
+        d = g[g.determined.astype(bool)]
+        if len(d):
+            rtd = np.concatenate([np.abs(d.T1_hat - d.T1) / d.T1,
+                                  np.abs(d.T2_hat - d.T2) / d.T2])
+            det_txt = f"{100 * np.median(rtd):.1f} %"
+        else:
+            det_txt = "—"
+        cov_txt = "—"
+        if len(d) and "T1_se" in d:
+            z = np.concatenate([np.abs(d[f"{n}_hat"] - d[n]) / d[f"{n}_se"]
+                                for n in ("T1", "q1", "T2", "q2")])
+            z = z[np.isfinite(z)]
+            if z.size:
+                cov_txt = f"{100 * np.mean(z <= 2):.0f} %"
+        lines.append(f"| {snr:g} dB | {inp} | {size} | {method} | {len(g)} | "
+                     f"{100 * g.determined.mean():.0f} % | "
                      f"{100 * np.median(rt):.1f} % | {100 * np.quantile(rt, 0.9):.1f} % | "
-                     f"{np.median(dq):.3f} | {np.quantile(dq, 0.9):.3f} | "
-                     f"{g.seconds.median():.2f} |")
-    det = df[(df.method == "fourier") & df.determined]
+                     f"{np.median(dq):.3f} | {np.quantile(dq, 0.9):.3f} | {det_txt} | "
+                     f"{cov_txt} | {g.seconds.median():.2f} |")
+    det = df[(df.method == "fourier") & df.determined.astype(bool) & (df.input == "float")
+             & (df["size"] == 128)]
     if len(det):
         rt = np.concatenate([np.abs(det.T1_hat - det.T1) / det.T1,
                              np.abs(det.T2_hat - det.T2) / det.T2])
         dq = np.concatenate([np.abs(det.q1_hat - det.q1), np.abs(det.q2_hat - det.q2)])
         lines.append("")
-        lines.append(f"Fourier, only the pairs it reports as determined ({len(det)}, both "
-                     "SNRs pooled): median "
+        lines.append(f"Fourier, float 128 px, only the pairs it reports as determined "
+                     f"({len(det)}, both SNRs pooled): median "
                      f"abs(ΔT)/T {100 * np.median(rt):.1f} %, median abs(Δq) "
                      f"{np.median(dq):.3f}.")
     return "\n".join(lines)
@@ -242,33 +280,70 @@ def page(est: pd.DataFrame | None, rest: pd.DataFrame | None, inv: pd.DataFrame 
         "",
         "## Two-image estimation (SPEC §4 app. 2)",
         "",
-        "Model: `g_i = f * h_i`, f unknown. In the DCT basis (reflect borders, symmetric "
-        "kernels) `G_i = λ_i F` exactly. The Fourier estimator minimizes the profile "
-        "likelihood with F as a nuisance: for every coefficient "
-        "`r = (λ2 G1 − λ1 G2) / sqrt(λ2² σ1² + λ1² σ2²)`, unit white noise at the true "
-        "kernels, with `scipy.optimize.least_squares` over (T1, q1, T2, q2) from the best "
-        "points of a 5 × 3 grid of kernels; standard errors from `s² (JᵀJ)⁻¹`. "
-        "Identifiability: the data fix only `λ1/λ2`; identical conditions (difference at the "
-        "noise level) give `determined=False`, as do a (near-)singular Jacobian, an estimate "
-        "on the edge of the search range and a poor fit (RMS residual > 3 noise units). The "
-        "Mellin variant fits the thesis's `M(g1)/M(g2) = M(h1)/M(h2)` (thesis eq. 1.3), which "
-        "holds for Mellin convolution, not ordinary convolution.",
+        "Model: `g_i = f * h_i + n_i`, f unknown, white noise of unknown variance v_i. In "
+        "the DCT basis (reflect borders, symmetric kernels) `G_i = λ_i F + N_i` exactly. "
+        "With `ρ = λ1/λ2` the statistics `G1 (G1 − ρ G2) = G1 (N1 − ρ N2)` and "
+        "`G2 (G2 − G1/ρ)` have means v1 and v2 whatever the scene. The Fourier estimator "
+        "averages them over ~100–200 radial frequency bands (each low-frequency coefficient "
+        "with its own ratio; bands one DCT index wide at low frequency, 2 % of the frequency "
+        "wide above), and fits (T1, q1, T2, q2) by weighted least squares with the two noise "
+        "variances as intercepts shared by all bands, solved in closed form at every trial "
+        "(variable projection): the noise levels are estimated with the weather, not read "
+        "off the images beforehand. Weights are the 2×2 inverse covariances of the band "
+        "statistics given F (each low-frequency coefficient with its own eigenvalues, the "
+        "scene power per band), refreshed between rounds (iteratively reweighted least "
+        "squares, first round tempered by the λ1 = λ2 intercepts); three fits start from "
+        "the best pairs in distinct basins of an 8 × 5 grid of kernels ranked by the "
+        "profile χ² on a subset of coefficients, and the best is kept. Integer or "
+        "8/16-bit-quantized input floors the noise variances at "
+        "half the quantization variance (step²/12). Standard errors from `s² (JᵀJ)⁻¹` with "
+        "`s² = max(1, RMS²)`, widened along the valley (below) by two profile fits with T1 "
+        "held at ±15 % and by the other starts' solutions (offset / sqrt(Δχ²)). "
+        "Identifiability: the data fix only `λ1/λ2`; "
+        "`determined=False` with a reason for identical conditions (λ1 = λ2 explains the "
+        "pair), a (near-)singular Jacobian, an estimate on the edge of the search range, "
+        "a second solution more than 3 SE away that fits within Δχ² < 9 (ambiguous), "
+        "a poor fit (RMS residual > 3 noise units; > 10 for quantized input, whose error is "
+        "not white on smooth images), or standard errors above 25 % of T or 0.05 in q. The "
+        "Mellin variant fits the thesis's `M(g1)/M(g2) = M(h1)/M(h2)` (thesis eq. 1.3), "
+        "which holds for Mellin convolution, not ordinary convolution (unchanged; its rows "
+        "are those of the previous run).",
         "",
         "Pairs: each of 8 bundled images (moon, camera, coins, astronaut, coffee, chelsea, "
-        "rocket, clock; 128 px) under one preset (q jittered by ±0.02) and a random "
-        "second preset, T1, T2 uniform in [1.2, 6] (at least 0.5 apart), white noise at the "
-        "stated SNR (σ = std(g) / 10^(SNR/20)); noise σ estimated by the estimator.",
+        "rocket, clock; 128 px; the 512 px row: moon and camera only) under one preset "
+        "(q jittered by ±0.02) "
+        "and a random second preset, T1, T2 uniform in [1.2, 6] (at least 0.5 apart), white "
+        "noise at the stated SNR (σ = std(g) / 10^(SNR/20)); `uint8` rows then clip and "
+        "round the pair to 8 bits, as a file would hold it. Noise estimated by the "
+        "estimator. SE coverage: the share of |estimate − truth| ≤ 2 SE over the four "
+        "parameters of the determined pairs (95 % for honest Gaussian errors).",
         "",
         estimation_md(est) if est is not None else "*(not run)*",
         "",
-        "Undetermined pairs are mostly flagged for an estimate on the edge of the search "
-        "range: rain's q = 0.95 is the upper end of the calibrated q range, so true values "
-        "sit on that edge. Weak points, measured: the estimator needs the noise ratio "
-        "σ1/σ2; the wavelet estimate reads fine texture as noise (the flattest "
-        "high-frequency band caps it). "
-        "Large T with low q makes the glow nearly flat over the cone, so T is weakly "
-        "determined there (estimates run to the edge of the range and are flagged). At 30 dB "
-        "some pairs fall into the wrong minimum.",
+        "Before this estimator (the per-coefficient profile likelihood with the noise ratio "
+        "read off the images, same pairs and seeds, float input, 128 px): 40 dB — 91 % "
+        "determined, median abs(ΔT)/T 1.1 %, 90th pct 12.6 %, 3.61 s / pair; 30 dB — 84 %, "
+        "7.1 %, 32.2 %, 4.04 s; determined pairs pooled 2.7 %. On the lead's 512² camera "
+        "pairs (T 2 / 4, q 0.85) it gave T 1.79 / 3.72 at 40 dB and failed on 8-bit input "
+        "(T1 1.27, at the range edge); see the report of this change for the new values. "
+        "It now refuses more pairs (the flags below), and those it keeps are closer.",
+        "",
+        "Why pairs are refused (this run): rain's q = 0.95 is the upper end of the "
+        "calibrated q range, so true values sit on the edge and are flagged; the pair nearly "
+        "fixes only λ1/λ2, so a common change of both kernels (both T and q lower together) "
+        "is a long, curved, shallow valley — fits from different starts that end more than "
+        "3 SE apart within Δχ² < 9 are reported as ambiguous. Weak points, measured: the "
+        "standard errors are widened along that valley by two profile fits (T1 held at "
+        "±15 %) but still cover the truth less often than Gaussian errors would (the "
+        "coverage column; 95 % expected); at 30 dB and for 8-bit input a few determined "
+        "pairs are off by more than 10 % in T, biased low along the valley. Pure 8-bit "
+        "quantization of smooth images without other noise is not white (flat areas keep "
+        "one level): the fit accepts RMS residuals up to 10 there and inflates the errors by "
+        "it. Runtime: 1.6–2 s per pair at 128 px on this shared machine (the previous "
+        "estimator 3.6–4 s), but 25 s at 512 px: three starts plus two profile fits evaluate "
+        "several hundred trial kernel pairs, each over every coefficient of the lowest bands "
+        "and all bands — far from the ≪ 1 s aimed at (a tabulated λ(T, q) per band would be "
+        "the fix).",
         "",
         "## Restoration (SPEC §4 app. 3)",
         "",
@@ -323,18 +398,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--reuse", action="store_true", help="use cached CSVs of skipped stages")
     ap.add_argument("--snr", default="40,30", help="SNRs (dB) of the estimation stage")
+    ap.add_argument("--methods", default="fourier,mellin",
+                    help="estimators of the estimation stage")
+    ap.add_argument("--images", type=int, default=8,
+                    help="estimation: the first N bundled images (fewer for large sizes)")
+    ap.add_argument("--uint8", action="store_true",
+                    help="estimation: quantize the noisy pair to 8 bits (what a file holds)")
     args = ap.parse_args(argv)
+    methods = tuple(args.methods.split(","))
     OUT.mkdir(parents=True, exist_ok=True)
     stages = set(args.stages.split(","))
     tables: dict[str, pd.DataFrame | None] = {}
     snrs = tuple(float(x) for x in args.snr.split(","))
-    for name, fn in (("estimation", lambda: stage_estimation(args.size, snrs=snrs)),
+    for name, fn in (("estimation", lambda: stage_estimation(args.size, snrs=snrs,
+                                                             methods=methods,
+                                                             uint8=args.uint8,
+                                                             n_images=args.images)),
                      ("restoration", lambda: stage_restoration(args.size)),
                      ("invariance", lambda: stage_invariance(128, args.repeats))):
         path = OUT / f"weather_{name}.csv"
         parts = sorted(OUT.glob(f"weather_{name}_*.csv"))
-        if name == "estimation" and name in stages and args.snr != "40,30":
-            path = OUT / f"weather_{name}_{args.snr.replace(',', '_')}.csv"
+        if name == "estimation" and name in stages and (
+                args.snr != "40,30" or args.uint8 or args.methods != "fourier,mellin"):
+            # a part file (the page is then built from all parts with --stages none --reuse)
+            tag = args.snr.replace(",", "_") + ("_u8" if args.uint8 else "") + (
+                f"_s{args.size}" if args.size != 128 else "") + (
+                f"_{args.methods.replace(',', '_')}" if args.methods != "fourier,mellin"
+                else "")
+            path = OUT / f"weather_{name}_{tag}.csv"
         elif name not in stages and not path.exists() and parts:
             tables[name] = pd.concat([pd.read_csv(p) for p in parts], ignore_index=True)
             continue
