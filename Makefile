@@ -28,6 +28,7 @@ demo: $(STAMP)-base
 test: $(STAMP)-test
 	command -v chromium >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) || echo "chromium not installed: the browser test will skip (fails under CI)"
 	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -n 2 -q -rs
 
 lint: $(STAMP)-test
