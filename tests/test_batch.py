@@ -513,9 +513,18 @@ def test_builtin_jobs_match_the_library(tmp_path):
     rel = files[0].relative_to(src)
     expect = restore.unweather(read_image(tmp_path / "sim" / rel), 2.0, 0.9, pixel_angle=0.02)
     assert np.array_equal(read_image(tmp_path / "res" / rel), expect)
-    # A medium needs a distance: refused before any work, with the option to give.
-    with pytest.raises(VeilError, match="depth"):
-        batch.run("simulate", src, tmp_path / "fog", params={"medium": "fog"},
+    # A medium without depth= gets the documented synthetic road depth (ground plane).
+    res = batch.run("simulate", src, tmp_path / "road", params={"medium": "fog"},
+                    scheduler="serial", progress=False)
+    assert (res.done, res.failed) == (3, 0)
+    from veil import media as _media
+    from veil.data import ground_plane_depth
+
+    img0 = read_image(files[0])
+    expect = simulate.medium(img0, _media.preset("fog"), ground_plane_depth(img0.shape))
+    assert np.array_equal(read_image(tmp_path / "road" / rel), expect)
+    with pytest.raises(VeilError, match=r"preset|medium"):
+        batch.run("simulate", src, tmp_path / "bad", params={"medium": "no-such-medium"},
                   scheduler="serial", progress=False)
     res = batch.run("simulate", src, tmp_path / "fog", params={
         "medium": "fog", "visibility": batch.Uniform(20, 60), "depth": 10.0},

@@ -400,13 +400,7 @@ def _check_medium(func_name: str, params: Mapping[str, Any]) -> None:
         _check_keywords(func, params, func_name.split(".")[1])
         return
     module = importlib.import_module(func_name.rsplit(".", 1)[0])
-    medium, call = _split_medium(module.medium, dict(params))
-    if (func_name.startswith("veil.simulate") and call.get("depth") is None
-            and getattr(medium, "distance", None) is None
-            and getattr(medium, "thickness", None) is None):
-        raise VeilError(f"medium {params['medium']!r} needs a scene distance: give depth= "
-                        "(--depth METRES, a LO:HI range, or a 'depth' column of --params "
-                        "with a number or the path of a depth map per image)")
+    _split_medium(module.medium, dict(params))  # unknown preset or keyword: fail before the run
 
 
 def _fft_threads() -> int:
@@ -439,7 +433,10 @@ def simulate_image(image: np.ndarray, **params: Any) -> np.ndarray:
 
     With ``medium=NAME`` (a :func:`veil.media.preset` name; other parameters such as
     ``visibility=`` override the preset, ``depth=`` / ``layers=`` go to the simulation):
-    :func:`veil.simulate.medium`. Otherwise ``T=`` and ``q=`` (plus any keyword of
+    :func:`veil.simulate.medium`. Without ``depth=`` (and for a medium with no distance of
+    its own), the depth is :func:`veil.data.ground_plane_depth` with its defaults — a flat
+    road seen by a level camera 1.5 m high, sky above 40 % of the height — as in
+    :mod:`veil.augment`. Otherwise ``T=`` and ``q=`` (plus any keyword of
     :func:`veil.simulate.weather`): :func:`veil.simulate.weather`.
 
     Raises
@@ -451,6 +448,13 @@ def simulate_image(image: np.ndarray, **params: Any) -> np.ndarray:
 
     if "medium" in params:
         medium, call = _split_medium(simulate.medium, params)
+        if (call.get("depth") is None and getattr(medium, "distance", None) is None
+                and getattr(medium, "thickness", None) is None):
+            # No scene distance: the documented synthetic road scene of veil.augment
+            # (veil.data.ground_plane_depth defaults), so `--medium fog` alone works.
+            from .data import ground_plane_depth
+
+            call["depth"] = ground_plane_depth(np.shape(image))
         return simulate.medium(image, medium, **call)
     if "T" not in params or "q" not in params:
         raise VeilError("simulate needs medium=NAME, or T= and q= (weather); got "

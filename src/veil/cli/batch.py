@@ -9,6 +9,7 @@ import click
 
 EXAMPLES = """\b
 Examples:
+  veil batch simulate photos/ --out foggy/ --medium fog --workers 2   # synthetic road depth
   veil batch simulate photos/ --out foggy/ --medium fog --depth 50 --workers 2
   veil batch simulate photos/ --out foggy/ --medium fog --depth 30 --visibility 20:200
   veil batch simulate 'photos/**/*.jpg' --out glow/ --T 2 --q 0.9
