@@ -135,7 +135,8 @@ def sample_range(rng: np.random.Generator, bounds: tuple[float, float], *,
     equal probability per factor, so ``(20, 200)`` m gives as many fogs between 20 and 63 m
     as between 63 and 200 m — and the others uniformly. A degenerate range ``lo == hi``
     returns ``lo`` but still consumes one draw, so that the random stream of a pipeline does
-    not depend on which ranges happen to be fixed.
+    not depend on which ranges happen to be fixed. A log-uniform draw needs ``lo > 0``; a range
+    that starts at or below 0 (e.g. a distance ``(0, 10)``) is drawn uniformly instead.
 
     Examples
     --------
