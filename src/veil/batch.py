@@ -1082,7 +1082,9 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
     seed : int
         Batch seed for sampled parameters (and for ``seeded`` jobs).
     scheduler : None, "serial", "threads", "processes", "tcp://HOST:PORT" or Client
-        ``None`` / ``"processes"``: a Dask ``LocalCluster`` of ``workers`` single-threaded
+        ``None``: ``"processes"`` for image jobs, ``"threads"`` for table jobs (describe:
+        decoding and BLAS release the GIL, and threads skip the worker start-up).
+        ``"processes"``: a Dask ``LocalCluster`` of ``workers`` single-threaded
         processes (default: one per core), closed at the end; its workers run without Dask's
         ``MALLOC_TRIM_THRESHOLD_=65536`` unless that variable is set in the environment
         (see ``docs/scale.md``). ``"threads"``: one process,
@@ -1195,7 +1197,11 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
                         "error": None, "time": now} for it in todo)
         chunks = _chunks(spec, todo, chunk)
         if chunks:
-            executor = _executor(scheduler, workers)
+            # Table jobs (describe) are PNG decoding and BLAS, both GIL-free: a thread pool
+            # skips the worker start-up and the pickling of results (10 000 x 256² here:
+            # 996 images/s on 2 threads vs 846 on 2 processes, docs/scale.md).
+            executor = _executor("threads" if scheduler is None and spec.kind == "table"
+                                 else scheduler, workers)
             name = executor.name
             bar = _progress(len(todo), spec.name, progress)
             try:

@@ -79,7 +79,7 @@ def _param(name: str, text: str) -> Any:
               help="Seed of the per-image draws.")
 @click.option("--workers", type=click.IntRange(min=1),
               help="Local worker processes (default: one per core).")
-@click.option("--scheduler", help="'tcp://HOST:PORT' of a Dask scheduler, or serial / threads.")
+@click.option("--scheduler", help="'tcp://HOST:PORT' of a Dask scheduler, or serial / threads / processes.")
 @click.option("--overwrite", is_flag=True, help="Redo every image and replace outputs.")
 @click.option("--progress/--no-progress", default=None,
               help="Progress bar on stderr (default: when stderr is a terminal).")
@@ -90,8 +90,9 @@ def batch(job: str, inputs: tuple[str, ...], out: str, medium: str | None,
           scheduler: str | None, overwrite: bool, progress: bool | None) -> None:
     """Run JOB (simulate, restore or describe) on every image of INPUTS.
 
-    Runs on a local pool of worker processes (one per core) unless --scheduler names an
-    existing Dask cluster; see docs/scale.md.
+    Runs on a local pool sized to the cores — worker processes for simulate / restore,
+    threads for describe — unless --scheduler names an existing Dask cluster (or serial /
+    threads / processes); see docs/scale.md.
     """
     import sys
 
