@@ -78,8 +78,9 @@ def _param(name: str, text: str) -> Any:
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed of the per-image draws.")
 @click.option("--workers", type=click.IntRange(min=1),
-              help="Local worker processes (default: one per core).")
-@click.option("--scheduler", help="'tcp://HOST:PORT' of a Dask scheduler, or serial / threads / processes.")
+              help="Local workers (default: one per core).")
+@click.option("--scheduler",
+              help="'tcp://HOST:PORT' of a Dask scheduler, or serial / threads / processes.")
 @click.option("--overwrite", is_flag=True, help="Redo every image and replace outputs.")
 @click.option("--progress/--no-progress", default=None,
               help="Progress bar on stderr (default: when stderr is a terminal).")
