@@ -672,7 +672,7 @@ def _section_apsf(ctx: _Ctx) -> str:
 
 
 # APSF kernels are symmetric about both axes, so the DCT path of veil.simulate is exact
-# (reflect borders); naming it skips the per-call separability test (an SVD of the kernel).
+# (reflect borders); naming it skips the per-call method choice (symmetry and rank tests).
 _DCT = "dct"
 
 #: Median scene distance (m) at which the atmospheric presets are shown (see _scene_depth).

@@ -270,7 +270,7 @@ def _choose_method(shape: tuple[int, ...], kernel: np.ndarray, mode: str) -> str
         n = (h + kernel.shape[0]) * (w + kernel.shape[1])
     cost = 2.5 * n * np.log2(max(n, 2)) + 2e5
     if h * w * (kernel.shape[0] + kernel.shape[1]) > cost:
-        return transform  # even a separable kernel loses: skip the SVD (O(k^3) for big k)
+        return transform  # even a separable kernel loses: skip the rank-1 test
     taps = (kernel.shape[0] + kernel.shape[1]) if _separable(kernel) is not None \
         else kernel.size
     return "direct" if h * w * taps <= cost else transform
@@ -326,14 +326,14 @@ def convolve(
         Odd-sized real kernel (true convolution: it is flipped, as in
         :func:`scipy.ndimage.convolve`).
     method : {"auto", "direct", "fft", "dct"}
-        ``"direct"``: :func:`scipy.ndimage.convolve` (two 1-D passes when the kernel is rank
-        one, tested by SVD). ``"fft"``: pad by the kernel radius with the boundary mode, then
-        one real FFT (:func:`scipy.fft.rfft2`, length from ``next_fast_len``) over all
-        channels. ``"dct"``: for ``mode="reflect"`` and a kernel symmetric about both axes
-        (every APSF kernel), the orthonormal DCT-II diagonalizes the convolution exactly, so
-        no padding is needed (see :func:`dct_eigenvalues`); the fastest path for large
-        kernels. ``"auto"``: direct when its cost (taps per pixel) is below that of a
-        transform, otherwise ``"dct"`` when applicable, else ``"fft"``.
+        ``"direct"``: :func:`scipy.ndimage.convolve` (two 1-D passes when the kernel is rank one,
+        found by an exact O(k²) test). ``"fft"``: pad by the kernel radius with the boundary mode,
+        then one real FFT (:func:`scipy.fft.rfft2`, length from ``next_fast_len``) over all
+        channels. ``"dct"``: for ``mode="reflect"`` and a kernel symmetric about both axes (every
+        APSF kernel), the orthonormal DCT-II diagonalizes the convolution exactly, so no padding is
+        needed (see :func:`dct_eigenvalues`); the fastest path for large kernels. ``"auto"``: direct
+        when its cost (taps per pixel) is below that of a transform, otherwise ``"dct"`` when
+        applicable, else ``"fft"``.
     mode : {"reflect", "mirror", "nearest", "wrap", "constant"}
         Boundary extension, named as in :mod:`scipy.ndimage`. ``"reflect"`` (half-sample
         symmetric, ``d c b a | a b c d``) conserves the image's total (mean brightness)
