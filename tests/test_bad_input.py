@@ -273,6 +273,8 @@ for _f in ("calibrated_params", "energy_weights", "thesis_params", "nn_terms",
            "scattered_fraction"):
     add("apsf", _f, {"T": 1.0, "q": 0.9}, scalars={"T": T_BAD, "q": Q_BAD})
 add("apsf", "scattered_fraction", {"T": 1.0, "q": 0.9}, scalars={"within": POSITIVE})
+for _f in ("glow_weights", "glow_shape_point"):
+    add("apsf", _f, {"T": 1.0, "q": 0.9}, scalars={"T": [NAN, -1.0, "1", None], "q": Q_BAD})
 add("apsf", "thesis_params", {"T": 1.0, "q": 0.9}, scalars={"k": POSITIVE})
 add("apsf", "ggd", {"x": _TH, "p": 1.5, "sigma": 0.3}, arrays={"x": _TH},
     scalars={"p": POSITIVE, "sigma": POSITIVE, "form": ["bogus", 3]})
@@ -608,7 +610,8 @@ def test_sweep_covers_every_public_function() -> None:
     exempt = {"io.atomic_write", "batch.run", "batch.jobs", "batch.BatchResult", "batch.Job",
               "data.Camera", "experiments.DegradationType", "experiments.ThesisTable",
               "degrade.Degradation", "apsf.GGDParams", "apsf.MonteCarloResult",
-              "apsf.Weather", "apsf.calibration_table", "restore.MediumRestoration",
+              "apsf.Weather", "apsf.calibration_table", "apsf.calibrated_range",
+              "restore.MediumRestoration",
               "estimate.PairEstimate"}
     missing = []
     for mod in (moments, invariants, degrade, matching, experiments, apsf, simulate, restore,

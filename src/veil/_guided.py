@@ -32,7 +32,7 @@ def auto_subsample(shape: tuple[int, int], radius: int) -> int:
 
 def _down(x: np.ndarray, s: int) -> np.ndarray:
     # Block means over s x s (pixel centres stay aligned: coarse centre at (k + 0.5)·s).
-    from .simulate import _downsample
+    from ._grid import downsample as _downsample
 
     out = _downsample(x if x.ndim == 3 else x[..., None], s).astype(np.float64)
     return out if x.ndim == 3 else out[..., 0]
@@ -40,7 +40,7 @@ def _down(x: np.ndarray, s: int) -> np.ndarray:
 
 def _up(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
     # Bilinear interpolation back to the full grid.
-    from .simulate import _upsample
+    from ._grid import upsample as _upsample
 
     out = _upsample(x if x.ndim == 3 else x[..., None], shape, s).astype(np.float64)
     return out if x.ndim == 3 else out[..., 0]

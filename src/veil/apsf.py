@@ -56,11 +56,14 @@ __all__ = [
     "bin_average",
     "calibrated_apsf",
     "calibrated_params",
+    "calibrated_range",
     "calibration_table",
     "energy_weights",
     "ggd",
     "ggd_apsf",
     "ggd_mellin",
+    "glow_shape_point",
+    "glow_weights",
     "half_energy_angle",
     "hg_phase",
     "kernel",
@@ -830,6 +833,83 @@ def energy_weights(T: float, q: float) -> tuple[float, float]:
     """
     T = _check_T(T)
     return float(math.exp(-T)), scattered_fraction(T, q)
+
+
+@functools.lru_cache(maxsize=1)
+def calibrated_range() -> tuple[tuple[float, float], tuple[float, float]]:
+    """``((T_min, T_max), (q_min, q_max))`` of the packaged calibration grid.
+
+    The one home of the range every renderer (NumPy, ``veil.augment``, ``veil.torch``)
+    clamps to; see :func:`glow_weights` and :func:`glow_shape_point`.
+
+    Examples
+    --------
+    >>> (t_lo, t_hi), (q_lo, q_hi) = calibrated_range()
+    >>> bool(0 < t_lo < t_hi and 0 < q_lo < q_hi < 1)
+    True
+    """
+    cal = _load_calibration(str(CALIBRATION_FILE))
+    Tg, qg = cal["T"], cal["q"]
+    return (float(Tg[0]), float(Tg[-1])), (float(qg[0]), float(qg[-1]))
+
+
+def glow_shape_point(T: float, q: float) -> tuple[float, float]:
+    """The ``(T, q)`` at which the glow kernel's *shape* is taken: clamped to the grid.
+
+    Media whose optical thickness leaves the calibrated grid (thin fog near the camera,
+    very thick far away) use the nearest calibrated shape; their energy follows
+    :func:`glow_weights`.
+
+    Examples
+    --------
+    >>> glow_shape_point(0.2, 0.5) == (calibrated_range()[0][0], calibrated_range()[1][0])
+    True
+    """
+    T = check_scalar(T, "T", low=0.0)
+    q = _check_q(q)
+    (lo, hi), (qlo, qhi) = calibrated_range()
+    return min(max(T, lo), hi), min(max(q, qlo), qhi)
+
+
+@functools.lru_cache(maxsize=4096)
+def _glow_weights_cached(T: float, q: float) -> tuple[float, float]:
+    if T <= 0.0:
+        return 1.0, 0.0
+    (lo, hi), (qlo, qhi) = calibrated_range()
+    qc = min(max(q, qlo), qhi)
+    direct = math.exp(-T)
+    if T < lo:
+        # single scattering: S ∝ 1 − exp(−T), anchored at the grid's first value
+        s_lo = energy_weights(lo, qc)[1]
+        return direct, s_lo * (1.0 - direct) / (1.0 - math.exp(-lo))
+    if T > hi:
+        # log-linear with the grid's last slope, never growing
+        s_hi = energy_weights(hi, qc)[1]
+        s_in = energy_weights(0.8 * hi, qc)[1]
+        slope = min(0.0, math.log(max(s_hi, 1e-300) / max(s_in, 1e-300)) / (0.2 * hi))
+        return direct, s_hi * math.exp(slope * (T - hi))
+    return direct, energy_weights(T, qc)[1]
+
+
+def glow_weights(T: float, q: float) -> tuple[float, float]:
+    """``(direct, scattered)`` energy of the image-formation kernel for any ``T ≥ 0``.
+
+    :func:`energy_weights` inside the calibrated grid, extended beyond it — the one rule
+    every renderer uses: ``q`` is clamped to the grid; below the smallest T the scattered
+    fraction follows single scattering, ``S ∝ 1 − exp(−T)``, from the grid's first value;
+    above the largest it is extrapolated log-linearly in T with the grid's last slope
+    (never growing); ``T = 0`` gives ``(1, 0)``.
+
+    Examples
+    --------
+    >>> glow_weights(0.0, 0.9)
+    (1.0, 0.0)
+    >>> glow_weights(2.0, 0.9) == energy_weights(2.0, 0.9)
+    True
+    """
+    T = check_scalar(T, "T", low=0.0)
+    q = _check_q(q)
+    return _glow_weights_cached(float(T), float(q))
 
 
 def kernel(T: float, q: float, *, model: str = "calibrated",

@@ -477,32 +477,18 @@ _EIG_CACHE_SIZE = 96
 def _calibrated_range() -> tuple[float, float, float, float]:
     from . import apsf
 
-    tab = apsf.calibration_table()
-    return float(min(tab["T"])), float(max(tab["T"])), float(min(tab["q"])), float(max(tab["q"]))
+    (t_lo, t_hi), (q_lo, q_hi) = apsf.calibrated_range()
+    return t_lo, t_hi, q_lo, q_hi
 
 
 _RANGE: tuple[float, float, float, float] | None = None
 
 
 def _scattered(T: float, q: float) -> float:
-    """Scattered fraction with the extension of :func:`veil.simulate.medium` off the grid."""
-    global _RANGE
+    """Scattered fraction off the grid: the rule of :func:`veil.apsf.glow_weights`."""
     from . import apsf
 
-    if T <= 0.0:
-        return 0.0
-    if _RANGE is None:
-        _RANGE = _calibrated_range()
-    lo, hi, qlo, qhi = _RANGE
-    qc = min(max(q, qlo), qhi)
-    if T < lo:
-        return apsf.energy_weights(lo, qc)[1] * (1.0 - math.exp(-T)) / (1.0 - math.exp(-lo))
-    if T > hi:
-        s_hi = apsf.energy_weights(hi, qc)[1]
-        s_in = apsf.energy_weights(0.8 * hi, qc)[1]
-        slope = min(0.0, math.log(max(s_hi, 1e-300) / max(s_in, 1e-300)) / (0.2 * hi))
-        return s_hi * math.exp(slope * (T - hi))
-    return apsf.energy_weights(T, qc)[1]
+    return apsf.glow_weights(T, q)[1]
 
 
 def _eig_bin(ti: int, qi: int, pixel_angle: float, shape: tuple[int, int]) -> np.ndarray:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _validate
+from . import _grid, _validate
 from ._errors import VeilError
 
 # ---------------------------------------------------------------------------------------------
@@ -798,98 +798,24 @@ def _zoom_about(arr: np.ndarray, m: float, centre: tuple[float, float],
                      for c in range(arr.shape[-1])], axis=-1)
 
 
-def _auto_scale(shape: tuple[int, int]) -> int:
-    # Coarse glow grid of at most ~2^15 pixels (1080p -> 8, 741x500 -> 4): the glow kernels
-    # span hundreds of pixels (40° at 1 mrad/px), so the block is far below their scale
-    # (the error is measured in docs/media.md); small images keep full resolution.
-    s = 1
-    while shape[0] * shape[1] / (s * s) > 2 ** 15 and min(shape) / (2 * s) >= 32:
-        s *= 2
-    return s
+# The coarse-grid rules live in veil._grid (one home for NumPy, augment and torch).
+_check_scale = _grid.check_glow_scale
+_downsample = _grid.downsample
+_upsample = _grid.upsample
 
 
-def _check_scale(scale: Any, shape: tuple[int, int]) -> int:
-    if scale == "auto" or scale is None:
-        return _auto_scale(shape)
-    return _validate.check_int(scale, "glow_scale", minimum=1, maximum=max(1, min(shape)))
-
-
-def _downsample(x: np.ndarray, s: int) -> np.ndarray:
-    # Block mean over s x s (edge-padded to a multiple of s): pixel-area integration, the
-    # same as the kernels' (a coarse kernel with pixel angle s·α).
-    if s == 1:
-        return x
-    h, w = x.shape[:2]
-    hp, wp = -(-h // s) * s, -(-w // s) * s
-    if (hp, wp) != (h, w):
-        x = np.pad(x, ((0, hp - h), (0, wp - w), (0, 0)), mode="edge")
-    return x.reshape(hp // s, s, wp // s, s, x.shape[-1]).mean(axis=(1, 3))
-
-
-@functools.lru_cache(maxsize=32)
-def _interp_taps(n: int, nc: int, s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    # Linear interpolation from the coarse grid (centres at (k + 0.5)·s) to full pixels:
-    # the two coarse neighbours of every full pixel and the weight of the second.
-    pos = np.clip((np.arange(n) + 0.5) / s - 0.5, 0.0, nc - 1.0)
-    lo = np.minimum(np.floor(pos).astype(np.intp), max(nc - 2, 0))
-    hi = np.minimum(lo + 1, nc - 1)
-    frac = (pos - lo).astype(np.float32)
-    for a in (lo, hi, frac):
-        a.setflags(write=False)
-    return lo, hi, frac
-
-
-def _upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
-    if s == 1:
-        return x
-    x = x.astype(np.float32, copy=False)
-    lo, hi, fr = _interp_taps(shape[0], x.shape[0], s)
-    a = x[lo]
-    x = a + fr[:, None, None] * (x[hi] - a)
-    lo, hi, fr = _interp_taps(shape[1], x.shape[1], s)
-    a = x[:, lo]
-    return a + fr[None, :, None] * (x[:, hi] - a)
-
-
-@functools.lru_cache(maxsize=1)
-def _calibrated_range() -> tuple[tuple[float, float], tuple[float, float]]:
-    from . import apsf
-
-    tab = apsf.calibration_table()
-    return (min(tab["T"]), max(tab["T"])), (min(tab["q"]), max(tab["q"]))
-
-
-@functools.lru_cache(maxsize=4096)
 def _energy_weights(T: float, q: float) -> tuple[float, float]:
-    """``(exp(−T), S)`` from :func:`veil.apsf.energy_weights`, extended beyond its grid.
-
-    Outside the calibrated (T, q) grid of the APSF: q is clamped to the grid; below the
-    smallest T the scattered fraction follows single scattering, ``S ∝ 1 − exp(−T)``, from
-    the grid's first value; above the largest it is extrapolated log-linearly in T with the
-    grid's last slope (never growing). The kernel shape is that of the nearest grid T.
-    """
+    """``(exp(−T), S)`` for any T: :func:`veil.apsf.glow_weights` (the off-grid rule)."""
     from . import apsf
 
-    if T <= 0.0:
-        return 1.0, 0.0
-    (lo, hi), (qlo, qhi) = _calibrated_range()
-    qc = min(max(q, qlo), qhi)
-    direct = math.exp(-T)
-    if T < lo:
-        s_lo = apsf.energy_weights(lo, qc)[1]
-        return direct, s_lo * (1.0 - direct) / (1.0 - math.exp(-lo))
-    if T > hi:
-        s_hi = apsf.energy_weights(hi, qc)[1]
-        s_in = apsf.energy_weights(0.8 * hi, qc)[1]
-        slope = min(0.0, math.log(max(s_hi, 1e-300) / max(s_in, 1e-300)) / (0.2 * hi))
-        return direct, s_hi * math.exp(slope * (T - hi))
-    return direct, apsf.energy_weights(T, qc)[1]
+    return apsf.glow_weights(T, q)
 
 
 def _kernel_Tq(T: float, q: float) -> tuple[float, float]:
     # The (T, q) at which the glow kernel's shape is taken (nearest calibrated point).
-    (lo, hi), (qlo, qhi) = _calibrated_range()
-    return min(max(T, lo), hi), min(max(q, qlo), qhi)
+    from . import apsf
+
+    return apsf.glow_shape_point(T, q)
 
 
 @functools.lru_cache(maxsize=48)

@@ -402,8 +402,8 @@ def _calib_numpy(T: np.ndarray, q: np.ndarray) -> np.ndarray:
 def _calib_range() -> tuple[float, float, float, float]:
     from . import apsf
 
-    tab = apsf.calibration_table()
-    return float(min(tab["T"])), float(max(tab["T"])), float(min(tab["q"])), float(max(tab["q"]))
+    (t_lo, t_hi), (q_lo, q_hi) = apsf.calibrated_range()
+    return t_lo, t_hi, q_lo, q_hi
 
 
 class _Calibrated(torch.autograd.Function):
@@ -669,22 +669,11 @@ def apsf_kernel(T: Any, q: Any, *, pixel_angle: float | None = None, energy: flo
 # the glow grid: block means, FFT convolution on the coarse grid, linear interpolation back
 # --------------------------------------------------------------------------------------------
 
-def _auto_scale(shape: tuple[int, int]) -> int:
-    # the rule of veil.simulate.medium: a coarse glow grid of at most ~2^17 pixels
-    s = 1
-    while shape[0] * shape[1] / (s * s) > 2 ** 17 and min(shape) / (2 * s) >= 32:
-        s *= 2
-    return s
-
-
 def _check_scale(scale: Any, shape: tuple[int, int]) -> int:
-    if scale is None or scale == "auto":
-        return _auto_scale(shape)
-    if isinstance(scale, bool) or not isinstance(scale, numbers.Integral) or not (
-            1 <= int(scale) <= max(1, min(shape))):
-        raise VeilError(f"glow_scale={scale!r} must be 'auto' or an integer in "
-                        f"[1, {max(1, min(shape))}]")
-    return int(scale)
+    # the coarse-grid rule of every renderer (veil._grid)
+    from . import _grid
+
+    return _grid.check_glow_scale(scale, shape)
 
 
 def _block_mean(x: torch.Tensor, s: int) -> torch.Tensor:

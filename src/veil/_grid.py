@@ -1,0 +1,83 @@
+"""Coarse-grid helpers shared by every renderer: the glow-scale rule, block means, and the
+linear interpolation back to full resolution.
+
+The wide multiple-scattering glow (tens of degrees) varies on a scale of hundreds of pixels,
+so it is computed on a grid ``s`` times coarser and interpolated back; the direct signal stays
+at full resolution. NumPy, ``veil.augment`` and ``veil.torch`` all take the rule from here so
+they cannot drift apart. Imports only NumPy and ``_validate``.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+from . import _validate
+
+#: Largest number of pixels of the coarse glow grid chosen by :func:`glow_scale`
+#: (1080p -> 8, 741x500 -> 4); the error against full resolution is in docs/media.md.
+GLOW_GRID_PIXELS: int = 2 ** 15
+
+#: Smallest side (pixels) the coarse grid keeps: small images stay at full resolution.
+GLOW_GRID_MIN_SIDE: int = 32
+
+
+def glow_scale(shape: tuple[int, int]) -> int:
+    """Block size ``s`` (a power of two) of the coarse glow grid for an image of ``shape``."""
+    s = 1
+    while (shape[0] * shape[1] / (s * s) > GLOW_GRID_PIXELS
+           and min(shape) / (2 * s) >= GLOW_GRID_MIN_SIDE):
+        s *= 2
+    return s
+
+
+def check_glow_scale(scale: Any, shape: tuple[int, int]) -> int:
+    """``glow_scale=`` argument: ``"auto"`` / ``None`` for :func:`glow_scale`, else an int."""
+    if scale is None or (isinstance(scale, str) and scale == "auto"):
+        return glow_scale(shape)
+    return _validate.check_int(scale, "glow_scale", minimum=1, maximum=max(1, min(shape)))
+
+
+def downsample(x: np.ndarray, s: int) -> np.ndarray:
+    """Block mean of an ``(H, W, C)`` array over ``s × s`` (edge-padded to a multiple of s).
+
+    Pixel-area integration, the same as the kernels' (a coarse kernel with pixel angle s·α).
+    """
+    if s == 1:
+        return x
+    h, w = x.shape[:2]
+    hp, wp = -(-h // s) * s, -(-w // s) * s
+    if (hp, wp) != (h, w):
+        x = np.pad(x, ((0, hp - h), (0, wp - w), (0, 0)), mode="edge")
+    return x.reshape(hp // s, s, wp // s, s, x.shape[-1]).mean(axis=(1, 3))
+
+
+@functools.lru_cache(maxsize=32)
+def interp_taps(n: int, nc: int, s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Linear interpolation from ``nc`` coarse centres ``(k + 0.5)·s`` to ``n`` pixels.
+
+    Returns the two coarse neighbours of every full pixel and the weight of the second
+    (read-only arrays; clamped at the borders).
+    """
+    pos = np.clip((np.arange(n) + 0.5) / s - 0.5, 0.0, nc - 1.0)
+    lo = np.minimum(np.floor(pos).astype(np.intp), max(nc - 2, 0))
+    hi = np.minimum(lo + 1, nc - 1)
+    frac = (pos - lo).astype(np.float32)
+    for a in (lo, hi, frac):
+        a.setflags(write=False)
+    return lo, hi, frac
+
+
+def upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
+    """Bilinear interpolation of a coarse ``(h, w, C)`` array back to ``shape`` (float32)."""
+    if s == 1:
+        return x
+    x = x.astype(np.float32, copy=False)
+    lo, hi, fr = interp_taps(shape[0], x.shape[0], s)
+    a = x[lo]
+    x = a + fr[:, None, None] * (x[hi] - a)
+    lo, hi, fr = interp_taps(shape[1], x.shape[1], s)
+    a = x[:, lo]
+    return a + fr[None, :, None] * (x[:, hi] - a)
