@@ -96,6 +96,9 @@ UNIT = [NAN, -0.1, 1.5, "0.5"]
 POS_INT = [0, -1, 2.5, NAN, "3"]
 
 CASES: list[Any] = []
+#: ``(module, fname, func, base)`` of every registration: the valid calls that
+#: tests/test_golden.py replays to pin the public API's outputs.
+BASE_CALLS: list[tuple[str, str, Callable[..., Any], dict[str, Any]]] = []
 
 
 def add(module: str, fname: str, base: dict[str, Any], *,
@@ -109,6 +112,7 @@ def add(module: str, fname: str, base: dict[str, Any], *,
     ``skip`` names generated labels (``"depth=nan"``) that are valid input for this function.
     """
     func = fn if fn is not None else getattr(getattr(veil, module), fname)
+    BASE_CALLS.append((module, fname, func, base))
     cases: list[tuple[str, dict[str, Any]]] = []
     for arg, tmpl in (images or {}).items():
         cases += [(f"{arg}={lab}", {arg: val}) for lab, val in bad_images(tmpl, allow_5d=allow_5d)]
