@@ -90,6 +90,10 @@ def _flatten(value: Any, prefix: str, out: dict[str, np.ndarray], depth: int = 0
             value and all(isinstance(v, (int, float, complex, np.number)) for v in value)):
         for i, v in enumerate(value):
             _flatten(v, f"{prefix}[{i}]", out, depth + 1)
+    elif isinstance(value, (str, os.PathLike)) and os.path.isfile(value):
+        # a written file: its content, not its (temporary) name
+        digest = hashlib.sha256(pathlib.Path(value).read_bytes()).digest()
+        out[prefix + ":file"] = np.frombuffer(digest, np.uint8).copy()
     elif isinstance(value, (str, bytes)):
         raw = value.encode() if isinstance(value, str) else value
         out[prefix] = np.frombuffer(hashlib.sha256(raw).digest(), np.uint8).copy()
