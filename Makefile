@@ -4,8 +4,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip
 STAMP  := $(VENV)/.installed
+SMOKE  := build/smoke-venv
 
-.PHONY: demo test lint bench clean venv
+.PHONY: demo test lint bench smoke clean venv
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -17,7 +18,7 @@ $(STAMP)-test: $(BIN)/python pyproject.toml constraints.txt
 	touch $@ $(STAMP)-base
 
 $(STAMP)-base: $(BIN)/python pyproject.toml constraints.txt
-	$(PIP) install -qq -c constraints.txt -e .
+	$(PIP) install -qq -c constraints.txt -e ".[batch,report,augment]"
 	touch $@
 
 venv: $(STAMP)-base
@@ -27,13 +28,21 @@ demo: $(STAMP)-base
 
 test: $(STAMP)-test
 	command -v chromium >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) || echo "chromium not installed: the browser test will skip (fails under CI)"
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/mypy
+	$(MAKE) --no-print-directory lint
 	$(BIN)/python -m pytest -n 2 -q -rs
 
 lint: $(STAMP)-test
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
+	# PYTHONPATH=src $(BIN)/lint-imports   (enabled once the package split lands)
+
+# The wheel and sdist in a fresh venv beside a neighbour pinned elsewhere (numpy<2.4, pandas<3).
+smoke: $(STAMP)-test
+	rm -rf dist $(SMOKE)
+	$(BIN)/python -m build --outdir dist . >build-log.tmp 2>&1 || (cat build-log.tmp; exit 1)
+	$(PYTHON) -m venv $(SMOKE)
+	$(SMOKE)/bin/python -m pip install -qq "$$(ls dist/veil-*.whl)[batch]" "numpy<2.4" "pandas<3"
+	cd build && ./smoke-venv/bin/python ../tests/smoke.py ../dist
 
 bench: $(STAMP)-test
 	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
