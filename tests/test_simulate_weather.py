@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from veil import VeilError, simulate
+from veil import VeilError, _convolution, simulate
 
 
 def _sym(k: np.ndarray) -> np.ndarray:
@@ -24,7 +24,7 @@ def test_direct_fft_agree_all_modes(mode, ksize):
     rng = np.random.default_rng(1)
     img = rng.random((23, 37, 3))
     k = rng.random(ksize)  # asymmetric: the flip matters
-    ref = ndimage.convolve(img, k[:, :, None], mode=simulate._ND_MODE[mode])
+    ref = ndimage.convolve(img, k[:, :, None], mode=_convolution._ND_MODE[mode])
     d = simulate.convolve(img, k, method="direct", mode=mode)
     f = simulate.convolve(img, k, method="fft", mode=mode, precision="double")
     f32 = simulate.convolve(img, k, method="fft", mode=mode)
@@ -54,9 +54,9 @@ def test_auto_choice_and_agreement():
     img = rng.random((64, 80))
     small = _sym(rng.random((3, 3)))
     big = _sym(rng.random((41, 41)))
-    assert simulate._choose_method(img.shape, small, "reflect") == "direct"
-    assert simulate._choose_method((512, 512), big, "reflect") == "dct"
-    assert simulate._choose_method((512, 512), big, "wrap") == "fft"
+    assert _convolution._choose_method(img.shape, small, "reflect") == "direct"
+    assert _convolution._choose_method((512, 512), big, "reflect") == "dct"
+    assert _convolution._choose_method((512, 512), big, "wrap") == "fft"
     for k in (small, big):
         np.testing.assert_allclose(simulate.convolve(img, k),
                                    simulate.convolve(img, k, method="direct"), atol=1e-5)
@@ -65,8 +65,8 @@ def test_auto_choice_and_agreement():
 def test_separable_detected_and_used():
     g = np.exp(-0.5 * (np.arange(-6, 7) / 2.0) ** 2)
     k = np.outer(g, g) / np.outer(g, g).sum()
-    assert simulate._separable(k) is not None
-    assert simulate._separable(_sym(np.random.default_rng(0).random((5, 5)))) is None
+    assert _convolution.separable_factors(k) is not None
+    assert _convolution.separable_factors(_sym(np.random.default_rng(0).random((5, 5)))) is None
     img = np.random.default_rng(3).random((30, 31))
     np.testing.assert_allclose(simulate.convolve(img, k, method="direct"),
                                ndimage.convolve(img, k, mode="reflect"), atol=1e-12)
