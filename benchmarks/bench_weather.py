@@ -28,6 +28,7 @@ import numpy as np
 np.float_ = np.float64  # type: ignore[attr-defined]  # noqa: NPY201 - imagecorruptions, benchmark only
 
 from veil import _convolution, restore, simulate  # noqa: E402
+from veil.simulate import weathering  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "weather.md"
@@ -61,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     # Radius >= 64 px: 0.005 rad/px puts the 40° glow cone at ~140 px radius.
     for pa in (0.005, 0.001):
         k = simulate.weather_kernel(T, q, pixel_angle=pa)
-        simulate._apsf_kernel.cache_clear()
+        weathering._apsf_kernel.cache_clear()
         _convolution._SPECTRUM_CACHE.clear()
         t0 = time.perf_counter()
         simulate.weather(img, T, q, pixel_angle=pa)

@@ -132,7 +132,7 @@ def restoration() -> tuple[list[str], dict]:
 
 
 def layer_error() -> list[str]:
-    # the per-pixel scatter reference of tests/test_simulate_medium.py, on 40x40
+    # the per-pixel scatter reference of tests/simulate/test_simulate_medium.py, on 40x40
     rng = np.random.default_rng(7)
     img = rng.random((40, 40, 3))
     z = np.repeat(np.linspace(5.0, 40.0, 20), 2)[:, None] * np.ones((1, 40))
@@ -143,8 +143,8 @@ def layer_error() -> list[str]:
     glow = np.zeros_like(img)
     for v in np.unique(z):
         T = float(beta[0] * v)
-        S = min(simulate._energy_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
-        Tk, qk = simulate._kernel_Tq(T, med.q)
+        S = min(apsf.glow_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
+        Tk, qk = apsf.glow_shape_point(T, med.q)
         k = apsf.kernel(Tk, qk, pixel_angle=med.pixel_angle)
         glow += S * simulate.convolve(np.where((z == v)[..., None], ill * img - amb, 0.0), k,
                                       method="fft", precision="double")
@@ -172,7 +172,7 @@ def glow_scale_error() -> list[str]:
 def energy_table() -> list[str]:
     rows = []
     for T in (0.25, 0.5, 1.0, 2.0, 4.0, 8.0):
-        t, S = simulate._energy_weights(T, 0.875)
+        t, S = apsf.glow_weights(T, 0.875)
         rows.append(f"| {T:g} | {t:.3f} | {S:.3f} | {min(S, 1.4 * t):.3f} | "
                     f"{(t + min(S, 1.4 * t)) / t:.2f} |")
     return rows

@@ -40,10 +40,13 @@ __all__ = [
     "WATER_Q",
     "WEATHER_DEFAULTS",
     "Medium",
+    "as_medium",
     "atmosphere",
+    "layer_nodes",
     "lens",
     "misty_glass",
     "preset",
+    "ray_length",
     "water",
 ]
 
@@ -268,6 +271,35 @@ class Medium:
     def transmission(self, distance: float) -> tuple[float, ...]:
         """Direct transmission ``exp(-T_c)`` per channel at ``distance`` metres."""
         return tuple(math.exp(-t) for t in self.optical_thickness(distance))
+
+    def per_channel(self, n: int) -> dict[str, np.ndarray | None]:
+        """The per-channel fields broadcast to an image of ``n`` channels (gray: the mean).
+
+        Returns a dict of float arrays of length ``n`` (or None where the field is None):
+        ``beta``, ``beta_b`` (backscatter), ``ambient``, ``illum``, ``thickness``.
+
+        Raises
+        ------
+        VeilError
+            The medium has several channels, neither 1 nor ``n``.
+        """
+        def per(vals: Any, name: str) -> np.ndarray | None:
+            if vals is None:
+                return None
+            a = np.asarray(vals, dtype=np.float64).reshape(-1)
+            if a.size == n:
+                return a
+            if a.size == 1:
+                return np.repeat(a, n)
+            if n == 1:
+                return np.array([a.mean()])
+            raise VeilError(f"medium.{name} has {a.size} channels but the image has {n}; use "
+                            f"a medium with {n} channels (or 1)")
+        return {"beta": per(self.beta, "beta"),
+                "beta_b": per(self.beta_backscatter, "beta_backscatter"),
+                "ambient": per(self.ambient, "ambient"),
+                "illum": per(self.illumination, "illumination"),
+                "thickness": per(self.thickness, "thickness")}
 
     def replace(self, **changes: Any) -> Medium:
         """A copy with some fields changed (validated again)."""
@@ -606,3 +638,113 @@ def preset(name: str, **overrides: Any) -> Medium:
     except TypeError as exc:
         raise VeilError(f"preset {name!r} ({fn.__name__}) does not accept "
                         f"{sorted(overrides)}: {exc}") from None
+
+
+def as_medium(medium: Any) -> Medium:
+    """A :class:`Medium` given itself or a preset name (:data:`PRESETS`).
+
+    Raises
+    ------
+    VeilError
+        Neither a Medium nor a known preset name.
+
+    Examples
+    --------
+    >>> as_medium("fog").kind
+    'atmosphere'
+    """
+    if isinstance(medium, str):
+        return preset(medium)
+    if not isinstance(medium, Medium):
+        raise VeilError("medium must be a veil.media.Medium or a preset name "
+                        f"(one of {sorted(PRESETS)}), got {type(medium).__name__}")
+    return medium
+
+
+def ray_length(depth: Any, shape: tuple[int, int], camera: Any = None, *,
+               magnification: float = 1.0) -> np.ndarray | float:
+    """Distance along each pixel's ray (metres) from the z-depth (SPEC §5.1).
+
+    ``ℓ = z · sqrt(1 + ((u − c_x)/f_x)² + ((v − c_y)/f_y)²)`` with ``u`` the column and ``v``
+    the row (the OpenCV convention of calibration files); a flat port's apparent
+    ``magnification`` m makes the focal length m·f. Without a camera ``ℓ = z``.
+
+    Parameters
+    ----------
+    depth : float or (H, W) array_like
+        z-depth in metres (≥ 0; NaN / +inf: infinitely far, kept as +inf).
+    shape : (int, int)
+        The image's ``(H, W)``.
+    camera : (fx, fy, cx, cy) or veil.data.Camera, optional
+        Intrinsics in pixels.
+    magnification : float, default 1
+        Apparent magnification of a flat port (≥ 1).
+
+    Returns
+    -------
+    float or (H, W) ndarray
+        A float only for a scalar depth without a camera.
+
+    Raises
+    ------
+    VeilError
+        Negative or misshapen depth, bad camera.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ell = ray_length(10.0, (3, 3), camera=(1.0, 1.0, 1.0, 1.0))
+    >>> float(ell[1, 1]), round(float(ell[0, 0]), 4)
+    (10.0, 17.3205)
+    """
+    from ._depth import check_camera, check_depth
+
+    z = check_depth(depth, shape)
+    if camera is None:
+        return z
+    m = check_scalar(magnification, "magnification", low=1.0)
+    fx, fy, cx, cy = check_camera(camera)
+    h, w = shape
+    u = (np.arange(w) - cx) / (fx * m)
+    v = (np.arange(h) - cy) / (fy * m)
+    factor = np.sqrt(1.0 + v[:, None] ** 2 + u[None, :] ** 2)
+    with np.errstate(invalid="ignore"):
+        return np.asarray(z) * factor
+
+
+def layer_nodes(ell: Any, layers: int) -> np.ndarray:
+    """Distances (m) of the depth layers of the layered glow: uniform in ℓ.
+
+    ``layers`` nodes from the nearest to the farthest finite distance (one node: the median
+    distance; all distances equal: that distance). Each pixel's glow is interpolated linearly
+    between its two neighbouring nodes. Every renderer (:func:`veil.simulate.medium`,
+    ``veil.restore``, ``veil.augment``, ``veil.torch``) takes its layers from here.
+
+    Parameters
+    ----------
+    ell : float or array_like
+        Distances along the rays (m); non-finite values (sky) are ignored.
+    layers : int
+        Number of layers (≥ 1).
+
+    Returns
+    -------
+    ndarray of float64
+        Increasing distances; empty when no distance is finite.
+
+    Examples
+    --------
+    >>> layer_nodes([[2.0, 4.0], [6.0, float("inf")]], 3).tolist()
+    [2.0, 4.0, 6.0]
+    """
+    from ._validate import check_int
+
+    layers = check_int(layers, "layers", minimum=1)
+    arr = np.asarray(ell, dtype=np.float64)
+    finite = arr[np.isfinite(arr)]
+    if finite.size == 0:
+        return np.zeros(0)
+    lo, hi = float(finite.min()), float(finite.max())
+    if layers == 1 or hi - lo <= 1e-9 * max(hi, 1.0):
+        return np.array([float(np.median(finite)) if layers == 1 else lo])
+    return np.linspace(lo, hi, layers)

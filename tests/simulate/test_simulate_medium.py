@@ -85,8 +85,8 @@ def _reference(img, z, med):
     glow = np.zeros_like(img)
     for v in np.unique(z):
         T = float(beta[0] * v)  # grey medium: one kernel per distance
-        S = min(simulate._energy_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
-        Tk, qk = simulate._kernel_Tq(T, med.q)
+        S = min(apsf.glow_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
+        Tk, qk = apsf.glow_shape_point(T, med.q)
         k = apsf.kernel(Tk, qk, pixel_angle=med.pixel_angle)
         glow += S * simulate.convolve(np.where((z == v)[..., None], c, 0.0), k,
                                       method="fft", precision="double")

@@ -1,0 +1,236 @@
+"""Participating media with depth (SPEC §5, thesis ch. 3): attenuation, veiling light and the
+depth-layered multiple-scattering glow of :class:`veil.simulate.layers.LayeredGlow`."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .. import _grid, _validate, apsf
+from .. import media as _media
+from .._convolution import check_image, finish_output
+from .._depth import check_camera
+from .._errors import VeilError
+from .layers import LayeredGlow
+
+__all__ = ["medium"]
+
+
+def _zoom_about(arr: np.ndarray, m: float, centre: tuple[float, float],
+                order: int) -> np.ndarray:
+    # Apparent magnification m about `centre` (row, col): out(p) = in(c + (p - c) / m).
+    from scipy import ndimage
+
+    h, w = arr.shape[:2]
+    rows = centre[0] + (np.arange(h) - centre[0]) / m
+    cols = centre[1] + (np.arange(w) - centre[1]) / m
+    coords = np.meshgrid(rows, cols, indexing="ij")
+    if arr.ndim == 2:
+        return ndimage.map_coordinates(arr, coords, order=order, mode="nearest")
+    return np.stack([ndimage.map_coordinates(arr[..., c], coords, order=order, mode="nearest")
+                     for c in range(arr.shape[-1])], axis=-1)
+
+
+def medium(
+    image: Any,
+    medium: Any,
+    depth: Any = None,
+    *,
+    layers: int = 8,
+    camera: Any = None,
+    glow_scale: int | str = "auto",
+    precision: str = "auto",
+    channel_axis: int | None = -1,
+) -> np.ndarray:
+    r"""Render a participating medium with depth on a clear image (SPEC §5, thesis ch. 3).
+
+    Per colour channel c, with ℓ the distance along the ray (metres), the direct optical
+    thickness ``T_c = β_c ℓ``, ``t_c = exp(−T_c)``, the backscatter transmission
+    ``t^B_c = exp(−β^B_c ℓ)``, the scattered fraction ``S_c = scattered_fraction(T_c, q)``
+    (capped: ``min(S, glow_limit · t_c)``, see :class:`veil.media.Medium`) and glow kernel
+    ``h_{T_c, q}`` of :mod:`veil.apsf`, illumination ``ι_c`` and ambient ``L_c``:
+
+    .. math::
+
+        I_c = ι_c t_c f_c + L_c (1 − t^B_c) + \sum_y S_c(y)\, h_{T_c(y)}(x − y)\,
+              (ι_c f_c(y) − L_c)
+
+    - ``ι_c t_c f_c`` — the direct signal: fine detail attenuated by ``exp(−β ℓ)``, the
+      scene lit through the medium (``ι``, SPEC §5: 0.5–0.8 for haze / fog);
+    - ``L_c (1 − t^B_c)`` — the veiling light (airlight; Akkaynak & Treibitz's backscatter
+      term under water);
+    - the last term is the multiple-scattered light, a wide low-frequency glow of weight
+      ``S`` (``apsf.energy_weights``). It is the glow of the object's *contrast* with the
+      ambient: linearizing about a uniform environment of radiance ``L`` — in which the
+      image is ``L`` everywhere — the scattered object light ``S · ι f * h`` replaces the
+      share ``S · L`` of the veil that forward scattering would have drawn from that
+      direction. So a scene of radiance ``L`` stays ``L``, the veil in front of a large
+      dark surface stays below ``L (1 − t)`` (both observed in physically based renders,
+      SPEC §5), and the object light is ``(t + S)/t`` = 1.2–2.4× its direct transmission.
+
+    The lens (``medium.kind == "lens"``) conserves energy instead:
+    ``I = (1 − g) · (w f + (1 − w) h * f) + g L`` with ``w = t / (t + S)`` and glare ``g``.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array_like
+        Clear image (scene radiance), uint8 / uint16 / float; the output keeps the dtype.
+        A gray image uses the channel mean of the medium's coefficients.
+    medium : veil.media.Medium or str
+        The medium, or a preset name (:data:`veil.media.PRESETS`).
+    depth : float or (H, W) array_like, optional
+        z-depth in metres (≥ 0), or a scalar distance. ``+inf`` and NaN mean infinitely far
+        (sky, or no measurement): such pixels show the ambient colour ``L`` and emit no glow.
+        ``None``: ``medium.distance``; not needed for a medium with constant ``thickness``
+        (misty glass, lens), which ignores it.
+    layers : int, default 8
+        Number of depth layers (≥ 1) for the depth-varying glow. The direct and veil terms
+        are exact per pixel; only the glow kernel is interpolated linearly between layers
+        placed uniformly in ℓ. More layers: more accurate, proportionally slower (the error
+        against a per-pixel reference is measured in ``tests/simulate/test_simulate_medium.py``).
+    camera : (fx, fy, cx, cy) or veil.data.Camera, optional
+        Intrinsics in pixels: the distance along the ray is
+        ``ℓ = z · sqrt(1 + ((u − c_x)/f_x)² + ((v − c_y)/f_y)²)`` (SPEC §5.1). Without it
+        ``ℓ = depth``.
+    glow_scale : int or "auto", default "auto"
+        The glow is computed on a grid this many times coarser (block means, kernels at the
+        coarse pixel angle) and interpolated back: "auto" keeps images up to 2^15 pixels at
+        full resolution and uses 4 for 741×500, 8 for 1080p (measured error in
+        docs/media.md: mean 2e-4, max 2e-3 at 8).
+    precision : {"auto", "single", "double"}, default "auto"
+        Arithmetic of the per-pixel terms: "auto" is float64 up to 2^20 pixels and float32
+        above (relative error ~1e-7, twice less memory traffic). The glow is always float32.
+    channel_axis : int or None, default -1
+        Colour axis of a 3-D image.
+
+    Returns
+    -------
+    ndarray
+        The degraded image, same shape and dtype family as ``image`` (float output clipped
+        at 0 below; integers clipped and rounded).
+
+    Raises
+    ------
+    VeilError
+        Bad image; depth negative, of another shape, or missing; bad camera; a medium whose
+        channel count differs from the image's; ``layers < 1``.
+
+    Notes
+    -----
+    Halos at depth edges: each source pixel spreads with the kernel of its *own* distance
+    (scatter, not gather), so a bright near object glows over the farther background next
+    to it — as scattered light in the medium in front of it does — and a distant one spreads
+    its wider glow over the near object. The masks are not renormalized (no dark or bright
+    seams from normalization); the occlusion of scattered background light by a near object
+    is not modelled. Weak points: a single scattering albedo of 1 for the kernel; ι and L
+    are constant over the image; the flat-port magnification zooms about the principal point
+    without modelling refraction's distortion.
+
+    References
+    ----------
+    The thesis, chapter 3; S. G. Narasimhan and S. K. Nayar, "Vision and the atmosphere",
+    IJCV 48(3), 2002; D. Akkaynak and T. Treibitz, "A revised underwater image formation
+    model", CVPR 2018.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil.media import Medium
+    >>> img = np.full((32, 32, 3), 0.5)
+    >>> clear = Medium(beta=(0.0, 0.0, 0.0))
+    >>> bool(np.allclose(medium(img, clear, 10.0), img))
+    True
+    >>> fog = Medium(beta=(0.1, 0.1, 0.1), q=0.9, ambient=(0.8, 0.8, 0.8))
+    >>> out = medium(img, fog, np.full((32, 32), np.inf))
+    >>> bool(np.allclose(out, 0.8))
+    True
+    """
+    med = _media.as_medium(medium)
+    arr = check_image(image, channel_axis)
+    gray = arr.ndim == 2
+    f = arr[..., None] if gray else arr
+    h, w, nch = f.shape
+    layers = _validate.check_int(layers, "layers", minimum=1)
+    _validate.check_choice(precision, "precision", ("auto", "single", "double"))
+    p = med.per_channel(nch)
+    scale = _grid.check_glow_scale(glow_scale, (h, w))
+    if med.magnification != 1.0:
+        if camera is not None:
+            _fx, _fy, cx, cy = check_camera(camera)
+            centre = (cy, cx)
+        else:
+            centre = ((h - 1) / 2.0, (w - 1) / 2.0)
+        f = _zoom_about(f, med.magnification, centre, order=1)
+
+    if p["thickness"] is not None:
+        out = _medium_constant(f, med, p, scale)
+    else:
+        if depth is None:
+            if med.distance is None:
+                raise VeilError(f"depth is required for medium {med.name!r} (a distance in "
+                                "metres or an (H, W) depth map); or give the medium a "
+                                "distance")
+            depth = med.distance
+        if med.magnification != 1.0:
+            depth = _media.ray_length(depth, (h, w))  # the checked z, before resampling
+            if np.ndim(depth) == 2:
+                depth = _zoom_about(np.asarray(depth), med.magnification, centre, order=0)
+        ell = _media.ray_length(depth, (h, w), camera, magnification=med.magnification)
+        work = np.float64 if (precision == "double" or (
+            precision == "auto" and h * w <= 2 ** 20)) else np.float32
+        out = _medium_depth(f.astype(work, copy=False), med, p, ell, layers, scale, work)
+    out = np.maximum(out, 0.0)
+    if gray:
+        out = out[..., 0]
+    return finish_output(out, image, channel_axis)
+
+
+def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | float,
+                  layers: int, scale: int, work: type = np.float64) -> np.ndarray:
+    h, w, nch = f.shape
+    beta, beta_b, amb, ill = p["beta"], p["beta_b"], p["ambient"], p["illum"]
+    ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), (h, w))
+    sky = ~np.isfinite(ell_map)
+    any_sky = bool(sky.any())
+    ell_safe: np.ndarray = (np.where(sky, 0.0, ell_map) if any_sky else ell_map).astype(
+        work, copy=False)
+    out: np.ndarray = np.empty((h, w, nch), work)
+    contrast = np.empty((h, w, nch), np.float32)
+    for c in range(nch):
+        t = np.exp(ell_safe * work(-beta[c]))  # direct transmission
+        t_b = t if beta_b[c] == beta[c] else np.exp(ell_safe * -beta_b[c])
+        fc = f[..., c]
+        out[..., c] = ill[c] * t * fc + amb[c] * (1.0 - t_b)
+        contrast[..., c] = ill[c] * fc - amb[c]  # the sky emits no glow (layer weights 0)
+    if any_sky:
+        out[sky] = amb  # infinitely far: only the ambient light
+    if np.any(beta > 0) and not np.all(sky):
+        e = ell_map if np.ndim(ell) else float(ell)
+        nodes = _media.layer_nodes(e, layers)
+        glow_op = LayeredGlow(e, (h, w), nodes[:, None] * beta[None, :], nodes, med.q,
+                              med.model, med.pixel_angle, scale, med.glow_limit)
+        out += glow_op.apply(contrast)
+    return out
+
+
+def _medium_constant(f: np.ndarray, med: Any, p: dict[str, Any], scale: int) -> np.ndarray:
+    # Thin layer of constant optical thickness (misty glass) or a lens.
+    h, w, _ = f.shape
+    T = p["thickness"]
+    t = np.exp(-T)
+    glow_op = LayeredGlow(1.0, (h, w), T[None, :], np.array([1.0]), med.q, med.model,
+                          med.pixel_angle, scale,
+                          math.inf if med.kind == "lens" else med.glow_limit)
+    if med.kind == "lens":
+        S = np.array([apsf.glow_weights(float(x), float(med.q))[1] for x in T])
+        wdir = t / (t + S)
+        spread = glow_op.apply(f) / np.where(S > 0, S, 1.0)  # h * f (unit-weight glow)
+        blurred = wdir * f + (1.0 - wdir) * spread
+        glare = med.glare
+        amb = p["ambient"] if p["ambient"] is not None else f.mean(axis=(0, 1))
+        return (1.0 - glare) * blurred + glare * amb
+    amb, ill = p["ambient"], p["illum"]
+    t_b = np.exp(-T)
+    return ill * t * f + amb * (1.0 - t_b) + glow_op.apply(ill * f - amb)

@@ -1,0 +1,288 @@
+"""Weather and night glow: the atmosphere's multiple-scattering spread on a clear image
+(SPEC §4 application 1, thesis §2.3.1)."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+from .. import _validate
+from .._convolution import (
+    CONVOLVE_METHODS,
+    check_image,
+    convolve_array,
+    finish_output,
+    work_dtype,
+)
+from .._errors import VeilError
+
+__all__ = ["glow", "weather", "weather_kernel"]
+
+
+@functools.lru_cache(maxsize=64)
+def _apsf_kernel(T: float, q: float, model: str, pixel_angle: float | None,
+                 pixel_scale: float | None, form: str, energy: float, include_direct: bool,
+                 max_size: int | None) -> np.ndarray:
+    # Kernels depend only on these scalars; building one (pixel-area integration) costs more
+    # than applying it, so repeated calls (frames, depth layers, estimation) reuse it.
+    from .. import apsf
+
+    opts: dict[str, Any] = {"model": model, "form": form, "energy": energy,
+                            "include_direct": include_direct}
+    if pixel_angle is not None:
+        opts["pixel_angle"] = pixel_angle
+    if pixel_scale is not None:
+        opts["pixel_scale"] = pixel_scale
+    if max_size is not None:
+        opts["max_size"] = max_size
+    k = np.asarray(apsf.kernel(T, q, **opts), dtype=np.float64)
+    k.setflags(write=False)
+    return k
+
+
+def weather_kernel(T: float, q: float, *, model: str = "calibrated",
+                   pixel_angle: float | None = None, pixel_scale: float | None = None,
+                   form: str = "radial", energy: float = 0.995, include_direct: bool = True,
+                   max_size: int | None = None) -> np.ndarray:
+    """The image-formation kernel of :func:`weather` (cached :func:`veil.apsf.kernel`).
+
+    ``include_direct=True`` gives ``w δ + (1 − w) h_glow`` with
+    ``w = e^{−T} / (e^{−T} + scattered_fraction(T, q))`` (SPEC §4); ``False`` the glow only.
+    Other arguments as in :func:`veil.apsf.kernel` (``None``: its defaults). The result is
+    read-only (shared by the cache).
+    """
+    T = _validate.check_scalar(T, "T", low=0.0, low_open=True)
+    q = _validate.check_scalar(q, "q", low=0.0, high=1.0, low_open=True, high_open=True)
+    pa = None if pixel_angle is None else _validate.check_scalar(
+        pixel_angle, "pixel_angle", low=0.0, low_open=True)
+    ps = None if pixel_scale is None else _validate.check_scalar(
+        pixel_scale, "pixel_scale", low=0.0, low_open=True)
+    ms = None if max_size is None else _validate.check_int(max_size, "max_size", minimum=1)
+    return _apsf_kernel(T, q, str(model), pa, ps, str(form), float(energy),
+                        bool(include_direct), ms)
+
+
+def weather(
+    image: Any,
+    T: float,
+    q: float,
+    *,
+    model: str = "calibrated",
+    pixel_angle: float | None = None,
+    pixel_scale: float | None = None,
+    form: str = "radial",
+    energy: float = 0.995,
+    max_size: int | None = None,
+    method: str = "auto",
+    precision: str = "auto",
+    channel_axis: int | None = -1,
+    workers: int = -1,
+) -> np.ndarray:
+    """Render weather on a clear image: ``g = f * h_{T,q}`` (thesis §2.3.1, SPEC §4 app. 1).
+
+    The kernel is the energy-conserving image-formation kernel of
+    :func:`veil.apsf.kernel` with ``include_direct=True``: the unscattered part (weight
+    ``e^{−T}``) stays sharp as a delta, the scattered part (``scattered_fraction(T, q)``)
+    spreads as the glow, and the kernel sums to one. There is no ambient light (airlight):
+    this is the thesis's night-vision setting; :func:`medium` adds airlight and depth.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array_like
+        Clear image; uint8 / uint16 / float. The output has the same dtype.
+    T : float
+        Optical thickness ``β d`` (> 0).
+    q : float
+        Henyey–Greenstein forward-scattering parameter in (0, 1).
+    model, pixel_angle, pixel_scale, form, energy, max_size
+        Passed to :func:`veil.apsf.kernel` (``None``: its defaults, e.g.
+        ``apsf.DEFAULT_PIXEL_ANGLE`` radians per pixel).
+    method : {"auto", "direct", "fft", "dct"}
+        As in :func:`convolve`. The APSF kernel is symmetric, so "auto" takes the exact DCT
+        path for large kernels (timings for 1080p RGB in ``docs/weather.md``).
+    precision : {"auto", "single", "double"}
+        ``"auto"``: float32 arithmetic unless the input is float64.
+    channel_axis : int or None
+        Colour axis of a 3-D image (default last).
+    workers : int
+        Threads for :mod:`scipy.fft`.
+
+    Returns
+    -------
+    ndarray
+        The weathered image, same shape and dtype as ``image`` (integers rounded and
+        clipped). With reflect borders the mean brightness is unchanged.
+
+    Raises
+    ------
+    VeilError
+        Bad image, T or q out of range, unknown model or method.
+
+    Notes
+    -----
+    Weak points: the kernel is shift-invariant (one T for the whole frame: a scene at one
+    distance); use :func:`medium` with a depth map otherwise. Saturated pixels of integer
+    images under-represent bright sources, so glow around them is too faint — see
+    :func:`glow` and its ``gain``.
+
+    References
+    ----------
+    S. G. Narasimhan and S. K. Nayar, "Shedding light on the weather", CVPR 2003 (APSF).
+    The thesis, chapter 2, §2.3.1 (simulation of weather conditions).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.zeros((64, 64), np.uint8); img[32, 32] = 255
+    >>> out = weather(img, 2.0, 0.9)
+    >>> out.dtype, out.shape
+    (dtype('uint8'), (64, 64))
+    """
+    dtype = work_dtype(image, precision)
+    arr = check_image(image, channel_axis, dtype=dtype)
+    k = weather_kernel(T, q, model=model, pixel_angle=pixel_angle, pixel_scale=pixel_scale,
+                       form=form, energy=energy, include_direct=True, max_size=max_size)
+    _validate.check_choice(method, "method", CONVOLVE_METHODS)
+    workers = _validate.check_int(workers, "workers")
+    out = convolve_array(arr, k, method=method, mode="reflect",
+                    precision="double" if dtype == np.float64 else "single", workers=workers)
+    return finish_output(out, image, channel_axis)
+
+
+def _light_map(arr: np.ndarray, lights: Any, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return (mask of light pixels (H, W), light intensities shaped like ``arr``)."""
+    h, w = arr.shape[:2]
+    if lights is None:
+        lum = arr if arr.ndim == 2 else (
+            arr[..., :3] @ np.array([0.2125, 0.7154, 0.0721], arr.dtype) if arr.shape[-1] >= 3
+            else arr.mean(axis=-1))
+        peak = float(lum.max())
+        mask = (lum >= threshold * peak) if peak > 0 else np.zeros((h, w), bool)
+        return mask, arr * (mask if arr.ndim == 2 else mask[..., None])
+    pts = np.asarray(lights)
+    if pts.dtype == bool:
+        if pts.shape != (h, w):
+            raise VeilError(f"lights as a mask must have the image's shape {(h, w)}, "
+                            f"got {pts.shape}")
+        return pts, arr * (pts if arr.ndim == 2 else pts[..., None])
+    if pts.ndim == 1 and pts.size in (2, 3):
+        pts = pts[None]
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3) or pts.dtype.kind not in "iuf":
+        raise VeilError("lights must be None, a boolean (H, W) mask, or an (n, 2) / (n, 3) "
+                        f"array of (row, col[, intensity]); got shape {pts.shape}")
+    _validate.check_finite(pts.astype(float), "lights")
+    rows = np.rint(pts[:, 0]).astype(int)
+    cols = np.rint(pts[:, 1]).astype(int)
+    if np.any((rows < 0) | (rows >= h) | (cols < 0) | (cols >= w)):
+        raise VeilError(f"lights positions must lie inside the image (rows 0..{h - 1}, "
+                        f"cols 0..{w - 1})")
+    mask = np.zeros((h, w), bool)
+    mask[rows, cols] = True
+    light = np.zeros_like(arr)
+    if pts.shape[1] == 3:
+        if np.any(pts[:, 2] < 0):
+            raise VeilError("lights intensities (third column) must be >= 0")
+        vals = pts[:, 2].astype(arr.dtype)
+        np.add.at(light, (rows, cols), vals if arr.ndim == 2 else vals[:, None])
+    else:
+        light[mask] = arr[mask]
+    return mask, light
+
+
+def glow(
+    image: Any,
+    T: float,
+    q: float,
+    *,
+    lights: Any = None,
+    threshold: float = 0.95,
+    gain: float = 1.0,
+    model: str = "calibrated",
+    pixel_angle: float | None = None,
+    pixel_scale: float | None = None,
+    form: str = "radial",
+    energy: float = 0.995,
+    max_size: int | None = None,
+    method: str = "auto",
+    precision: str = "auto",
+    channel_axis: int | None = -1,
+    workers: int = -1,
+) -> np.ndarray:
+    """Night glow around light sources (thesis §2.3.1, night vision; SPEC §4 app. 1).
+
+    Only the lights are spread; the rest of the scene is left as it is (at night the lights
+    dominate and there is no ambient light). With ``L`` the light image (the image's values
+    at the light pixels, or the given intensities) and ``M`` the light pixels,
+
+    ``out = image · (1 − M) + (gain · L) * h_{T,q}``,
+
+    with ``h`` the energy-conserving image-formation kernel (direct ``e^{−T}`` part plus
+    glow, see :func:`weather`). Energy: each light's total ``gain · L`` is conserved (spread,
+    not created); with ``gain=1`` the image's total is unchanged up to integer clipping.
+    Use ``gain > 1`` for saturated sources, whose true brightness exceeds their clipped
+    pixels.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array_like
+        Night image; uint8 / uint16 / float, dtype kept.
+    T, q : float
+        Optical thickness (> 0) and forward-scattering parameter in (0, 1).
+    lights : None, (n, 2) or (n, 3) array_like, or (H, W) bool array
+        ``None``: pixels whose luminance (BT.709) is at least ``threshold`` times the image's
+        maximum. ``(row, col)`` positions (rounded to the nearest pixel) take the image's
+        value there; a third column gives the intensity (same units as the float image,
+        all channels). A boolean mask selects light pixels directly.
+    threshold : float
+        In (0, 1]; used when ``lights`` is None.
+    gain : float
+        Multiplier of the lights' intensity (>= 0).
+    model, pixel_angle, pixel_scale, form, energy, max_size, method, precision,
+    channel_axis, workers
+        As in :func:`weather`.
+
+    Returns
+    -------
+    ndarray
+        Same shape and dtype as ``image``.
+
+    Raises
+    ------
+    VeilError
+        Bad image, parameters, or lights outside the image.
+
+    Notes
+    -----
+    Weak points: thresholding finds lights only as the brightest pixels (a bright white
+    wall counts as a light); the glow is computed for a light at one distance (one T).
+
+    References
+    ----------
+    S. G. Narasimhan and S. K. Nayar, "Shedding light on the weather", CVPR 2003.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.full((33, 33), 0.1); img[16, 16] = 1.0
+    >>> out = glow(img, 2.0, 0.9, lights=[(16, 16)])
+    >>> bool(out[16, 20] > 0.1), bool(abs(out.sum() - img.sum()) < 1e-6)
+    (True, True)
+    """
+    dtype = work_dtype(image, precision)
+    arr = check_image(image, channel_axis, dtype=dtype)
+    threshold = _validate.check_scalar(threshold, "threshold", low=0.0, high=1.0,
+                                       low_open=True)
+    gain = _validate.check_scalar(gain, "gain", low=0.0)
+    k = weather_kernel(T, q, model=model, pixel_angle=pixel_angle, pixel_scale=pixel_scale,
+                       form=form, energy=energy, include_direct=True, max_size=max_size)
+    _validate.check_choice(method, "method", CONVOLVE_METHODS)
+    workers = _validate.check_int(workers, "workers")
+    mask, light = _light_map(arr, lights, threshold)
+    m = mask if arr.ndim == 2 else mask[..., None]
+    spread = convolve_array(light * gain, k, method=method, mode="reflect",
+                       precision="double" if dtype == np.float64 else "single",
+                       workers=workers)
+    out = np.where(m, 0.0, arr) + spread
+    return finish_output(out.astype(dtype, copy=False), image, channel_axis)
