@@ -10,9 +10,13 @@
 Medians of several runs; the machine is shared, so the spread is printed too. The markdown
 table replaces the block between the bench-weather markers of docs/weather.md.
 
+With ``--split-error`` it measures instead the error of the split kernel (near part at full
+resolution, far tail on the coarse grid: ``glow_scale="auto"``) against the full-resolution
+kernel (``glow_scale=1``) and writes it between the split-error markers of docs/media.md.
+
 Usage::
 
-    python benchmarks/bench_weather.py [--repeats 7]
+    python benchmarks/bench_weather.py [--repeats 7] [--split-error]
 """
 
 from __future__ import annotations
@@ -33,6 +37,42 @@ from veil.simulate import weathering  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "weather.md"
 START, END = "<!-- bench-weather:start -->", "<!-- bench-weather:end -->"
+MEDIA_DOC = ROOT / "docs" / "media.md"
+SPLIT_START, SPLIT_END = "<!-- split-error:start -->", "<!-- split-error:end -->"
+
+
+def split_error() -> str:
+    """The split kernel against the full-resolution one, default pixel angle (60° lens)."""
+    from skimage import data, transform
+
+    from veil import _grid, apsf, media
+
+    lines = [SPLIT_START,
+             "`simulate.weather` with the default split (`glow_scale=\"auto\"`) against the "
+             "full-resolution kernel (`glow_scale=1`), `skimage.data.astronaut` resized, float64 "
+             "in [0, 1], default pixel angle (60° lens), calibrated model. Written by "
+             "`benchmarks/bench_weather.py --split-error`.", "",
+             "| image | coarse factor | T | q | max error | mean error | 99.9 % quantile |",
+             "|---|---|---|---|---|---|---|"]
+    for shape in ((540, 960), (1080, 1920)):
+        img = transform.resize(data.astronaut(), shape, anti_aliasing=True)
+        pa = media.default_pixel_angle(shape[1])
+        s = _grid.kernel_scale(shape, apsf.GLOW_CONE / pa, apsf.MAX_KERNEL_SIZE)
+        for T, q in ((1.0, 0.8), (2.0, 0.875), (4.0, 0.9), (8.0, 0.95)):
+            a = simulate.weather(img, T, q, precision="double")
+            b = simulate.weather(img, T, q, precision="double", glow_scale=1, max_size=4001)
+            d = np.abs(a - b)
+            lines.append(f"| {shape[1]}×{shape[0]} | {s} | {T:g} | {q:g} | {d.max():.1e} | "
+                         f"{d.mean():.1e} | {np.quantile(d, 0.999):.1e} |")
+            print(lines[-1], flush=True)
+    lines.append(SPLIT_END)
+    block = "\n".join(lines)
+    if MEDIA_DOC.exists():
+        text = MEDIA_DOC.read_text()
+        if SPLIT_START in text and SPLIT_END in text:
+            head, rest = text.split(SPLIT_START, 1)
+            MEDIA_DOC.write_text(f"{head}{block}{rest.split(SPLIT_END, 1)[1]}")
+    return block
 
 
 def timeit(fn, repeats: int) -> tuple[float, float, float]:
@@ -54,7 +94,12 @@ def test_image() -> np.ndarray:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--split-error", action="store_true",
+                    help="measure the split kernel's error instead (docs/media.md)")
     args = ap.parse_args(argv)
+    if args.split_error:
+        print(split_error())
+        return 0
     img = test_image()
     rows = []
     T, q = 2.0, 0.875  # fog
@@ -72,6 +117,18 @@ def main(argv: list[str] | None = None) -> int:
         rows.append((f"veil simulate.weather, fog T=2, {pa:g} rad/px (kernel "
                      f"{k.shape[0]}×{k.shape[1]}, radius {k.shape[0] // 2})", med, lo, hi,
                      f"cold first call {cold * 1e3:.0f} ms"))
+
+    # The default: a 60° lens (0.00055 rad/px at 1920 px), the glow split into a near part
+    # at full resolution and a far tail on the coarse grid.
+    _convolution._SPECTRUM_CACHE.clear()
+    t0 = time.perf_counter()
+    simulate.weather(img, T, q)
+    cold = time.perf_counter() - t0
+    med, lo, hi = timeit(lambda: simulate.weather(img, T, q), args.repeats)
+    rows.append(("veil simulate.weather, fog T=2, default pixel angle (60° lens, "
+                 f"{np.radians(60) / 1920:.5f} rad/px; split kernel, near part full "
+                 "resolution, tail on the coarse grid)", med, lo, hi,
+                 f"cold first call {cold * 1e3:.0f} ms"))
 
     k = simulate.weather_kernel(T, q, pixel_angle=0.005)
     foggy = simulate.weather(img, T, q, pixel_angle=0.005)

@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "media.md"
 IMG = ROOT / "docs" / "img"
 BENCH_START, BENCH_END = "<!-- bench:start -->", "<!-- bench:end -->"
+SPLIT_START, SPLIT_END = "<!-- split-error:start -->", "<!-- split-error:end -->"
 
 
 def _show(ax, im, title):
@@ -190,6 +191,9 @@ def main() -> int:
     bench = (old[old.index(BENCH_START):old.index(BENCH_END) + len(BENCH_END)]
              if BENCH_START in old and BENCH_END in old else
              f"{BENCH_START}\n(run benchmarks/bench_media.py)\n{BENCH_END}")
+    split = (old[old.index(SPLIT_START):old.index(SPLIT_END) + len(SPLIT_END)]
+             if SPLIT_START in old and SPLIT_END in old else
+             f"{SPLIT_START}\n(run benchmarks/bench_weather.py --split-error)\n{SPLIT_END}")
     d = {k: v[0] for k, v in summary.items()}
     known = "depth known"
     margins = [d[(v, 0.0, "restore.medium, " + known)]
@@ -198,7 +202,7 @@ def main() -> int:
                  - d[(v, 0.0, "dark channel prior (He et al.)")] for v in (30.0, 15.0, 8.0)]
     text = PAGE.format(
         gallery="\n".join(gal), restoration="\n".join(rest), layers="\n".join(lay),
-        glow_scale="\n".join(gs), energy="\n".join(en), bench=bench,
+        glow_scale="\n".join(gs), energy="\n".join(en), bench=bench, split=split,
         known_margin=f"{min(margins):.1f}–{max(margins):.1f}",
         unknown_margin=f"{min(margins_u):.1f}–{max(margins_u):.1f}",
         seconds=f"{time.perf_counter() - t0:.0f}",
@@ -276,6 +280,21 @@ motorcycle in fog V = 10 m:
 | glow_scale | max error | mean error |
 |---|---|---|
 {glow_scale}
+
+**Any pixel angle: the split kernel.** The glow of the 40° cone spans 1.33× the image width
+at the default pixel angle (`veil.media.default_pixel_angle`: a 60° lens, `fov / width`), so
+at 1080p its full-resolution kernel would be 2539 pixels wide and at 8K over 10 000.
+`simulate.weather` and `simulate.glow` therefore split it (`veil._convolution.split_kernel`):
+the near part — the cusp and the direct light, up to `4 s` pixels, fading out by `8 s` with a
+raised cosine — stays at full resolution; the far tail is the kernel built on a grid `s` times
+coarser (`veil._grid.kernel_scale`: the coarse-grid rule of `simulate.medium`, coarser where
+the kernel would exceed `apsf.MAX_KERNEL_SIZE`), weighted by one minus the same taper. The two
+are added as DCT eigenvalues of one full-resolution kernel (`split_eigenvalues`: the tail's
+cosine sums by two small matrix products, times the block response), so the image is
+transformed once at full resolution, never resampled, and the kernel sums to exactly 1
+(energy conserved). `glow_scale=1` gives the full-resolution kernel.
+
+{split}
 
 ## Media on bundled images
 

@@ -29,6 +29,7 @@ __all__ = [
     "check_kernel",
     "convolve",
     "convolve_array",
+    "convolve_eigen",
     "dct_eigenvalues",
     "dct_forward",
     "dct_inverse",
@@ -37,6 +38,10 @@ __all__ = [
     "from_channels",
     "is_symmetric",
     "separable_factors",
+    "split_eigenvalues",
+    "split_kernel",
+    "split_lambda",
+    "split_taper",
     "work_dtype",
 ]
 
@@ -441,3 +446,91 @@ def channel_values(value: Any, name: str) -> np.ndarray:
     if arr.dtype == object or arr.dtype.kind not in "biuf":
         raise VeilError(f"{name} must be real numbers, got dtype {arr.dtype}")
     return arr.astype(np.float64).reshape(-1)
+
+
+def split_taper(radius: np.ndarray, inner: float, outer: float) -> np.ndarray:
+    """Raised-cosine weight of the near part: 1 up to ``inner`` pixels, 0 from ``outer``."""
+    x = np.clip((np.asarray(radius, dtype=np.float64) - inner) / (outer - inner), 0.0, 1.0)
+    return 0.5 * (1.0 + np.cos(np.pi * x))
+
+
+def _radii(n: int, spacing: float) -> np.ndarray:
+    r = (np.arange(n) - n // 2) * spacing
+    return np.hypot(r[:, None], r[None, :])
+
+
+def split_kernel(core: np.ndarray, coarse: np.ndarray, scale: int, inner: float,
+                 outer: float) -> tuple[np.ndarray, np.ndarray]:
+    """Split a wide kernel into a near part at full resolution and a far tail on a coarse grid.
+
+    ``core`` is the kernel on the full grid restricted to the disc of radius ``outer`` pixels
+    (any normalization); ``coarse`` the whole kernel on a grid ``scale`` times coarser (pixel
+    integrals over ``scale × scale`` pixels). With the raised-cosine taper ``φ`` of
+    :func:`split_taper` the near part is ``a · core · φ`` and the tail ``coarse · (1 − φ)``;
+    ``a`` gives the near part the energy the coarse kernel puts under ``φ``, so the two sum
+    to ``coarse.sum()``. The cusp stays exact at full resolution; the tail, which varies on
+    scales of ``inner`` pixels and more, is sampled every ``scale`` pixels.
+
+    Returns
+    -------
+    near : ndarray
+        Odd-sized, full resolution, radius ``outer``.
+    far : ndarray
+        Odd-sized, on the coarse grid (offsets ``scale`` pixels apart).
+    """
+    phi_core = split_taper(_radii(core.shape[0], 1.0), inner, outer)
+    if core.shape[1] != core.shape[0] or coarse.shape[1] != coarse.shape[0]:
+        raise VeilError("split_kernel needs square kernels")
+    phi_coarse = split_taper(_radii(coarse.shape[0], float(scale)), inner, outer)
+    near = core * phi_core
+    a = float(np.sum(coarse * phi_coarse)) / float(np.sum(near))
+    return near * a, coarse * (1.0 - phi_coarse)
+
+
+def _block_response(n: int, scale: int, count: int) -> np.ndarray:
+    # Mass spread evenly over `scale` neighbouring pixels: the Dirichlet kernel
+    # sin(pi k s / 2n) / (s sin(pi k / 2n)) on the DCT frequencies k = 0..count-1.
+    k = np.arange(count, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = np.sin(np.pi * k * scale / (2 * n)) / (scale * np.sin(np.pi * k / (2 * n)))
+    d[0] = 1.0
+    return d
+
+
+def split_eigenvalues(near: np.ndarray, far: np.ndarray, scale: int,
+                      shape: tuple[int, int]) -> np.ndarray:
+    """DCT eigenvalues (reflect borders) on ``shape`` of ``near`` plus the coarse tail ``far``.
+
+    ``far``'s taps are ``scale`` pixels apart and stand for their mass spread over the
+    ``scale × scale`` block each covers; its eigenvalues
+    ``Σ_{m,n} far[m, n] cos(π k m s / H) cos(π l n s / W)`` (times the block response) are
+    computed by two small matrix products for the frequencies the coarse taps resolve
+    (``k < H / s``, ``l < W / s``) and are zero above. The result is that of one full-resolution
+    kernel, applied exactly by the DCT path (no resampling of the image).
+    """
+    h, w = shape
+    lam = dct_eigenvalues(near, shape)
+    kh, kw = min(h, -(-h // scale)), min(w, -(-w // scale))
+    offsets = (np.arange(far.shape[0]) - far.shape[0] // 2) * float(scale)
+    ch = np.cos(np.pi * np.arange(kh)[:, None] * offsets[None, :] / h)
+    cw = np.cos(np.pi * np.arange(kw)[:, None] * offsets[None, :] / w)
+    tail = ch @ far @ cw.T
+    tail *= _block_response(h, scale, kh)[:, None] * _block_response(w, scale, kw)[None, :]
+    lam[:kh, :kw] += tail
+    return lam
+
+
+def split_lambda(near: np.ndarray, far: np.ndarray, scale: int, shape: tuple[int, int],
+                 dtype: Any) -> np.ndarray:
+    """Cached :func:`split_eigenvalues` in ``dtype`` (read-only)."""
+    key = ("split", *_kernel_key(near), *_kernel_key(far), int(scale), tuple(shape),
+           np.dtype(dtype).str)
+    return _cached_spectrum(
+        key, lambda: split_eigenvalues(near, far, scale, shape).astype(dtype))
+
+
+def convolve_eigen(arr: np.ndarray, lam: np.ndarray, workers: int) -> np.ndarray:
+    """Apply DCT eigenvalues ``lam`` (H, W) to every channel of a float image (reflect)."""
+    spec = dct_forward(arr.astype(lam.dtype, copy=False), workers)
+    spec *= lam
+    return dct_inverse(spec, arr.ndim, workers)

@@ -10,6 +10,7 @@ they cannot drift apart. Imports only NumPy and ``_validate``.
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,18 @@ def glow_scale(shape: tuple[int, int]) -> int:
     s = 1
     while (shape[0] * shape[1] / (s * s) > GLOW_GRID_PIXELS
            and min(shape) / (2 * s) >= GLOW_GRID_MIN_SIDE):
+        s *= 2
+    return s
+
+
+def kernel_scale(shape: tuple[int, int], radius: float, max_side: int) -> int:
+    """Coarse-grid factor for a kernel of ``radius`` full-resolution pixels.
+
+    :func:`glow_scale`, doubled until the kernel on the coarse grid (``radius / s``) has a side
+    of at most ``max_side`` pixels, so no image size or pixel angle needs an oversized kernel.
+    """
+    s = glow_scale(shape)
+    while 2 * math.ceil(radius / s) + 1 > max_side:
         s *= 2
     return s
 

@@ -32,6 +32,7 @@ from ._validate import check_bool, check_choice, check_scalar
 
 __all__ = [
     "AMBIENT",
+    "DEFAULT_FOV",
     "ILLUMINATION",
     "JERLOV_KD",
     "KINDS",
@@ -42,6 +43,7 @@ __all__ = [
     "Medium",
     "as_medium",
     "atmosphere",
+    "default_pixel_angle",
     "layer_nodes",
     "lens",
     "misty_glass",
@@ -54,6 +56,10 @@ __all__ = [
 RGB_WAVELENGTHS: tuple[float, float, float] = (600e-9, 525e-9, 475e-9)
 
 KINDS = ("atmosphere", "water", "misty_glass", "lens", "custom")
+
+#: Horizontal field of view (radians) assumed when no pixel angle is given: 60°, a typical
+#: normal-to-wide camera lens.
+DEFAULT_FOV: float = math.radians(60.0)
 
 #: Jerlov (1976, Table XXVII) diffuse attenuation K_d in m⁻¹, **reordered to R, G, B**
 #: (600 / 525 / 475 nm); SPEC §5.1 lists them B / G / R.
@@ -158,7 +164,8 @@ class Medium:
     model : str, default "calibrated"
         Kernel model passed to :func:`veil.apsf.kernel`.
     pixel_angle : float or None
-        Angle subtended by one pixel, radians (> 0); ``None``: the APSF module's default.
+        Angle subtended by one pixel, radians (> 0); ``None``: :func:`default_pixel_angle`
+        of the image width (a 60° lens).
     magnification : float, default 1
         Apparent magnification in [1, 2] (a flat underwater port: ≈ 1.33).
     thickness : tuple of float or None
@@ -748,3 +755,33 @@ def layer_nodes(ell: Any, layers: int) -> np.ndarray:
     if layers == 1 or hi - lo <= 1e-9 * max(hi, 1.0):
         return np.array([float(np.median(finite)) if layers == 1 else lo])
     return np.linspace(lo, hi, layers)
+
+
+def default_pixel_angle(width: int, fov: float = DEFAULT_FOV) -> float:
+    """The angle one pixel subtends when none is given: ``fov / width`` (radians per pixel).
+
+    Every renderer and restorer uses it for ``pixel_angle=None``, so the glow covers the same
+    part of the frame whatever the image's resolution (a 60° lens: 0.00055 rad at 1920
+    pixels, 0.0164 rad at 64).
+
+    Parameters
+    ----------
+    width : int
+        Image width in pixels (≥ 1).
+    fov : float, default :data:`DEFAULT_FOV` (60°)
+        Horizontal field of view in radians, in (0, π).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> round(default_pixel_angle(1920), 6)
+    0.000545
+    """
+    from ._validate import check_int
+
+    width = check_int(width, "width", minimum=1)
+    fov = check_scalar(fov, "fov", low=0.0, high=math.pi, low_open=True, high_open=True)
+    return fov / width

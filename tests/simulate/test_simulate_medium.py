@@ -207,3 +207,12 @@ def test_single_scattering_formula_and_sky():
         simulate.single_scattering(img, z, -0.1)
     with pytest.raises(VeilError):
         simulate.single_scattering(img, z[:-1], 0.01)
+
+
+def test_medium_default_pixel_angle_is_fov_over_width():
+    img = np.random.default_rng(11).random((30, 48, 3))
+    depth = np.linspace(5.0, 60.0, 30 * 48).reshape(30, 48)
+    fog = media.preset("fog", visibility=60.0)
+    explicit = fog.replace(pixel_angle=media.default_pixel_angle(48))
+    np.testing.assert_array_equal(simulate.medium(img, fog, depth, layers=3),
+                                  simulate.medium(img, explicit, depth, layers=3))

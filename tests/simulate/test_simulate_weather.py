@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import warnings
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from veil import VeilError, _convolution, simulate
+from veil import VeilError, _convolution, media, simulate
 
 
 def _sym(k: np.ndarray) -> np.ndarray:
@@ -221,3 +222,69 @@ def test_glow_bad_lights():
         simulate.glow(img, 2.0, 0.9, lights=np.zeros((3, 5)), pixel_angle=PA)
     with pytest.raises(VeilError, match="threshold"):
         simulate.glow(img, 2.0, 0.9, threshold=0.0, pixel_angle=PA)
+
+
+# --- the split kernel: near part at full resolution, far tail on the coarse grid ---------
+
+
+def test_split_weather_matches_full_resolution_kernel():
+    # 256x320 > 2^15 pixels: the auto rule splits the glow (coarse factor 2)
+    img = np.random.default_rng(7).random((256, 320, 3))
+    for T, q in ((1.0, 0.8), (4.0, 0.9)):
+        split = simulate.weather(img, T, q, precision="double")
+        full = simulate.weather(img, T, q, precision="double", glow_scale=1)
+        err = np.abs(split - full)
+        assert err.max() < 5e-4 and err.mean() < 1e-4
+        assert abs(split.mean() - img.mean()) < 1e-9  # energy conserved (reflect borders)
+
+
+def test_split_kernel_parts_conserve_energy():
+    from veil import apsf
+
+    pa, s = 0.002, 4
+    coarse = apsf.kernel(2.0, 0.875, pixel_angle=pa * s)
+    core = apsf.kernel(2.0, 0.875, pixel_angle=pa, energy=1.0, cone=8 * s * pa)
+    near, far = _convolution.split_kernel(core, coarse, s, 4 * s, 8 * s)
+    assert near.shape == (16 * s + 1,) * 2
+    assert np.isclose(near.sum() + far.sum(), coarse.sum(), rtol=0, atol=1e-12)
+    lam = _convolution.split_eigenvalues(near, far, s, (64, 96))
+    assert np.isclose(lam[0, 0], 1.0, atol=1e-12)
+
+
+def test_default_pixel_angle_is_a_60_degree_lens():
+    img = np.random.default_rng(8).random((40, 60))
+    assert np.array_equal(simulate.weather(img, 2.0, 0.9),
+                          simulate.weather(img, 2.0, 0.9, pixel_angle=np.radians(60) / 60))
+    assert np.isclose(media.default_pixel_angle(1920), np.radians(60) / 1920)
+    with pytest.raises(VeilError, match="width"):
+        media.default_pixel_angle(0)
+
+
+def test_no_kernel_size_error_up_to_8k():
+    # The plan for an 8K frame (no image needed): the coarse factor keeps every kernel
+    # within apsf's limit, the near part is small.
+    from veil import _grid, apsf
+    from veil.simulate import weathering
+
+    for h, w in ((4320, 7680), (2160, 3840), (1080, 1920), (40, 4000)):
+        pa = media.default_pixel_angle(w)
+        s = _grid.kernel_scale((h, w), apsf.GLOW_CONE / pa, apsf.MAX_KERNEL_SIZE)
+        parts = weathering._split_kernels(2.0, 0.875, "calibrated", 1 / pa, "radial", 0.995,
+                                          s, None)
+        assert parts is not None
+        near, far = parts
+        assert near.shape[0] <= 16 * s + 1 and far.shape[0] <= apsf.MAX_KERNEL_SIZE
+        assert np.isclose(near.sum() + far.sum(), 1.0, atol=1e-12)
+    # a long strip runs end to end (its coarse factor comes from the kernel, not the area)
+    strip = np.random.default_rng(9).random((40, 4000))
+    out = simulate.weather(strip, 2.0, 0.875)
+    assert out.shape == strip.shape and abs(out.mean() - strip.mean()) < 1e-6
+
+
+def test_large_kernel_warns():
+    img = np.random.default_rng(10).random((24, 24))
+    with pytest.warns(UserWarning, match="pixel angle"):
+        simulate.weather(img, 2.0, 0.9, pixel_angle=0.002)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        simulate.weather(img, 2.0, 0.9)  # the default never warns

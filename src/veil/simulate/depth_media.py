@@ -98,7 +98,9 @@ def medium(
         The glow is computed on a grid this many times coarser (block means, kernels at the
         coarse pixel angle) and interpolated back: "auto" keeps images up to 2^15 pixels at
         full resolution and uses 4 for 741×500, 8 for 1080p (measured error in
-        docs/media.md: mean 2e-4, max 2e-3 at 8).
+        docs/media.md: mean 2e-4, max 2e-3 at 8), coarser where the glow kernel would
+        exceed :data:`veil.apsf.MAX_KERNEL_SIZE` on the coarse grid. The pixel angle is the
+        medium's, or :func:`veil.media.default_pixel_angle` of the width (a 60° lens).
     precision : {"auto", "single", "double"}, default "auto"
         Arithmetic of the per-pixel terms: "auto" is float64 up to 2^20 pixels and float32
         above (relative error ~1e-7, twice less memory traffic). The glow is always float32.
@@ -155,7 +157,13 @@ def medium(
     layers = _validate.check_int(layers, "layers", minimum=1)
     _validate.check_choice(precision, "precision", ("auto", "single", "double"))
     p = med.per_channel(nch)
-    scale = _grid.check_glow_scale(glow_scale, (h, w))
+    if glow_scale is None or (isinstance(glow_scale, str) and glow_scale == "auto"):
+        # The coarse-grid rule, coarser still where the kernel would exceed apsf's limit.
+        pa = med.pixel_angle if med.pixel_angle is not None else _media.default_pixel_angle(w)
+        scale = min(_grid.kernel_scale((h, w), apsf.GLOW_CONE / pa, apsf.MAX_KERNEL_SIZE),
+                    max(1, min(h, w)))
+    else:
+        scale = _grid.check_glow_scale(glow_scale, (h, w))
     if med.magnification != 1.0:
         if camera is not None:
             _fx, _fy, cx, cy = check_camera(camera)

@@ -14,14 +14,15 @@ import numpy as np
 
 from .. import _grid
 from .._convolution import dct_eigenvalues
-from .weathering import weather_kernel
+from ..media import default_pixel_angle
+from .weathering import warn_large_kernel, weather_kernel
 
 __all__ = ["LayeredGlow", "glow_eigenvalues"]
 
 
 @functools.lru_cache(maxsize=48)
 def glow_eigenvalues(T: float, q: float, model: str, pixel_angle: float | None,
-                shape: tuple[int, int], include_direct: bool = False) -> np.ndarray:
+                     shape: tuple[int, int], include_direct: bool = False) -> np.ndarray:
     """DCT-domain eigenvalues (float32, read-only) of the glow kernel h_{T,q} on ``shape``."""
     k = weather_kernel(T, q, model=model, pixel_angle=pixel_angle,
                        include_direct=include_direct)
@@ -30,14 +31,14 @@ def glow_eigenvalues(T: float, q: float, model: str, pixel_angle: float | None,
     return lam
 
 
-
 class LayeredGlow:
-    """The layered glow operator ``G x = Σ_k S_k · h_k * (W_k x)`` of :func:`medium`.
+    """The layered glow operator ``G x = Σ_k S_k · h_k * (W_k x)`` of :func:`veil.simulate.medium`.
 
     Layers are distances ``nodes`` (m); per channel the optical thickness of layer k is
     ``T_kc = beta_c · nodes[k]`` (or the medium's constant thickness), ``S_kc`` the scattered
     fraction and ``h_kc`` the glow kernel of :func:`veil.apsf.kernel` at the coarse grid's
-    pixel angle ``scale · pixel_angle``. ``W_k`` are hat functions in ℓ (each pixel split
+    pixel angle ``scale · pixel_angle`` (``None``: :func:`veil.media.default_pixel_angle` of
+    the image width). ``W_k`` are hat functions in ℓ (each pixel split
     linearly between its two neighbouring layers); the masked images are block-averaged onto
     the coarse grid in one pass (``np.bincount``), transformed together by one DCT-II per
     channel, weighted by the kernels' DCT eigenvalues, summed over layers and transformed
@@ -53,7 +54,8 @@ class LayeredGlow:
         self.shape, self.nodes, self.scale = shape, nodes, scale
         hc, wc = -(-h // scale), -(-w // scale)
         self.coarse = (hc, wc)
-        pa = apsf.DEFAULT_PIXEL_ANGLE if pixel_angle is None else pixel_angle
+        pa = default_pixel_angle(w) if pixel_angle is None else pixel_angle
+        warn_large_kernel(2 * math.ceil(apsf.GLOW_CONE / pa) + 1, shape)
         K = T_nodes.shape[0]
         self.T = T_nodes  # (K, C)
         self.S = np.zeros_like(T_nodes)

@@ -4,21 +4,25 @@
 from __future__ import annotations
 
 import functools
+import warnings
 from typing import Any
 
 import numpy as np
 
-from .. import _validate
+from .. import _grid, _validate
 from .._convolution import (
     CONVOLVE_METHODS,
     check_image,
     convolve_array,
+    convolve_eigen,
     finish_output,
+    split_kernel,
+    split_lambda,
     work_dtype,
 )
 from .._errors import VeilError
 
-__all__ = ["glow", "weather", "weather_kernel"]
+__all__ = ["glow", "warn_large_kernel", "weather", "weather_kernel"]
 
 
 @functools.lru_cache(maxsize=64)
@@ -64,6 +68,122 @@ def weather_kernel(T: float, q: float, *, model: str = "calibrated",
                         bool(include_direct), ms)
 
 
+#: The near part of a split kernel is exact at full resolution up to ``SPLIT_INNER · s`` pixels
+#: and fades out by ``SPLIT_OUTER · s`` (``s`` the coarse-grid factor); beyond, the glow is
+#: sampled every ``s`` pixels (the error against the full-resolution kernel is in
+#: docs/media.md).
+SPLIT_INNER: int = 4
+SPLIT_OUTER: int = 8
+
+#: A kernel more than this many times the image's larger side draws a warning: its glow
+#: spreads far beyond the frame (usually a pixel angle too small for the image).
+LARGE_KERNEL_RATIO: float = 8.0
+
+
+@functools.lru_cache(maxsize=32)
+def _split_kernels(T: float, q: float, model: str, pixels_per_unit: float, form: str,
+                   energy: float, scale: int, max_size: int | None
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Near (full resolution) and far (coarse) parts of the image-formation kernel.
+
+    None when the kernel fits within the near part anyway (the full kernel is small).
+    """
+    from .. import apsf
+
+    coarse = _apsf_kernel(T, q, model, None, pixels_per_unit / scale, form, energy, False,
+                          max_size)
+    inner, outer = SPLIT_INNER * scale, SPLIT_OUTER * scale
+    if (coarse.shape[0] // 2) * scale <= outer:
+        return None
+    core = np.asarray(apsf.kernel(T, q, model=model, pixel_scale=pixels_per_unit, form=form,
+                                  energy=1.0, include_direct=False,
+                                  cone=outer / pixels_per_unit), dtype=np.float64)
+    near, far = split_kernel(core, coarse, scale, inner, outer)
+    # The direct (unscattered) weight w of apsf.kernel(include_direct=True), read off the
+    # coarse kernels so the rule stays apsf's: centre = w + (1 - w) * glow centre.
+    with_direct = _apsf_kernel(T, q, model, None, pixels_per_unit / scale, form, energy, True,
+                               max_size)
+    c = coarse.shape[0] // 2
+    g0 = float(coarse[c, c])
+    w = (float(with_direct[c, c]) - g0) / (1.0 - g0)
+    near = (1.0 - w) * near
+    near[near.shape[0] // 2, near.shape[1] // 2] += w
+    far = (1.0 - w) * far
+    for part in (near, far):
+        part.setflags(write=False)
+    return near, far
+
+
+def _pixels_per_unit(model: str, pixel_angle: float | None, pixel_scale: float | None,
+                     width: int) -> tuple[float | None, float | None]:
+    """``(pixel_angle, pixel_scale)`` with the camera-aware default filled in."""
+    if pixel_scale is not None or model == "thesis":
+        return pixel_angle, pixel_scale
+    if pixel_angle is None:
+        from ..media import default_pixel_angle
+
+        pixel_angle = default_pixel_angle(width)
+    return pixel_angle, None
+
+
+def warn_large_kernel(side: int, shape: tuple[int, ...]) -> None:
+    """``UserWarning`` when a kernel side exceeds :data:`LARGE_KERNEL_RATIO` × the image."""
+    big = max(shape[0], shape[1])
+    if side > LARGE_KERNEL_RATIO * big:
+        warnings.warn(f"the glow kernel is {side} pixels wide, {side / big:.0f}× the image "
+                      f"({shape[1]}×{shape[0]}): its light spreads far beyond the frame. The "
+                      "pixel angle is probably too small for this image; the default "
+                      "(pixel_angle=None) is veil.media.default_pixel_angle(width), a 60° lens",
+                      UserWarning, stacklevel=4)
+
+
+def _weather_operator(T: float, q: float, shape: tuple[int, ...], dtype: type, *, model: str,
+                      pixel_angle: float | None, pixel_scale: float | None, form: str,
+                      energy: float, max_size: int | None, method: str,
+                      glow_scale: int | str) -> tuple[str, np.ndarray]:
+    """``("kernel", k)`` for a full-resolution kernel or ``("eigen", λ)`` for a split one."""
+    from .. import apsf
+
+    _validate.check_choice(method, "method", CONVOLVE_METHODS)
+    auto = glow_scale is None or (isinstance(glow_scale, str) and glow_scale == "auto")
+    fixed = None if auto else _validate.check_int(glow_scale, "glow_scale", minimum=1)
+    pa, ps = _pixels_per_unit(str(model), pixel_angle, pixel_scale, shape[1])
+    if str(model) == "thesis" or method in ("direct", "fft") or fixed == 1:
+        k = weather_kernel(T, q, model=model, pixel_angle=pa, pixel_scale=ps, form=form,
+                           energy=energy, include_direct=True, max_size=max_size)
+        warn_large_kernel(k.shape[0], shape)
+        return "kernel", k
+    T = _validate.check_scalar(T, "T", low=0.0, low_open=True)
+    q = _validate.check_scalar(q, "q", low=0.0, high=1.0, low_open=True, high_open=True)
+    unit = _validate.check_scalar(ps, "pixel_scale", low=0.0, low_open=True) if ps is not None \
+        else 1.0 / _validate.check_scalar(pa, "pixel_angle", low=0.0, low_open=True)
+    limit = max_size if max_size is not None else apsf.MAX_KERNEL_SIZE
+    limit = _validate.check_int(limit, "max_size", minimum=1)
+    radius = apsf.GLOW_CONE * unit  # the widest the angular kernels get, in pixels
+    scale = _grid.kernel_scale((shape[0], shape[1]), radius, limit) if fixed is None else fixed
+    parts = None if scale == 1 else _split_kernels(
+        T, q, str(model), float(unit), str(form), float(energy), scale,
+        None if max_size is None else limit)
+    if parts is None:
+        k = weather_kernel(T, q, model=model, pixel_angle=pa, pixel_scale=ps, form=form,
+                           energy=energy, include_direct=True, max_size=max_size)
+        warn_large_kernel(k.shape[0], shape)
+        return "kernel", k
+    near, far = parts
+    warn_large_kernel(far.shape[0] * scale, shape)
+    return "eigen", split_lambda(near, far, scale, (shape[0], shape[1]), dtype)
+
+
+def _apply_operator(arr: np.ndarray, op: tuple[str, np.ndarray], method: str, dtype: type,
+                    workers: int) -> np.ndarray:
+    kind, value = op
+    if kind == "eigen":
+        return convolve_eigen(arr, value, workers)
+    return convolve_array(arr, value, method=method, mode="reflect",
+                          precision="double" if dtype == np.float64 else "single",
+                          workers=workers)
+
+
 def weather(
     image: Any,
     T: float,
@@ -75,6 +195,7 @@ def weather(
     form: str = "radial",
     energy: float = 0.995,
     max_size: int | None = None,
+    glow_scale: int | str = "auto",
     method: str = "auto",
     precision: str = "auto",
     channel_axis: int | None = -1,
@@ -96,12 +217,24 @@ def weather(
         Optical thickness ``β d`` (> 0).
     q : float
         Henyey–Greenstein forward-scattering parameter in (0, 1).
-    model, pixel_angle, pixel_scale, form, energy, max_size
-        Passed to :func:`veil.apsf.kernel` (``None``: its defaults, e.g.
-        ``apsf.DEFAULT_PIXEL_ANGLE`` radians per pixel).
+    model, pixel_scale, form, energy, max_size
+        Passed to :func:`veil.apsf.kernel` (``None``: its defaults).
+    pixel_angle : float, optional
+        Radians per pixel. ``None`` (and no ``pixel_scale``):
+        :func:`veil.media.default_pixel_angle` of the image width, a 60° lens. A kernel more
+        than :data:`LARGE_KERNEL_RATIO` times the image's larger side draws a ``UserWarning``.
+    glow_scale : int or "auto", default "auto"
+        The glow beyond ``SPLIT_INNER · s`` pixels is sampled on a grid ``s`` times coarser
+        (the near part, with the cusp and the direct light, stays at full resolution; see
+        :func:`veil._convolution.split_kernel`), and the two parts are applied together as
+        one full-resolution kernel in the DCT domain. "auto": the coarse-grid rule of
+        :func:`veil.simulate.medium` (1 up to 2^15 pixels, 8 for 1080p), coarser where the
+        kernel would otherwise exceed ``max_size``, so any image size and pixel angle works.
+        ``1``: the full-resolution kernel. The measured difference is in ``docs/media.md``.
     method : {"auto", "direct", "fft", "dct"}
         As in :func:`convolve`. The APSF kernel is symmetric, so "auto" takes the exact DCT
-        path for large kernels (timings for 1080p RGB in ``docs/weather.md``).
+        path for large kernels (timings for 1080p RGB in ``docs/weather.md``); "direct" and
+        "fft" use the full-resolution kernel.
     precision : {"auto", "single", "double"}
         ``"auto"``: float32 arithmetic unless the input is float64.
     channel_axis : int or None
@@ -123,8 +256,8 @@ def weather(
     Notes
     -----
     Weak points: the kernel is shift-invariant (one T for the whole frame: a scene at one
-    distance); use :func:`medium` with a depth map otherwise. Saturated pixels of integer
-    images under-represent bright sources, so glow around them is too faint — see
+    distance); use :func:`veil.simulate.medium` with a depth map otherwise. Saturated pixels
+    of integer images under-represent bright sources, so glow around them is too faint — see
     :func:`glow` and its ``gain``.
 
     References
@@ -142,12 +275,11 @@ def weather(
     """
     dtype = work_dtype(image, precision)
     arr = check_image(image, channel_axis, dtype=dtype)
-    k = weather_kernel(T, q, model=model, pixel_angle=pixel_angle, pixel_scale=pixel_scale,
-                       form=form, energy=energy, include_direct=True, max_size=max_size)
-    _validate.check_choice(method, "method", CONVOLVE_METHODS)
+    op = _weather_operator(T, q, arr.shape, dtype, model=model, pixel_angle=pixel_angle,
+                           pixel_scale=pixel_scale, form=form, energy=energy,
+                           max_size=max_size, method=method, glow_scale=glow_scale)
     workers = _validate.check_int(workers, "workers")
-    out = convolve_array(arr, k, method=method, mode="reflect",
-                    precision="double" if dtype == np.float64 else "single", workers=workers)
+    out = _apply_operator(arr, op, method, dtype, workers)
     return finish_output(out, image, channel_axis)
 
 
@@ -205,6 +337,7 @@ def glow(
     form: str = "radial",
     energy: float = 0.995,
     max_size: int | None = None,
+    glow_scale: int | str = "auto",
     method: str = "auto",
     precision: str = "auto",
     channel_axis: int | None = -1,
@@ -239,7 +372,7 @@ def glow(
         In (0, 1]; used when ``lights`` is None.
     gain : float
         Multiplier of the lights' intensity (>= 0).
-    model, pixel_angle, pixel_scale, form, energy, max_size, method, precision,
+    model, pixel_angle, pixel_scale, form, energy, max_size, glow_scale, method, precision,
     channel_axis, workers
         As in :func:`weather`.
 
@@ -275,14 +408,12 @@ def glow(
     threshold = _validate.check_scalar(threshold, "threshold", low=0.0, high=1.0,
                                        low_open=True)
     gain = _validate.check_scalar(gain, "gain", low=0.0)
-    k = weather_kernel(T, q, model=model, pixel_angle=pixel_angle, pixel_scale=pixel_scale,
-                       form=form, energy=energy, include_direct=True, max_size=max_size)
-    _validate.check_choice(method, "method", CONVOLVE_METHODS)
+    op = _weather_operator(T, q, arr.shape, dtype, model=model, pixel_angle=pixel_angle,
+                           pixel_scale=pixel_scale, form=form, energy=energy,
+                           max_size=max_size, method=method, glow_scale=glow_scale)
     workers = _validate.check_int(workers, "workers")
     mask, light = _light_map(arr, lights, threshold)
     m = mask if arr.ndim == 2 else mask[..., None]
-    spread = convolve_array(light * gain, k, method=method, mode="reflect",
-                       precision="double" if dtype == np.float64 else "single",
-                       workers=workers)
+    spread = _apply_operator(light * gain, op, method, dtype, workers)
     out = np.where(m, 0.0, arr) + spread
     return finish_output(out.astype(dtype, copy=False), image, channel_axis)
