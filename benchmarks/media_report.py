@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "media.md"
 IMG = ROOT / "docs" / "img"
 BENCH_START, BENCH_END = "<!-- bench:start -->", "<!-- bench:end -->"
+SPLIT_START, SPLIT_END = "<!-- split-error:start -->", "<!-- split-error:end -->"
 
 
 def _show(ax, im, title):
@@ -132,7 +133,7 @@ def restoration() -> tuple[list[str], dict]:
 
 
 def layer_error() -> list[str]:
-    # the per-pixel scatter reference of tests/test_simulate_medium.py, on 40x40
+    # the per-pixel scatter reference of tests/simulate/test_simulate_medium.py, on 40x40
     rng = np.random.default_rng(7)
     img = rng.random((40, 40, 3))
     z = np.repeat(np.linspace(5.0, 40.0, 20), 2)[:, None] * np.ones((1, 40))
@@ -143,8 +144,8 @@ def layer_error() -> list[str]:
     glow = np.zeros_like(img)
     for v in np.unique(z):
         T = float(beta[0] * v)
-        S = min(simulate._energy_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
-        Tk, qk = simulate._kernel_Tq(T, med.q)
+        S = min(apsf.glow_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
+        Tk, qk = apsf.glow_shape_point(T, med.q)
         k = apsf.kernel(Tk, qk, pixel_angle=med.pixel_angle)
         glow += S * simulate.convolve(np.where((z == v)[..., None], ill * img - amb, 0.0), k,
                                       method="fft", precision="double")
@@ -172,7 +173,7 @@ def glow_scale_error() -> list[str]:
 def energy_table() -> list[str]:
     rows = []
     for T in (0.25, 0.5, 1.0, 2.0, 4.0, 8.0):
-        t, S = simulate._energy_weights(T, 0.875)
+        t, S = apsf.glow_weights(T, 0.875)
         rows.append(f"| {T:g} | {t:.3f} | {S:.3f} | {min(S, 1.4 * t):.3f} | "
                     f"{(t + min(S, 1.4 * t)) / t:.2f} |")
     return rows
@@ -190,6 +191,9 @@ def main() -> int:
     bench = (old[old.index(BENCH_START):old.index(BENCH_END) + len(BENCH_END)]
              if BENCH_START in old and BENCH_END in old else
              f"{BENCH_START}\n(run benchmarks/bench_media.py)\n{BENCH_END}")
+    split = (old[old.index(SPLIT_START):old.index(SPLIT_END) + len(SPLIT_END)]
+             if SPLIT_START in old and SPLIT_END in old else
+             f"{SPLIT_START}\n(run benchmarks/bench_weather.py --split-error)\n{SPLIT_END}")
     d = {k: v[0] for k, v in summary.items()}
     known = "depth known"
     margins = [d[(v, 0.0, "restore.medium, " + known)]
@@ -198,7 +202,7 @@ def main() -> int:
                  - d[(v, 0.0, "dark channel prior (He et al.)")] for v in (30.0, 15.0, 8.0)]
     text = PAGE.format(
         gallery="\n".join(gal), restoration="\n".join(rest), layers="\n".join(lay),
-        glow_scale="\n".join(gs), energy="\n".join(en), bench=bench,
+        glow_scale="\n".join(gs), energy="\n".join(en), bench=bench, split=split,
         known_margin=f"{min(margins):.1f}–{max(margins):.1f}",
         unknown_margin=f"{min(margins_u):.1f}–{max(margins_u):.1f}",
         seconds=f"{time.perf_counter() - t0:.0f}",
@@ -276,6 +280,21 @@ motorcycle in fog V = 10 m:
 | glow_scale | max error | mean error |
 |---|---|---|
 {glow_scale}
+
+**Any pixel angle: the split kernel.** The glow of the 40° cone spans 1.33× the image width
+at the default pixel angle (`veil.media.default_pixel_angle`: a 60° lens, `fov / width`), so
+at 1080p its full-resolution kernel would be 2539 pixels wide and at 8K over 10 000.
+`simulate.weather` and `simulate.glow` therefore split it (`veil._convolution.split_kernel`):
+the near part — the cusp and the direct light, up to `4 s` pixels, fading out by `8 s` with a
+raised cosine — stays at full resolution; the far tail is the kernel built on a grid `s` times
+coarser (`veil._grid.kernel_scale`: the coarse-grid rule of `simulate.medium`, coarser where
+the kernel would exceed `apsf.MAX_KERNEL_SIZE`), weighted by one minus the same taper. The two
+are added as DCT eigenvalues of one full-resolution kernel (`split_eigenvalues`: the tail's
+cosine sums by two small matrix products, times the block response), so the image is
+transformed once at full resolution, never resampled, and the kernel sums to exactly 1
+(energy conserved). `glow_scale=1` gives the full-resolution kernel.
+
+{split}
 
 ## Media on bundled images
 

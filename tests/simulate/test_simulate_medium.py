@@ -85,8 +85,8 @@ def _reference(img, z, med):
     glow = np.zeros_like(img)
     for v in np.unique(z):
         T = float(beta[0] * v)  # grey medium: one kernel per distance
-        S = min(simulate._energy_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
-        Tk, qk = simulate._kernel_Tq(T, med.q)
+        S = min(apsf.glow_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
+        Tk, qk = apsf.glow_shape_point(T, med.q)
         k = apsf.kernel(Tk, qk, pixel_angle=med.pixel_angle)
         glow += S * simulate.convolve(np.where((z == v)[..., None], c, 0.0), k,
                                       method="fft", precision="double")
@@ -207,3 +207,12 @@ def test_single_scattering_formula_and_sky():
         simulate.single_scattering(img, z, -0.1)
     with pytest.raises(VeilError):
         simulate.single_scattering(img, z[:-1], 0.01)
+
+
+def test_medium_default_pixel_angle_is_fov_over_width():
+    img = np.random.default_rng(11).random((30, 48, 3))
+    depth = np.linspace(5.0, 60.0, 30 * 48).reshape(30, 48)
+    fog = media.preset("fog", visibility=60.0)
+    explicit = fog.replace(pixel_angle=media.default_pixel_angle(48))
+    np.testing.assert_array_equal(simulate.medium(img, fog, depth, layers=3),
+                                  simulate.medium(img, explicit, depth, layers=3))
