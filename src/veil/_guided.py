@@ -2,7 +2,7 @@
 
 No maintained guided filter is among veil's dependencies (``cv2.ximgproc`` ships only with
 opencv-contrib, which is not installed), so this is a small implementation on
-:func:`scipy.ndimage.uniform_filter`, cross-checked in ``tests/test_restore_medium.py``.
+:func:`scipy.ndimage.uniform_filter`, cross-checked in ``tests/restore/test_restore_medium.py``.
 
 References
 ----------

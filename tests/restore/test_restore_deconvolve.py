@@ -7,6 +7,7 @@ import pytest
 from skimage import data, metrics, restoration, transform
 
 from veil import VeilError, restore, simulate
+from veil.restore.deconvolution import _richardson_lucy
 
 PA = 0.02
 
@@ -73,7 +74,7 @@ def test_richardson_lucy_stops_at_noise_level(scene):
     k = _gauss_kernel()
     rng = np.random.default_rng(1)
     g = simulate.convolve(scene, k) + rng.normal(0, 0.02, scene.shape)
-    _, iters = restore._richardson_lucy(np.clip(g, 0, None), k, 200, 0.02,
+    _, iters = _richardson_lucy(np.clip(g, 0, None), k, 200, 0.02,
                                         np.dtype(np.float64), -1)
     assert 0 < iters < 200
 

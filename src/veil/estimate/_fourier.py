@@ -1,0 +1,389 @@
+"""The Fourier (DCT band) estimator of :func:`veil.estimate.from_pair` (private).
+
+In the DCT basis (reflect borders, symmetric kernels) ``G_i = λ_i F`` exactly, so the scene
+cancels in the band statistics of the pair; the fit is weighted by the statistics' noise
+covariance (:class:`_BandModel`) and started from a grid of kernel pairs.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..simulate import _check_kernel, _dct_forward, _is_symmetric, dct_eigenvalues
+from ._fitting import PARAMETER_SCALE, FitResult, uncertainty
+
+#: Fits from this many grid starts in distinct basins (see :func:`fit_fourier`).
+_STARTS = 3
+
+_BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, int]] = {}
+
+
+def _bands(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, int]:
+    """Radial bands of DCT frequency ``ρ = hypot(k/H, l/W)`` (label 0: DC, dropped).
+
+    One DCT index wide at low frequencies, where the kernels' eigenvalues change fastest,
+    2 % of ρ wide above: 110–230 bands for 128–1024 px, so the fit works on a few hundred
+    band statistics instead of every coefficient.
+    """
+    hit = _BAND_CACHE.get(shape)
+    if hit is not None:
+        return hit
+    h, w = shape
+    rho = np.hypot(np.arange(h)[:, None] / h, np.arange(w)[None, :] / w).ravel()
+    d = 1.0 / max(h, w)
+    edges = [0.5 * d]
+    top = float(rho.max())
+    while edges[-1] <= top:
+        edges.append(edges[-1] + max(d, 0.02 * edges[-1]))
+    raw = np.searchsorted(np.asarray(edges), rho, side="right")  # 0 only for DC
+    counts = np.bincount(raw, minlength=len(edges) + 1)
+    used = np.flatnonzero(counts[1:]) + 1
+    remap = np.zeros(len(edges) + 1, dtype=np.intp)
+    remap[used] = np.arange(1, used.size + 1)
+    labels = remap[raw]
+    out = (labels, counts[used].astype(np.float64), int(used.size))
+    if len(_BAND_CACHE) > 8:
+        _BAND_CACHE.clear()
+    _BAND_CACHE[shape] = out
+    return out
+
+
+_COS_CACHE: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
+
+
+def _cos_matrix(n: int, r: int) -> np.ndarray:
+    # C[k, m] = c_m cos(π k m / n), c_0 = 1, c_m = 2 (offsets ±m of a symmetric kernel)
+    hit = _COS_CACHE.get((n, r))
+    if hit is None:
+        c = np.cos(np.pi * np.outer(np.arange(n), np.arange(r + 1)) / n)
+        c[:, 1:] *= 2.0
+        hit = _COS_CACHE[(n, r)] = c
+        while len(_COS_CACHE) > 8:
+            _COS_CACHE.popitem(last=False)
+    return hit
+
+
+def _eigenvalues(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """:func:`veil.simulate.dct_eigenvalues` as two small matrix products.
+
+    ``λ[k, l] = Σ h[m, n] cos(π k m / H) cos(π l n / W)`` over the kernel's quadrant (exact
+    for any kernel size: the cosines are 2H-periodic); for kernels much smaller than the
+    image this is several times cheaper than the DCT-I of the folded kernel.
+    """
+    k = _check_kernel(kernel)
+    rh, rw = k.shape[0] // 2, k.shape[1] // 2
+    h, w = shape
+    if not _is_symmetric(k) or 4 * (rh + rw) > h + w:
+        return dct_eigenvalues(k, shape)  # validates, or folds a kernel as wide as the image
+    quad = k[rh:, rw:]
+    return (_cos_matrix(h, rh) @ quad) @ _cos_matrix(w, rw).T
+
+
+class _BandModel:
+    """Second-moment model of the band statistics of a pair (the weighted fit's data).
+
+    Per DCT coefficient ``G_i = λ_i F + n_i`` with white noise of variance ``v_i``. In a band
+    ``b`` (``n_b`` coefficients) the observed means ``m11, m22, m12`` of ``G1², G2², G1 G2``
+    give, with ``ρ = λ1 / λ2`` (band means of the eigenvalues), the scene-free statistics
+    ``d1 = m11 − ρ m12`` and ``d2 = m22 − m12 / ρ`` whose expectation is ``(v1, v2)`` in every
+    band. Their 2×2 covariance given F (derived from Gaussian noise moments) is
+    ``Var d1 = ((λ1² s + v1)(v1 + ρ² v2) + v1²) / n_b``,
+    ``Var d2 = ((λ2² s + v2)(v2 + v1 / ρ²) + v2²) / n_b``,
+    ``Cov = (v1 v2 − λ1 λ2 s (v1 / ρ + ρ v2)) / n_b``, ``s`` the scene power ``m12 / (λ1 λ2)``.
+    The noise variances are intercepts, solved in closed form for every trial kernel pair
+    (variable projection), so they need no separate estimate; the weights are refreshed
+    between rounds (iteratively reweighted least squares).
+    """
+
+    def __init__(self, g1: np.ndarray, g2: np.ndarray, shape: tuple[int, int],
+                 v_floor: float, noise: tuple[float, float] | None) -> None:
+        self.labels, counts, self.nb = _bands(shape)
+        nc = g1.shape[0]
+        self.counts = counts  # coefficients per band per channel (for eigenvalue means)
+        self.n = counts * nc
+        lab = self.labels
+
+        def band(x: np.ndarray) -> np.ndarray:
+            return np.bincount(lab, weights=x, minlength=self.nb + 1)[1:] / self.n
+
+        p11, p22 = (g1 * g1).sum(axis=0), (g2 * g2).sum(axis=0)
+        self.m11, self.m22 = band(p11), band(p22)
+        p12 = (g1 * g2).sum(axis=0)
+        self.m12 = band(p12)
+        self.p12 = p12
+        self._band = band
+        self.v_floor = v_floor
+        h, w = shape
+        rho = np.hypot(np.arange(h)[:, None] / h, np.arange(w)[None, :] / w).ravel()
+        low = np.flatnonzero((rho < 16.0 / max(h, w)) & (rho > 0))
+        rest = np.flatnonzero(rho >= 16.0 / max(h, w))
+        self.subset = np.concatenate([low, rest[:: max(1, rest.size // 6000)]])
+        self.fixed = None if noise is None else np.array(noise, dtype=np.float64)
+
+    def hf_intercept(self, mii: np.ndarray) -> float:
+        """Noise variance from the top half of the bands: ``m_ii = slope · m12 + v_i``.
+
+        There the glow has faded and ``λ1/λ2`` is nearly the flat direct-weight ratio, so the
+        scene's power enters both through ``m12``; the intercept is the noise (a start only).
+        """
+        top = slice(self.nb // 2, None)
+        x, y, wt = self.m12[top], mii[top], np.sqrt(self.n[top])
+        if x.size < 3:
+            return float("inf")
+        A = np.stack([x, np.ones_like(x)], axis=1) * wt[:, None]
+        coef = np.linalg.lstsq(A, y * wt, rcond=None)[0]
+        return float(coef[1]) if coef[1] > 0 else float("inf")
+
+    def lam(self, full: np.ndarray) -> np.ndarray:
+        return np.bincount(self.labels, weights=full.ravel(),
+                           minlength=self.nb + 1)[1:] / self.counts
+
+    def weights(self, l1: np.ndarray, l2: np.ndarray, v: np.ndarray,
+                full: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
+        v1, v2 = max(v[0], self.v_floor), max(v[1], self.v_floor)
+        if full is None:
+            rho = l1 / l2
+            s = np.maximum(self.m12 / (l1 * l2), 0.0)
+            c11 = (l1 * l1 * s + v1) * (v1 + rho * rho * v2) + v1 * v1
+            c22 = (l2 * l2 * s + v2) * (v2 + v1 / (rho * rho)) + v2 * v2
+            c12 = v1 * v2 - l1 * l2 * s * (v1 / rho + rho * v2)
+        else:
+            # Per coefficient with its own λ1, λ2: the band's covariance keeps the spread of
+            # the ratio inside the band (it is far from rank one at low frequency).
+            # The scene power enters per band (F² ≈ m12 / (λ1 λ2) of the band), not per
+            # coefficient: weights built from each coefficient's own G² follow the noise of
+            # the statistics they weight, which biased T and q low at 30 dB (measured).
+            rk = full[0] / full[1]
+            band = self._band
+            sk = np.concatenate([[0.0], np.maximum(self.m12 / (l1 * l2), 0.0)])[self.labels]
+            k1, k2 = full[0], full[1]
+            c11 = band((k1 * k1 * sk + v1) * (v1 + rk * rk * v2)) + v1 * v1
+            c22 = band((k2 * k2 * sk + v2) * (v2 + v1 / (rk * rk))) + v2 * v2
+            c12 = v1 * v2 - band(k1 * k2 * sk * (v1 / rk + rk * v2))
+            c11 = np.maximum(c11, v1 * v1)
+            c22 = np.maximum(c22, v2 * v2)
+        det = np.maximum(c11 * c22 - c12 * c12, 1e-12 * c11 * c22)
+        # W = n C^-1, as (a, b, c) of [[a, b], [b, c]]
+        return self.n * c22 / det, -self.n * c12 / det, self.n * c11 / det
+
+    def resid(self, l1: np.ndarray, l2: np.ndarray, w: tuple[np.ndarray, ...],
+              full: tuple[np.ndarray, np.ndarray] | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+        if full is None:  # band-mean eigenvalues (quick, for ranking grid starts)
+            rho = l1 / l2
+            d1 = self.m11 - rho * self.m12
+            d2 = self.m22 - self.m12 / rho
+        else:  # every coefficient's own ratio: exact, whatever the width of the bands
+            rk = full[0] / full[1]
+            d1 = self.m11 - self._band(rk * self.p12)
+            d2 = self.m22 - self._band(self.p12 / rk)
+        a, b, c = w
+        if self.fixed is not None:
+            v = self.fixed
+        else:  # weighted least-squares intercepts, (Σ W) v = Σ W d
+            sa, sb, sc = a.sum(), b.sum(), c.sum()
+            r1, r2 = (a * d1 + b * d2).sum(), (b * d1 + c * d2).sum()
+            det = sa * sc - sb * sb
+            v = np.array([(sc * r1 - sb * r2) / det, (sa * r2 - sb * r1) / det])
+            v = np.maximum(v, self.v_floor)
+        e1, e2 = d1 - v[0], d2 - v[1]
+        ra = np.sqrt(a)
+        out = np.concatenate([ra * e1 + (b / ra) * e2,
+                              np.sqrt(np.maximum(c - b * b / a, 0.0)) * e2])
+        return out, v
+
+
+def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
+                   exact: Any, lamf: Any, bm: _BandModel, v: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray, s: float) -> np.ndarray:
+    """Standard errors that also cover the shallow valley of the fit.
+
+    The pair nearly fixes only ``λ1/λ2``, so a common change of both kernels is a curved,
+    flat-bottomed valley where the linearized ``(JᵀJ)⁻¹`` is far too small (measured: truths
+    at Δχ² ≈ 5 lay 6 linear SE away). Two profile fits hold T1 at ±15 % and refit the other
+    three (they follow the curved valley); every solution found (these and the other
+    starts'), at Δχ² = D (all under the weights at the best fit) and offset d, bounds the
+    error from below by ``|d| / sqrt(max(D, 1))`` (a quadratic through both points).
+    """
+    probes = []
+    for f in (1.15, 1 / 1.15):
+        t1 = float(np.clip(res.x[0] * f, lo[0], hi[0]))
+        if abs(t1 - res.x[0]) < 1e-3:
+            continue
+        blo, bhi = lo.copy(), hi.copy()
+        blo[0], bhi[0] = t1 - 1e-6, t1 + 1e-6
+        x0 = res.x.copy()
+        x0[0] = t1
+        x0[2] = float(np.clip(res.x[2] * f, lo[2], hi[2]))  # the valley moves both T
+        probes.append(fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x)
+    f1, b1 = lamf(res.x[0], res.x[1])
+    f2, b2 = lamf(res.x[2], res.x[3])
+    wts = bm.weights(b1, b2, v, (f1, f2))
+    c0 = float(np.sum(exact(res.x, wts)[0] ** 2))
+    out = se.copy()
+    for x in [*others, *probes]:
+        d = np.abs(np.asarray(x) - res.x)
+        dchi = (float(np.sum(exact(x, wts)[0] ** 2)) - c0) / (s * s)
+        if dchi < 25.0:  # beyond 5 σ the point says nothing about the valley
+            out = np.maximum(out, d / np.sqrt(max(dchi, 1.0)))
+    return out
+
+
+def fit_fourier(a: np.ndarray, b: np.ndarray, kfn: Callable[[float, float], np.ndarray],
+                lo: np.ndarray, hi: np.ndarray, sig1: float, sig2: float, *,
+                v_floor: float = 0.0, noise: tuple[float, float] | None = None) -> FitResult:
+    """The weighted band fit of :func:`veil.estimate.from_pair` (``method="fourier"``).
+
+    ``a``, ``b``: the pair (b's mean already equalized to a's); ``kfn(T, q)``: the
+    image-formation kernel; ``lo``, ``hi``: bounds of ``(T1, q1, T2, q2)``; ``sig1``,
+    ``sig2``: starting noise σ; ``v_floor``: smallest noise variance (quantization);
+    ``noise``: fixed noise variances, or None to fit them.
+    """
+    nc = 1 if a.ndim == 2 else a.shape[-1]
+    g1 = _dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
+    g2 = _dct_forward(b.astype(np.float64), -1).reshape(nc, -1)
+    shape = a.shape[:2]
+    scale_v = float(max(np.var(a), np.var(b)))
+    floor = max(v_floor, 1e-14 * scale_v)
+    bm = _BandModel(g1, g2, shape, floor, noise)
+    m = 2 * bm.nb
+    fmemo: OrderedDict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = OrderedDict()
+
+    def lamf(t: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+        # (every coefficient's eigenvalue, band means); a few kept (finite differences)
+        key = (float(t), float(q))
+        hit = fmemo.get(key)
+        if hit is None:
+            full = np.maximum(_eigenvalues(kfn(t, q), shape).ravel(), 1e-9)
+            hit = (full, np.maximum(bm.lam(full), 1e-9))
+            fmemo[key] = hit
+            while len(fmemo) > 8:
+                fmemo.popitem(last=False)
+        return hit
+
+    def exact(x: np.ndarray, wts: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+        f1, b1 = lamf(x[0], x[1])
+        f2, b2 = lamf(x[2], x[3])
+        return bm.resid(b1, b2, wts, (f1, f2))
+
+    # Starting noise variances: the wavelet/spectral estimates (only the weights of the
+    # first round use them; the fit re-estimates both variances).
+    v = np.array([max(sig1**2, floor), max(sig2**2, floor)])
+    if bm.fixed is not None:
+        v = bm.fixed
+    else:
+        v = np.array([min(v[0], bm.hf_intercept(bm.m11)), min(v[1], bm.hf_intercept(bm.m22))])
+        v = np.maximum(v, floor)
+    ones = np.ones(bm.nb)
+    # identical conditions: λ1 = λ2 explains the pair down to the noise
+    w1 = bm.weights(ones, ones, v)
+    r1, v = bm.resid(ones, ones, w1)
+    w1 = bm.weights(ones, ones, v)
+    r1, _ = bm.resid(ones, ones, w1)
+    chi_one = float(np.mean(r1**2))
+    if chi_one < 1.5:
+        return FitResult.undetermined(
+            "the two images are equally degraded (their difference is at the noise level, "
+            f"chi2 per band statistic {chi_one:.3g}): identical conditions determine neither "
+            "(T, q)", bm.nb)
+
+    grid = [(t, q) for t in np.geomspace(lo[0], hi[0], 8) for q in np.linspace(lo[1], hi[1], 5)]
+    # Rank the grid pairs by the profile chi² (λ2 G1 − λ1 G2)² / (λ2² v1 + λ1² v2) on a
+    # subset of coefficients (every low-frequency one, a stride of the rest): cheap, and
+    # exact per coefficient (band means of λ are too coarse at low frequency for ranking).
+    sub = bm.subset
+    gs1, gs2 = g1[:, sub], g2[:, sub]
+    subl: list[np.ndarray] = [np.maximum(_eigenvalues(kfn(t, q), shape).ravel()[sub], 1e-9)
+                              for t, q in grid]
+    scored = []
+    for i, li in enumerate(subl):
+        for j, lj in enumerate(subl):
+            if i != j:
+                rr = (lj * gs1 - li * gs2) ** 2 / (lj * lj * v[0] + li * li * v[1])
+                scored.append((float(rr.sum()), i, j))
+    scored.sort()
+
+    from scipy.optimize import least_squares
+
+    xs = PARAMETER_SCALE
+
+    def fit(x0: np.ndarray, v0: np.ndarray, rounds: int = 2, nfev: int = 40,
+            bounds: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Any, np.ndarray]:
+        blo, bhi = (lo, hi) if bounds is None else bounds
+        x0 = np.clip(x0, blo + 1e-6 * (bhi - blo), bhi - 1e-6 * (bhi - blo))
+        vv = v0
+        res: Any = None
+        for _ in range(rounds):
+            f1, b1 = lamf(x0[0], x0[1])
+            f2, b2 = lamf(x0[2], x0[3])
+            wts = bm.weights(b1, b2, vv, (f1, f2))
+
+            def resid(x: np.ndarray, wts: tuple[np.ndarray, ...] = wts) -> np.ndarray:
+                return exact(x, wts)[0]
+
+            res = least_squares(resid, x0, bounds=(blo, bhi), x_scale=xs, diff_step=1e-4,
+                                max_nfev=nfev, method="trf")
+            _, vv_new = exact(res.x, wts)
+            moved = np.max(np.abs(res.x - x0) / xs)
+            x0, vv = res.x, vv_new
+            if moved < 1e-3:
+                break
+        return res, vv
+
+    # Fit from the best grid pairs in distinct basins (the pair nearly fixes only the ratio
+    # λ1/λ2, so a common change of both kernels is a long shallow valley with local minima);
+    # keep the best, and the best far one for the ambiguity test below.
+    starts: list[np.ndarray] = []
+    for _, i, j in scored:
+        x0 = np.array([*grid[i], *grid[j]])
+        if all(np.max(np.abs(np.log(x0[::2] / s0[::2]))) > 0.3
+               or np.max(np.abs(x0[1::2] - s0[1::2])) > 0.1 for s0 in starts):
+            starts.append(x0)
+        if len(starts) >= _STARTS:
+            break
+    fits = [fit(x0, v) for x0 in starts]
+    fits.sort(key=lambda fv: fv[0].cost)
+    res, vfit_main = fits[0]
+    rms = float(np.sqrt(2 * res.cost / m))
+    other = fits[1][0] if len(fits) > 1 else None
+    se, ok, reason = uncertainty(res, m)
+    # uncertainty() scales by the residual variance s²; keep s² ≥ 1 (never claim better than
+    # the noise model allows) and inflate it when s > 1 (excess scatter: model error).
+    s_u = float(np.sqrt(max(2.0 * res.cost / max(m - 4, 1), 1e-300)))
+    se = se / s_u * max(s_u, 1.0)
+    se_lin = se.copy()
+    if ok:
+        se = _valley_errors(res, se, [f[0].x for f in fits[1:]], fit, exact, lamf, bm,
+                            vfit_main, lo, hi, max(rms, 1.0))
+    edge = np.isclose(res.x, lo, rtol=0, atol=1e-3 * (hi - lo)) | np.isclose(
+        res.x, hi, rtol=0, atol=1e-3 * (hi - lo))
+    names = ("T1", "q1", "T2", "q2")
+    if ok and np.any(edge):
+        bad = ", ".join(nm for nm, e in zip(names, edge) if e)
+        ok, reason = False, (f"{bad} at the edge of the search range (T_range, q_range): "
+                             "the optimum may lie outside, or the data cannot tell")
+    if ok and other is not None:
+        dchi = 2 * (other.cost - res.cost) / max(rms, 1.0) ** 2
+        far = np.abs(other.x - res.x) > 3 * se_lin + 1e-3 * (hi - lo)
+        if dchi < 9.0 and np.any(far):
+            alt_txt = ", ".join(f"{v:.3g}" for v in other.x)
+            ok, reason = False, (f"ambiguous: a second solution ({alt_txt}) fits nearly as "
+                                 f"well (chi2 difference {dchi:.2g} < 9)")
+    # Quantization error of smooth images is not white (flat areas keep one level), so a
+    # quantized pair leaves more scatter; the standard errors are inflated by it anyway.
+    rms_max = 10.0 if v_floor > 0 else 3.0
+    if ok and rms > rms_max:
+        ok, reason = False, (f"poor fit (RMS residual {rms:.3g} noise units, about 1 "
+                             "expected): the kernel model does not explain the pair — check "
+                             "the model and pixel_angle, airlight (not modelled) and "
+                             "registration")
+    rel = se / np.array([res.x[0], 1.0, res.x[2], 1.0])
+    if ok and (rel[0] > 0.25 or rel[2] > 0.25 or se[1] > 0.05 or se[3] > 0.05):
+        ok, reason = False, ("weakly determined: standard errors "
+                             + ", ".join(f"{nm} ±{s:.2g}" for nm, s in zip(names, se))
+                             + " (the glow differences are near the noise)")
+    return FitResult(np.asarray(res.x, dtype=np.float64), se, rms, ok, reason, bm.nb)

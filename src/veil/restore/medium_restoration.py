@@ -1,0 +1,327 @@
+"""Restoration through a participating medium with depth (SPEC §5 applications).
+
+- :func:`medium` — invert the model of :func:`veil.simulate.medium` (ambient, transmission,
+  layered glow).
+- :class:`MediumRestoration` — its result (also returned by :func:`veil.restore.dark_channel`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import _validate
+from .._errors import VeilError
+from .._grid import check_glow_scale, downsample, upsample
+from ..apsf import glow_weights
+from ..media import WEATHER_DEFAULTS, Medium
+from ..simulate import (
+    _airlight,
+    _as_medium,
+    _check_depth,
+    _check_image,
+    _dark_channel,
+    _Glow,
+    _layer_nodes,
+    _medium_channels,
+    _ray_length,
+)
+from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
+
+
+@dataclass(frozen=True)
+class MediumRestoration:
+    """Result of :func:`medium` and :func:`dark_channel` (``return_estimates=True``).
+
+    Attributes
+    ----------
+    image : ndarray
+        The restored image (same shape and dtype family as the input).
+    ambient : (C,) ndarray
+        The ambient colour used (given, from the medium, or estimated).
+    transmission : (H, W, C) ndarray
+        Direct transmission ``t_c = exp(−T_c)`` used (0 on the sky). For the dark channel
+        prior: its refined transmission, repeated over the channels.
+    medium : veil.media.Medium or None
+        The medium used (None for the plain dark channel prior).
+    distance : (H, W) ndarray or None
+        Distance along the ray (m) when depth was given; for a prior-based estimate the
+        optical thickness per unit extinction (pseudo-distance ``T / mean(β)``).
+    dark : (H, W) ndarray or None
+        The dark channel of the input, when the prior was used.
+    method : str
+        ``"depth"`` (depth and medium), ``"constant"`` (a thin layer of known thickness),
+        ``"dark_channel"`` (transmission from the prior).
+    """
+
+    image: np.ndarray
+    ambient: np.ndarray
+    transmission: np.ndarray
+    medium: Any = None
+    distance: np.ndarray | None = None
+    dark: np.ndarray | None = None
+    method: str = "depth"
+
+
+
+def _tau_to_T(tau: np.ndarray, q: float, glow_limit: float) -> np.ndarray:
+    """Invert the object-light transmission ``τ(T) = e^{−T} + S_eff(T, q)`` for T.
+
+    ``S_eff = min(S, glow_limit · e^{−T})`` as in :func:`veil.simulate.medium`; τ is made
+    monotone (non-increasing) before the inversion, so a flat stretch (where the glow
+    replaces the veil) maps to its smallest T.
+    """
+    grid = np.geomspace(1e-3, 30.0, 160)
+    vals = np.array([math.exp(-T) + min(glow_weights(float(T), q)[1],
+                                        glow_limit * math.exp(-T)) for T in grid])
+    vals = np.minimum.accumulate(np.minimum(vals, 1.0))
+    xs = np.concatenate([[0.0], grid])
+    ys = np.concatenate([[1.0], vals])
+    # np.interp needs increasing abscissae: T as a function of τ, reversed.
+    return np.interp(tau, ys[::-1], xs[::-1])
+
+
+def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.ndarray,
+                   amb: np.ndarray, ill: np.ndarray, q: float, model: str,
+                   pixel_angle: float | None, layers: int, scale: int, t0: float,
+                   iterations: int, glow: bool, glow_limit: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Solve ``I = ι (t f + G f) + L (1 − t_B) − G L`` for f (the model of simulate.medium).
+
+    Preconditioned Richardson iteration ``f ← f + P (y − t f − G f)``: ``P`` divides by the
+    per-pixel ``t`` (floored at ``t0``) and subtracts, per depth layer, the exact inverse of
+    that layer's low-frequency glow ``−S λ / (t (t + S λ))`` in the DCT basis, blended with
+    the layers' (coarse) weights.
+    """
+    from scipy import fft as sfft
+
+    h, w, nch = I.shape
+    # float32 arithmetic above 2^20 pixels (as simulate.medium's precision="auto")
+    work = np.float64 if h * w <= 2 ** 20 else np.float32
+    I = I.astype(work, copy=False)
+    sky = ~np.isfinite(ell)
+    ell0 = np.where(sky, 0.0, ell).astype(work)[..., None]
+    t = np.exp(ell0 * (-beta).astype(work))
+    t_b = t.copy() if np.array_equal(beta, beta_b) else np.exp(ell0 * (-beta_b).astype(work))
+    t[sky] = 0.0
+    t_b[sky] = 0.0
+    tp = np.maximum(t, work(t0))
+    y = I - (amb * (1.0 - t_b)).astype(work, copy=False)
+    if not glow or not np.any(beta > 0) or np.all(sky):
+        f = y / (ill * tp)
+        f[sky] = I[sky]
+        return f, t
+    nodes = _layer_nodes(ell, layers)
+    G = _Glow(ell, (h, w), nodes[:, None] * beta[None, :], nodes, q, model, pixel_angle, scale,
+              glow_limit)
+    wbar = G.layer_stack(np.ones((h, w), np.float32))  # coarse layer weights (K, Hc, Wc)
+    # G applied to the constant ambient: its layer stacks are L_c · wbar (no full-size pass)
+    y = (y + G.apply_stacks([np.float32(a) * wbar for a in amb])) / ill
+    tk = np.maximum(np.exp(-nodes[:, None] * beta[None, :]), t0)[:, :, None, None]  # (K,C,1,1)
+    E = G.eig  # (K, C, Hc, Wc) = S λ
+    mu = -E / (tk * np.maximum(tk + E, 0.5 * tk))
+
+    def precondition(r: np.ndarray) -> np.ndarray:
+        corr = np.empty((*G.coarse, nch), np.float32)
+        spec = sfft.dctn(downsample(r, scale).astype(np.float32), type=2, axes=(0, 1),
+                         norm="ortho", workers=-1)
+        for c in range(nch):
+            layers_c = sfft.idctn(mu[:, c] * spec[None, ..., c], type=2, axes=(1, 2),
+                                  norm="ortho", workers=-1)
+            corr[..., c] = np.einsum("kij,kij->ij", layers_c, wbar)
+        return r / tp + upsample(corr, (h, w), scale)
+
+    f = precondition(y)
+    for _ in range(iterations):
+        f = f + precondition(y - t * f - G.apply(f))
+    f[sky] = I[sky]
+    return f, t
+
+
+def medium(
+    image: Any,
+    medium: Any = None,
+    depth: Any = None,
+    *,
+    camera: Any = None,
+    ambient: Any = None,
+    layers: int = 8,
+    iterations: int = 1,
+    t0: float = 0.05,
+    deconvolve: bool = True,
+    patch: int = 15,
+    omega: float = 0.95,
+    radius: int = 60,
+    eps: float = 1e-3,
+    glow_scale: int | str = "auto",
+    channel_axis: int | None = -1,
+) -> MediumRestoration:
+    """Restore a clear image through a participating medium (SPEC §5 applications).
+
+    Inverts the model of :func:`veil.simulate.medium`
+    ``I = ι (t f + G f) + L (1 − t^B) − G L`` (``G`` the layered glow):
+
+    1. **Ambient L** — ``ambient`` if given; else the medium's ``ambient``; else, with a
+       depth map that has sky (inf / NaN), the median colour of the sky pixels; else the
+       most opaque pixels: the brightest input pixel among the brightest 0.1 % of the dark
+       channel (He et al.).
+    2. **Transmission** — from ``depth`` and the medium (``t_c = exp(−β_c ℓ)``, ℓ along the
+       ray with ``camera``), or the medium's constant thickness (misty glass); otherwise the
+       dark channel prior refined by a guided filter. The prior measures the *object-light*
+       transmission ``τ = t + S`` (direct plus forward-scattered light, the veil is
+       ``L (1 − τ)``), which is inverted for T through ``τ(T) = exp(−T) + S(T, q)``; the
+       channels' T follow the medium's β ratios.
+    3. **Ambient term** removed, then **the spread deconvolved**: the glow is low-frequency
+       and depth-dependent, so instead of one average kernel the operator is inverted per
+       depth layer in the DCT basis (each layer's exact inverse ``1/(t + Sλ)``), blended
+       between layers and corrected by ``iterations`` preconditioned Richardson steps
+       against the full forward model (so depth edges are handled consistently with the
+       simulation).
+
+    Parameters
+    ----------
+    image : (H, W, C) or (H, W) array_like
+        Degraded image (dtype kept).
+    medium : veil.media.Medium or str, optional
+        The medium (or a preset name). ``None``: fog-like defaults (q of fog, ι = 1, grey,
+        ambient estimated) with the transmission from the prior.
+    depth : float or (H, W) array_like, optional
+        z-depth in metres (inf / NaN = sky: those pixels are returned as observed). Needs a
+        medium.
+    camera : (fx, fy, cx, cy), optional
+        Intrinsics for the distance along the ray.
+    ambient : float, sequence or "estimate", optional
+        The ambient colour; "estimate" ignores the medium's.
+    layers : int, default 8
+        Depth layers of the glow operator (as in :func:`veil.simulate.medium`).
+    iterations : int, default 1
+        Richardson refinement steps (0: the layered inverse only). Noiseless, on the
+        motorcycle crop of the tests: 57 dB with 0, 97 dB with 1, 127 dB with 2.
+    t0 : float, default 0.05
+        Floor of t in the division (noise amplification ≤ 1/t0); pixels with t < t0 are
+        only partly restored.
+    deconvolve : bool, default True
+        Invert the glow; False removes the ambient term only (``(I − L(1 − t^B)) / (ι t)``).
+    patch, omega, radius, eps
+        Dark channel prior settings (see :func:`dark_channel`), used without depth.
+    glow_scale : int or "auto"
+        Coarse-grid factor of the glow (see :func:`veil.simulate.medium`).
+    channel_axis : int or None, default -1
+
+    Returns
+    -------
+    MediumRestoration
+
+    Raises
+    ------
+    VeilError
+        Bad image, depth (shape, negative values), medium or parameters; ``depth`` without a
+        medium.
+
+    Notes
+    -----
+    Weak points: with noise, ``1/t`` amplifies it in the far field (``t0`` bounds it); the
+    illumination factor ι is taken from the medium — a wrong ι scales the result; without
+    depth the prior's errors (bright objects read as haze) pass into T and the glow inverse.
+
+    References
+    ----------
+    K. He, J. Sun, X. Tang, "Single image haze removal using dark channel prior", TPAMI 2011.
+    D. Akkaynak, T. Treibitz, "A revised underwater image formation model", CVPR 2018.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil.media import Medium
+    >>> from veil import simulate
+    >>> rng = np.random.default_rng(1)
+    >>> clear = rng.random((48, 48, 3))
+    >>> fog = Medium(beta=(0.05, 0.05, 0.05), q=0.875, ambient=(0.8, 0.8, 0.8),
+    ...              pixel_angle=0.02)
+    >>> hazy = simulate.medium(clear, fog, 20.0)
+    >>> res = medium(hazy, fog, 20.0)
+    >>> bool(np.abs(res.image - clear).max() < 1e-3)
+    True
+    """
+    arr = _check_image(image, channel_axis)
+    gray = arr.ndim == 2
+    f = arr[..., None] if gray else arr
+    h, w, nch = f.shape
+    layers = _validate.check_int(layers, "layers", minimum=1)
+    deconvolve = _validate.check_bool(deconvolve, "deconvolve")
+    iterations = _validate.check_int(iterations, "iterations", minimum=0)
+    t0 = _validate.check_scalar(t0, "t0", low=0.0, high=1.0, low_open=True)
+    patch = _validate.check_int(patch, "patch", minimum=1)
+    omega = _validate.check_scalar(omega, "omega", low=0.0, high=1.0, low_open=True)
+    radius = _validate.check_int(radius, "radius", minimum=1)
+    eps = _validate.check_scalar(eps, "eps", low=0.0, low_open=True)
+    scale = check_glow_scale(glow_scale, (h, w))
+    if medium is None:
+        if depth is not None:
+            raise VeilError("depth needs a medium (its extinction β turns depth into "
+                            "transmission); pass medium=, e.g. veil.media.preset('fog')")
+        med = Medium(beta=(1.0,) * nch, q=WEATHER_DEFAULTS["fog"].q, ambient=(0.8,) * nch,
+                     illumination=(1.0,) * nch, name="unknown")
+        known_ambient = False
+    else:
+        med = _as_medium(medium)
+        known_ambient = med.ambient is not None
+    p = _medium_channels(med, nch)
+    if med.kind == "lens":
+        raise VeilError("restoring a lens blur: use veil.restore.unweather / deconvolve with "
+                        "its kernel (restore.medium inverts media with airlight)")
+
+    z = None if depth is None else _check_depth(depth, (h, w))
+    # 1. Ambient.
+    dark = None
+    if isinstance(ambient, str):
+        _validate.check_choice(ambient, "ambient", ["estimate"])
+        known_ambient = False
+        ambient = None
+    if ambient is not None:
+        amb = check_ambient(ambient, nch)
+    elif known_ambient:
+        amb = p["ambient"]
+    else:
+        sky = None if z is None else ~np.isfinite(np.broadcast_to(z, (h, w)))
+        if sky is not None and sky.any():
+            amb = np.median(f[sky], axis=0)
+        else:
+            dark = _dark_channel(f, patch)
+            amb = _airlight(f, dark, 0.001)
+    # 2. Transmission (as a distance map ℓ and per-channel extinction).
+    if p["thickness"] is not None:
+        T = p["thickness"]
+        ell = np.ones((h, w))
+        beta, beta_b, method = T, T, "constant"
+    elif z is not None:
+        ell = np.broadcast_to(np.asarray(_ray_length(z, (h, w), camera), float), (h, w))
+        beta, beta_b, method = p["beta"], p["beta_b"], "depth"
+    else:
+        sub = guided_subsample("auto", (h, w), radius)
+        if dark is None:
+            dark = _dark_channel(f, patch)
+        tau = dcp_transmission(f, amb, patch, omega, True, radius, eps, sub)
+        tau = np.clip(tau, 1e-3, 1.0)
+        bmean = float(np.mean(p["beta"])) if np.any(p["beta"] > 0) else 1.0
+        ratio = p["beta"] / bmean if np.any(p["beta"] > 0) else np.ones(nch)
+        Tref = _tau_to_T(tau, med.q, med.glow_limit) if deconvolve else -np.log(tau)
+        ell = Tref  # pseudo-distance: optical thickness per unit of mean extinction
+        beta = ratio
+        beta_b = p["beta_b"] / bmean if np.any(p["beta"] > 0) else ratio
+        method = "dark_channel"
+    out, t = _invert_medium(f, np.asarray(ell, dtype=np.float64), np.asarray(beta, float),
+                            np.asarray(beta_b, float), amb, p["illum"], med.q, med.model,
+                            med.pixel_angle, layers, scale, t0, iterations, deconvolve,
+                            med.glow_limit)
+    out = np.clip(out, 0.0, max(1.0, float(f.max())))
+    res = out[..., 0] if gray else out
+    res = restore_output(res, image, channel_axis)
+    return MediumRestoration(image=res, ambient=np.asarray(amb, dtype=np.float64),
+                             transmission=t, medium=med,
+                             distance=None if method == "constant" else np.asarray(ell),
+                             dark=dark, method=method)
+
