@@ -16,10 +16,12 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from ._grid import downsample, upsample
+
 __all__ = ["auto_subsample", "guided_filter"]
 
 
-def _box(x: np.ndarray, r: int) -> np.ndarray:
+def _box_mean(x: np.ndarray, r: int) -> np.ndarray:
     # Mean over a (2r+1)^2 window; 'nearest' borders keep the mean of a constant exact.
     size = (2 * r + 1, 2 * r + 1) + (1,) * (x.ndim - 2)
     return ndimage.uniform_filter(x, size=size, mode="nearest")
@@ -30,23 +32,19 @@ def auto_subsample(shape: tuple[int, int], radius: int) -> int:
     return 1 if shape[0] * shape[1] <= 2 ** 17 else max(1, min(4, radius // 8))
 
 
-def _down(x: np.ndarray, s: int) -> np.ndarray:
+def _block_mean(x: np.ndarray, s: int) -> np.ndarray:
     # Block means over s x s (pixel centres stay aligned: coarse centre at (k + 0.5)·s).
-    from ._grid import downsample as _downsample
-
-    out = _downsample(x if x.ndim == 3 else x[..., None], s).astype(np.float64)
+    out = downsample(x if x.ndim == 3 else x[..., None], s).astype(np.float64)
     return out if x.ndim == 3 else out[..., 0]
 
 
-def _up(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
+def _bilinear_up(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
     # Bilinear interpolation back to the full grid.
-    from ._grid import upsample as _upsample
-
-    out = _upsample(x if x.ndim == 3 else x[..., None], shape, s).astype(np.float64)
+    out = upsample(x if x.ndim == 3 else x[..., None], shape, s).astype(np.float64)
     return out if x.ndim == 3 else out[..., 0]
 
 
-def _solve3(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+def _solve_symmetric3(m: np.ndarray, v: np.ndarray) -> np.ndarray:
     # Symmetric 3x3 systems per pixel by the adjugate (Cramer): several times faster than
     # np.linalg.solve on millions of tiny systems; Σ + εI is positive definite.
     a, b, c = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
@@ -79,38 +77,40 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float, *
     full_guide = guide
     shape = src.shape
     if subsample > 1:
-        guide = _down(guide, subsample)
-        src = _down(src, subsample)
+        guide = _block_mean(guide, subsample)
+        src = _block_mean(src, subsample)
         radius = max(1, round(radius / subsample))
     r = int(radius)
-    mean_p = _box(src, r)
+    mean_p = _box_mean(src, r)
     if guide.ndim == 2:
-        mean_i = _box(guide, r)
-        cov_ip = _box(guide * src, r) - mean_i * mean_p
-        var_i = _box(guide * guide, r) - mean_i * mean_i
+        mean_i = _box_mean(guide, r)
+        cov_ip = _box_mean(guide * src, r) - mean_i * mean_p
+        var_i = _box_mean(guide * guide, r) - mean_i * mean_i
         a = cov_ip / (var_i + eps)
         b = mean_p - a * mean_i
-        mean_a, mean_b = _box(a, r), _box(b, r)
+        mean_a, mean_b = _box_mean(a, r), _box_mean(b, r)
         if subsample > 1:
-            mean_a, mean_b = _up(mean_a, shape, subsample), _up(mean_b, shape, subsample)
+            mean_a = _bilinear_up(mean_a, shape, subsample)
+            mean_b = _bilinear_up(mean_b, shape, subsample)
         return mean_a * full_guide + mean_b
     # Colour guide: a is a 3-vector per pixel, (Σ + εU)^{-1} cov(I, p)  (eq. 19).
-    mean_i = _box(guide, r)
-    cov_ip = _box(guide * src[..., None], r) - mean_i * mean_p[..., None]
+    mean_i = _box_mean(guide, r)
+    cov_ip = _box_mean(guide * src[..., None], r) - mean_i * mean_p[..., None]
     c = guide.shape[-1]
     sigma = np.empty((*guide.shape[:2], c, c))
     for m in range(c):
         for n in range(m, c):
-            v = _box(guide[..., m] * guide[..., n], r) - mean_i[..., m] * mean_i[..., n]
+            v = _box_mean(guide[..., m] * guide[..., n], r) - mean_i[..., m] * mean_i[..., n]
             sigma[..., m, n] = v
             sigma[..., n, m] = v
     sigma += eps * np.eye(c)
     if c == 3:
-        a = _solve3(sigma, cov_ip)
+        a = _solve_symmetric3(sigma, cov_ip)
     else:
         a = np.linalg.solve(sigma, cov_ip[..., None])[..., 0]
     b = mean_p - np.einsum("...c,...c->...", a, mean_i)
-    mean_a, mean_b = _box(a, r), _box(b, r)
+    mean_a, mean_b = _box_mean(a, r), _box_mean(b, r)
     if subsample > 1:
-        mean_a, mean_b = _up(mean_a, shape, subsample), _up(mean_b, shape, subsample)
+        mean_a = _bilinear_up(mean_a, shape, subsample)
+        mean_b = _bilinear_up(mean_b, shape, subsample)
     return np.einsum("...c,...c->...", mean_a, full_guide) + mean_b

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from veil import VeilError, data, media, restore, simulate
-from veil._guided import _solve3, guided_filter
+from veil._guided import _solve_symmetric3, guided_filter
 
 PA = 0.02
 FOG = media.Medium(beta=(0.08, 0.08, 0.08), q=0.875, ambient=(0.7, 0.75, 0.8),
@@ -71,12 +71,12 @@ def test_guided_filter_properties():
 
 @given(seed=st.integers(0, 2**16))
 @settings(max_examples=10, deadline=None)
-def test_solve3_matches_numpy(seed):
+def test_solve_symmetric3_matches_numpy(seed):
     rng = np.random.default_rng(seed)
     a = rng.normal(size=(50, 3, 3))
     m = a @ np.swapaxes(a, -1, -2) + 0.1 * np.eye(3)
     v = rng.normal(size=(50, 3))
-    np.testing.assert_allclose(_solve3(m, v), np.linalg.solve(m, v[..., None])[..., 0],
+    np.testing.assert_allclose(_solve_symmetric3(m, v), np.linalg.solve(m, v[..., None])[..., 0],
                                rtol=1e-8, atol=1e-10)
 
 
