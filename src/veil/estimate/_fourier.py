@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..simulate import _check_kernel, _dct_forward, _is_symmetric, dct_eigenvalues
+from .._convolution import check_kernel, dct_eigenvalues, dct_forward, is_symmetric
 from ._fitting import PARAMETER_SCALE, FitResult, uncertainty
 
 #: Fits from this many grid starts in distinct basins (see :func:`fit_fourier`).
@@ -74,10 +74,10 @@ def _eigenvalues(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     for any kernel size: the cosines are 2H-periodic); for kernels much smaller than the
     image this is several times cheaper than the DCT-I of the folded kernel.
     """
-    k = _check_kernel(kernel)
+    k = check_kernel(kernel)
     rh, rw = k.shape[0] // 2, k.shape[1] // 2
     h, w = shape
-    if not _is_symmetric(k) or 4 * (rh + rw) > h + w:
+    if not is_symmetric(k) or 4 * (rh + rw) > h + w:
         return dct_eigenvalues(k, shape)  # validates, or folds a kernel as wide as the image
     quad = k[rh:, rw:]
     return (_cos_matrix(h, rh) @ quad) @ _cos_matrix(w, rw).T
@@ -244,8 +244,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, kfn: Callable[[float, float], np.n
     ``noise``: fixed noise variances, or None to fit them.
     """
     nc = 1 if a.ndim == 2 else a.shape[-1]
-    g1 = _dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
-    g2 = _dct_forward(b.astype(np.float64), -1).reshape(nc, -1)
+    g1 = dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
+    g2 = dct_forward(b.astype(np.float64), -1).reshape(nc, -1)
     shape = a.shape[:2]
     scale_v = float(max(np.var(a), np.var(b)))
     floor = max(v_floor, 1e-14 * scale_v)

@@ -9,12 +9,13 @@ from typing import Any
 import numpy as np
 
 from .. import _validate
+from .._convolution import check_image
 from .._errors import VeilError
 from .._noise import noise_floor, quantization_variance
 from ..apsf import calibration_table
 from ..moments import mellin_transform
 from ..restore import estimate_noise
-from ..simulate import _check_image, weather_kernel
+from ..simulate import weather_kernel
 from ._fitting import PARAMETER_SCALE, FitResult, uncertainty
 from ._fourier import fit_fourier
 
@@ -69,8 +70,8 @@ class PairEstimate:
 
 
 def _check_pair(g1: Any, g2: Any, channel_axis: int | None) -> tuple[np.ndarray, np.ndarray]:
-    a = _check_image(g1, channel_axis, "g1")
-    b = _check_image(g2, channel_axis, "g2")
+    a = check_image(g1, channel_axis, "g1")
+    b = check_image(g2, channel_axis, "g2")
     if a.shape != b.shape:
         raise VeilError(f"g1 and g2 must have the same shape (a registered pair), got "
                         f"{a.shape} and {b.shape}")

@@ -8,9 +8,10 @@ from typing import Any
 import numpy as np
 
 from .. import _validate
+from .._convolution import channel_values
 from .._errors import VeilError
 from .._guided import auto_subsample, guided_filter
-from ..simulate import _channel_values, _dark_channel
+from ..simulate import _dark_channel
 
 
 def guided_subsample(subsample: Any, shape: tuple[int, int], radius: int) -> int:
@@ -20,7 +21,7 @@ def guided_subsample(subsample: Any, shape: tuple[int, int], radius: int) -> int
 
 
 def check_ambient(ambient: Any, n: int) -> np.ndarray:
-    a = _channel_values(ambient, "ambient")
+    a = channel_values(ambient, "ambient")
     if a.size not in (1, n):
         raise VeilError(f"ambient must be a scalar or {n} values (one per channel), "
                         f"got {ambient!r}")

@@ -12,21 +12,21 @@ from typing import Any
 import numpy as np
 
 from .. import _validate
+from .._convolution import (
+    as_channels,
+    check_image,
+    check_kernel,
+    convolve_array,
+    dct_forward,
+    dct_inverse,
+    dct_lambda,
+    finish_output,
+    from_channels,
+    is_symmetric,
+)
 from .._errors import VeilError
 from .._noise import haar_mad, noise_floor
-from ..simulate import (
-    _as_channels,
-    _check_image,
-    _check_kernel,
-    _convolve,
-    _dct_forward,
-    _dct_inverse,
-    _dct_lambda,
-    _from_channels,
-    _is_symmetric,
-    _output,
-    weather_kernel,
-)
+from ..simulate import weather_kernel
 
 #: Methods accepted by :func:`deconvolve`.
 DECONVOLVE_METHODS = ("wiener", "richardson_lucy", "tikhonov")
@@ -80,7 +80,7 @@ def estimate_noise(image: Any, *, channel_axis: int | None = -1,
     """
     if not isinstance(average, (bool, np.bool_)):
         raise VeilError(f"average must be True or False, got {average!r}")
-    arr = _check_image(image, channel_axis)
+    arr = check_image(image, channel_axis)
     if arr.ndim == 2:
         return haar_mad(arr)
     sig = np.array([haar_mad(arr[..., c]) for c in range(arr.shape[-1])])
@@ -164,11 +164,11 @@ def _richardson_lucy(arr: np.ndarray, kernel: np.ndarray, iterations: int, sigma
     x = np.full_like(g, g.mean()) if g.mean() > 0 else g.copy()
     prec = "double" if dtype == np.float64 else "single"
     for it in range(1, iterations + 1):
-        est = _convolve(x, kernel, precision=prec, workers=workers)
+        est = convolve_array(x, kernel, precision=prec, workers=workers)
         resid = float(np.sqrt(np.mean((est - g) ** 2)))
         if resid <= sigma:
             return x, it - 1
-        x = x * _convolve(g / np.maximum(est, eps), kernel[::-1, ::-1], precision=prec,
+        x = x * convolve_array(g / np.maximum(est, eps), kernel[::-1, ::-1], precision=prec,
                           workers=workers)
     return x, iterations
 
@@ -266,8 +266,8 @@ def deconvolve(
         balance = _validate.check_scalar(balance, "balance", low=0.0)
     dtype = np.dtype(np.float64 if precision == "double" or (
         precision == "auto" and np.asarray(image).dtype == np.float64) else np.float32)
-    arr = _check_image(image, channel_axis, dtype=dtype.type)
-    k = _check_kernel(kernel)
+    arr = check_image(image, channel_axis, dtype=dtype.type)
+    k = check_kernel(kernel)
     if noise is None:
         sig = np.atleast_1d(estimate_noise(arr, channel_axis=-1, average=False))
         sigma = np.maximum(sig, noise_floor(image))
@@ -276,18 +276,18 @@ def deconvolve(
                         _validate.check_scalar(noise, "noise", low=0.0))
     if method == "richardson_lucy":
         out, _ = _richardson_lucy(arr, k, iterations, float(np.mean(sigma)), dtype, workers)
-        return _output(out, image, channel_axis)
+        return finish_output(out, image, channel_axis)
 
-    if _is_symmetric(k):
-        lam = _dct_lambda(k, arr.shape[:2], dtype)
-        spec = _dct_forward(arr, workers)
-        back = lambda s: _dct_inverse(s, arr.ndim, workers)  # noqa: E731
+    if is_symmetric(k):
+        lam = dct_lambda(k, arr.shape[:2], dtype)
+        spec = dct_forward(arr, workers)
+        back = lambda s: dct_inverse(s, arr.ndim, workers)  # noqa: E731
         real = True
     else:
         # Mirror extension to 2H x 2W is periodic, so the circular FFT model matches the
         # reflect-border blur exactly.
         h, w = arr.shape[:2]
-        stack = _as_channels(arr)
+        stack = as_channels(arr)
         ext = np.concatenate([stack, stack[:, ::-1]], axis=1)
         ext = np.concatenate([ext, ext[:, :, ::-1]], axis=2)
         kp = np.zeros((2 * h, 2 * w))
@@ -304,7 +304,7 @@ def deconvolve(
 
         def back(s: np.ndarray) -> np.ndarray:
             full = sfft.irfft2(s, s=(2 * h, 2 * w), workers=workers)[:, :h, :w]
-            return _from_channels(full, arr.ndim)
+            return from_channels(full, arr.ndim)
 
     if method == "wiener" and balance is None:
         if real:
@@ -337,7 +337,7 @@ def deconvolve(
         gain = lam_c / (np.abs(lam) ** 2 + alpha * reg**2)
     spec = spec * gain.astype(spec.dtype if real else np.complex128, copy=False)
     out = back(spec.astype(dtype) if real else spec)
-    return _output(out.astype(dtype, copy=False), image, channel_axis)
+    return finish_output(out.astype(dtype, copy=False), image, channel_axis)
 
 
 def unweather(

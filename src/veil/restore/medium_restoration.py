@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .. import _validate
+from .._convolution import check_image
 from .._errors import VeilError
 from .._grid import check_glow_scale, downsample, upsample
 from ..apsf import glow_weights
@@ -22,7 +23,6 @@ from ..simulate import (
     _airlight,
     _as_medium,
     _check_depth,
-    _check_image,
     _dark_channel,
     _Glow,
     _layer_nodes,
@@ -246,7 +246,7 @@ def medium(
     >>> bool(np.abs(res.image - clear).max() < 1e-3)
     True
     """
-    arr = _check_image(image, channel_axis)
+    arr = check_image(image, channel_axis)
     gray = arr.ndim == 2
     f = arr[..., None] if gray else arr
     h, w, nch = f.shape

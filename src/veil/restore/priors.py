@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 from .. import _validate
-from ..simulate import _airlight, _check_image, _dark_channel
+from .._convolution import check_image
+from ..simulate import _airlight, _dark_channel
 from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
 from .medium_restoration import MediumRestoration
 
@@ -97,7 +98,7 @@ def dark_channel(
     >>> bool(np.abs(out - clear).mean() < np.abs(hazy - clear).mean())
     True
     """
-    arr = _check_image(image, channel_axis)
+    arr = check_image(image, channel_axis)
     refine = _validate.check_bool(refine, "refine")
     return_estimates = _validate.check_bool(return_estimates, "return_estimates")
     gray = arr.ndim == 2
