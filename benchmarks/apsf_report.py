@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from veil import VeilError, apsf
+from veil.apsf.oracle import _hg_scatter
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "apsf.md"
@@ -121,7 +122,7 @@ def forward_shell(T, q, photons, seed, edges, rel_width=0.05, kill=None, max_ord
                     b = np.clip(np.searchsorted(edges, th, side="right") - 1, 0, nb - 1)
                     np.add.at(tally, (idx[hit], b[hit]), L[hit])
             x, y, z = x + s * dx, y + s * dy, z + s * dz
-            dx, dy, dz = apsf._hg_scatter(dx, dy, dz, q, rng)
+            dx, dy, dz = _hg_scatter(dx, dy, dz, q, rng)
             r = np.sqrt(x * x + y * y + z * z)
             keep = r < kill
             idx = idx[keep]

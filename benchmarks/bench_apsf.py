@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from veil import apsf
+from veil.apsf import kernels as apsf_kernels
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "apsf.md"
@@ -53,7 +54,7 @@ def bench_kernels(repeats: int = 7) -> list[tuple[str, str, int, float, float]]:
         s = scale_for_513(model, form)
         times = []
         for _ in range(repeats):
-            apsf._kernel_cached.cache_clear()
+            apsf_kernels._kernel_cached.cache_clear()
             t0 = time.perf_counter()
             h = apsf.kernel(T, Q, model=model, form=form, pixel_scale=s)
             times.append(time.perf_counter() - t0)

@@ -14,6 +14,7 @@ import numpy as np
 
 from . import apsf as _apsf
 from ._errors import VeilError
+from .apsf._common import integrate_sphere
 
 __all__ = ["apsf_profiles"]
 
@@ -79,9 +80,8 @@ def apsf_profiles(T: float, q: float, *, ax: Any = None,
     th = np.linspace(within * 1e-3, within, 800)
 
     def unit(fun: Any) -> np.ndarray:
-        cum = _apsf._integrate_sphere(fun, np.concatenate([[0.0],
-                                                           np.geomspace(within * 1e-6, within,
-                                                                        800)]))
+        edges = np.concatenate([[0.0], np.geomspace(within * 1e-6, within, 800)])
+        cum = integrate_sphere(fun, edges)
         return fun(th) / cum[-1]
 
     drawn: list[np.ndarray] = []
