@@ -56,6 +56,7 @@ def main() -> None:
 
     import veil.augment as va
     from veil import media, simulate
+    from veil.augment import _sampling
 
     img = frame()
     rows = []
@@ -98,7 +99,7 @@ def main() -> None:
     errs = []
     img_f = img.astype(np.float64) / 255.0
     for V in (25.0, 60.0, 150.0):
-        m = media.atmosphere("fog", visibility=V, pixel_angle=va._DEFAULT_FOV / 1920)
+        m = media.atmosphere("fog", visibility=V, pixel_angle=_sampling.DEFAULT_FOV / 1920)
         d = va.synthetic_depth(img.shape)
         a = va.fast_medium(img_f, m, d, layers=4)
         b = simulate.medium(img_f, m, d, layers=4)
@@ -108,7 +109,6 @@ def main() -> None:
     torch_rows = []
     if not args.quick:
         import torch
-
         import veil.torch as vt
 
         x = torch.as_tensor(np.repeat(img.transpose(2, 0, 1)[None], 16, axis=0))
