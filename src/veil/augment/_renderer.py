@@ -358,8 +358,10 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
         ell = z
     elif z.ndim == 2 and bool((z[:, 1:] == z[:, :1]).all()):
         ell = np.ascontiguousarray(z[:, :1])           # constant along rows: (H, 1)
+    elif z.ndim == 0:
+        ell = np.full((H, 1), float(z))                 # a scalar distance: constant rows
     else:
-        ell = z.reshape((H, W) if z.ndim else (1, 1))
+        ell = z.reshape(H, W)
     sky = ~np.isfinite(ell)
     ell0 = np.where(sky, 0.0, ell).astype(np.float32)[..., None]
     grey = bool(np.all(beta == beta[0]) and np.all(beta_b == beta_b[0])
