@@ -3,5 +3,5 @@
 import importlib.util
 
 # veil.torch and its doctests need the optional torch extra; without it they are not collected
-# (tests/test_torch.py skips on its own).
+# (tests/veil_torch skips on its own).
 collect_ignore = [] if importlib.util.find_spec("torch") else ["src/veil/torch"]

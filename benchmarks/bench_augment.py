@@ -109,6 +109,7 @@ def main() -> None:
     torch_rows = []
     if not args.quick:
         import torch
+
         import veil.torch as vt
 
         x = torch.as_tensor(np.repeat(img.transpose(2, 0, 1)[None], 16, axis=0))

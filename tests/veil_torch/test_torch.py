@@ -20,8 +20,7 @@ PA = 0.02  # radians per pixel: small kernels keep the tests fast
 
 @pytest.fixture(autouse=True, scope="module")
 def _one_thread():
-    # The tensors here are tiny: with the thread pool on a shared, loaded machine each op
-    # costs milliseconds of synchronization (measured 20x slower); one thread is faster.
+    # The tensors here are tiny: thread-pool synchronization would cost more than the work.
     n = torch.get_num_threads()
     torch.set_num_threads(1)
     yield
@@ -135,6 +134,7 @@ def _media_cases():
 # simulate.medium sums its glow in float32: both dtypes agree to float32 rounding
 @pytest.mark.parametrize("dtype,tol", [(torch.float64, 1e-6), (torch.float32, 2e-5)])
 def test_medium_matches_simulate_medium(name, med, depth, layers, dtype, tol):
+    del name  # the case's label
     img = RNG.random((32, 40, 3))
     ref = simulate.medium(img, med, depth, layers=layers)
     x = _chw(img, dtype)

@@ -273,7 +273,7 @@ def fast_medium(image: Any, medium: Any, depth: Any = None, *, layers: int = 4,
     - the coarse glow is interpolated back with OpenCV when available.
 
     The measured difference from :func:`veil.simulate.medium` is in ``docs/augment.md`` (and
-    bounded in ``tests/test_augment.py``).
+    bounded in ``tests/augment/test_augment.py``).
 
     Parameters
     ----------

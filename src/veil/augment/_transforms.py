@@ -151,6 +151,7 @@ class _VeilMixin:
         return _from_float32(np.asarray(out, dtype=np.float32), arr.dtype)
 
     def apply_to_images(self, images: np.ndarray, *args: Any, **params: Any) -> np.ndarray:
+        del args  # albumentations' signature; the parameters come by name
         return np.stack([self.apply(im, **params) for im in images])
 
     def _render(self, image: np.ndarray, depth: Any,
@@ -550,6 +551,7 @@ class _MistyGlass(_VeilMixin):
         return m
 
     def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
+        del depth  # constant optical thickness: depth plays no role
         rgb, alpha = _split_alpha(image)
         medium = self._angled(self._medium(params, _channels_of(rgb)), rgb.shape[1])
         out = _simulate_medium(rgb, medium, None, 1)
@@ -603,6 +605,7 @@ class _LensBlur(_VeilMixin):
         return m
 
     def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
+        del depth  # constant optical thickness: depth plays no role
         rgb, alpha = _split_alpha(image)
         medium = self._angled(self._medium(params, _channels_of(rgb)), rgb.shape[1])
         out = _simulate_medium(rgb, medium, None, 1)
@@ -652,6 +655,8 @@ class _NightGlow(_VeilMixin):
 
     def _render(self, image: np.ndarray, depth: Any, params: dict[str, Any]) -> np.ndarray:
         from .. import simulate
+
+        del depth  # the lights are taken at one distance
 
         rgb, alpha = _split_alpha(image)
         pa = self._pixel_angle(rgb.shape[1])

@@ -135,9 +135,11 @@ class _MediumTransform(_Base):
             return super().forward(*inputs)
 
         def make_params(self, flat_inputs: list[Any]) -> dict[str, Any]:
+            del flat_inputs  # the draws happen per image tensor, in transform()
             return {}
 
         def transform(self, inpt: Any, params: dict[str, Any]) -> Any:
+            del params  # empty: see make_params
             if self._passes(inpt):
                 return inpt
             return self._apply(inpt, getattr(self, "_depth", None))
@@ -218,6 +220,8 @@ class NightGlow(_MediumTransform):
 
     def _render(self, x: torch.Tensor, params: list[dict[str, Any]],
                 depth: torch.Tensor | None) -> torch.Tensor:
+        del depth  # the lights are taken at one distance
+
         def col(key: str) -> torch.Tensor:
             return torch.as_tensor([p[key] for p in params], dtype=x.dtype, device=x.device)
 
