@@ -10,7 +10,6 @@ interpolation when it is importable (the same arithmetic, tested equal).
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Any
 
@@ -50,15 +49,11 @@ def _layer_nodes(finite: np.ndarray, layers: int) -> np.ndarray:
     return np.asarray(rule(finite, layers), dtype=np.float64)
 
 
-@functools.lru_cache(maxsize=_EIG_CACHE_SIZE)
 def _eigenvalues(T: float, q: float, pixel_angle: float, shape: tuple[int, int]) -> np.ndarray:
-    """DCT eigenvalues (float32, read-only) of the glow kernel at a shape point."""
+    """DCT eigenvalues (float32, read-only) of the glow kernel: the cache of simulate.medium."""
     from .. import simulate
 
-    k = simulate.weather_kernel(T, q, pixel_angle=pixel_angle, include_direct=False)
-    lam = simulate.dct_eigenvalues(k, shape).astype(np.float32)
-    lam.setflags(write=False)
-    return lam
+    return simulate._glow_eigen(T, q, "calibrated", pixel_angle, shape)
 
 
 def _eig_bin(ti: int, qi: int, pixel_angle: float, shape: tuple[int, int]) -> np.ndarray:
