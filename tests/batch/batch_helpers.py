@@ -83,8 +83,21 @@ def make_images(root: Path, n: int = N_IMAGES, shape: tuple[int, ...] = (24, 20)
 
 
 def manifest_lines(manifest: Path) -> list[dict]:
-    return [json.loads(x) for x in manifest.read_text().splitlines() if x.strip()]
+    """Every image record of a manifest, in order (the header left out)."""
+    records = [json.loads(x) for x in manifest.read_text().splitlines() if x.strip()]
+    return [r for r in records if "input" in r]
 
 
 def output_pngs(out: Path) -> list[str]:
     return sorted(p.relative_to(out).as_posix() for p in out.rglob("*.png"))
+
+
+def slow_job(image, *, delay=0.2):
+    """Sleep, then copy: a run that is still going when a test interrupts it."""
+    import time
+
+    time.sleep(delay)
+    return image.copy()
+
+
+batch.register_job("test_slow", slow_job, replace=True)

@@ -154,9 +154,18 @@ def test_changed_params_and_foreign_outputs_are_not_silently_reused(images, tmp_
     files = sorted(images.rglob("*.png"))[:4]
     batch.run("test_blur", files, out, params={"sigma": 1.0}, scheduler="serial",
               progress=False)
-    res = batch.run("test_blur", files, out, params={"sigma": 2.0}, scheduler="serial",
-                    progress=False)
-    assert res.failed == 4 and "overwrite" in res.failures[0][1]
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    # Other parameters on the same --out: the run is refused in one line, nothing changes.
+    with pytest.raises(VeilError, match=r"another run \(4 of these inputs.*overwrite") as err:
+        batch.run("test_blur", files, out, params={"sigma": 2.0}, scheduler="serial",
+                  progress=False)
+    assert "\n" not in str(err.value)
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    # ... and so is another job.
+    with pytest.raises(VeilError, match=r"job 'test_blur'.*this run: job 'test_interrupted'"):
+        batch.run("test_interrupted", files, out, params={"sigma": 1.0, "marker": "x",
+                                                           "after": -1},
+                  scheduler="serial", progress=False)
     res = batch.run("test_blur", files, out, params={"sigma": 2.0}, scheduler="serial",
                     progress=False, overwrite=True)
     assert (res.done, res.failed) == (4, 0)
@@ -223,3 +232,24 @@ def test_table_job_one_parquet_table(tmp_path, client):
     again = batch.run("test_stats", src, tmp_path / "out", scheduler="serial", progress=False)
     assert (again.done, again.skipped, again.failed) == (1, 19, 0)
     assert len(pq.read_table(again.table)) == 20
+
+
+def test_a_rerun_with_nothing_to_do_starts_no_executor(tmp_path, monkeypatch):
+    src, out = tmp_path / "in", tmp_path / "out"
+    make_images(src, 5)
+    first = batch.run("test_blur", src, out, scheduler="serial", progress=False)
+    assert first.done == 5
+
+    def no_cluster(scheduler, workers):
+        del scheduler, workers
+        raise AssertionError("an executor was started although every output verifies")
+
+    import veil.batch.runner
+
+    monkeypatch.setattr(veil.batch.runner, "make_executor", no_cluster)
+    again = batch.run("test_blur", src, out, progress=False)  # default: a LocalCluster
+    assert (again.done, again.skipped, again.failed, again.scheduler) == (0, 5, 0, "serial")
+    # A damaged output is not "nothing to do".
+    (out / "img02.png").write_bytes(b"damaged")
+    with pytest.raises(AssertionError, match="executor"):
+        batch.run("test_blur", src, out, progress=False)

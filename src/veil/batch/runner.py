@@ -25,6 +25,7 @@ from ._common import error_text
 from .executors import make_executor
 from .inputs import collect_inputs
 from .manifest import MANIFEST_NAME, ManifestWriter, read_manifest, sha256_file
+from .outdir import OutputLock, check_inside
 from .params import DISTRIBUTIONS, image_params, image_seed, read_params_csv
 from .registry import Job, jobs
 from .tasks import WorkItem, image_task, table_task
@@ -127,7 +128,8 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
         Local worker count (ignored with an existing cluster).
     overwrite : bool
         Redo every image and replace existing outputs. Without it, complete and verified
-        outputs are skipped, and an existing file that the manifest does not know fails.
+        outputs are skipped, an existing file that the manifest does not know fails, and
+        results of another job or other parameters make the run refuse.
     progress : bool
         Show a tqdm progress bar (rate and ETA) on stderr.
     chunk_size : int, optional
@@ -143,16 +145,25 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
     Raises
     ------
     VeilError
-        Unknown job, no inputs, bad parameters, outputs inside the inputs' paths, or a
-        sampled / CSV parameter for a table job (whose parameters must be fixed).
+        Unknown job, no inputs, bad parameters, outputs inside the inputs' paths, a
+        sampled / CSV parameter for a table job (whose parameters must be fixed); ``outputs``
+        in use by another run (a lock), holding a ``manifest.jsonl`` that veil did not write,
+        or holding results of another job or other parameters (without ``overwrite``).
 
     Notes
     -----
     An image is *skipped* when its latest manifest record is ``"done"`` for the same job and
-    parameters and its output (or its table part) still has the recorded SHA-256. An output
-    recorded for *other* parameters fails with an error naming ``overwrite``. Results are
-    bit-for-bit the same whatever the scheduler, since each image is processed by the same
-    deterministic function with parameters fixed before scheduling.
+    parameters and its output (or its table part) still has the recorded SHA-256; this is
+    decided before any cluster starts, so a re-run with nothing left to do starts none.
+    Outputs recorded for another job or *other* parameters make the whole run refuse (one
+    line naming ``overwrite``) before anything is computed. Results are bit-for-bit the same
+    whatever the scheduler, since each image is processed by the same deterministic function
+    with parameters fixed before scheduling.
+
+    The output folder is guarded: a lock file (``.veil-batch.lock``, see
+    :class:`veil.batch.outdir.OutputLock`) lets one run at a time use it, and is taken over
+    when the run that left it is gone (``kill -9``); no write follows a symbolic link out
+    of it (the image fails instead); a file veil did not create is never modified.
 
     Examples
     --------
@@ -206,14 +217,35 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
     items = _plan(spec, root, files, out_dir, params, csv_rows, seed, suffix)
     if spec.check is not None:
         spec.check(dict(items[0].params))
+    # One run at a time on a folder: a second one would compute the same images again or
+    # mix its outputs with ours. A lock left by a killed run is detected and taken over.
+    lock = OutputLock(out_dir, f"batch job {spec.name!r}").acquire()
+    try:
+        return _run_locked(spec, items, out_dir, scheduler=scheduler, workers=workers,
+                           overwrite=overwrite, progress=progress, chunk=chunk)
+    finally:
+        lock.release()
+
+
+def _run_locked(spec: Job, items: list[WorkItem], out_dir: Path, *, scheduler: Any,
+                workers: int | None, overwrite: bool, progress: bool, chunk: int,
+                ) -> BatchResult:
     manifest_path = out_dir / MANIFEST_NAME
-    previous = read_manifest(manifest_path)
+    previous = read_manifest(manifest_path)  # refuses a file that veil did not write
     table_path = out_dir / TABLE_NAME if spec.kind == "table" else None
-    if table_path is not None and table_path.exists() and not previous and not overwrite:
+    if table_path is not None and os.path.lexists(table_path) and not previous \
+            and not overwrite:
         raise VeilError(f"{table_path}: already exists and no manifest records it; pass "
                         "overwrite=True (--overwrite) to replace it")
+    if table_path is not None:  # where the parts and the table go must stay inside too
+        check_inside(out_dir, out_dir / PARTS_DIR / "part.parquet")
+        check_inside(out_dir, table_path)
+    if not overwrite:
+        _refuse_other_runs(spec, items, previous, out_dir)
 
-    todo, skipped, conflicts = _triage(spec, items, previous, out_dir, overwrite)
+    # Everything below is decided from the manifest and the files' checksums, before any
+    # cluster starts: a re-run with nothing left to do starts none.
+    todo, skipped, conflicts = _triage(items, previous, out_dir, overwrite)
     failures: list[tuple[str, str]] = []
     manifest = ManifestWriter(manifest_path)
     t0 = time.perf_counter()
@@ -227,15 +259,16 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
                      "error": err, "seconds": 0.0, "time": now} for it, err in conflicts]
             manifest.write(recs)
             failures += [(it.input, err) for it, err in conflicts]
-        manifest.write({"input": it.input, "output": _out_rel(it, out_dir), "job": spec.name,
-                        "params": it.params, "status": "pending", "checksum": None,
-                        "error": None, "time": now} for it in todo)
+        if todo:
+            manifest.write({"input": it.input, "output": _out_rel(it, out_dir),
+                            "job": spec.name, "params": it.params, "status": "pending",
+                            "checksum": None, "error": None, "time": now} for it in todo)
         chunks = _chunks(todo, chunk)
         if chunks:
             # Table jobs (describe) are PNG decoding and BLAS, both GIL-free: a thread pool
             # skips the worker start-up and the pickling of results (docs/scale.md).
             executor = make_executor("threads" if scheduler is None and spec.kind == "table"
-                                 else scheduler, workers)
+                                     else scheduler, workers)
             name = executor.name
             bar = _progress(len(todo), spec.name, progress)
             try:
@@ -299,7 +332,7 @@ def _plan(spec: Job, root: Path, files: list[Path], out_dir: Path,
             dst = str(out_dir / out_rel)
         else:
             dst = ""
-        items.append(WorkItem(rel, str(f), dst, p, img_seed))
+        items.append(WorkItem(rel, str(f), dst, str(out_dir), p, img_seed))
     try:
         for it in items:
             json.dumps(it.params, allow_nan=False)
@@ -317,31 +350,53 @@ def _same(a: Any, b: Any) -> bool:
     return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
-def _triage(spec: Job, items: list[WorkItem], previous: dict[str, dict[str, Any]],
-            out_dir: Path, overwrite: bool,
+def _refuse_other_runs(spec: Job, items: list[WorkItem], previous: dict[str, dict[str, Any]],
+                       out_dir: Path) -> None:
+    """One line, before any work, when ``out_dir`` holds results of a different run.
+
+    Outputs done by another job or with other parameters are never replaced without
+    ``overwrite``; the whole run is refused rather than failing every image alike.
+    """
+    others = []
+    for it in items:
+        rec = previous.get(it.input)
+        if rec is not None and rec.get("status") == "done" and not (
+                rec.get("job") == spec.name and _same(rec.get("params"), it.params)):
+            others.append((it, rec))
+    if not others:
+        return
+    it, rec = others[0]
+    old = json.dumps(rec.get("params"), sort_keys=True)
+    new = json.dumps(it.params, sort_keys=True)
+    raise VeilError(f"--out {out_dir} holds the results of another run ({len(others)} of "
+                    f"these inputs, e.g. {it.input!r}: job {rec.get('job')!r} with params "
+                    f"{old}, this run: job {spec.name!r} with {new}); choose another --out, "
+                    "or pass overwrite=True (--overwrite) to redo them")
+
+
+def _triage(items: list[WorkItem], previous: dict[str, dict[str, Any]], out_dir: Path,
+            overwrite: bool,
             ) -> tuple[list[WorkItem], list[WorkItem], list[tuple[WorkItem, str]]]:
     todo, skipped, conflicts = [], [], []
     part_sums: dict[str, str | None] = {}
     for it in items:
+        if it.dst:
+            try:
+                check_inside(out_dir, it.dst)
+            except VeilError as exc:
+                conflicts.append((it, str(exc)))
+                continue
         rec = previous.get(it.input)
         if overwrite:
             todo.append(it)
-            continue
-        if rec is None:
-            if it.dst and Path(it.dst).exists():
+        elif rec is None:
+            if it.dst and os.path.lexists(it.dst):
                 conflicts.append((it, f"{it.dst}: already exists and the manifest does not "
                                       "record it; pass overwrite=True (--overwrite) to "
                                       "replace it"))
             else:
                 todo.append(it)
-            continue
-        same = rec.get("job") == spec.name and _same(rec.get("params"), it.params)
-        if rec.get("status") == "done" and not same:
-            conflicts.append((it, f"{it.input}: done earlier with job {rec.get('job')!r} and "
-                                  f"params {rec.get('params')}; pass overwrite=True "
-                                  "(--overwrite) to redo it with the new ones"))
-            continue
-        if rec.get("status") == "done" and _verified(rec, out_dir, part_sums):
+        elif rec.get("status") == "done" and _verified(rec, out_dir, part_sums):
             skipped.append(it)
         else:
             todo.append(it)  # pending / failed / corrupted: ours to redo
@@ -394,8 +449,9 @@ def _write_part(out_dir: Path, paths: list[str], features: np.ndarray,
     import pyarrow.parquet as pq
 
     parts = out_dir / PARTS_DIR
-    parts.mkdir(exist_ok=True)
     rel = f"{PARTS_DIR}/part-{uuid.uuid4().hex}.parquet"
+    check_inside(out_dir, out_dir / rel)
+    parts.mkdir(exist_ok=True)
     cols = {"path": pa.array(paths, pa.string())}
     for j, c in enumerate(columns):
         cols[c] = pa.array(features[:, j], pa.float64())
@@ -423,6 +479,7 @@ def _assemble_table(out_dir: Path, table_path: Path) -> None:
         table = table.sort_by("path")
     else:
         table = pa.table({"path": pa.array([], pa.string())})
+    check_inside(out_dir, table_path)
     vio.atomic_write(table_path, lambda tmp: pq.write_table(table, tmp), overwrite=True)
 
 

@@ -15,9 +15,10 @@ from .. import io as vio
 from .._errors import VeilError
 from ._common import error_text
 from .manifest import sha256_file
+from .outdir import check_inside
 from .registry import Job, resolve_func
 
-__all__ = ["WorkItem", "image_task", "table_task"]
+__all__ = ["WorkItem", "image_task", "read_input", "table_task"]
 
 
 @dataclass(frozen=True)
@@ -27,8 +28,27 @@ class WorkItem:
     input: str            # relative path (the manifest key)
     src: str              # absolute input path
     dst: str              # absolute output path ("" for table jobs)
+    out_root: str         # the output folder every write must stay inside
     params: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
+
+
+def read_input(path: str, *, as_gray: bool = False) -> np.ndarray:
+    """Read one input image, with the errors a batch reports for it.
+
+    Raises
+    ------
+    VeilError
+        A dangling symbolic link, a suffix veil does not read, or what
+        :func:`veil.io.read_image` refuses.
+    """
+    p = Path(path)
+    if p.is_symlink() and not p.exists():
+        raise VeilError(f"{p}: dangling symbolic link (to {os.readlink(p)})")
+    if p.suffix.lower() not in vio.IMAGE_SUFFIXES:
+        raise VeilError(f"{p}: unsupported image suffix {p.suffix!r}; accepted: "
+                        + ", ".join(vio.IMAGE_SUFFIXES))
+    return vio.read_image(p, as_gray=as_gray)
 
 
 def _call(func: Callable[..., Any], job: Job, data: Any, item: WorkItem) -> Any:
@@ -54,9 +74,13 @@ def image_task(job: Job, items: list[WorkItem]) -> list[dict[str, Any]]:
         try:
             if func is None:
                 raise missing or VeilError(f"job {job.name!r} has no function")
-            image = vio.read_image(it.src, as_gray=job.as_gray)
+            image = read_input(it.src, as_gray=job.as_gray)
             result = _call(func, job, image, it)
+            # Never through a symbolic link that leaves the output folder: checked before
+            # the folders are made and again just before the write.
+            check_inside(it.out_root, it.dst)
             Path(it.dst).parent.mkdir(parents=True, exist_ok=True)
+            check_inside(it.out_root, it.dst)
             # The client has already decided this output is ours to (re)write.
             vio.write_image(it.dst, np.asarray(result), overwrite=True)
             rec["checksum"] = sha256_file(it.dst)
@@ -80,7 +104,7 @@ def table_task(job: Job, items: list[WorkItem]) -> dict[str, Any]:
     good: list[tuple[WorkItem, np.ndarray]] = []
     for it in items:
         try:
-            good.append((it, vio.read_image(it.src, as_gray=job.as_gray)))
+            good.append((it, read_input(it.src, as_gray=job.as_gray)))
         except Exception as exc:
             records.append(_table_failure(job, it, exc))
     features = None
