@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 from typing import Any
 
 import click
@@ -10,12 +12,11 @@ import click
 EXAMPLES = """\b
 Examples:
   veil batch simulate photos/ --out foggy/ --medium fog --workers 2   # synthetic road depth
-  veil batch simulate photos/ --out foggy/ --medium fog --depth 50 --workers 2
-  veil batch simulate photos/ --out foggy/ --medium fog --depth 30 --visibility 20:200
+  veil batch simulate photos/ --out foggy_50m/ --medium fog --depth 50 --workers 2
+  veil batch simulate photos/ --out foggy_random/ --medium fog --depth 30 --visibility 20:200
   veil batch simulate 'photos/**/*.jpg' --out glow/ --T 2 --q 0.9
   veil batch restore foggy/ --out clear/ --medium fog --params per_image.csv
   veil batch describe list.txt --out features/ --family central
-  veil batch simulate photos/ --out foggy/ --medium fog --scheduler tcp://10.0.0.5:8786
 
 \b
 INPUTS: a folder (recursive), a quoted glob, a list file (one path per line) or image
@@ -25,8 +26,44 @@ a 'path' column plus one column per parameter, overriding the options per image.
 Results go to --out with the inputs' relative paths, plus manifest.jsonl (input, output,
 parameters, sha256, status, error, seconds); describe writes features.parquet. A re-run
 skips images already done and verified; failed images are listed and the exit status
-is non-zero when any failed.
+is non-zero when any failed. One run at a time per --out (a lock, taken over when the run
+that left it is gone); results of another job or other parameters in --out are refused
+unless --overwrite. --scheduler tcp://HOST:PORT runs on an existing Dask cluster.
 """
+
+#: Relative paths of the images :func:`example_inputs` writes under ``photos/``.
+EXAMPLE_IMAGES = ("street.png", "night/lamps.jpg", "night/road.png", "park/trees.jpg")
+
+
+def example_inputs(folder: str | os.PathLike) -> list[Path]:
+    """Write the small inputs the ``--help`` examples name, so they run as written.
+
+    In ``folder``: ``photos/`` (PNG and JPEG images, 32 × 24 RGB, some in subfolders),
+    ``list.txt`` (the PNGs of ``photos/``, one per line) and ``per_image.csv`` (a
+    ``visibility`` per image of ``foggy/``, the output of the first example). Run the
+    examples in order from ``folder`` (the restore example reads the first one's output).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import numpy as np
+
+    from ..io import write_image
+
+    base = Path(folder)
+    rng = np.random.default_rng(0)
+    written = []
+    for rel in EXAMPLE_IMAGES:
+        image = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8)
+        (base / "photos" / rel).parent.mkdir(parents=True, exist_ok=True)
+        written.append(write_image(base / "photos" / rel, image, overwrite=True))
+    pngs = [f"photos/{rel}" for rel in EXAMPLE_IMAGES if rel.endswith(".png")]
+    (base / "list.txt").write_text("# images to describe\n" + "\n".join(pngs) + "\n")
+    rows = [f"{rel},{40 + 20 * i}" for i, rel in enumerate(EXAMPLE_IMAGES)]
+    (base / "per_image.csv").write_text("path,visibility\n" + "\n".join(rows) + "\n")
+    return [*written, base / "list.txt", base / "per_image.csv"]
 
 
 def _value(text: str) -> Any:
