@@ -106,3 +106,83 @@ def test_restore_chunked_approximates_whole_image_restoration():
     assert errs[1] < errs[0] and errs[1] < 1e-9
     with pytest.raises(VeilError, match="balance"):
         batch.restore_chunked(g, None, T=1.5, q=0.9, balance=0, **kw)
+
+
+# --------------------------------------------------------------------------------------------
+# boundary names (Dask's) and the memory estimate
+# --------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize(("boundary", "scipy_mode", "cval"), [
+    ("reflect", "reflect", 0.0),      # Dask's reflect = SciPy's reflect = NumPy's symmetric
+    ("periodic", "wrap", 0.0),
+    ("nearest", "nearest", 0.0),
+    ("constant", "constant", 0.0),
+    ("mirror", "mirror", 0.0),        # SciPy's mirror = NumPy's reflect
+    ("symmetric", "reflect", 0.0),    # NumPy's names are accepted as what they equal
+    ("wrap", "wrap", 0.0),
+    ("edge", "nearest", 0.0),
+])
+@pytest.mark.parametrize("shape", [(45, 38), (5, 40), (30, 28, 3)])
+def test_boundary_names_match_scipy_modes(boundary, scipy_mode, cval, shape):
+    image = np.random.default_rng(7).random(shape)
+    size = (7, 7, 1) if len(shape) == 3 else 7
+
+    def ref(b):
+        return ndimage.uniform_filter(b, size, mode=scipy_mode, cval=cval)
+
+    got = batch.map_chunked(image, None, ref, radius=3, chunks=16, boundary=boundary)
+    np.testing.assert_allclose(got, ref(image), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["reflect", "nearest", "mirror", "constant"])
+def test_boundary_none_leaves_the_edges_to_func(mode):
+    """Exact for any edge rule that looks only near the edge (not SciPy's wrap)."""
+    image = np.random.default_rng(8).random((50, 41))
+
+    def func(b):
+        return ndimage.uniform_filter(b, 7, mode=mode)
+
+    got = batch.map_chunked(image, None, func, radius=3, chunks=16, boundary="none")
+    np.testing.assert_allclose(got, func(image), rtol=0, atol=1e-12)
+
+
+def test_dask_boundary_names_mean_what_dask_means():
+    """The NumPy pad mode behind each name extends like dask.array.overlap of that name."""
+    import dask.array as da
+
+    image = np.arange(20.0).reshape(4, 5)
+    for name in ("reflect", "periodic", "nearest"):
+        ext = da.overlap.overlap(da.from_array(image, chunks=(4, 5)), depth={0: 2, 1: 2},
+                                 boundary={0: name, 1: name}).compute()
+        mode = batch.chunked.BOUNDARIES[name]
+        assert np.array_equal(ext, np.pad(image, 2, mode=mode)), name
+    for bad in ("bogus", 3):
+        with pytest.raises(VeilError, match=r"boundary=.*'reflect'.*'periodic'"):
+            batch.map_chunked(image, None, lambda b: b, radius=1, boundary=bad)
+
+
+def test_working_memory_is_checked_before_anything_is_read(tmp_path, monkeypatch):
+    image = np.zeros((300, 200))
+    with pytest.raises(VeilError, match=r"working memory.*max_memory"):
+        batch.map_chunked(image, None, lambda b: b, radius=4, chunks=64, max_memory="1M")
+    assert batch.map_chunked(image, None, lambda b: b, radius=4, chunks=64,
+                             max_memory="1G").shape == (300, 200)
+    monkeypatch.setenv("VEIL_MAX_MEMORY", "100K")
+    with pytest.raises(VeilError, match="VEIL_MAX_MEMORY"):
+        batch.map_chunked(image, None, lambda b: b, radius=4, chunks=64)
+    monkeypatch.delenv("VEIL_MAX_MEMORY")
+    # A file source is refused on its shape alone: no tile of it is read.
+    src = tmp_path / "big.npy"
+    np.lib.format.open_memmap(src, mode="w+", dtype=np.float32, shape=(4000, 3000))
+    opened = []
+    from veil.batch import chunked
+
+    original = chunked._ChunkFile.__getitem__
+    monkeypatch.setattr(chunked._ChunkFile, "__getitem__",
+                        lambda self, key: opened.append(key) or original(self, key))
+    with pytest.raises(VeilError, match="working memory"):
+        batch.simulate_chunked(src, tmp_path / "out.npy", T=2.0, q=0.9, chunks=2048,
+                               max_memory="10M", pixel_angle=0.02)
+    assert not opened and not (tmp_path / "out.npy").exists()
+    with pytest.raises(VeilError, match="max_memory must be"):
+        batch.map_chunked(image, None, lambda b: b, radius=1, max_memory="lots")

@@ -20,8 +20,10 @@ from .. import io as vio
 from .._errors import VeilError
 from .._validate import check_bool, check_choice, check_finite, check_int, check_scalar
 from ._common import error_text
+from ._memory import check_memory
 
-__all__ = ["kernel_radius", "map_chunked", "restore_chunked", "simulate_chunked"]
+__all__ = ["BOUNDARIES", "BOUNDARY_ALIASES", "kernel_radius", "map_chunked", "restore_chunked",
+           "simulate_chunked"]
 
 _CHUNKED_SUFFIXES = (".zarr", ".tif", ".tiff", ".npy")
 
@@ -118,11 +120,39 @@ def _chunk_spec(shape: tuple[int, ...], chunks: int) -> tuple[int, ...]:
     return (chunks, chunks) + ((shape[2],) if len(shape) == 3 else ())
 
 
+#: ``boundary=`` names of :func:`map_chunked` (those of :func:`dask.array.map_overlap`) and
+#: the :func:`numpy.pad` mode each one is (``None``: no padding).
+BOUNDARIES = {"reflect": "symmetric", "periodic": "wrap", "nearest": "edge",
+              "constant": "constant", "none": None}
+#: Further accepted names, SciPy's and NumPy's, and the Dask name each one is. ``"mirror"``
+#: (SciPy; NumPy's ``"reflect"``, ``d c b | a b c d``) has no Dask name.
+BOUNDARY_ALIASES = {"symmetric": "reflect", "edge": "nearest", "wrap": "periodic",
+                    "grid-wrap": "periodic", "mirror": "mirror"}
+
+# float64 copies of a block that a typical local operation keeps at once (input cast,
+# output, transform buffers); the chunked simulation and restoration keep more.
+_GENERIC_COPIES = 4
+_TRANSFORM_COPIES = 8
+
+
+def _pad_mode(boundary: Any) -> str | None:
+    """``boundary=`` → NumPy pad mode, or None for no padding."""
+    names = (*BOUNDARIES, *BOUNDARY_ALIASES)
+    if not isinstance(boundary, str) or boundary not in names:
+        raise VeilError(f"boundary={boundary!r} is not accepted; choose one of Dask's "
+                        "'reflect' (d c b a | a b c d), 'periodic', 'nearest', 'none' (no "
+                        "padding: func's own border rule) or 'constant' (zeros); also SciPy's "
+                        "'mirror' (d c b | a b c d) and 'wrap'")
+    if boundary == "mirror":
+        return "reflect"
+    return BOUNDARIES[BOUNDARY_ALIASES.get(boundary, boundary)]
+
+
 def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | None,
                 func: Callable[[np.ndarray], np.ndarray], *, radius: int,
-                chunks: int = 2048, boundary: str = "symmetric", dtype: Any = None,
+                chunks: int = 2048, boundary: str = "reflect", dtype: Any = None,
                 overwrite: bool = False, scheduler: Any = None, tile: int = 256,
-                ) -> Path | np.ndarray:
+                max_memory: int | str | None = None) -> Path | np.ndarray:
     """Apply a local image operation to an image larger than memory, tile by tile.
 
     Each chunk is extended by ``radius`` pixels of its neighbours
@@ -130,10 +160,10 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     result at a pixel depends only on input pixels within ``radius`` (a convolution with a
     kernel of that radius), the output equals ``func`` on the whole image up to
     floating-point rounding — whatever ``func`` does at its own array borders, since those
-    pixels are cropped away. At the true image edges the image is first padded by ``radius``
-    with :func:`numpy.pad` mode ``boundary``; choose the mode ``func`` itself uses at its
-    borders (``"symmetric"`` = SciPy's ``mode="reflect"``, ``d c b a | a b c d``), and the
-    edge pixels match too.
+    pixels are cropped away. At the true image edges the image is first extended by
+    ``radius`` as ``boundary`` says; choose the rule ``func`` itself uses at its borders
+    (``"reflect"`` for SciPy's ``mode="reflect"``), or ``"none"``, and the edge pixels match
+    too.
 
     Parameters
     ----------
@@ -153,8 +183,25 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
         Chunk side in pixels (the memory per task is about ``(chunks + 2 radius)²`` pixels
         times the working copies ``func`` makes).
     boundary : str
-        :func:`numpy.pad` mode at the true image edges: ``"symmetric"``, ``"reflect"``,
-        ``"edge"``, ``"wrap"`` or ``"constant"`` (zeros).
+        The extension at the true image edges, named as in
+        :func:`dask.array.map_overlap`:
+
+        ============== ======================= ================ =================
+        ``boundary``   extension               SciPy ``mode=``  NumPy pad mode
+        ============== ======================= ================ =================
+        ``"reflect"``  ``d c b a | a b c d``   ``"reflect"``    ``"symmetric"``
+        ``"periodic"`` ``a b c d | a b c d``   ``"wrap"``       ``"wrap"``
+        ``"nearest"``  ``a a a a | a b c d``   ``"nearest"``    ``"edge"``
+        ``"constant"`` ``0 0 0 0 | a b c d``   ``"constant"``   ``"constant"``
+        ``"none"``     none: ``func`` sees the true edges and applies its own rule
+        ``"mirror"``   ``d c b | a b c d``     ``"mirror"``     ``"reflect"``
+        ============== ======================= ================ =================
+
+        SciPy's ``"wrap"`` / ``"grid-wrap"`` and NumPy's ``"symmetric"`` / ``"edge"`` are
+        accepted as the names they equal. ``"none"`` matches ``func`` on the whole image
+        for any edge rule of ``func`` that looks only near the edge (SciPy's reflect,
+        mirror, nearest, constant), not for a periodic one (use ``"periodic"``).
+        ``"reflect"`` used to mean NumPy's reflect, which is ``"mirror"`` now.
     dtype : dtype, optional
         dtype of the result (default: the input's, as for veil's simulations).
     overwrite : bool
@@ -164,6 +211,11 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
         ``distributed`` client).
     tile : int
         Tile side of a TIFF output.
+    max_memory : int or str, optional
+        Working-memory limit in bytes (``"4G"`` works too) for the tasks that run at once
+        on this machine (and the result, when ``dst`` is None); default: the
+        ``VEIL_MAX_MEMORY`` environment variable, else 90 % of the available memory. It is
+        checked from the shapes and dtypes before anything is read or allocated.
 
     Returns
     -------
@@ -173,7 +225,8 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     Raises
     ------
     VeilError
-        Unknown format, existing ``dst`` without ``overwrite``, bad ``radius`` / ``chunks``.
+        Unknown format or ``boundary``, existing ``dst`` without ``overwrite``, bad
+        ``radius`` / ``chunks``, or a working memory over ``max_memory``.
 
     Examples
     --------
@@ -183,7 +236,20 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     >>> out = map_chunked(im, None, box, radius=2, chunks=16)
     >>> bool(np.allclose(out, box(im)))
     True
+    >>> wrapped = lambda b: ndimage.uniform_filter(b, 5, mode="wrap")
+    >>> out = map_chunked(im, None, wrapped, radius=2, chunks=16, boundary="periodic")
+    >>> bool(np.allclose(out, wrapped(im)))
+    True
     """
+    return _map_chunked(src, dst, func, radius=radius, chunks=chunks, boundary=boundary,
+                        dtype=dtype, overwrite=overwrite, scheduler=scheduler, tile=tile,
+                        max_memory=max_memory, copies=_GENERIC_COPIES)
+
+
+def _map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | None,
+                 func: Callable[[np.ndarray], np.ndarray], *, radius: int, chunks: int,
+                 boundary: str, dtype: Any, overwrite: bool, scheduler: Any,
+                 tile: int, max_memory: int | str | None, copies: int) -> Path | np.ndarray:
     import dask.array as da
 
     if not callable(func):
@@ -192,7 +258,7 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     chunks = check_int(chunks, "chunks", minimum=max(16, radius))
     tile = check_int(tile, "tile", minimum=16)
     overwrite = check_bool(overwrite, "overwrite")
-    check_choice(boundary, "boundary", ("symmetric", "reflect", "edge", "wrap", "constant"))
+    mode = _pad_mode(boundary)
     target = None if dst is None else Path(dst)
     if target is not None:
         if target.suffix.lower() not in _CHUNKED_SUFFIXES:
@@ -203,32 +269,85 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     arr = _open_chunked(src, chunks)
     out_dtype = arr.dtype if dtype is None else np.dtype(dtype)
     h, w = arr.shape[:2]
+    pad = radius if mode is not None else 0
+    spec = tuple(_pad_chunks(n, chunks, radius, pad) for n in (h, w))
+    _check_chunked_memory(arr, spec, radius, out_dtype, scheduler, target, tile, copies,
+                          max_memory)
+    channels = ((arr.shape[2],) if arr.ndim == 3 else ())
+    meta = np.empty((0,) * arr.ndim, out_dtype)
     if radius > 0:
-        pad = [(radius, radius), (radius, radius)] + [(0, 0)] * (arr.ndim - 2)
-        if radius >= min(h, w):
+        widths = [(pad, pad), (pad, pad)] + [(0, 0)] * (arr.ndim - 2)
+        if mode is None:
+            padded = arr
+        elif radius >= min(h, w):
             # dask pads by at most the array's own size; an image side shorter than the
             # overlap is small, so pad it in memory (NumPy repeats the reflection).
-            np_mode: Any = boundary      # one of NumPy's pad modes (checked above)
-            padded = da.from_array(np.pad(np.asarray(arr), pad, mode=np_mode))
+            np_mode: Any = mode
+            padded = da.from_array(np.pad(np.asarray(arr), widths, mode=np_mode))
         else:
-            padded = da.pad(arr, pad, mode=boundary)
+            padded = da.pad(arr, widths, mode=mode)
         # Chunks of the padded array: interior chunks of `chunks` plus the padding glued to
         # the outer ones, so no chunk is thinner than the overlap.
-        spec = tuple(_pad_chunks(n, chunks, radius) for n in (h, w))
-        padded = padded.rechunk(spec + ((arr.shape[2],) if arr.ndim == 3 else ()))
-        depth = {0: radius, 1: radius} | ({2: 0} if arr.ndim == 3 else {})
+        padded = padded.rechunk(spec + channels)
+        # Along an axis held by one chunk there is no neighbour to overlap with.
+        depth = {i: (radius if len(spec[i]) > 1 else 0) for i in (0, 1)}
+        depth |= {2: 0} if arr.ndim == 3 else {}
         out = padded.map_overlap(_Cast(func, out_dtype), depth=depth, boundary="none",
-                                 dtype=out_dtype, meta=np.empty((0,) * arr.ndim, out_dtype))
-        out = out[radius:radius + h, radius:radius + w]
+                                 dtype=out_dtype, meta=meta)
+        if pad:
+            out = out[pad:pad + h, pad:pad + w]
     else:
-        out = arr.map_blocks(_Cast(func, out_dtype), dtype=out_dtype,
-                             meta=np.empty((0,) * arr.ndim, out_dtype))
+        out = arr.map_blocks(_Cast(func, out_dtype), dtype=out_dtype, meta=meta)
     out = out.rechunk(_chunk_spec(out.shape, chunks))
     with _dask_scheduler(scheduler) as compute_kw:
         if target is None:
             return np.asarray(out.compute(**compute_kw))
         _store_chunked(out, target, tile, overwrite, compute_kw)
         return target
+
+
+def _parallel_tasks(scheduler: Any) -> int | None:
+    """Tasks that run at once on this machine (None: on a cluster, not here)."""
+    if scheduler in ("serial", "synchronous"):
+        return 1
+    if scheduler is None:
+        try:
+            from distributed import get_client
+
+            get_client()
+            return None  # the active distributed client runs the tasks
+        except (ImportError, ValueError):
+            pass
+    if scheduler in (None, "threads", "processes"):
+        import dask
+
+        workers = dask.config.get("num_workers", None)
+        return int(workers) if workers else (os.cpu_count() or 1)
+    return None
+
+
+def _check_chunked_memory(arr: Any, spec: tuple[tuple[int, ...], ...], radius: int,
+                          out_dtype: np.dtype, scheduler: Any, target: Path | None, tile: int,
+                          copies: int, max_memory: int | str | None) -> None:
+    """Estimate the working memory from shapes and dtypes; refuse it over the limit."""
+    channels = arr.shape[2] if arr.ndim == 3 else 1
+    side_h, side_w = (max(s) + (2 * radius if len(s) > 1 else 0) for s in spec)
+    block = side_h * side_w * channels
+    per_task = block * (8 * copies + arr.dtype.itemsize + out_dtype.itemsize)
+    parallel = _parallel_tasks(scheduler)
+    needed = per_task * (parallel or 1)
+    h, w = arr.shape[:2]
+    if target is None:
+        needed += 2 * h * w * channels * out_dtype.itemsize  # the blocks and their concatenation
+    elif target.suffix.lower() in (".tif", ".tiff"):
+        needed += 2 * min(tile, h) * w * channels * out_dtype.itemsize  # one band of tiles
+    if parallel is None:
+        needed = per_task  # on a cluster: one task is what one worker must hold
+    check_memory(needed, f"the chunked computation ({parallel or 1} task(s) at once on "
+                 f"blocks of {side_h} x {side_w} x {channels}"
+                 + (", and the whole result in memory" if target is None else "") + ")",
+                 max_memory, hint="use smaller chunks=, fewer tasks at once "
+                 "(scheduler='synchronous'), or a file dst")
 
 
 class _Cast:
@@ -241,13 +360,18 @@ class _Cast:
         return np.asarray(self.func(block)).astype(self.dtype, copy=False)
 
 
-def _pad_chunks(n: int, chunks: int, radius: int) -> tuple[int, ...]:
+def _pad_chunks(n: int, chunks: int, radius: int, pad: int) -> tuple[int, ...]:
+    """Chunk sizes along one axis of ``n`` pixels padded by ``pad`` on both sides.
+
+    A last chunk thinner than the overlap ``radius`` is merged into its neighbour; the
+    padding is glued to the outer chunks.
+    """
     sizes = [chunks] * (n // chunks) + ([n % chunks] if n % chunks else [])
     if len(sizes) > 1 and sizes[-1] < radius:
         last = sizes.pop()
         sizes[-1] += last
-    sizes[0] += radius
-    sizes[-1] += radius
+    sizes[0] += pad
+    sizes[-1] += pad
     return tuple(sizes)
 
 
@@ -349,7 +473,8 @@ _KERNEL_KW = ("model", "pixel_angle", "pixel_scale", "form", "energy", "max_size
 
 def simulate_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | None, *,
                      T: float, q: float, chunks: int = 2048, overwrite: bool = False,
-                     scheduler: Any = None, **params: Any) -> Path | np.ndarray:
+                     scheduler: Any = None, max_memory: int | str | None = None,
+                     **params: Any) -> Path | np.ndarray:
     """:func:`veil.simulate.weather` on an image larger than memory (Zarr / tiled TIFF).
 
     The overlap is the radius of the weather kernel (:func:`kernel_radius`), so the result
@@ -363,7 +488,7 @@ def simulate_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike
         See :func:`map_chunked`.
     T, q : float
         Optical thickness and forward-scattering parameter (SPEC §4).
-    chunks, overwrite, scheduler
+    chunks, overwrite, scheduler, max_memory
         See :func:`map_chunked`.
     **params
         Further keywords of :func:`veil.simulate.weather` (``model``, ``pixel_angle``, ...).
@@ -382,14 +507,15 @@ def simulate_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike
     def block(b: np.ndarray) -> np.ndarray:
         return simulate.weather(b, T, q, **params)
 
-    return map_chunked(src, dst, block, radius=radius, chunks=chunks, boundary="symmetric",
-                       overwrite=overwrite, scheduler=scheduler)
+    return _map_chunked(src, dst, block, radius=radius, chunks=chunks, boundary="reflect",
+                        dtype=None, overwrite=overwrite, scheduler=scheduler, tile=256,
+                        max_memory=max_memory, copies=_TRANSFORM_COPIES)
 
 
 def restore_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | None, *,
                     T: float, q: float, balance: float = 1e-3, chunks: int = 2048,
                     depth: int | None = None, overwrite: bool = False, scheduler: Any = None,
-                    **params: Any) -> Path | np.ndarray:
+                    max_memory: int | str | None = None, **params: Any) -> Path | np.ndarray:
     """:func:`veil.restore.unweather` on an image larger than memory (Zarr / tiled TIFF).
 
     Each tile is restored with a Wiener (or Tikhonov) filter of *fixed* ``balance``, extended
@@ -408,7 +534,7 @@ def restore_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike 
 
     Parameters
     ----------
-    src, dst, chunks, overwrite, scheduler
+    src, dst, chunks, overwrite, scheduler, max_memory
         See :func:`map_chunked`.
     T, q : float
         Weather parameters of the image.
@@ -436,8 +562,10 @@ def restore_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike 
         depth, "depth", minimum=0)
     params.setdefault("workers", 1)
     block = _Restore(restore.unweather, T, q, dict(params, method=method, balance=balance))
-    return map_chunked(src, dst, block, radius=radius, chunks=max(chunks, radius),
-                       boundary="symmetric", overwrite=overwrite, scheduler=scheduler)
+    return _map_chunked(src, dst, block, radius=radius, chunks=max(chunks, radius),
+                        boundary="reflect", dtype=None, overwrite=overwrite,
+                        scheduler=scheduler, tile=256, max_memory=max_memory,
+                        copies=_TRANSFORM_COPIES)
 
 
 class _Restore:
