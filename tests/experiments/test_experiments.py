@@ -98,7 +98,7 @@ def test_default_degradations_keep_the_object_in_frame(small):
             # nothing left the frame: the same degradation in a huge canvas has the same mass
             ref = entry.apply(big, s, np.random.default_rng(1))
             assert out.sum() == pytest.approx(ref.sum(), rel=1e-9), (name, s)
-    frame = experiments._frame(im)
+    frame = experiments.degradations.frame_mask(im)
     noisy = DEGRADATIONS["noise"].apply(im, 0.05, np.random.default_rng(0))
     assert np.all(noisy[~frame] == 0) and np.any(noisy[frame] != im[frame])
     everywhere = DEGRADATIONS["noise_canvas"].apply(im, 0.05, np.random.default_rng(0))
