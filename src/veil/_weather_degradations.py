@@ -42,7 +42,7 @@ _EXACT = ("blur", "blur_ratio", "blur_combined")
 
 
 def _weather_fn(q: float, pixel_angle: float) -> Any:
-    def apply(im: np.ndarray, s: float, rng: np.random.Generator) -> np.ndarray:
+    def apply(im: np.ndarray, s: float, _rng: np.random.Generator) -> np.ndarray:
         from . import degrade
         from .simulate import weather_kernel
 

@@ -238,11 +238,10 @@ def complex_moments(image: Any, order: int = 3, *, channel_axis: int | None = No
     normalized = _check_normalized(normalized)
     F, lead = prepare_stack(image, channel_axis, defer_finite=True)
     # c_pq needs μ_ab with a + b = p + q ≤ 2·order only: half of the (2·order+1)² table
-    c = central_pass(F, 2 * order, total=2 * order)
-    mu, L = c.mu, c.L
-    c = complex_from_central(mu, order)
+    central = central_pass(F, 2 * order, total=2 * order)
+    c = complex_from_central(central.mu, order)
     if not normalized:
-        c = to_pixel_units(c, L)
+        c = to_pixel_units(c, central.L)
     return _finish(c, lead)
 
 

@@ -58,7 +58,7 @@ def test_report_is_reproducible(small):
 def test_pluggable_degradations(small):
     calls = []
 
-    def darken(im, s, rng):
+    def darken(im, s, _rng):
         calls.append(s)
         return im * s
 

@@ -1,8 +1,8 @@
 """``veil demo``: the main job on embedded data.
 
-Stage 1 (issue #2): the four thesis descriptors (k, P, B, Z) of scikit-image's ``camera``
+First, the four thesis descriptors (k, P, B, Z) of scikit-image's ``camera``
 image and of contrasted, blurred, translated and rotated copies, with their deviations.
-Stage 2 (issue #7): the HTML report (:func:`veil.report.build_report`) on the bundled
+Then the HTML report (:func:`veil.report.build_report`) on the bundled
 images — the motorcycle with its real depth, astronaut and coffee — into ``out/demo/``.
 """
 

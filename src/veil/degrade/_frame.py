@@ -73,10 +73,10 @@ def grow_pad(work: np.ndarray, reach: int | tuple[int, int], pad: Pad) -> np.nda
     h, w = work.shape[:2]
     i0, i1, j0, j1 = box
     return pad_sides(work, max(0, ry - i0), max(0, ry - (h - 1 - i1)),
-                      max(0, rx - j0), max(0, rx - (w - 1 - j1)))
+                     max(0, rx - j0), max(0, rx - (w - 1 - j1)))
 
 
-def center_xy(center: Any, h: int, w: int) -> tuple[float, float] | None:
+def center_xy(center: Any) -> tuple[float, float] | None:
     """Continuous (x, y) of the transform centre; None = the frame centre."""
     if center is None:
         return None
@@ -92,7 +92,7 @@ def center_xy(center: Any, h: int, w: int) -> tuple[float, float] | None:
 
 
 def affine_warp(work: np.ndarray, a: np.ndarray, *, center: Any, pad: Pad, order: int,
-            shift: tuple[float, float] = (0.0, 0.0), antialias: bool = True) -> np.ndarray:
+                shift: tuple[float, float] = (0.0, 0.0), antialias: bool = True) -> np.ndarray:
     """Map content point ``p`` (continuous x, y) to ``A (p − c) + c + shift``.
 
     ``a`` is the 2×2 forward matrix in (x, y) coordinates. The output frame is the (padded)
@@ -100,7 +100,7 @@ def affine_warp(work: np.ndarray, a: np.ndarray, *, center: Any, pad: Pad, order
     """
     order = check_int(order, "order", minimum=0, maximum=5)
     h, w = work.shape[:2]
-    c = center_xy(center, h, w)
+    c = center_xy(center)
     top = bottom = left = right = 0
     if pad != "auto":
         top = bottom = left = right = int(pad)

@@ -128,9 +128,9 @@ def translate(image: Any, dy: float, dx: float, *, pad: Pad = "auto", order: int
         h, w = work.shape[:2]
         i0, i1, j0, j1 = box
         work = pad_sides(work, max(0, fy - i0) if dy < 0 else 0,
-                          max(0, fy - (h - 1 - i1)) if dy > 0 else 0,
-                          max(0, fx - j0) if dx < 0 else 0,
-                          max(0, fx - (w - 1 - j1)) if dx > 0 else 0)
+                         max(0, fy - (h - 1 - i1)) if dy > 0 else 0,
+                         max(0, fx - j0) if dx < 0 else 0,
+                         max(0, fx - (w - 1 - j1)) if dx > 0 else 0)
     else:
         work = pad_sides(work, pad, pad, pad, pad)  # type: ignore[arg-type]
     if float(dy).is_integer() and float(dx).is_integer():
@@ -283,5 +283,5 @@ def rotate(image: Any, angle: float, *, center: Any = None, pad: Pad = "auto",
     work, finish = prepare_frame(image, channel_axis)
     ca, sa = math.cos(angle), math.sin(angle)
     out = affine_warp(work, np.array([[ca, sa], [-sa, ca]]), center=center, pad=pad, order=order,
-                  antialias=False)
+                      antialias=False)
     return finish(out)

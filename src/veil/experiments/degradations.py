@@ -133,11 +133,11 @@ def _rotation(im: np.ndarray, s: float, rng: np.random.Generator) -> np.ndarray:
     return degrade.rotate(im, s * _random_sign(rng))
 
 
-def _gaussian(im: np.ndarray, s: float, rng: np.random.Generator) -> np.ndarray:
+def _gaussian(im: np.ndarray, s: float, _rng: np.random.Generator) -> np.ndarray:
     return degrade.gaussian_blur(im, s)
 
 
-def _pillbox(im: np.ndarray, s: float, rng: np.random.Generator) -> np.ndarray:
+def _pillbox(im: np.ndarray, s: float, _rng: np.random.Generator) -> np.ndarray:
     return degrade.pillbox_blur(im, s)
 
 

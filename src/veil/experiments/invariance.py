@@ -36,7 +36,7 @@ def _class_values(q: np.ndarray, ref: np.ndarray, db: np.ndarray, periodic: bool
 
 
 def _resolve_degradations(degradations: Any, strengths: Any) -> list[tuple[str, DegradeFn,
-                                                                        tuple[float, ...]]]:
+                                                                           tuple[float, ...]]]:
     if degradations is None:
         items: list[tuple[str, Any]] = [(k, v) for k, v in DEGRADATIONS.items()]
     elif isinstance(degradations, Mapping):

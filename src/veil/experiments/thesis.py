@@ -208,7 +208,7 @@ def thesis_table_1_1(*, size: int = 192, eta: float = 0.6, seed: int = 0) -> The
     ]
     labs = _letter_labels(len(entries))
     return _build_table("Table 1.1 (k)", Descriptor("mellin"),
-                  [(lab, cl, ds, im) for lab, (cl, ds, im) in zip(labs, entries)])
+                        [(lab, cl, ds, im) for lab, (cl, ds, im) in zip(labs, entries)])
 
 
 def thesis_table_1_4(*, size: int = 160, eta: float = 1.4, seed: int = 0) -> ThesisTable:
@@ -268,7 +268,7 @@ def thesis_table_1_4(*, size: int = 160, eta: float = 1.4, seed: int = 0) -> The
     ]
     labs = _letter_labels(len(entries))
     return _build_table("Table 1.4 (P)", Descriptor("central"),
-                  [(lab, cl, ds, im) for lab, (cl, ds, im) in zip(labs, entries)])
+                        [(lab, cl, ds, im) for lab, (cl, ds, im) in zip(labs, entries)])
 
 
 def _table_1_5_entries(size: int, eta: float) -> list[tuple[str, str, np.ndarray]]:
@@ -314,7 +314,7 @@ def thesis_table_1_5(*, size: int = 160, eta: float = 0.7) -> ThesisTable:
     entries = _table_1_5_entries(size, eta)
     labs = _letter_labels(len(entries))
     return _build_table("Table 1.5 (P)", Descriptor("central", DEFAULT_CENTRAL_ORDERS_TABLE_1_5),
-                  [(lab, cl, ds, im) for lab, (cl, ds, im) in zip(labs, entries)])
+                        [(lab, cl, ds, im) for lab, (cl, ds, im) in zip(labs, entries)])
 
 
 def thesis_flusser_comparison(*, size: int = 160, eta: float = 0.7) -> dict[str, ThesisTable]:

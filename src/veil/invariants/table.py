@@ -93,7 +93,7 @@ def all_invariants(image: Any, max_order: int = 16, *, n: int = 1,
     by = np.einsum("nh,ah->na", pk.arows, Y2)
     s1, v1 = mel[:, 0] - 1, mel[:, 1] - 1
     k = safe_ratio(G[:, s1, v1], G[:, v1, s1], np.sqrt(bx[:, s1] * by[:, v1]),
-               np.sqrt(bx[:, v1] * by[:, s1]))
+                   np.sqrt(bx[:, v1] * by[:, s1]))
     out["mellin"] = (mel, k)
     out["central"] = (every, central_ratio(pk, every[:, 0], every[:, 1]))
     out["combined"] = (every, combined_ratio(pk, every, n))

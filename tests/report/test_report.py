@@ -1,4 +1,4 @@
-"""Tests of veil.report and the `veil report` command (issue 7)."""
+"""Tests of veil.report and the `veil report` command."""
 
 from __future__ import annotations
 
@@ -15,6 +15,8 @@ from veil import VeilError
 from veil.cli import main
 from veil.io import write_image
 from veil.report import SECTIONS, ReportWarning, build_report
+from veil.report._context import optional_import
+from veil.report._inputs import section_inputs
 
 
 def _scene(h: int = 40, w: int = 56, seed: int = 0) -> np.ndarray:
@@ -128,14 +130,14 @@ def test_missing_module_gives_visible_note_and_warning(tmp_path: Path,
                                                        ) -> None:
     import veil.report as rep
 
-    def broken(ctx: object) -> str:
+    def broken(_ctx: object) -> str:
         raise ZeroDivisionError("boom")
 
-    def absent(ctx: object) -> str:
-        return rep._need("no_such_module_xyz", "f") and ""
+    def absent(_ctx: object) -> str:
+        return optional_import("no_such_module_xyz") and ""
 
     monkeypatch.setattr(rep, "SECTIONS", (
-        ("inputs", "Images", rep._section_inputs),
+        ("inputs", "Images", section_inputs),
         ("absent", "Absent", absent),
         ("broken", "Broken", broken),
     ))
@@ -150,7 +152,7 @@ def test_missing_module_gives_visible_note_and_warning(tmp_path: Path,
     assert not res.ok
     page = res.index.read_text(encoding="utf-8")
     assert page.count("section unavailable:") == 2
-    assert "veil.no_such_module_xyz is not available yet" in page
+    assert "no_such_module_xyz is not installed" in page
 
 
 def test_page_is_static_and_links_resolve(tmp_path: Path) -> None:
@@ -175,7 +177,7 @@ def test_page_is_static_and_links_resolve(tmp_path: Path) -> None:
             self.stack: list[str] = []
             self.errors: list[str] = []
 
-        def handle_starttag(self, tag: str, attrs: object) -> None:
+        def handle_starttag(self, tag: str, _attrs: object) -> None:
             if tag not in {"meta", "link", "img", "br", "hr"}:
                 self.stack.append(tag)
 
@@ -213,7 +215,7 @@ def test_demo_prints_the_table_then_writes_the_report(
     for _ in range(2):  # the second run replaces the demo's own report
         assert main(["demo", "--quick", "--size", "32", "--out", str(out)]) == 0
         text = capsys.readouterr().out
-        assert "k(13,3)" in text and "arg Z(2,1)" in text  # issue 2's descriptor table
+        assert "k(13,3)" in text and "arg Z(2,1)" in text  # the descriptor table
         assert text.index("k(13,3)") < text.index("report:")
         assert f"report: {out / 'index.html'}" in text
     assert (out / "index.html").is_file()
@@ -225,14 +227,14 @@ def test_demo_prints_the_table_then_writes_the_report(
 
 
 def test_media_gallery_covers_every_preset(tmp_path: Path) -> None:
-    media = pytest.importorskip("veil.media")
-    from veil.report import _distinct_presets
+    from veil import media
+    from veil.report._optics import distinct_presets
 
     imgs = {"a": _scene(48, 64), "b": _scene(40, 40, seed=5)}
     res = build_report(imgs, tmp_path / "r", quick=True, progress=False,
                        sections=["media"])
     assert {s.key: s.status for s in res.sections}["media"] == "ok", res.sections
-    presets = _distinct_presets(media)
+    presets = distinct_presets()
     # aliases (same parameters under two names) are shown once and named in the table
     assert {n for n, _, _ in presets} <= set(media.PRESETS)
     assert sum(1 + len(a) for _, _, a in presets) == len(media.PRESETS)
@@ -247,13 +249,11 @@ def test_media_gallery_covers_every_preset(tmp_path: Path) -> None:
             assert (res.out_dir / "assets" / f"medium_{i}_{n.lower()}.png").is_file()
     # clear air over 100 m changes almost nothing; dense fog hides the scene
     psnr = {(r["image"], r["preset"]): float(r["psnr_db"]) for r in rows}
-    if "clear" in media.PRESETS and "dense_fog" in media.PRESETS:
-        assert psnr["a", "clear"] > 30.0
-        assert psnr["a", "dense_fog"] < psnr["a", "clear"] - 10.0
+    assert psnr["a", "clear"] > 30.0
+    assert psnr["a", "dense_fog"] < psnr["a", "clear"] - 10.0
 
 
 def test_restoration_with_the_true_medium_beats_the_degraded_image(tmp_path: Path) -> None:
-    pytest.importorskip("veil.media")
     res = build_report({"a": _scene(48, 64)}, tmp_path / "r", quick=True, progress=False,
                        sections=["restoration"])
     assert {s.key: s.status for s in res.sections}["restoration"] == "ok", res.sections

@@ -1,5 +1,5 @@
 """End-to-end: `veil report` on two small images, opened from a file:// URL in headless
-Chromium (issue 7).
+Chromium.
 
 Chromium is driven through the DevTools protocol over ``--remote-debugging-pipe`` (file
 descriptors 3 and 4, NUL-separated JSON): no port, no websocket library, no Selenium — only
