@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-# Single-threaded BLAS: on a shared, loaded machine multi-threaded BLAS stalls small products
+# Single-threaded BLAS: when the cores are busy, multi-threaded BLAS stalls small products
 # for tens of milliseconds, which would measure the load, not the code.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")

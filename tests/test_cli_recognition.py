@@ -151,3 +151,10 @@ def test_help_shows_examples(capsys):
     for cmd in ("describe", "match"):
         rc, out, _ = run(capsys, cmd, "--help")
         assert rc == 0 and "Examples:" in out and f"veil {cmd}" in out
+
+
+def test_cli_family_choices_are_the_matching_families():
+    from veil.cli import recognition
+    from veil.matching import FAMILIES
+
+    assert recognition._FAMILIES == list(FAMILIES)

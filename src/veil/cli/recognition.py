@@ -43,6 +43,8 @@ Examples:
   veil match q.png --db photos/ --descriptor blur_combined
 """
 
+# veil.matching.FAMILIES, spelled out so that `veil --help` does not import NumPy
+# (tests/test_cli_recognition.py checks the two agree).
 _FAMILIES = ["mellin", "central", "combined", "complex", "hu", "blur", "blur_ratio",
              "blur_combined"]
 _PAIR = re.compile(r"^\s*(-?\d+(?:\.\d+)?)\s*,\s*(-?\d+(?:\.\d+)?)\s*$")
@@ -80,7 +82,7 @@ def _split_orders_from_paths(paths: tuple[str, ...], orders: tuple[str, ...]
     return files, orders + tuple(extra)
 
 
-def _expand(paths: list[str], what: str) -> tuple[list[Path], list[str]]:
+def _image_files(paths: list[str], what: str) -> tuple[list[Path], list[str]]:
     """Files from files and folders, and the problems met (one line each)."""
     from ..io import IMAGE_SUFFIXES
 
@@ -166,7 +168,7 @@ def _write(rows: list[dict[str, Any]], fmt: str, output: str | None, overwrite: 
     atomic_write(target, writer, overwrite=overwrite)
 
 
-def _fmt(fmt: str | None, output: str | None) -> str:
+def _output_format(fmt: str | None, output: str | None) -> str:
     if fmt is not None:
         return fmt
     if output is not None and Path(output).suffix.lower() == ".json":
@@ -208,9 +210,9 @@ def describe(images: tuple[str, ...], family: str | None, orders: tuple[str, ...
     desc = _descriptor(family or "central", _parse_orders(orders), n)
     if output is not None:
         check_output(output, overwrite)
-    found = _expand(files_raw, "images")
+    found = _image_files(files_raw, "images")
     feats = _describe_files(found, desc, "images", quiet=quiet)
-    _write(_records(found[0], feats, desc), _fmt(fmt, output), output, overwrite)
+    _write(_records(found[0], feats, desc), _output_format(fmt, output), output, overwrite)
 
 
 def _read_feature_file(path: Path) -> tuple[list[str], Any, Any]:
@@ -292,7 +294,7 @@ def match(queries: tuple[str, ...], db: str, top: int, family: str | None,
         raise VeilError(f"{dbp}: no such file or folder (--db)")
     if dbp.is_dir():
         desc = _descriptor(family or "central", _parse_orders(orders), n)
-        found = _expand([str(dbp)], "database images")
+        found = _image_files([str(dbp)], "database images")
         db_feats = _describe_files(found, desc, "database images", quiet=quiet)
         db_files = [str(p) for p in found[0]]
     else:
@@ -305,14 +307,14 @@ def match(queries: tuple[str, ...], db: str, top: int, family: str | None,
     if top < 1 or top > len(db_files):
         raise VeilError(f"--top={top} is out of range; accepted: 1..{len(db_files)} "
                         "(the database size)")
-    found = _expand(files_raw, "queries")
+    found = _image_files(files_raw, "queries")
     q_feats = _describe_files(found, desc, "queries", quiet=quiet)
     q_files = found[0]
     idx, dist = nn(q_feats, db_feats, top, descriptor=desc)
     rows = [{"query": str(q), "rank": r + 1, "match": db_files[int(idx[i, r])],
              "distance": float(dist[i, r])}
             for i, q in enumerate(q_files) for r in range(top)]
-    _write(rows, _fmt(fmt, output), output, overwrite)
+    _write(rows, _output_format(fmt, output), output, overwrite)
 
 
 def register(group: click.Group) -> None:
