@@ -7,6 +7,15 @@ Coordinates are pixel centres (``x = j + 0.5``, ``y = i + 0.5``), centred where 
 central, and divided by ``L = max(H, W)`` before powers are taken (SPEC §0);
 :func:`to_pixel_units` rescales a table back.
 
+Intensity scale. Every ratio invariant is unchanged when the image is multiplied by a
+constant, but the sums behind it are not: at ``f·1e300`` they overflow, at ``f·1e-300`` their
+terms become subnormal and lose digits. An image whose total intensity is far from 1 is
+therefore divided by a power of two near its largest magnitude before the pass (an exact
+operation in binary floating point, so the moments are scaled exactly, digit for digit); the
+pass reports the exponent, and quantities that do depend on the intensity are multiplied back
+(:func:`to_pixel_units`, :func:`rescale_intensity`). Images of ordinary intensity are not
+touched at all.
+
 This module imports only NumPy, SciPy, threadpoolctl and :mod:`veil._validate`, so both public
 modules can build on it without reaching into each other's private names. Timings and the
 reasoning behind the BLAS thread limit are in ``docs/performance.md``.
@@ -32,15 +41,25 @@ __all__ = [
     "CentralPass",
     "central_pass",
     "complex_from_central",
+    "intensity_exponents",
+    "is_extreme_mass",
     "moment_table",
     "pixel_centres",
     "prepare_stack",
+    "rescale_intensity",
+    "scale_to_unit_intensity",
     "to_pixel_units",
     "vandermonde",
 ]
 
 # Mass below this fraction of Σ|f| counts as "no mass": the centroid is undefined.
 MASS_TOL = 1e-12
+# Total intensities Σ|f| inside [2^-64, 2^64] are used as given; outside, the image is scaled
+# first (see the module notes). The margin leaves room for products of moments (μ00^(5/2) in
+# Hu's invariants, μ·μ in Flusser's recursion) and for the smallest coordinate powers.
+_SAFE_MASS = (2.0 ** -64, 2.0 ** 64)
+# A pixel's magnitude above this may overflow the sums of an image (2^32 pixels of it do not).
+_SAFE_PIXEL = 2.0 ** 32
 
 
 def prepare_stack(image: Any, channel_axis: int | None, name: str = "image", *,
@@ -68,6 +87,57 @@ def prepare_stack(image: Any, channel_axis: int | None, name: str = "image", *,
     lead = arr.shape[:-2]
     H, W = arr.shape[-2:]
     return np.ascontiguousarray(arr.reshape((-1, H, W))), lead
+
+
+def intensity_exponents(F: np.ndarray) -> np.ndarray:
+    """Even exponents ``e[n]`` with ``max|F[n]| · 2^-e[n]`` in ``[1/4, 1)`` (0 for a zero image).
+
+    Even, so that half-integer powers of the scale (``μ00^{(p+q)/2}``) stay powers of two.
+    """
+    amax = np.maximum(F.max(axis=(-2, -1)), -F.min(axis=(-2, -1)))
+    _, e = np.frexp(amax)
+    e = e.astype(np.int64)
+    return e + (e % 2)
+
+
+def is_extreme_mass(mass: np.ndarray) -> bool:
+    """Whether any total intensity ``Σ|f|`` (one per image) is too far from 1 to be summed
+    as given (non-finite, above 2^64 or below 2^-64 but not zero): scale the image first."""
+    mass = np.asarray(mass)
+    return bool(np.any(~np.isfinite(mass) | (mass > _SAFE_MASS[1])
+                       | ((mass < _SAFE_MASS[0]) & (mass > 0))))
+
+
+def scale_to_unit_intensity(F: np.ndarray, *, force: bool = False
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """``(F', e)`` with ``F = F' · 2^e`` per image; ``F`` itself (and ``e = 0``) when its
+    intensity is ordinary, i.e. no pixel magnitude far from 1 (``force`` scales anyway)."""
+    zero = np.zeros(F.shape[0], dtype=np.int64)
+    if F.size == 0:
+        return F, zero
+    if not force:
+        amax = np.maximum(F.max(axis=(-2, -1)), -F.min(axis=(-2, -1)))
+        if np.all((amax <= _SAFE_PIXEL) & ((amax >= _SAFE_MASS[0]) | (amax == 0))):
+            return F, zero
+    e = intensity_exponents(F)
+    return np.ldexp(F, -e[:, None, None]), e
+
+
+def rescale_intensity(m: np.ndarray, exponent: np.ndarray, power: Any = 1) -> np.ndarray:
+    """``m · 2^(power · e)`` with ``e = exponent`` per image (leading axis), exactly.
+
+    ``power`` (a scalar or an array broadcasting against ``m``'s trailing axes) is the degree
+    of ``m`` in the intensity; products ``power · e`` must be integers. Overflow gives ±inf
+    and underflow 0 only where the true value is out of the float64 range.
+    """
+    if not np.any(exponent):
+        return m
+    e = np.asarray(exponent).reshape((-1,) + (1,) * (m.ndim - 1))
+    shift = (np.asarray(power) * e).astype(np.int64)
+    with np.errstate(over="ignore", under="ignore"):
+        if np.iscomplexobj(m):
+            return np.ldexp(m.real, shift) + 1j * np.ldexp(m.imag, shift)
+        return np.ldexp(m, shift)
 
 
 def vandermonde(base: np.ndarray, order: int) -> np.ndarray:
@@ -202,6 +272,7 @@ class CentralPass:
     Y: np.ndarray      # (N, K, H) powers of w
     acols: np.ndarray  # (N, W) Σ_i |f_ij|
     arows: np.ndarray  # (N, H) Σ_j |f_ij|
+    exponent: np.ndarray  # (N,) int: the pass saw f · 2^-exponent (module notes)
 
 
 def central_pass(F: np.ndarray, order: int, total: int | None = None, name: str = "image"
@@ -214,12 +285,21 @@ def central_pass(F: np.ndarray, order: int, total: int | None = None, name: str 
     pixels in all (row sums, the product), three when the image has negative values (|f|).
     With ``total`` only ``p + q ≤ total`` is sure to be computed (entries skipped are NaN): the
     complex moments need total orders up to ``2·order`` but never both powers high.
+
+    An image of extreme intensity is scaled by a power of two first (module notes): every
+    result then holds for ``f · 2^-exponent``.
     """
     W = F.shape[-1]
     x, y, L = pixel_centres(F)
     rows = np.einsum("nij->ni", F)  # row sums; einsum's loop is faster than sum here
-    if not np.all(np.isfinite(rows)):  # NaN/Inf anywhere make their row sum non-finite
+    finite = bool(np.all(np.isfinite(rows)))
+    if not finite:  # NaN/Inf anywhere make their row sum non-finite
         check_finite(F, name)
+    # the total intensity decides whether the image must be scaled first (module notes)
+    exponent = np.zeros(F.shape[0], dtype=np.int64)
+    if not finite or is_extreme_mass(np.abs(rows).sum(axis=-1)):
+        F, exponent = scale_to_unit_intensity(F, force=True)
+        rows = np.einsum("nij->ni", F)
     if F.min() < 0:
         A = np.abs(F)
         arows, acols = A.sum(axis=-1), A.sum(axis=-2)
@@ -257,7 +337,7 @@ def central_pass(F: np.ndarray, order: int, total: int | None = None, name: str 
     if acols is None:
         arows, acols = rows, cols
     _zero_first_order(mu)
-    return CentralPass(mu, L, m00, u, w, X, Y, acols, arows)
+    return CentralPass(mu, L, m00, u, w, X, Y, acols, arows, exponent)
 
 
 def _zero_first_order(mu: np.ndarray) -> None:
@@ -267,13 +347,30 @@ def _zero_first_order(mu: np.ndarray) -> None:
         mu[..., 0, 1] = 0.0
 
 
-def to_pixel_units(m: np.ndarray, L: float) -> np.ndarray:
-    """Multiply ``m[..., p, q]`` by ``L**(p+q)`` (in two steps, so fewer spurious overflows)."""
+def to_pixel_units(m: np.ndarray, L: float, exponent: np.ndarray | None = None
+                   ) -> np.ndarray:
+    """Multiply ``m[..., p, q]`` by ``L**(p+q)`` (in two steps, so fewer spurious overflows).
+
+    With ``exponent`` (per image of the leading axis, from :func:`central_pass`) also by
+    ``2^exponent``: mantissas and exponents are combined separately, so the product is as
+    exact as the two steps and overflows (to ±inf) only where the true value does.
+    """
     K = m.shape[-1]
     d = np.add.outer(np.arange(m.shape[-2]), np.arange(K))
     half = d // 2
     with np.errstate(over="ignore", invalid="ignore"):
-        return m * np.power(L, half) * np.power(L, d - half)
+        Lh, Lr = np.power(L, half), np.power(L, d - half)
+        if exponent is None or not np.any(exponent):
+            return m * Lh * Lr
+    if np.iscomplexobj(m):
+        return (to_pixel_units(m.real, L, exponent)
+                + 1j * to_pixel_units(m.imag, L, exponent))
+    e = np.asarray(exponent).reshape((-1,) + (1,) * (m.ndim - 1))
+    mm, me = np.frexp(m)
+    hm, he = np.frexp(Lh)
+    rm, re_ = np.frexp(Lr)
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        return np.ldexp(mm * hm * rm, me + he + re_ + e)
 
 
 @functools.lru_cache(maxsize=64)

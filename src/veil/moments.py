@@ -22,6 +22,13 @@ orders (``4096**80 ≈ 1e289``; ``8192**80`` overflows): such entries come back 
 high orders; every ratio invariant of :mod:`veil.invariants` works in normalized units because
 the factor ``L**(...)`` cancels exactly.
 
+**Extreme intensities.** An image whose total intensity lies outside ``[2^-64, 2^64]`` is
+divided by a power of two near its largest magnitude before the pass, and the moments are
+multiplied back exactly (mantissas and exponents apart): ``central_moments(f · 1e300)`` is
+``1e300 · central_moments(f)`` wherever that is a float64, not ``inf`` or NaN from overflowing
+sums, and ``f · 1e-300`` does not lose digits to subnormal terms. Ordinary images take the
+unscaled path and give exactly the same results as before.
+
 Relation to scikit-image
 ------------------------
 ``skimage.measure.moments_central(image, order)`` returns ``M[r, c]`` with ``r`` the power of
@@ -45,6 +52,8 @@ from ._moment_engine import (
     moment_table,
     pixel_centres,
     prepare_stack,
+    rescale_intensity,
+    scale_to_unit_intensity,
     to_pixel_units,
     vandermonde,
 )
@@ -125,10 +134,10 @@ def geometric_moments(image: Any, order: int = 3, *, channel_axis: int | None = 
     order = _check_order(order)
     normalized = _check_normalized(normalized)
     F, lead = prepare_stack(image, channel_axis)
+    F, exponent = scale_to_unit_intensity(F)
     x, y, L = pixel_centres(F)
     m = moment_table(F, vandermonde(x / L, order), vandermonde(y / L, order))
-    if not normalized:
-        m = to_pixel_units(m, L)
+    m = rescale_intensity(m, exponent) if normalized else to_pixel_units(m, L, exponent)
     return _finish(m, lead)
 
 
@@ -180,10 +189,9 @@ def central_moments(image: Any, order: int = 3, *, channel_axis: int | None = No
     normalized = _check_normalized(normalized)
     F, lead = prepare_stack(image, channel_axis, defer_finite=True)
     c = central_pass(F, order)
-    mu, L = c.mu, c.L
-    if not normalized:
-        mu = to_pixel_units(mu, L)
-    return _finish(mu, lead)
+    if normalized:
+        return _finish(rescale_intensity(c.mu, c.exponent), lead)
+    return _finish(to_pixel_units(c.mu, c.L, c.exponent), lead)
 
 
 def complex_moments(image: Any, order: int = 3, *, channel_axis: int | None = None,
@@ -240,9 +248,9 @@ def complex_moments(image: Any, order: int = 3, *, channel_axis: int | None = No
     # c_pq needs μ_ab with a + b = p + q ≤ 2·order only: half of the (2·order+1)² table
     central = central_pass(F, 2 * order, total=2 * order)
     c = complex_from_central(central.mu, order)
-    if not normalized:
-        c = to_pixel_units(c, central.L)
-    return _finish(c, lead)
+    if normalized:
+        return _finish(rescale_intensity(c, central.exponent), lead)
+    return _finish(to_pixel_units(c, central.L, central.exponent), lead)
 
 
 def mellin_transform(image: Any, s: Any, v: Any, *, channel_axis: int | None = None,
@@ -304,6 +312,7 @@ def mellin_transform(image: Any, s: Any, v: Any, *, channel_axis: int | None = N
     shape = s_arr.shape
     su, si = np.unique(s_arr.ravel(), return_inverse=True)
     vu, vi = np.unique(v_arr.ravel(), return_inverse=True)
+    F, exponent = scale_to_unit_intensity(F)
     x, y, L = pixel_centres(F)
     X = (x[None, :] / L) ** (su[:, None] - 1.0)
     Y = (y[None, :] / L) ** (vu[:, None] - 1.0)
@@ -311,5 +320,12 @@ def mellin_transform(image: Any, s: Any, v: Any, *, channel_axis: int | None = N
     out = T[:, si, vi]
     if not normalized:
         with np.errstate(over="ignore", invalid="ignore"):
-            out = out * L ** (s_arr.ravel() + v_arr.ravel() - 2.0)
+            pixel = L ** (s_arr.ravel() + v_arr.ravel() - 2.0)
+            if np.any(exponent):  # mantissa times pixel factor, then both exponents
+                mant, ex = np.frexp(out)
+                out = np.ldexp(mant * pixel, ex + exponent[:, None])
+            else:
+                out = out * pixel
+    else:
+        out = rescale_intensity(out, exponent)
     return out.reshape((*lead, *shape))

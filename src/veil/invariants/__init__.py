@@ -72,6 +72,16 @@ table holds orders undefined for every image, e.g. ``P(1, 0)``).
 Coordinates are those of :mod:`veil.moments` (SPEC §0: ``x = j + 0.5``, ``y = i + 0.5``, centred
 and divided by ``L = max(H, W)``); the ratios do not depend on ``L`` (the factors cancel).
 
+Intensity scale
+---------------
+The contrast-invariant families (k, P, B, Z, C/μ00 and the E1 ratios) give the same values for
+``f`` and ``η f`` at any ``η`` from 1e-300 to 1e300: an image whose total intensity is far from 1
+is divided by a power of two first (exact in floating point, so ordinary images are computed as
+before, bit for bit). Hu's invariants and the unnormalized ``C`` depend on the intensity
+(``φ_k(η f) = η^{d_k} φ_k(f)`` with ``d = (−1, −2, −3, −3, −6, −4, −6)``): they are computed at
+the safe scale and multiplied back exactly, so they under/overflow (to 0 or ±inf) only where
+the true value lies outside the float64 range.
+
 References
 ----------
 .. [1] S. Metari and F. Deschênes, "New classes of radiometric and combined radiometric-geometric

@@ -39,6 +39,7 @@ class MomentPack:
     yc: np.ndarray   # (N,) centroid y_c / L
     acols: np.ndarray  # (N, W) Σ_i |f_ij|
     arows: np.ndarray  # (N, H) Σ_j |f_ij|
+    exponent: np.ndarray  # (N,) the moments are those of f · 2^-exponent (extreme intensities)
 
     @functools.cached_property
     def _mu_bounds(self) -> np.ndarray:
@@ -70,7 +71,7 @@ def pack_moments(F: np.ndarray, order: int, total: int | None = None,
     ex = np.einsum("naw,nw->na", PX, c.acols)
     ey = np.einsum("nah,nh->na", PY, c.arows)
     return MomentPack(c.mu, c.L, c.m00, ex, ey, 0.5 / c.L - c.u[:, 0], 0.5 / c.L - c.w[:, 0],
-                      c.acols, c.arows)
+                      c.acols, c.arows, c.exponent)
 
 
 def safe_ratio(num: np.ndarray, den: np.ndarray, num_bound: np.ndarray,
@@ -222,6 +223,11 @@ def flusser_table(pk: MomentPack, pmax: int, qmax: int) -> np.ndarray:
 def blur_ratio(pk: MomentPack, C: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     # C(p,q) carries the degrees of μ_pq, so μ's bound sets its rounding-noise scale.
     return safe_ratio(C[:, p, q], C[:, q, p], pk.mu_bound(p, q), pk.mu_bound(q, p))
+
+
+#: Degree of each of Hu's seven invariants in the intensity: φ_k(η f) = η^degree φ_k(f)
+#: (η_pq scales as η^{−(p+q)/2}; φ1 is of degree 1 in η_2, φ5 of degree 4 in η_3, ...).
+HU_INTENSITY_DEGREE = np.array([-1, -2, -3, -3, -6, -4, -6])
 
 
 def hu_from_central(mu_px: np.ndarray) -> np.ndarray:

@@ -10,9 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from .._moment_engine import prepare_stack, to_pixel_units
+from .._moment_engine import prepare_stack, rescale_intensity, to_pixel_units
 from .._validate import check_choice
 from ._kernels import (
+    HU_INTENSITY_DEGREE,
     ZERO_TOL,
     as_features,
     flusser_table,
@@ -74,7 +75,8 @@ def hu_invariants(image: Any, *, channel_axis: int | None = None) -> np.ndarray:
     """
     F, lead = prepare_stack(image, channel_axis, defer_finite=True)
     pk = pack_moments(F, 3)
-    return as_features(hu_from_central(to_pixel_units(pk.mu, pk.L)), lead)
+    hu = hu_from_central(to_pixel_units(pk.mu, pk.L))
+    return as_features(rescale_intensity(hu, pk.exponent, HU_INTENSITY_DEGREE), lead)
 
 
 _NORMALIZE = {"contrast", "scale", "none"}
@@ -159,4 +161,6 @@ def blur_invariants(image: Any, orders: Any = DEFAULT_BLUR_ORDERS, *,
             val = val / m00
         elif mode == "scale":
             val = val / np.abs(m00) ** ((p + q + 2) / 2.0)
-    return as_features(val, lead)
+    # back to the image's own intensity (C is linear in f; "scale" has degree −(p+q)/2 in it)
+    degree = {"contrast": 0, "none": 1, "scale": -d / 2}[mode]  # e is even: -e·d/2 integer
+    return as_features(rescale_intensity(val, pk.exponent, degree), lead)

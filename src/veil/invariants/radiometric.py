@@ -11,7 +11,13 @@ from typing import Any
 import numpy as np
 
 from .._errors import VeilError
-from .._moment_engine import moment_table, pixel_centres, prepare_stack
+from .._moment_engine import (
+    is_extreme_mass,
+    moment_table,
+    pixel_centres,
+    prepare_stack,
+    scale_to_unit_intensity,
+)
 from .._validate import check_bool, check_orders
 from ._kernels import (
     as_features,
@@ -105,6 +111,13 @@ def mellin_invariant(image: Any, orders: Any = DEFAULT_MELLIN_ORDERS, *,
     """
     pairs = np.array(check_orders(orders, "orders", integer=False), dtype=float).reshape(-1, 2)
     F, lead = prepare_stack(image, channel_axis)
+    A = np.abs(F) if F.min() < 0 else F
+    acols = A.sum(axis=-2)
+    if is_extreme_mass(acols.sum(axis=-1)):
+        # k is a ratio, the intensity scale cancels: compute it at a safe one
+        F, _ = scale_to_unit_intensity(F, force=True)
+        A = np.abs(F) if F.min() < 0 else F
+        acols = A.sum(axis=-2)
     x, y, L = pixel_centres(F)
     xs, ys = x / L, y / L
     s, v = pairs[:, 0], pairs[:, 1]
@@ -116,8 +129,6 @@ def mellin_invariant(image: Any, orders: Any = DEFAULT_MELLIN_ORDERS, *,
     T = moment_table(F, X, Y)  # T[n, a, b] = M(ex[a], ex[b]) / L^...
     si = np.searchsorted(ex_all, s)
     vi = np.searchsorted(ex_all, v)
-    A = np.abs(F) if F.min() < 0 else F
-    acols = A.sum(axis=-2)
     empty = acols.sum(axis=-1) == 0
     if empty.any():
         # every M(s, v) of an all-zero image is 0: each k is 0/0

@@ -8,9 +8,16 @@ from typing import Any
 import numpy as np
 from scipy.special import comb
 
-from .._moment_engine import pixel_centres, prepare_stack, to_pixel_units, vandermonde
+from .._moment_engine import (
+    pixel_centres,
+    prepare_stack,
+    rescale_intensity,
+    to_pixel_units,
+    vandermonde,
+)
 from .._validate import check_int
 from ._kernels import (
+    HU_INTENSITY_DEGREE,
     ZERO_TOL,
     as_features,
     blur_ratio,
@@ -98,7 +105,8 @@ def all_invariants(image: Any, max_order: int = 16, *, n: int = 1,
     out["central"] = (every, central_ratio(pk, every[:, 0], every[:, 1]))
     out["combined"] = (every, combined_ratio(pk, every, n))
     out["complex"] = (every, complex_ratio(pk, every, n, kmax))
-    hu = hu_from_central(to_pixel_units(pk.mu[:, :4, :4], pk.L))
+    hu = rescale_intensity(hu_from_central(to_pixel_units(pk.mu[:, :4, :4], pk.L)),
+                           pk.exponent, HU_INTENSITY_DEGREE)
     out["hu"] = (np.zeros((0, 2), dtype=int), hu)
     C = flusser_table(pk, kmax, kmax)
     Cpx = to_pixel_units(C[:, :N_ + 1, :N_ + 1], pk.L) / pk.m00[:, None, None]
