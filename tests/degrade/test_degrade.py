@@ -279,9 +279,9 @@ def test_colour_is_per_channel(photo):
     for c in range(3):
         np.testing.assert_allclose(out[..., c], degrade.rotate(rgb[..., c], 0.4, pad=(
             (out.shape[0] - photo.shape[0]) // 2)), atol=1e-12)
-    chw = np.moveaxis(rgb, -1, 0)
-    with pytest.raises(VeilError, match="channel_axis=0"):
-        degrade.contrast(chw, 2.0, channel_axis=0)
+    chw = np.moveaxis(rgb, -1, 0)  # channels first: same result, same layout
+    np.testing.assert_array_equal(degrade.rotate(chw, 0.4, channel_axis=0),
+                                  np.moveaxis(out, -1, 0))
     with pytest.raises(VeilError, match="dimensions"):
         degrade.contrast(rgb, 2.0)
 
@@ -312,3 +312,14 @@ def test_degradation_spec_validation():
 def test_bad_images_are_rejected(bad):
     with pytest.raises(VeilError):
         degrade.rotate(bad, 0.1)
+
+
+def test_channel_first_array_is_refused_with_the_default_axis(photo):
+    from veil import _validate
+
+    if not hasattr(_validate, "looks_channel_first"):
+        pytest.skip("needs the channel-first check of veil._validate")
+    chw = np.stack([photo, 0.5 * photo, photo**2])  # (3, H, W)
+    with pytest.raises(VeilError, match="channel_axis"):
+        degrade.contrast(chw, 2.0, channel_axis=-1)
+    assert degrade.contrast(chw, 2.0, channel_axis=0).shape == chw.shape

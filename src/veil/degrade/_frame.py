@@ -13,14 +13,26 @@ import numpy as np
 from scipy import ndimage
 
 from .._errors import VeilError
-from .._validate import as_float_image, check_choice, check_int, check_scalar, restore_dtype
+from .._validate import (
+    as_float_image,
+    channels_last,
+    check_choice,
+    check_int,
+    check_scalar,
+    restore_dtype,
+)
 
 #: A zero-border policy: ``"auto"`` or a number of pixels.
 Pad = int | str
 
 
 def prepare_frame(image: Any, channel_axis: int | None) -> tuple[np.ndarray, Callable[..., Any]]:
-    """Validate; return a float64 ``(H, W, C)`` array and a function undoing the layout."""
+    """Validate; return a float64 ``(H, W, C)`` array and a function undoing the layout.
+
+    With ``channel_axis`` a 3-D image is taken with its channels on that axis (``0`` for
+    ``(C, H, W)``); the default ``-1`` refuses an array that looks channel-first
+    (:func:`veil._validate.channels_last`).
+    """
     if channel_axis is None:
         arr = as_float_image(image, "image", min_ndim=2, max_ndim=2)
         work = arr[..., None]
@@ -30,10 +42,7 @@ def prepare_frame(image: Any, channel_axis: int | None) -> tuple[np.ndarray, Cal
     else:
         arr = as_float_image(image, "image", min_ndim=3, max_ndim=3)
         ax = check_int(channel_axis, "channel_axis", minimum=-3, maximum=2) % 3
-        if ax == 0:
-            raise VeilError("channel_axis=0 would leave no room for (H, W); use -1 or 2 for "
-                            "channels-last images (or 0 only with shape (C, H, W) moved last)")
-        work = np.moveaxis(arr, ax, -1)
+        work = channels_last(arr, channel_axis)
 
         def finish(out: np.ndarray) -> np.ndarray:
             return restore_dtype(np.moveaxis(out, -1, ax), image)
