@@ -6,7 +6,7 @@ import csv
 import io
 import json
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +14,10 @@ import click
 
 from .._errors import VeilError
 
-__all__ = ["check_output", "emit_table", "progress"]
+__all__ = ["apply_to_colour", "check_output", "echo_err", "emit_table", "progress",
+           "read_input", "same_format", "write_output"]
+
+_JPEG = {".jpg", ".jpeg"}
 
 
 def check_output(path: str | Path, overwrite: bool) -> Path:
@@ -23,6 +26,43 @@ def check_output(path: str | Path, overwrite: bool) -> Path:
     if p.exists() and not overwrite:
         raise VeilError(f"{p}: already exists; pass --overwrite to replace it")
     return p
+
+
+def same_format(src: str, dst: str) -> Path:
+    """The output path, refused when its suffix asks for another format than the input's."""
+    a, b = Path(src).suffix.lower(), Path(dst).suffix.lower()
+    if a != b and not (a in _JPEG and b in _JPEG):
+        raise VeilError(f"{dst}: the output keeps the input's format; use the suffix {a!r} "
+                        f"of {src}, not {b!r}")
+    return Path(dst)
+
+
+def read_input(path: str) -> Any:
+    """An input image in its file's dtype (:func:`veil.io.read_image`)."""
+    from ..io import read_image
+
+    return read_image(path)
+
+
+def apply_to_colour(image: Any, fn: Callable[[Any], Any]) -> Any:
+    """Apply ``fn`` to the colour channels, keeping an alpha channel as it is."""
+    import numpy as np
+
+    if image.ndim == 3 and image.shape[-1] in (2, 4):
+        out = fn(image[..., :-1])
+        out = out if out.ndim == 3 else out[..., None]
+        return np.concatenate([out, image[..., -1:]], axis=-1)
+    if image.ndim == 3 and image.shape[-1] == 1:
+        return fn(image[..., 0])[..., None]
+    return fn(image)
+
+
+def write_output(dst: Path, image: Any, overwrite: bool) -> None:
+    """Write a result atomically (:func:`veil.io.write_image`) and print its path."""
+    from ..io import write_image
+
+    write_image(dst, image, overwrite=overwrite)
+    click.echo(str(dst))
 
 
 def emit_table(rows: Sequence[dict[str, Any]], fmt: str, out: Any = None) -> None:
@@ -52,4 +92,5 @@ def progress(items: Iterable[Any], *, desc: str, total: int | None = None,
 
 
 def echo_err(msg: str) -> None:
+    """One message line on stderr."""
     click.echo(msg, err=True)

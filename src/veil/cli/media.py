@@ -13,7 +13,7 @@ from typing import Any
 import click
 
 from .._errors import VeilError
-from ._common import check_output
+from ._common import apply_to_colour, check_output, read_input, same_format, write_output
 
 MEDIUM_EXAMPLES = """\b
 Examples:
@@ -150,26 +150,24 @@ def medium_cmd(src: str, dst: str, medium_name: str | None, layers: int,
                overwrite: bool, **options: Any) -> None:
     """Render a participating medium (fog, haze, water, misty glass, lens) with depth."""
     from .. import simulate as sim
-    from . import weather
 
-    out = weather._same_format(src, dst)
+    out = same_format(src, dst)
     check_output(out, overwrite)
     med = _medium_from_options(medium_name or "fog", options)
     depth = read_depth(options.get("depth"), options["depth_scale"])
     camera = _floats(options.get("camera"), "--camera", 4)
-    image = weather._read(src)
-    res = weather._apply(image, lambda a: sim.medium(a, med, depth, layers=layers,
-                                                     camera=camera))
-    weather._write(out, res, overwrite)
+    image = read_input(src)
+    res = apply_to_colour(image, lambda a: sim.medium(a, med, depth, layers=layers,
+                                                      camera=camera))
+    write_output(out, res, overwrite)
 
 
 def _restore_handler(image: Any, options: dict[str, Any]) -> Any:
     """``veil restore`` with ``--medium`` (veil.restore.medium) or ``--dark-channel``."""
     from .. import restore as rst
-    from . import weather
 
     if options.get("dark_channel"):
-        return weather._apply(image, lambda a: rst.dark_channel(a))
+        return apply_to_colour(image, lambda a: rst.dark_channel(a))
     name = options.get("medium_name")
     if name is None:
         if options.get("depth") is not None:
@@ -179,16 +177,18 @@ def _restore_handler(image: Any, options: dict[str, Any]) -> Any:
     med = _medium_from_options(name, options)
     depth = read_depth(options.get("depth"), options["depth_scale"])
     camera = _floats(options.get("camera"), "--camera", 4)
-    return weather._apply(image, lambda a: rst.medium(a, med, depth, camera=camera).image)
+    return apply_to_colour(image, lambda a: rst.medium(a, med, depth, camera=camera).image)
 
 
 def register(group: click.Group) -> None:
+    """Extend ``veil simulate`` and ``veil restore`` (added to ``group`` by ``cli.weather``)."""
+    del group  # the commands hang off weather's simulate group and restore command
     from . import weather
 
     weather.simulate_group.add_command(medium_cmd)
     names = {p.name for p in weather.restore.params}
     # click's decorators store their parameters last-first
-    extra = [p for p in reversed(_medium_options(lambda **kw: None).__click_params__)
+    extra = [p for p in reversed(_medium_options(lambda **_: None).__click_params__)
              if p.name not in names]
     extra.append(click.Option(["--dark-channel"], is_flag=True,
                               help="Dehaze with the dark channel prior (He et al.)."))

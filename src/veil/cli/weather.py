@@ -20,13 +20,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import click
 
 from .._errors import VeilError
-from ._common import check_output, emit_table
+from ._common import (
+    apply_to_colour,
+    check_output,
+    emit_table,
+    read_input,
+    same_format,
+    write_output,
+)
 
 SIM_EXAMPLES = """\b
 Examples:
@@ -48,8 +54,6 @@ Examples:
   veil restore fog.png clear.png --T 2 --q 0.875 --method richardson_lucy --iterations 30
 """
 
-_JPEG = {".jpg", ".jpeg"}
-
 #: Functions ``(image, options) -> array | None`` tried by ``veil restore`` before the
 #: default deconvolution (see the module docstring).
 RESTORE_HANDLERS: list[Callable[[Any, dict[str, Any]], Any]] = []
@@ -58,40 +62,6 @@ RESTORE_HANDLERS: list[Callable[[Any, dict[str, Any]], Any]] = []
 def add_restore_handler(fn: Callable[[Any, dict[str, Any]], Any]) -> None:
     """Register an extra way of restoring (e.g. ``--medium``) for ``veil restore``."""
     RESTORE_HANDLERS.append(fn)
-
-
-def _same_format(src: str, dst: str) -> Path:
-    a, b = Path(src).suffix.lower(), Path(dst).suffix.lower()
-    if a != b and not (a in _JPEG and b in _JPEG):
-        raise VeilError(f"{dst}: the output keeps the input's format; use the suffix {a!r} "
-                        f"of {src}, not {b!r}")
-    return Path(dst)
-
-
-def _read(path: str) -> Any:
-    from ..io import read_image
-
-    return read_image(path)
-
-
-def _apply(image: Any, fn: Callable[[Any], Any]) -> Any:
-    """Apply ``fn`` to the colour channels, keeping an alpha channel as it is."""
-    import numpy as np
-
-    if image.ndim == 3 and image.shape[-1] in (2, 4):
-        out = fn(image[..., :-1])
-        out = out if out.ndim == 3 else out[..., None]
-        return np.concatenate([out, image[..., -1:]], axis=-1)
-    if image.ndim == 3 and image.shape[-1] == 1:
-        return fn(image[..., 0])[..., None]
-    return fn(image)
-
-
-def _write(dst: Path, image: Any, overwrite: bool) -> None:
-    from ..io import write_image
-
-    write_image(dst, image, overwrite=overwrite)
-    click.echo(str(dst))
 
 
 def _kernel_options(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -132,12 +102,12 @@ def weather_cmd(src: str, dst: str, T: float, q: float, model: str, pixel_angle:
     """Convolve IN with the APSF of (T, q) (direct part + glow) and write OUT."""
     from .. import simulate as sim
 
-    out = _same_format(src, dst)
+    out = same_format(src, dst)
     check_output(out, overwrite)
-    image = _read(src)
-    res = _apply(image, lambda a: sim.weather(a, T, q, model=model, pixel_angle=pixel_angle,
-                                              pixel_scale=pixel_scale, form=form))
-    _write(out, res, overwrite)
+    image = read_input(src)
+    res = apply_to_colour(image, lambda a: sim.weather(
+        a, T, q, model=model, pixel_angle=pixel_angle, pixel_scale=pixel_scale, form=form))
+    write_output(out, res, overwrite)
 
 
 def _parse_light(text: str) -> tuple[float, ...]:
@@ -168,7 +138,7 @@ def glow_cmd(src: str, dst: str, T: float, q: float, model: str, pixel_angle: fl
 
     from .. import simulate as sim
 
-    out = _same_format(src, dst)
+    out = same_format(src, dst)
     check_output(out, overwrite)
     pts = None
     if lights:
@@ -176,11 +146,11 @@ def glow_cmd(src: str, dst: str, T: float, q: float, model: str, pixel_angle: fl
         if len({len(p) for p in parsed}) != 1:
             raise VeilError("--light: give all lights as ROW,COL or all as ROW,COL,I")
         pts = np.array(parsed)
-    image = _read(src)
-    res = _apply(image, lambda a: sim.glow(a, T, q, lights=pts, threshold=threshold,
-                                           gain=gain, model=model, pixel_angle=pixel_angle,
-                                           pixel_scale=pixel_scale, form=form))
-    _write(out, res, overwrite)
+    image = read_input(src)
+    res = apply_to_colour(image, lambda a: sim.glow(
+        a, T, q, lights=pts, threshold=threshold, gain=gain, model=model,
+        pixel_angle=pixel_angle, pixel_scale=pixel_scale, form=form))
+    write_output(out, res, overwrite)
 
 
 def _finite_or_none(v: Any) -> Any:
@@ -207,7 +177,7 @@ def estimate_cmd(a: str, b: str, model: str, method: str, pixel_angle: float | N
     """
     from .. import estimate
 
-    ga, gb = _read(a), _read(b)
+    ga, gb = read_input(a), read_input(b)
     res = estimate.from_pair(ga[..., :3] if ga.ndim == 3 else ga,
                              gb[..., :3] if gb.ndim == 3 else gb, model=model, method=method,
                              pixel_angle=pixel_angle, pixel_scale=pixel_scale)
@@ -239,23 +209,23 @@ def restore(src: str, dst: str, **options: Any) -> None:
     """Restore IN by deconvolving the APSF of (T, q) and write OUT."""
     from .. import restore as rst
 
-    out = _same_format(src, dst)
+    out = same_format(src, dst)
     check_output(out, options["overwrite"])
-    image = _read(src)
+    image = read_input(src)
     for handler in RESTORE_HANDLERS:
         res = handler(image, options)
         if res is not None:
-            _write(out, res, options["overwrite"])
+            write_output(out, res, options["overwrite"])
             return
     if options["T"] is None or options["q"] is None:
         raise VeilError("veil restore needs --T and --q (the weather of IN); "
                         "`veil estimate` finds them from two images")
-    res = _apply(image, lambda a: rst.unweather(
+    res = apply_to_colour(image, lambda a: rst.unweather(
         a, options["T"], options["q"], model=options["model"],
         pixel_angle=options["pixel_angle"], pixel_scale=options["pixel_scale"],
         form=options["form"], method=options["method"], balance=options["balance"],
         iterations=options["iterations"]))
-    _write(out, res, options["overwrite"])
+    write_output(out, res, options["overwrite"])
 
 
 def register(group: click.Group) -> None:
