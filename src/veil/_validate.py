@@ -20,12 +20,14 @@ __all__ = [
     "as_float_image",
     "channels_last",
     "check_bool",
+    "check_channels_last",
     "check_choice",
     "check_finite",
     "check_int",
     "check_orders",
     "check_scalar",
     "from_float",
+    "looks_channel_first",
     "restore_dtype",
 ]
 
@@ -111,14 +113,43 @@ def restore_dtype(out: np.ndarray, like: Any) -> np.ndarray:
     return from_float(out, np.asarray(like).dtype)
 
 
+def looks_channel_first(shape: tuple[int, ...]) -> bool:
+    """Whether a 3-D ``shape`` reads as (C, H, W): C in 1-4, H and W ≥ 8·C, W not in 1-4."""
+    if len(shape) != 3:
+        return False
+    lead, height, width = (int(n) for n in shape)
+    return 1 <= lead <= 4 and height >= 8 * lead and width >= 8 * lead and width > 4
+
+
+def check_channels_last(arr: Any, name: str = "image") -> None:
+    """Refuse a channel-first ``(C, H, W)`` array given where ``(H, W, C)`` is expected.
+
+    A ``(3, 480, 640)`` array would otherwise be taken as 3 rows of 480 pixels with 640
+    channels. Raises :class:`VeilError` naming ``channel_axis``.
+    """
+    shape = tuple(np.shape(arr))
+    if looks_channel_first(shape):
+        raise VeilError(
+            f"{name} has shape {shape}, which looks channel-first ({shape[0]} channel(s) of "
+            f"{shape[1]}x{shape[2]}); veil expects channels last: pass channel_axis=0 or "
+            f"np.moveaxis({name}, 0, -1) (if the last axis really holds {shape[2]} channels, "
+            "pass channel_axis=2)")
+
+
 def channels_last(arr: np.ndarray, channel_axis: int | None, name: str = "image") -> np.ndarray:
-    """Move ``channel_axis`` to the end (a view); ``None`` leaves ``arr`` untouched."""
+    """Move ``channel_axis`` to the end (a view); ``None`` leaves ``arr`` untouched.
+
+    With the default ``channel_axis=-1`` a 3-D array that looks channel-first is refused
+    (:func:`check_channels_last`); an explicit non-negative axis is taken as given.
+    """
     if channel_axis is None:
         return arr
     ax = check_int(channel_axis, "channel_axis", minimum=-arr.ndim)
     if ax >= arr.ndim:
         raise VeilError(f"channel_axis={channel_axis} is out of range for {name} with "
                         f"{arr.ndim} dimensions (accepted: {-arr.ndim}..{arr.ndim - 1})")
+    if ax == -1:
+        check_channels_last(arr, name)
     return np.moveaxis(arr, ax, -1)
 
 
