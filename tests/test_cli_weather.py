@@ -43,15 +43,21 @@ def test_simulate_weather_keeps_format_and_matches_api(clear_png, tmp_path):
     assert out.read_bytes() != before
 
 
-def test_simulate_rejects_other_suffix_and_bad_values(clear_png, tmp_path, capsys):
-    src, _ = clear_png
-    assert main(["simulate", "weather", str(src), str(tmp_path / "o.tif"), "--T", "2",
+def test_simulate_converts_to_the_output_suffix_and_rejects_bad_values(clear_png, tmp_path,
+                                                                        capsys):
+    src, img = clear_png
+    for name in ("o.jpg", "o.tif", "o.webp"):
+        assert main(["simulate", "weather", str(src), str(tmp_path / name), "--T", "2",
+                     "--q", "0.85", "--pixel-angle", PA]) == 0
+        got = vio.read_image(tmp_path / name)
+        assert got.dtype == np.uint8 and got.shape[:2] == img.shape   # WebP stores gray as RGB
+    assert main(["simulate", "weather", str(src), str(tmp_path / "o.xyz"), "--T", "2",
                  "--q", "0.85"]) != 0
     assert "suffix" in capsys.readouterr().err
     assert main(["simulate", "weather", str(src), str(tmp_path / "o.png"), "--T", "2",
                  "--q", "1.5", "--pixel-angle", PA]) != 0
     err = capsys.readouterr().err
-    assert "q" in err and "Traceback" not in err
+    assert "--q 1.5" in err and "Traceback" not in err
     assert not (tmp_path / "o.png").exists()
 
 

@@ -9,6 +9,7 @@ program with one line on stderr and a non-zero exit, never a traceback.
 from __future__ import annotations
 
 import importlib
+import re
 import sys
 
 import click
@@ -38,10 +39,64 @@ for _name in _COMMAND_MODULES:
     importlib.import_module(f"{__name__}.{_name}").register(cli)
 
 
+def _invoked_command(argv: list[str]) -> click.Command:
+    """The (sub)command that ``argv`` runs: the deepest group member its words name."""
+    command: click.Command = cli
+    for word in argv:
+        if not isinstance(command, click.Group):
+            break
+        sub = command.commands.get(word)
+        if sub is not None:
+            command = sub
+    return command
+
+
+_ASSIGNMENT = re.compile(r"\b([A-Za-z_][A-Za-z0-9_]*)=('[^']*'|\"[^\"]*\"|[^\s,;)]*)")
+_LEADING_NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?= (?:must|is|has|needs) )")
+
+
+def cli_terms(message: str, command: click.Command) -> str:
+    """Say a library message in the terms of ``command``'s options.
+
+    ``use model='ggd'`` becomes ``use --model ggd``, ``q=1.5 is out of range`` becomes
+    ``--q 1.5 is out of range``, ``pass overwrite=True`` becomes ``pass --overwrite``; names
+    that are no option of the command (``channel_axis=``) stay as they are.
+    """
+    options = {p.name: p for p in command.params
+               if isinstance(p, click.Option) and p.name is not None}
+
+    def flag(name: str) -> str | None:
+        opt = options.get(name)
+        return None if opt is None else max(opt.opts, key=len)
+
+    def replace(match: re.Match[str]) -> str:
+        name, value = match.group(1), match.group(2)
+        opt, text = options.get(name), flag(name)
+        if opt is None or text is None:
+            return match.group(0)
+        if opt.is_flag:
+            return text if value in ("True", "") else match.group(0)
+        value = value.strip("'\"")
+        return f"{text} {value}" if value else text
+
+    out = _ASSIGNMENT.sub(replace, message)
+    lead = _LEADING_NAME.match(out)
+    if lead and flag(lead.group(1)):
+        out = f"{flag(lead.group(1))}{out[lead.end():]}"
+    for opt in options.values():
+        text = max(opt.opts, key=len)
+        out = out.replace(f"{text} ({text})", text)
+        if isinstance(opt.type, click.Choice) and text in out:
+            for choice in opt.type.choices:
+                out = out.replace(f"'{choice}'", str(choice))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console-script entry point: run the CLI, turning user errors into one line."""
+    args = list(sys.argv[1:] if argv is None else argv)
     try:
-        cli.main(args=argv, prog_name="veil", standalone_mode=False)
+        cli.main(args=args, prog_name="veil", standalone_mode=False)
     except click.exceptions.Abort:
         click.echo("veil: aborted", err=True)
         return 130
@@ -49,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
         click.echo(f"veil: {exc.format_message()}", err=True)
         return exc.exit_code
     except VeilError as exc:
-        click.echo(f"veil: error: {exc}", err=True)
+        message = " ".join(cli_terms(str(exc), _invoked_command(args)).split())
+        click.echo(f"veil: error: {message}", err=True)
         return 2
     except (OSError, MemoryError) as exc:
         click.echo(f"veil: error: {exc}", err=True)

@@ -14,10 +14,8 @@ import click
 
 from .._errors import VeilError
 
-__all__ = ["apply_to_colour", "check_output", "echo_err", "emit_table", "progress",
-           "read_input", "same_format", "write_output"]
-
-_JPEG = {".jpg", ".jpeg"}
+__all__ = ["apply_to_colour", "check_output", "echo_err", "emit_table", "output_path",
+           "progress", "read_input", "write_output"]
 
 
 def check_output(path: str | Path, overwrite: bool) -> Path:
@@ -28,13 +26,19 @@ def check_output(path: str | Path, overwrite: bool) -> Path:
     return p
 
 
-def same_format(src: str, dst: str) -> Path:
-    """The output path, refused when its suffix asks for another format than the input's."""
-    a, b = Path(src).suffix.lower(), Path(dst).suffix.lower()
-    if a != b and not (a in _JPEG and b in _JPEG):
-        raise VeilError(f"{dst}: the output keeps the input's format; use the suffix {a!r} "
-                        f"of {src}, not {b!r}")
-    return Path(dst)
+def output_path(dst: str) -> Path:
+    """The output path, refused when its suffix names no image format veil writes.
+
+    A suffix other than the input's converts on writing (``in.png`` → ``out.jpg``: 8-bit
+    RGB; see :func:`veil.io.convert_for`).
+    """
+    from ..io import IMAGE_SUFFIXES
+
+    out = Path(dst)
+    if out.suffix.lower() not in IMAGE_SUFFIXES:
+        raise VeilError(f"{dst}: unknown image suffix {out.suffix!r}; accepted: "
+                        + ", ".join(IMAGE_SUFFIXES))
+    return out
 
 
 def read_input(path: str) -> Any:
@@ -58,10 +62,10 @@ def apply_to_colour(image: Any, fn: Callable[[Any], Any]) -> Any:
 
 
 def write_output(dst: Path, image: Any, overwrite: bool) -> None:
-    """Write a result atomically (:func:`veil.io.write_image`) and print its path."""
+    """Write a result atomically, converted to ``dst``'s format, and print its path."""
     from ..io import write_image
 
-    write_image(dst, image, overwrite=overwrite)
+    write_image(dst, image, overwrite=overwrite, convert=True)
     click.echo(str(dst))
 
 

@@ -13,7 +13,7 @@ from typing import Any
 import click
 
 from .._errors import VeilError
-from ._common import apply_to_colour, check_output, read_input, same_format, write_output
+from ._common import apply_to_colour, check_output, output_path, read_input, write_output
 
 MEDIUM_EXAMPLES = """\b
 Examples:
@@ -151,7 +151,7 @@ def medium_cmd(src: str, dst: str, medium_name: str | None, layers: int,
     """Render a participating medium (fog, haze, water, misty glass, lens) with depth."""
     from .. import simulate as sim
 
-    out = same_format(src, dst)
+    out = output_path(dst)
     check_output(out, overwrite)
     med = _medium_from_options(medium_name or "fog", options)
     depth = read_depth(options.get("depth"), options["depth_scale"])

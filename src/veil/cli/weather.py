@@ -1,8 +1,9 @@
 """``veil simulate weather|glow``, ``veil estimate``, ``veil restore`` (SPEC §4 applications).
 
 Heavy imports (NumPy, SciPy, veil.apsf) happen inside the commands so ``veil --help`` stays
-fast. Outputs keep the input's dtype and must use the input's suffix; nothing is replaced
-without ``--overwrite``; files are written atomically (:func:`veil.io.write_image`).
+fast. Outputs keep the input's dtype when OUT has the input's format, and are converted when
+its suffix asks for another (``in.png`` → ``out.jpg``); nothing is replaced without
+``--overwrite``; files are written atomically (:func:`veil.io.write_image`).
 
 Extending ``veil restore`` (for the media developer, from ``cli/media.py``'s ``register``)::
 
@@ -29,8 +30,8 @@ from ._common import (
     apply_to_colour,
     check_output,
     emit_table,
+    output_path,
     read_input,
-    same_format,
     write_output,
 )
 
@@ -102,7 +103,7 @@ def weather_cmd(src: str, dst: str, T: float, q: float, model: str, pixel_angle:
     """Convolve IN with the APSF of (T, q) (direct part + glow) and write OUT."""
     from .. import simulate as sim
 
-    out = same_format(src, dst)
+    out = output_path(dst)
     check_output(out, overwrite)
     image = read_input(src)
     res = apply_to_colour(image, lambda a: sim.weather(
@@ -138,19 +139,36 @@ def glow_cmd(src: str, dst: str, T: float, q: float, model: str, pixel_angle: fl
 
     from .. import simulate as sim
 
-    out = same_format(src, dst)
+    out = output_path(dst)
     check_output(out, overwrite)
-    pts = None
-    if lights:
-        parsed = [_parse_light(t) for t in lights]
-        if len({len(p) for p in parsed}) != 1:
-            raise VeilError("--light: give all lights as ROW,COL or all as ROW,COL,I")
-        pts = np.array(parsed)
+    options: dict[str, Any] = {"threshold": threshold, "gain": gain, "model": model,
+               "pixel_angle": pixel_angle, "pixel_scale": pixel_scale, "form": form}
+    parsed = [_parse_light(t) for t in lights]
+    groups = [np.array(g) for g in ([p for p in parsed if len(p) == 2],
+                                    [p for p in parsed if len(p) == 3]) if g]
     image = read_input(src)
-    res = apply_to_colour(image, lambda a: sim.glow(
-        a, T, q, lights=pts, threshold=threshold, gain=gain, model=model,
-        pixel_angle=pixel_angle, pixel_scale=pixel_scale, form=form))
+    if len(groups) < 2:
+        pts = groups[0] if groups else None
+        res = apply_to_colour(image, lambda a: sim.glow(a, T, q, lights=pts, **options))
+    else:
+        res = apply_to_colour(image, lambda a: _glow_mixed(a, T, q, groups, options))
     write_output(out, res, overwrite)
+
+
+def _glow_mixed(image: Any, T: float, q: float, groups: list[Any],
+                options: dict[str, Any]) -> Any:
+    """Glow of lights given partly as ROW,COL and partly as ROW,COL,I.
+
+    The glow is linear in the lights: on the float image, ``glow(ROW,COL lights) +
+    glow(ROW,COL,I lights) − image`` is the glow of all of them (each call replaces its own
+    light pixels by their spread and leaves the rest of the image as it is).
+    """
+    from .. import simulate as sim
+    from .._validate import as_float_image, restore_dtype
+
+    unit = as_float_image(image)
+    parts = [sim.glow(unit, T, q, lights=pts, **options) for pts in groups]
+    return restore_dtype(parts[0] + parts[1] - unit, image)
 
 
 def _finite_or_none(v: Any) -> Any:
@@ -209,7 +227,7 @@ def restore(src: str, dst: str, **options: Any) -> None:
     """Restore IN by deconvolving the APSF of (T, q) and write OUT."""
     from .. import restore as rst
 
-    out = same_format(src, dst)
+    out = output_path(dst)
     check_output(out, options["overwrite"])
     image = read_input(src)
     for handler in RESTORE_HANDLERS:
