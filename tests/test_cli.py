@@ -37,3 +37,16 @@ def test_main_returns_exit_code(capsys):
     assert main(["--no-such-option"]) != 0
     err = capsys.readouterr().err
     assert err.startswith("veil:")
+
+
+def test_cli_terms_translates_python_arguments():
+    from veil.cli import _invoked_command, cli_terms
+
+    cmd = _invoked_command(["simulate", "weather", "a.png", "b.png"])
+    assert cli_terms("T=0.3 is too thin; use model='ggd' or 'nn'", cmd) == \
+        "--T 0.3 is too thin; use --model ggd or nn"
+    assert cli_terms("pixel_angle must be finite", cmd) == "--pixel-angle must be finite"
+    assert cli_terms("a: already exists; pass overwrite=True (--overwrite) to replace",
+                     cmd) == "a: already exists; pass --overwrite to replace"
+    assert cli_terms("give channel_axis= for colour", cmd) == "give channel_axis= for colour"
+    assert _invoked_command(["estimate", "a", "b"]).name == "estimate"

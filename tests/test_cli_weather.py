@@ -111,3 +111,46 @@ def test_help_has_examples():
     for args in (["simulate", "weather"], ["simulate", "glow"], ["estimate"], ["restore"]):
         res = CliRunner().invoke(cli, [*args, "--help"])
         assert res.exit_code == 0 and "Examples" in res.output
+
+
+def test_glow_help_example_mixed_lights(tmp_path):
+    """The documented ``--light 120,340 --light 80,20,5.0`` (positions scaled down)."""
+    img = np.full((48, 48), 10, np.uint8)
+    img[24, 24] = 255
+    src = tmp_path / "night.png"
+    vio.write_image(src, img)
+    both, only2, only3 = (tmp_path / n for n in ("both.png", "two.png", "three.png"))
+    base = ["--T", "2", "--q", "0.9", "--pixel-angle", PA, "--gain", "4"]
+    assert main(["simulate", "glow", str(src), str(both), *base, "--light", "24,24",
+                 "--light", "8,10,1.0"]) == 0
+    assert main(["simulate", "glow", str(src), str(only2), *base, "--light", "24,24"]) == 0
+    assert main(["simulate", "glow", str(src), str(only3), *base, "--light", "8,10,1.0"]) == 0
+    got, a, b = (vio.read_image(p).astype(int) for p in (both, only2, only3))
+    # linear in the lights: both = only2 + only3 - image (up to rounding)
+    assert np.abs(got - (a + b - img)).max() <= 1
+    assert got[24, 28] > 10 and got[8, 14] > 10
+
+
+def test_sixteen_bit_colour_in_sixteen_bit_out(tmp_path):
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 65535, (40, 44, 3)).astype(np.uint16)
+    for suffix in (".png", ".tif"):
+        src, out = tmp_path / f"in{suffix}", tmp_path / f"out{suffix}"
+        vio.write_image(src, img)
+        assert main(["simulate", "weather", str(src), str(out), "--T", "1", "--q", "0.9",
+                     "--pixel-angle", PA]) == 0
+        got = vio.read_image(out)
+        assert got.dtype == np.uint16 and got.shape == img.shape
+        np.testing.assert_array_equal(got, simulate.weather(img, 1.0, 0.9, pixel_angle=0.02))
+
+
+def test_errors_name_cli_options(clear_png, tmp_path, capsys):
+    src, _ = clear_png
+    assert main(["simulate", "weather", str(src), str(tmp_path / "o.png"), "--T", "0.05",
+                 "--q", "0.9", "--pixel-angle", PA]) != 0
+    err = capsys.readouterr().err
+    assert "model='" not in err and "model=" not in err
+    assert main(["simulate", "weather", str(src), str(tmp_path / "o.png"), "--T", "1",
+                 "--q", "0", "--pixel-angle", PA]) != 0
+    err = capsys.readouterr().err
+    assert "--q 0" in err and "q=" not in err

@@ -9,11 +9,13 @@ from veil import VeilError
 from veil._validate import (
     as_float_image,
     channels_last,
+    check_channels_last,
     check_choice,
     check_int,
     check_orders,
     check_scalar,
     from_float,
+    looks_channel_first,
     restore_dtype,
 )
 
@@ -121,3 +123,31 @@ def test_channels_last():
     assert channels_last(a, None) is a
     with pytest.raises(VeilError, match="channel_axis"):
         channels_last(a, 3)
+
+
+@pytest.mark.parametrize("shape", [(3, 64, 80), (1, 16, 16), (4, 32, 40), (2, 100, 100)])
+def test_channel_first_refused_naming_channel_axis(shape):
+    arr = np.zeros(shape)
+    assert looks_channel_first(shape)
+    with pytest.raises(VeilError, match="channel_axis=0"):
+        check_channels_last(arr)
+    with pytest.raises(VeilError, match="channel_axis"):
+        channels_last(arr, -1)
+    assert channels_last(arr, 0).shape == (*shape[1:], shape[0])   # said explicitly: fine
+    assert channels_last(arr, 2).shape == shape                     # "really channels last"
+
+
+@pytest.mark.parametrize("shape", [(64, 80, 3), (3, 64, 4), (3, 20, 64), (5, 64, 64),
+                                   (2, 15, 100), (8, 9), (3, 64, 64, 3), (4, 32, 3)])
+def test_channels_last_shapes_accepted(shape):
+    assert not looks_channel_first(shape)
+    check_channels_last(np.zeros(shape))
+
+
+def test_public_api_refuses_channel_first():
+    from veil import simulate
+
+    with pytest.raises(VeilError, match="channel_axis"):
+        simulate.weather(np.zeros((3, 48, 64)), 1.0, 0.9, pixel_angle=0.05)
+    out = simulate.weather(np.zeros((3, 48, 64)), 1.0, 0.9, pixel_angle=0.05, channel_axis=0)
+    assert out.shape == (3, 48, 64)
