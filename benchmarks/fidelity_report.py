@@ -298,6 +298,15 @@ def write(rows: list[dict[str, Any]]) -> str:
         "`object` (sky off, objects black and emitting their clear radiance), `horizon` (the",
         "medium alone: L∞), `distance` along the ray and `zdepth`.",
         "",
+        "Layouts: *ground* — the camera looks down at the ground so that the centre column",
+        "sees it from 4 m (bottom row) to 44 m (top row), 1.5–13 m for water (the seabed); the",
+        "reflectance is scikit-image's astronaut (linear, 0.04–0.85) mirror-tiled every 4 m",
+        "(1.5 m under water), so the texture covers the whole frame. *objects* — camera 1.6 m",
+        "high, four textured boxes 8–30 m away on the ground, a 48 m × 8 m wall at 40 m and open",
+        "sky above it (depth discontinuities). *night* — five spherical lamps (radius 0.2 m,",
+        "radiance 40/30/18) 10–42 m away and 2.4–3.5 m high light the ground, sky radiance",
+        "0.03, the sky above the horizon in the frame.",
+        "",
         "| scene | layout | σ_t (m⁻¹, R/G/B) | albedo | g | distance (m) | sky | L∞ | noise |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
@@ -331,6 +340,27 @@ def write(rows: list[dict[str, Any]]) -> str:
         cells = [f"{r['fits'][(m, f)]['rho']:.1f} ({r['fits'][(m, f)]['chi']:.1f})"
                  for f in ("a", "b") for m in models]
         lines.append(f"| {r['name']} | " + " | ".join(cells) + " |")
+    n = len(rows)
+    va = [r["fits"][("veil", "a")]["rho"] for r in rows]
+    vb = [r["fits"][("veil", "b")]["rho"] for r in rows]
+    ka = [r["fits"][("Koschmieder", "a")]["rho"] for r in rows]
+    kb = [r["fits"][("Koschmieder", "b")]["rho"] for r in rows]
+    takes_albedo = "albedo" in {f.name for f in dataclasses.fields(media.Medium)}
+    lines += [
+        "",
+        "Against the targets of the fidelity issue (ρ, this suite):",
+        f"- fit (a) ρ ≤ 2 on every scene: {sum(v <= 2 for v in va)} of {n} "
+        f"(worst {max(va):.1f});",
+        f"- fit (b) ρ ≤ 3 on every scene: {sum(v <= 3 for v in vb)} of {n} "
+        f"(worst {max(vb):.1f});",
+        "- never worse than Koschmieder with the same fit: "
+        f"(a) {sum(v <= k for v, k in zip(va, ka))} of {n}, "
+        f"(b) {sum(v <= k for v, k in zip(vb, kb))} of {n}.",
+        "",
+        "veil's `Medium` " + ("takes the single-scattering albedo: it is given." if takes_albedo
+                              else "has no single-scattering albedo yet: the renders' albedo "
+                              "is not passed (absorption shows only through the fit)."),
+    ]
     lines += [
         "",
         "## Fitted parameters",

@@ -78,7 +78,7 @@ SCENES: dict[str, dict[str, Any]] = {
     "night_lamps": dict(layout="night", near=4.0, far=44.0, sigma_t=(0.05, 0.05, 0.05),
                         albedo=(1.0, 1.0, 1.0), g=0.9, radius=160.0, spp=640, sky=0.03),
     "clear_air": dict(layout="ground", near=4.0, far=44.0, sigma_t=(0.0, 0.0, 0.0),
-                      albedo=(1.0, 1.0, 1.0), g=0.75, radius=100.0, spp=64),
+                      albedo=(1.0, 1.0, 1.0), g=0.75, radius=100.0, spp=256),
 }
 PASSES = 16
 # Samples of the other parts relative to `hazy` (the object term is darker and noisier).
