@@ -275,6 +275,8 @@ def _fmt3(v: np.ndarray) -> str:
 
 
 def write(rows: list[dict[str, Any]]) -> str:
+    taus = [tau for r in rows for tau in r["desc"]["optical_radius"] if tau > 0]
+    tau_lo, tau_hi = min(taus, default=0.0), max(taus, default=0.0)
     lines = [
         "# Fidelity: veil's media model against Mitsuba 3 renders",
         "",
@@ -288,9 +290,10 @@ def write(rows: list[dict[str, Any]]) -> str:
         "",
         "Each scene is a homogeneous Henyey–Greenstein medium (σ_t, single-scattering albedo,",
         "g per channel) filling a hemisphere over a textured ground (fog lying on the ground;",
-        "optical radius ≥ 8 where the medium scatters), lit by a uniform sky of constant",
+        f"optical radius {tau_lo:.0f}–{tau_hi:.0f}), lit by a uniform sky of constant",
         "radiance, seen by a pinhole camera of 40° horizontal field of view at "
-        f"{rows[0]['desc']['shape'][1]}×{rows[0]['desc']['shape'][0]} pixels. `volpath`,",
+        f"{rows[0]['desc']['shape'][1]}×{rows[0]['desc']['shape'][0]} pixels. `volpath`",
+        "(`volpathmis`, its spectral-MIS form, for the chromatic water),",
         "path depth capped only at 100 000 events, Russian roulette off, box pixel filter;",
         "every part is the mean of",
         "16 independent renders (seeds 0–15), the standard error σ per pixel from their spread.",
@@ -306,6 +309,14 @@ def write(rows: list[dict[str, Any]]) -> str:
         "sky above it (depth discontinuities). *night* — five spherical lamps (radius 0.2 m,",
         "radiance 40/30/18) 10–42 m away and 2.4–3.5 m high light the ground, sky radiance",
         "0.03, the sky above the horizon in the frame.",
+        "",
+        "Notes. An absorbing medium that encloses the scene with a large optical radius is dark",
+        "inside (the sky's light dies on the way in: the smog at radius 160 m rendered at 1 % of",
+        "the sky), so smog and water fill spheres of radius 14–60 m, a few absorption lengths:",
+        "their L∞ is below the sky's radiance and depends on that size (`medium_radius` in each",
+        "file). Path depth is capped at 100 000 events because an unbounded depth (−1) left",
+        "some passes running for ever (a path that never ends). Plain `volpath` on a chromatic",
+        "haze was about 10× noisier than `volpathmis`.",
         "",
         "| scene | layout | σ_t (m⁻¹, R/G/B) | albedo | g | distance (m) | sky | L∞ | noise |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",

@@ -2,8 +2,9 @@
 
 Independent physics for veil's participating-media model: a textured ground (or walls and
 boxes, or lamps at night) seen through a homogeneous Henyey–Greenstein medium, all scattering
-orders (``volpath``, path depth capped only at 100 000 scattering events, Russian roulette
-off), lit by a uniform sky of constant radiance. Each scene stores, as float16 images of ``SHAPE`` pixels (linear radiance, RGB):
+orders (``volpath``, or ``volpathmis`` for chromatic media; path depth capped only at 100 000
+scattering events, Russian roulette off), lit by a uniform sky of constant radiance. Each scene
+stores, as float16 images of ``SHAPE`` pixels (linear radiance, RGB):
 
 - ``clear``: no medium; ``hazy``: through the medium, with ``hazy_stderr`` its per-pixel
   standard error from ``passes`` independent renders (different seeds);
@@ -33,6 +34,7 @@ resumes. ``--quick`` renders at 1/16 of the samples into a scratch folder (a smo
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -56,27 +58,39 @@ RR_OFF = 1_000_000_000  # rr_depth: Russian roulette never starts
 # that carries light here.
 MAX_DEPTH = 100_000
 
+# Fewer samples for the parts that are not compared pixel by pixel (the decomposition).
+LIGHT_PARTS = {"clear": 2.0, "path": 0.5, "object": 0.25, "object_clear": 0.25}
+
 # The scenes. sigma_t in m^-1 and albedo per channel (R, G, B); g the HG parameter; the medium
 # is a sphere of radius `radius` (m) around the scene, cut by the ground (fog over the ground;
-# optical radius sigma_t * radius >= 8 in every channel that scatters). `spp` is the total
-# per pixel for `hazy`, split into `passes` independent renders (the standard error).
+# optical radius >= 6 for the non-absorbing media; an absorbing medium that large is dark
+# inside — the sky's light dies on the way in — so smog and water have radius 14–60 m, a
+# layer a few absorption lengths thick). `spp` is the total
+# per pixel for `hazy`, split into `passes` independent renders (the standard error). Grey
+# media use `volpath`; chromatic ones (water) `volpathmis`, its spectral-MIS twin: plain
+# `volpath` samples distances in one channel and was 10x noisier on a chromatic haze.
 SCENES: dict[str, dict[str, Any]] = {
-    "haze": dict(layout="ground", near=4.0, far=44.0, sigma_t=(0.012, 0.015, 0.019),
-                 albedo=(1.0, 1.0, 1.0), g=0.75, radius=700.0, spp=640),
+    "haze": dict(layout="ground", near=4.0, far=44.0, sigma_t=(0.015, 0.015, 0.015),
+                 albedo=(1.0, 1.0, 1.0), g=0.75, radius=400.0, spp=480,
+                 part_spp=LIGHT_PARTS),
     "fog": dict(layout="ground", near=4.0, far=44.0, sigma_t=(0.04, 0.04, 0.04),
                 albedo=(1.0, 1.0, 1.0), g=0.88, radius=200.0, spp=640),
     "dense_fog": dict(layout="ground", near=4.0, far=44.0, sigma_t=(0.09, 0.09, 0.09),
                       albedo=(1.0, 1.0, 1.0), g=0.88, radius=90.0, spp=640),
-    "smog": dict(layout="ground", near=4.0, far=44.0, sigma_t=(0.045, 0.05, 0.055),
-                 albedo=(0.7, 0.7, 0.7), g=0.6, radius=160.0, spp=640),
+    "smog": dict(layout="ground", near=4.0, far=44.0, sigma_t=(0.05, 0.05, 0.05),
+                 albedo=(0.7, 0.7, 0.7), g=0.6, radius=60.0, spp=480, part_spp=LIGHT_PARTS),
     "water_ocean": dict(layout="ground", near=1.5, far=13.0, sigma_t=(0.42, 0.12, 0.09),
-                        albedo=(0.15, 0.75, 0.85), g=0.9, radius=90.0, spp=640),
+                        albedo=(0.15, 0.75, 0.85), g=0.9, radius=16.0, spp=480,
+                        part_spp=LIGHT_PARTS),
     "water_coastal": dict(layout="ground", near=1.5, far=13.0, sigma_t=(0.55, 0.38, 0.5),
-                          albedo=(0.3, 0.8, 0.6), g=0.9, radius=25.0, spp=640),
+                          albedo=(0.3, 0.8, 0.6), g=0.9, radius=14.0, spp=480,
+                          part_spp=LIGHT_PARTS),
     "objects_sky": dict(layout="objects", near=6.0, far=40.0, sigma_t=(0.03, 0.03, 0.03),
-                        albedo=(1.0, 1.0, 1.0), g=0.85, radius=270.0, spp=640),
+                        albedo=(1.0, 1.0, 1.0), g=0.85, radius=270.0, spp=480,
+                        part_spp=LIGHT_PARTS),
     "night_lamps": dict(layout="night", near=4.0, far=44.0, sigma_t=(0.05, 0.05, 0.05),
-                        albedo=(1.0, 1.0, 1.0), g=0.9, radius=160.0, spp=640, sky=0.03),
+                        albedo=(1.0, 1.0, 1.0), g=0.9, radius=160.0, spp=480, sky=0.03,
+                        part_spp=LIGHT_PARTS),
     "clear_air": dict(layout="ground", near=4.0, far=44.0, sigma_t=(0.0, 0.0, 0.0),
                       albedo=(1.0, 1.0, 1.0), g=0.75, radius=100.0, spp=256),
 }
@@ -163,6 +177,8 @@ class Builder:
         self.name, self.spec, self.tmp = name, spec, tmp
         self.tex = _textures()
         self.sky = float(spec.get("sky", SKY))
+        grey = len(set(spec["sigma_t"])) == 1 and len(set(spec["albedo"])) == 1
+        self.integrator = "volpath" if grey else "volpathmis"
         layout = spec["layout"]
         if layout == "objects":
             self.cam_h, self.pitch = 1.6, math.radians(2.0)
@@ -315,7 +331,7 @@ class Builder:
     def scene(self, part: str, spp: int) -> dict[str, Any]:
         fog = part in ("hazy", "path", "object", "horizon")
         d: dict[str, Any] = {"type": "scene",
-                             "integrator": {"type": "volpath", "max_depth": MAX_DEPTH,
+                             "integrator": {"type": self.integrator, "max_depth": MAX_DEPTH,
                                             "rr_depth": RR_OFF}}
         if fog:
             d["fog"] = self._medium()
@@ -362,11 +378,14 @@ def render_part(builder: Builder, part: str, spp_total: int, passes: int,
     """Mean and standard error of `passes` independent renders (seeds 0..passes-1)."""
     mi = builder.mi
     spp = max(1, round(spp_total / passes))
+    # The cache key holds the scene's settings, so a changed scene never reuses old passes.
+    key = hashlib.sha1(json.dumps([builder.spec, SHAPE, FOV_X, builder.integrator, MAX_DEPTH],
+                                  sort_keys=True).encode()).hexdigest()[:10]
     scene = None
     frames = []
     seconds = 0.0
     for seed in range(passes):
-        f = cache / f"{builder.name}_{part}_{spp}_{seed}.npy"
+        f = cache / f"{builder.name}_{part}_{key}_{spp}_{seed}.npy"
         if f.exists():
             frames.append(np.load(f))
             continue
@@ -396,7 +415,7 @@ def render_scene(name: str, spec: dict[str, Any], out: Path, cache: Path,
         arrays: dict[str, np.ndarray] = {"distance": dist.astype(np.float32),
                                          "zdepth": zdepth.astype(np.float32)}
         parts: dict[str, Any] = {}
-        for part, rel in PART_SPP.items():
+        for part, rel in (PART_SPP | spec.get("part_spp", {})).items():
             spp = max(PASSES, int(spec["spp"] * rel * scale))
             mean, err, info = render_part(builder, part, spp, PASSES, cache)
             arrays[part] = mean.astype(np.float16)
@@ -430,7 +449,8 @@ def render_scene(name: str, spec: dict[str, Any], out: Path, cache: Path,
         "texture_tile_m": builder.tile,
         "lamps": [list(p) for p in LAMPS] if spec["layout"] == "night" else [],
         "lamp_radius": LAMP_RADIUS, "lamp_radiance": list(LAMP_RADIANCE),
-        "integrator": {"type": "volpath", "max_depth": MAX_DEPTH, "rr_depth": RR_OFF},
+        "integrator": {"type": builder.integrator, "max_depth": MAX_DEPTH,
+                       "rr_depth": RR_OFF},
         "sampler": "independent", "rfilter": "box", "parts": parts,
         "stderr": "standard deviation of the passes' means (ddof 1) / sqrt(passes)",
         "mitsuba_version": mi.__version__, "variant": mi.variant(),
