@@ -1,4 +1,4 @@
-"""The descriptor table of ``veil demo`` (stage 1): the four thesis descriptors on degraded copies.
+"""The descriptor table of ``veil demo``: the four thesis descriptors on degraded copies.
 
 Kept apart from the CLI so the report can reuse the rows (:func:`descriptor_table`) and the
 text rendering (:func:`format_table`).

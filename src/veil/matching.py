@@ -197,8 +197,6 @@ class Descriptor:
             kwargs["phase"] = True
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             out = np.asarray(fn(batch, **kwargs))
-        if np.iscomplexobj(out):  # defensive: the phase is the real feature
-            out = np.angle(out)
         return out.reshape(batch.shape[0], -1).astype(np.float64, copy=False)
 
 

@@ -267,7 +267,7 @@ def scene_depth(inp: ReportInput, med: Any) -> tuple[np.ndarray, str]:
     median finite depth is :data:`ATMOSPHERE_DISTANCE` (the same scene, farther away).
     """
     d = np.asarray(inp.depth, float)
-    if getattr(med, "kind", "") != "atmosphere":
+    if med.kind != "atmosphere":
         return d, "own depth"
     finite = d[np.isfinite(d)]
     med_d = float(np.median(finite)) if finite.size else 1.0

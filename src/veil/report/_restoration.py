@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -134,13 +135,8 @@ def section_restoration(ctx: ReportContext) -> str:
 
 
 def scalar_fields(obj: Any) -> dict[str, Any]:
-    """The scalar fields of a (frozen) dataclass result, for a table row."""
-    import dataclasses
-
-    if dataclasses.is_dataclass(obj):
-        items = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
-    else:
-        items = dict(vars(obj))
+    """The scalar fields of a dataclass result (e.g. ``PairEstimate``), for a table row."""
+    items = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
     return {k: v for k, v in items.items()
             if isinstance(v, (int, float, str, bool, np.generic, type(None)))}
 
@@ -174,14 +170,14 @@ def section_estimation(ctx: ReportContext) -> str:
         row.update({f"est {k_}": v for k_, v in fields.items()})
         row["seconds"] = dt
         rows.append(row)
-        view: dict[str, Any] = {"method": fields.get("method", method),
+        view: dict[str, Any] = {"method": fields["method"],
                                 "true (T1, q1; T2, q2)": f"{T1:g}, {q1:g}; {T2:g}, {q2:g}"}
         for p in ("T1", "q1", "T2", "q2"):
-            v, se = fields.get(p), fields.get(f"{p}_se")
+            v, se = fields[p], fields[f"{p}_se"]
             view[f"estimated {p}"] = (format_value(v) if se is None
                                       else f"{format_value(v)} ± {format_value(se, 2)}")
-        view["determined"] = fields.get("determined")
-        view["reason"] = fields.get("reason") or "—"
+        view["determined"] = fields["determined"]
+        view["reason"] = fields["reason"] or "—"
         view["seconds"] = dt
         shown.append(view)
     csv_ = ctx.save_csv("estimation.csv", rows)
@@ -189,33 +185,28 @@ def section_estimation(ctx: ReportContext) -> str:
     html_ = html_table(shown, f"Two-image estimation on {inp.name} (gray, {f.shape[1]}×"
                        f"{f.shape[0]} px): true and estimated weather parameters (± standard "
                        "error from the Jacobian)")
-    keys = [("T1", "true T1"), ("T2", "true T2"), ("q1", "true q1"), ("q2", "true q2")]
-    have = [(p, t) for p, t in keys if f"est {p}" in rows[0]]
-    if have:
-        fig = new_figure(8.0, 3.4)
-        axT, axq = fig.subplots(1, 2)
-        rows_f = [r for r in rows if r.get("est method", "fourier") == "fourier"]
-        for p, t in have:
-            ax = axT if p.startswith("T") else axq
-            rows = rows_f
-            x = [r[t] for r in rows]
-            y = [float(r[f"est {p}"]) if r[f"est {p}"] is not None else np.nan for r in rows]
-            err = [r.get(f"est {p}_se") for r in rows]
-            if all(e is not None and np.isfinite(float(e)) for e in err):
-                ax.errorbar(x, y, yerr=[float(e) for e in err if e is not None], fmt="o",
-                            label=p, capsize=3)
-            else:
-                ax.plot(x, y, "o", label=p)
-        for ax, lab, lim in ((axT, "optical thickness T", (0, 6)),
-                             (axq, "forward-scattering q", (0.6, 1.0))):
-            ax.plot(lim, lim, "k--", lw=0.8, label="ideal")
-            ax.set_xlabel(f"true {lab}")
-            ax.set_ylabel(f"estimated {lab}")
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8)
-        html_ += figure_html(ctx.save_figure("estimation.png", fig), "estimation",
-                             "Estimated against true parameters, Fourier method (dashed: perfect "
-                             "estimate; error bars: 1 standard error).")
+    fig = new_figure(8.0, 3.4)
+    axT, axq = fig.subplots(1, 2)
+    fourier = [r for r in rows if r["est method"] == "fourier"]
+    for p in ("T1", "T2", "q1", "q2"):
+        ax = axT if p.startswith("T") else axq
+        x = [r[f"true {p}"] for r in fourier]
+        y = [float(r[f"est {p}"]) if r[f"est {p}"] is not None else np.nan for r in fourier]
+        err = [r[f"est {p}_se"] for r in fourier]
+        if all(e is not None and np.isfinite(float(e)) for e in err):
+            ax.errorbar(x, y, yerr=[float(e) for e in err], fmt="o", label=p, capsize=3)
+        else:
+            ax.plot(x, y, "o", label=p)
+    for ax, lab, lim in ((axT, "optical thickness T", (0, 6)),
+                         (axq, "forward-scattering q", (0.6, 1.0))):
+        ax.plot(lim, lim, "k--", lw=0.8, label="ideal")
+        ax.set_xlabel(f"true {lab}")
+        ax.set_ylabel(f"estimated {lab}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    html_ += figure_html(ctx.save_figure("estimation.png", fig), "estimation",
+                         "Estimated against true parameters, Fourier method (dashed: perfect "
+                         "estimate; error bars: 1 standard error).")
     html_ += note_html("<code>veil.estimate.from_pair(g1, g2)</code> on two renderings of the "
                        "same scene, <code>veil.simulate.weather(f, T, q)</code> plus noise "
                        "σ = 0.002; the clear scene is never given to the estimator. "
