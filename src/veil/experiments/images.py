@@ -57,8 +57,6 @@ def bundled_images(names: Iterable[str] | None = None, *, size: int | None = 160
     import skimage.data
     import skimage.transform
 
-    from ..io import to_gray
-
     names = list(DEFAULT_IMAGE_NAMES if names is None else names)
     if size is not None:
         size = check_int(size, "size", minimum=8, maximum=4096)
@@ -67,13 +65,26 @@ def bundled_images(names: Iterable[str] | None = None, *, size: int | None = 160
         fn = getattr(skimage.data, str(name), None)
         if fn is None or not callable(fn) or str(name).startswith("_"):
             raise VeilError(f"{name!r} is not an image of skimage.data")
-        img = to_gray(np.asarray(fn()))
+        img = _luminance(np.asarray(fn()), str(name))
         if size is not None and max(img.shape) != size:
             f = size / max(img.shape)
             shape = (max(1, round(img.shape[0] * f)), max(1, round(img.shape[1] * f)))
             img = skimage.transform.resize(img, shape, anti_aliasing=True, order=1)
         out[str(name)] = np.clip(img, 0.0, None)
     return out
+
+
+def _luminance(image: np.ndarray, name: str) -> np.ndarray:
+    """Gray float64 image: BT.709 luminance (:func:`skimage.color.rgb2gray`, the weights of
+    :func:`veil.io.to_gray`) of an RGB(A) image in [0, 1]; gray images pass through."""
+    from skimage.color import rgb2gray
+
+    arr = as_float_image(image, name, min_ndim=2, max_ndim=3)
+    if arr.ndim == 3 and arr.shape[-1] == 1:
+        return arr[..., 0]
+    if arr.ndim == 3:
+        return rgb2gray(arr[..., :3])
+    return arr
 
 
 def common_canvas(images: Mapping[str, Any], *, growth: float = 1.2
