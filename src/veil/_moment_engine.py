@@ -295,18 +295,17 @@ def central_pass(F: np.ndarray, order: int, total: int | None = None, name: str 
     finite = bool(np.all(np.isfinite(rows)))
     if not finite:  # NaN/Inf anywhere make their row sum non-finite
         check_finite(F, name)
+    signed = bool(F.min() < 0)
+    arows, acols = _absolute_sums(F) if signed else (None, None)
+    absmass = (rows if arows is None else arows).sum(axis=-1)
     # the total intensity decides whether the image must be scaled first (module notes)
     exponent = np.zeros(F.shape[0], dtype=np.int64)
-    if not finite or is_extreme_mass(np.abs(rows).sum(axis=-1)):
+    if not finite or is_extreme_mass(absmass):
         F, exponent = scale_to_unit_intensity(F, force=True)
         rows = np.einsum("nij->ni", F)
-    if F.min() < 0:
-        A = np.abs(F)
-        arows, acols = A.sum(axis=-1), A.sum(axis=-2)
-    else:
-        arows = acols = None
+        arows, acols = _absolute_sums(F) if signed else (None, None)
+        absmass = (rows if arows is None else arows).sum(axis=-1)
     m00 = rows.sum(axis=-1)
-    absmass = (rows if arows is None else arows).sum(axis=-1)
     bad = ~(np.abs(m00) > MASS_TOL * absmass) | (absmass == 0)
     if np.any(bad):
         idx = int(np.flatnonzero(bad)[0])
@@ -334,10 +333,16 @@ def central_pass(F: np.ndarray, order: int, total: int | None = None, name: str 
             X[n] = vandermonde(u[n], order)
             _reduce_columns(G, X[n], total, M[n])
     mu = np.swapaxes(M, -1, -2)
-    if acols is None:
+    if acols is None or arows is None:  # no negative values: |f| = f
         arows, acols = rows, cols
     _zero_first_order(mu)
     return CentralPass(mu, L, m00, u, w, X, Y, acols, arows, exponent)
+
+
+def _absolute_sums(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column sums of ``|F|`` (for images with negative values)."""
+    A = np.abs(F)
+    return A.sum(axis=-1), A.sum(axis=-2)
 
 
 def _zero_first_order(mu: np.ndarray) -> None:

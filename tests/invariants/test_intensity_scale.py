@@ -200,3 +200,22 @@ def test_sums_that_overflow_are_rescaled():
     ref = inv.central_invariant(img / 1e308 * 3.0)
     np.testing.assert_allclose(inv.central_invariant(img), ref, rtol=1e-9)
     assert np.isinf(mom.central_moments(img, 2)[0, 0])  # the true mass is out of range
+
+
+@pytest.mark.parametrize("c", [1e-300, 1e-150, 1e150, 1e300])
+def test_signed_images_at_extreme_scales(c):
+    # rows that nearly cancel: the total |f|, not the row sums, sets the scale
+    rng = np.random.default_rng(3)
+    img = np.zeros((30, 30))
+    img[5:25, 5:25] = rng.standard_normal((20, 20))
+    img[5:25, 5:25] -= img[5:25, 5:25].mean(axis=1, keepdims=True)
+    img[10, 12] += 3.0  # some mass
+    for name, fn in [("central", inv.central_invariant), ("mellin", inv.mellin_invariant),
+                     ("blur_ratio", inv.blur_ratio_invariant)]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            got = fn(img * c)
+        np.testing.assert_allclose(got, fn(img), rtol=1e-8, err_msg=name)
+    ref = mom.central_moments(img, 3, normalized=True)
+    got = mom.central_moments(img * c, 3, normalized=True) / c
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
