@@ -247,3 +247,11 @@ def test_variance_ratio_edge_cases():
         variance_ratio([1.0, 2.0], [0, 1])
     with pytest.raises(VeilError, match="one label per sample"):
         variance_ratio([1.0, 2.0, 3.0], [0, 1])
+
+
+def test_describe_names_an_overflow_of_an_intensity_dependent_family():
+    img = np.zeros((24, 24))
+    img[4:18, 6:20] = np.random.default_rng(2).random((14, 14)) + 0.1
+    with pytest.raises(VeilError, match=r"overflows.*intensity"):
+        describe(img * 1e-300, "hu")
+    assert np.all(np.isfinite(describe(img * 1e-300, "central")))

@@ -268,6 +268,11 @@ def describe(images: Any, descriptor: Descriptor | str = "central") -> np.ndarra
     bad = ~np.isfinite(out)
     if bad.any():
         i, j = (int(a[0]) for a in np.nonzero(bad))
+        if np.isinf(out[i, j]):  # only the intensity-dependent families can overflow
+            raise VeilError(f"image {i}: feature {desc.feature_names[j]} overflows float64 "
+                            f"({out[i, j]!r}): {desc.family} depends on the intensity scale; "
+                            "rescale the image (e.g. to [0, 1]) or use a contrast-invariant "
+                            "family")
         raise VeilError(f"image {i}: feature {desc.feature_names[j]} is {out[i, j]!r} (its "
                         "denominator vanishes, e.g. by a symmetry of the image); choose other "
                         "orders or another family")
