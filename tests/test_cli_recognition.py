@@ -126,7 +126,7 @@ def test_match_errors(files, capsys):
     assert rc != 0 and "no image files" in err
     rc, _, err = run(capsys, "match", files / "query_coins.png", "--db", files / "db",
                      "--top", 99)
-    assert rc != 0 and "--top=99" in err
+    assert rc != 0 and "--top 99 is out of range" in err
     rc, _, err = run(capsys, "match", files / "query_coins.png", "--db", files / "bad.png")
     assert rc != 0 and "not a feature file" in err
     feat = files / "f.csv"

@@ -305,7 +305,7 @@ def match(queries: tuple[str, ...], db: str, top: int, family: str | None,
             raise VeilError(f"{dbp}: holds {desc.family} features at orders {desc.orders}; "
                             "drop --descriptor/--orders or describe the database again")
     if top < 1 or top > len(db_files):
-        raise VeilError(f"--top={top} is out of range; accepted: 1..{len(db_files)} "
+        raise VeilError(f"--top {top} is out of range; accepted: 1..{len(db_files)} "
                         "(the database size)")
     found = _image_files(files_raw, "queries")
     q_feats = _describe_files(found, desc, "queries", quiet=quiet)
