@@ -6,7 +6,7 @@ import csv
 import io
 import json
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +14,8 @@ import click
 
 from .._errors import VeilError
 
-__all__ = ["check_output", "emit_table", "progress"]
+__all__ = ["apply_to_colour", "check_output", "echo_err", "emit_table", "output_path",
+           "progress", "read_input", "write_output"]
 
 
 def check_output(path: str | Path, overwrite: bool) -> Path:
@@ -23,6 +24,49 @@ def check_output(path: str | Path, overwrite: bool) -> Path:
     if p.exists() and not overwrite:
         raise VeilError(f"{p}: already exists; pass --overwrite to replace it")
     return p
+
+
+def output_path(dst: str) -> Path:
+    """The output path, refused when its suffix names no image format veil writes.
+
+    A suffix other than the input's converts on writing (``in.png`` → ``out.jpg``: 8-bit
+    RGB; see :func:`veil.io.convert_for`).
+    """
+    from ..io import IMAGE_SUFFIXES
+
+    out = Path(dst)
+    if out.suffix.lower() not in IMAGE_SUFFIXES:
+        raise VeilError(f"{dst}: unknown image suffix {out.suffix!r}; accepted: "
+                        + ", ".join(IMAGE_SUFFIXES))
+    return out
+
+
+def read_input(path: str) -> Any:
+    """An input image in its file's dtype (:func:`veil.io.read_image`)."""
+    from ..io import read_image
+
+    return read_image(path)
+
+
+def apply_to_colour(image: Any, fn: Callable[[Any], Any]) -> Any:
+    """Apply ``fn`` to the colour channels, keeping an alpha channel as it is."""
+    import numpy as np
+
+    if image.ndim == 3 and image.shape[-1] in (2, 4):
+        out = fn(image[..., :-1])
+        out = out if out.ndim == 3 else out[..., None]
+        return np.concatenate([out, image[..., -1:]], axis=-1)
+    if image.ndim == 3 and image.shape[-1] == 1:
+        return fn(image[..., 0])[..., None]
+    return fn(image)
+
+
+def write_output(dst: Path, image: Any, overwrite: bool) -> None:
+    """Write a result atomically, converted to ``dst``'s format, and print its path."""
+    from ..io import write_image
+
+    write_image(dst, image, overwrite=overwrite, convert=True)
+    click.echo(str(dst))
 
 
 def emit_table(rows: Sequence[dict[str, Any]], fmt: str, out: Any = None) -> None:
@@ -52,4 +96,5 @@ def progress(items: Iterable[Any], *, desc: str, total: int | None = None,
 
 
 def echo_err(msg: str) -> None:
+    """One message line on stderr."""
     click.echo(msg, err=True)
