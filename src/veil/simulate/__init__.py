@@ -37,6 +37,7 @@ __all__ = [
 # Names other modules still import from here; their homes are the leaf modules and
 # veil.media. Remove once no module imports them from veil.simulate.
 _Glow = layers.LayeredGlow
+_glow_eigen = layers.glow_eigenvalues
 _airlight = _dark.airlight
 _as_channels = _convolution.as_channels
 _as_medium = _media.as_medium
