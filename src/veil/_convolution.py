@@ -423,10 +423,23 @@ def convolve(
     return out
 
 
-def finish_output(out: np.ndarray, image: Any, channel_axis: int | None) -> np.ndarray:
-    """Channels-last result back to the input's channel axis and dtype family."""
+def finish_output(out: np.ndarray, image: Any, channel_axis: int | None, *,
+                  owned: bool = False) -> np.ndarray:
+    """Channels-last result back to the input's channel axis and dtype family.
+
+    ``owned=True``: ``out`` is a scratch array the caller no longer needs, so an integer
+    result is scaled, rounded and clipped in place (the values of
+    :func:`veil._validate.restore_dtype`, without its full-size temporaries).
+    """
     if channel_axis is not None and np.ndim(image) == 3 and channel_axis not in (-1, 2):
         out = np.moveaxis(out, -1, channel_axis)
+    like = np.asarray(image).dtype
+    if owned and like.kind in "iu" and out.dtype.kind == "f":
+        top = np.iinfo(like).max
+        out *= float(top)
+        np.rint(out, out=out)
+        np.clip(out, 0, top, out=out)
+        return out.astype(like)
     return _validate.restore_dtype(out, image)
 
 

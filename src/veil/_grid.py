@@ -94,3 +94,23 @@ def upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
     lo, hi, fr = interp_taps(shape[1], x.shape[1], s)
     a = x[:, lo]
     return a + fr[None, :, None] * (x[:, hi] - a)
+
+
+def upsample_add(x: np.ndarray, out: np.ndarray, s: int, rows: int = 128) -> None:
+    """``out += upsample(x, out.shape[:2], s)`` in blocks of ``rows`` rows.
+
+    The same float32 interpolation as :func:`upsample`, without a full-size temporary.
+    """
+    if s == 1:
+        out += x
+        return
+    h, w = out.shape[:2]
+    x = x.astype(np.float32, copy=False)
+    lo_r, hi_r, fr_r = interp_taps(h, x.shape[0], s)
+    lo_c, hi_c, fr_c = interp_taps(w, x.shape[1], s)
+    for r0 in range(0, h, rows):
+        r1 = min(h, r0 + rows)
+        a = x[lo_r[r0:r1]]
+        band = a + fr_r[r0:r1, None, None] * (x[hi_r[r0:r1]] - a)
+        b = band[:, lo_c]
+        out[r0:r1] += b + fr_c[None, :, None] * (band[:, hi_c] - b)

@@ -127,4 +127,4 @@ def single_scattering(
     out = f * t + amb * (1.0 - t)
     if gray:
         out = out[..., 0]
-    return finish_output(out, image, channel_axis)
+    return finish_output(out, image, channel_axis, owned=True)

@@ -13,9 +13,14 @@ from .. import media as _media
 from .._convolution import check_image, finish_output
 from .._depth import check_camera
 from .._errors import VeilError
+from .._memory import check_memory, image_bytes
 from .layers import LayeredGlow
 
-__all__ = ["medium"]
+__all__ = ["MEMORY_FACTOR", "medium"]
+
+#: Planned working memory of :func:`medium` beyond its input, in units of the image as
+#: float64 (the guard of veil._memory; the measured peak is in docs/media.md).
+MEMORY_FACTOR: float = 3.0
 
 
 def _zoom_about(arr: np.ndarray, m: float, centre: tuple[float, float],
@@ -150,6 +155,11 @@ def medium(
     True
     """
     med = _media.as_medium(medium)
+    # Working memory, measured (benchmarks/bench_memory.py): about 2.7x the float64 image
+    # besides the input, plus the float64 copy of a non-float64 input; checked before any
+    # allocation.
+    img64, is64 = image_bytes(image)
+    check_memory(img64 * (MEMORY_FACTOR + (0.0 if is64 else 1.0)), "simulate.medium")
     arr = check_image(image, channel_axis)
     gray = arr.ndim == 2
     f = arr[..., None] if gray else arr
@@ -189,37 +199,52 @@ def medium(
         work = np.float64 if (precision == "double" or (
             precision == "auto" and h * w <= 2 ** 20)) else np.float32
         out = _medium_depth(f.astype(work, copy=False), med, p, ell, layers, scale, work)
-    out = np.maximum(out, 0.0)
+    np.maximum(out, 0.0, out=out)
     if gray:
         out = out[..., 0]
-    return finish_output(out, image, channel_axis)
+    return finish_output(out, image, channel_axis, owned=True)
 
 
 def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | float,
                   layers: int, scale: int, work: type = np.float64) -> np.ndarray:
+    # Memory: besides the output, only one channel's transmission and product at a time,
+    # the glow operator's per-pixel index and weight, and the coarse layer stacks.
     h, w, nch = f.shape
     beta, beta_b, amb, ill = p["beta"], p["beta_b"], p["ambient"], p["illum"]
     ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), (h, w))
     sky = ~np.isfinite(ell_map)
     any_sky = bool(sky.any())
-    ell_safe: np.ndarray = (np.where(sky, 0.0, ell_map) if any_sky else ell_map).astype(
-        work, copy=False)
-    out: np.ndarray = np.empty((h, w, nch), work)
-    contrast = np.empty((h, w, nch), np.float32)
-    for c in range(nch):
-        t = np.exp(ell_safe * work(-beta[c]))  # direct transmission
-        t_b = t if beta_b[c] == beta[c] else np.exp(ell_safe * -beta_b[c])
-        fc = f[..., c]
-        out[..., c] = ill[c] * t * fc + amb[c] * (1.0 - t_b)
-        contrast[..., c] = ill[c] * fc - amb[c]  # the sky emits no glow (layer weights 0)
-    if any_sky:
-        out[sky] = amb  # infinitely far: only the ambient light
+    glow_op = None
     if np.any(beta > 0) and not np.all(sky):
         e = ell_map if np.ndim(ell) else float(ell)
         nodes = _media.layer_nodes(e, layers)
         glow_op = LayeredGlow(e, (h, w), nodes[:, None] * beta[None, :], nodes, med.q,
                               med.model, med.pixel_angle, scale, med.glow_limit)
-        out += glow_op.apply(contrast)
+        del e
+    ell_safe: np.ndarray = (np.where(sky, 0.0, ell_map) if any_sky else ell_map).astype(
+        work, copy=False)
+    del ell_map
+    out: np.ndarray = np.empty((h, w, nch), work)
+    spectra = None if glow_op is None else np.empty((*glow_op.coarse, nch), np.float32)
+    for c in range(nch):
+        fc = f[..., c]
+        t = np.exp(ell_safe * work(-beta[c]))  # direct transmission
+        direct = ill[c] * t
+        direct *= fc
+        t_b = t if beta_b[c] == beta[c] else np.exp(ell_safe * -beta_b[c])
+        del t
+        np.subtract(1.0, t_b, out=t_b)
+        t_b *= amb[c]
+        np.add(direct, t_b, out=out[..., c])
+        del direct, t_b
+        if glow_op is not None and spectra is not None:
+            # the glow of the contrast with the ambient; the sky emits none (weights 0)
+            spectra[..., c] = glow_op.channel_spectrum(glow_op.layer_stack(fc, ill[c], amb[c]),
+                                                       c)
+    if any_sky:
+        out[sky] = amb  # infinitely far: only the ambient light
+    if glow_op is not None and spectra is not None:
+        glow_op.add_spectra(out, spectra)
     return out
 
 

@@ -17,7 +17,10 @@ from .._convolution import dct_eigenvalues
 from ..media import default_pixel_angle
 from .weathering import warn_large_kernel, weather_kernel
 
-__all__ = ["LayeredGlow", "glow_eigenvalues"]
+__all__ = ["STACK_SLICE", "LayeredGlow", "glow_eigenvalues"]
+
+#: Pixels per slice when the layer stacks are accumulated (bounds the temporary memory).
+STACK_SLICE: int = 2 ** 14
 
 
 @functools.lru_cache(maxsize=48)
@@ -59,7 +62,9 @@ class LayeredGlow:
         K = T_nodes.shape[0]
         self.T = T_nodes  # (K, C)
         self.S = np.zeros_like(T_nodes)
-        self.eig = np.zeros((K, T_nodes.shape[1], hc, wc), np.float32)
+        # the cached unit-weight eigenvalues of each (layer, channel); None: no scattering
+        self._lam: list[list[np.ndarray | None]] = [[None] * T_nodes.shape[1]
+                                                    for _ in range(K)]
         for k in range(K):
             for c in range(T_nodes.shape[1]):
                 t = float(T_nodes[k, c])
@@ -69,8 +74,8 @@ class LayeredGlow:
                 # (see Medium.glow_limit).
                 self.S[k, c] = min(apsf.glow_weights(t, float(q))[1], glow_limit * math.exp(-t))
                 tk, qk = apsf.glow_shape_point(t, float(q))
-                self.eig[k, c] = self.S[k, c] * glow_eigenvalues(
-                    round(tk, 12), qk, str(model), float(pa * scale), self.coarse)
+                self._lam[k][c] = glow_eigenvalues(round(tk, 12), qk, str(model),
+                                                   float(pa * scale), self.coarse)
         # Layer index k0 and fraction a of every pixel (ℓ between nodes k0 and k0 + 1);
         # the sky goes to a dummy layer K that is dropped.
         ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), shape)
@@ -88,25 +93,66 @@ class LayeredGlow:
         cols = np.arange(w) // scale
         block = (rows[:, None] * wc + cols[None, :]).reshape(-1)
         nb = hc * wc
-        self._i0 = (k0.reshape(-1) * nb + block)
-        self._i1 = np.minimum(k0.reshape(-1) + 1, K) * nb + block
+        # One bin index per pixel, block-major (block, layer k0): a band of rows touches a
+        # contiguous range of bins, and the share a of layer k0 + 1 lands in the next bin
+        # (see layer_stack), so no second index array is kept.
+        index = block * (K + 1) + k0.reshape(-1)
+        self._index = index.astype(np.int32) if (K + 1) * nb < 2 ** 31 else index
+        del index
         self._a = a.reshape(-1)
         self._nbins = (K + 1) * nb
         counts = np.bincount(block, minlength=nb).astype(np.float32)
         self._inv_count = 1.0 / np.maximum(counts, 1.0)
         self.finite = finite
 
-    def layer_stack(self, xc: np.ndarray) -> np.ndarray:
-        """Block means of ``W_k · x`` for one channel ``x`` (H, W): (K, Hc, Wc)."""
+    def channel_eig(self, c: int) -> np.ndarray:
+        """``S_kc λ_kc`` of channel ``c``: (K, Hc, Wc) float32 (built on demand)."""
+        out = np.zeros((len(self._lam), *self.coarse), np.float32)
+        for k, row in enumerate(self._lam):
+            lam = row[c]
+            if lam is not None:
+                out[k] = self.S[k, c] * lam
+        return out
+
+    @property
+    def eig(self) -> np.ndarray:
+        """``S λ`` of every layer and channel: (K, C, Hc, Wc) float32 (built on demand)."""
+        return np.stack([self.channel_eig(c) for c in range(self.T.shape[1])], axis=1)
+
+    def layer_stack(self, xc: np.ndarray, gain: float = 1.0, offset: float = 0.0
+                    ) -> np.ndarray:
+        """Block means of ``W_k · (gain · x − offset)`` for one channel ``x`` (H, W).
+
+        Returns (K, Hc, Wc) float32. Computed in slices of :data:`STACK_SLICE` pixels, so
+        the memory beyond the operator's own arrays stays small.
+        """
         K = self.T.shape[0]
-        nb = self.coarse[0] * self.coarse[1]
-        x = xc.reshape(-1).astype(np.float32)
-        ax = self._a * x
-        acc = np.bincount(self._i0, weights=x - ax, minlength=self._nbins)
-        if K > 1:
-            acc += np.bincount(self._i1, weights=ax, minlength=self._nbins)
-        stack = acc[: K * nb].reshape(K, nb) * self._inv_count
-        return stack.reshape(K, *self.coarse).astype(np.float32)
+        h, w = self.shape
+        hc, wc = self.coarse
+        nb = hc * wc
+        flat = xc.reshape(-1)
+        stack = np.empty((nb, K), np.float32)  # block-major; each band fills its own blocks
+        band = max(self.scale, STACK_SLICE // w // self.scale * self.scale)  # rows per slice
+        for r0 in range(0, h, band):
+            r1 = min(h, r0 + band)
+            part = slice(r0 * w, r1 * w)
+            b0, b1 = (r0 // self.scale) * wc, -(-r1 // self.scale) * wc
+            lo, n = b0 * (K + 1), (b1 - b0) * (K + 1)
+            x = flat[part]
+            if gain != 1.0 or offset != 0.0:
+                x = gain * x - offset
+            x = x.astype(np.float32)
+            ax = self._a[part] * x
+            x -= ax
+            bins = self._index[part] - lo
+            sums = np.bincount(bins, weights=x, minlength=n)
+            if K > 1:
+                # a pixel between layers k0 and k0 + 1 gives the share a to layer k0 + 1,
+                # the next bin (the sky, in the dummy layer K, has a = 0)
+                sums[1:] += np.bincount(bins, weights=ax, minlength=n)[:-1]
+            means = sums.reshape(b1 - b0, K + 1)[:, :K] * self._inv_count[b0:b1, None]
+            stack[b0:b1] = means
+        return np.ascontiguousarray(stack.T).reshape(K, hc, wc)
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """``Σ_k S_k h_k * (W_k x)`` for ``x`` (H, W, C): each source spreads by its layer."""
@@ -114,12 +160,34 @@ class LayeredGlow:
 
     def apply_stacks(self, stacks: list[np.ndarray]) -> np.ndarray:
         """The glow from per-channel coarse layer stacks (K, Hc, Wc) (see layer_stack)."""
+        return _grid.upsample(self._coarse_glow(stacks), self.shape, self.scale)
+
+    def add_stacks(self, out: np.ndarray, stacks: list[np.ndarray]) -> None:
+        """``out += apply_stacks(stacks)`` for ``out`` (H, W, C), without a full-size glow."""
+        _grid.upsample_add(self._coarse_glow(stacks), out, self.scale)
+
+    def channel_spectrum(self, stack: np.ndarray, c: int) -> np.ndarray:
+        """The coarse glow of channel ``c`` in the DCT domain, from its layer stack: (Hc, Wc).
+
+        Channel by channel, so only one stack is held at a time; :meth:`add_spectra` then
+        transforms all channels back and adds them to the image.
+        """
         from scipy import fft as sfft
 
-        nch = len(stacks)
-        acc = np.empty((*self.coarse, nch), np.float32)
-        for c in range(nch):
-            spec = sfft.dctn(stacks[c], type=2, axes=(1, 2), norm="ortho", workers=-1)
-            acc[..., c] = np.einsum("kij,kij->ij", spec, self.eig[:, c])
-        back = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1)
-        return _grid.upsample(back, self.shape, self.scale)
+        spec = sfft.dctn(stack, type=2, axes=(1, 2), norm="ortho", workers=-1)
+        return np.einsum("kij,kij->ij", spec, self.channel_eig(c))
+
+    def add_spectra(self, out: np.ndarray, spectra: np.ndarray) -> None:
+        """``out += upsample(IDCT(spectra))`` for coarse spectra (Hc, Wc, C) (in place)."""
+        from scipy import fft as sfft
+
+        coarse = sfft.idctn(spectra, type=2, axes=(0, 1), norm="ortho", workers=-1)
+        _grid.upsample_add(coarse, out, self.scale)
+
+    def _coarse_glow(self, stacks: list[np.ndarray]) -> np.ndarray:
+        from scipy import fft as sfft
+
+        acc = np.empty((*self.coarse, len(stacks)), np.float32)
+        for c, stack in enumerate(stacks):
+            acc[..., c] = self.channel_spectrum(stack, c)
+        return sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1)

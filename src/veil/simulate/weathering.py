@@ -21,6 +21,7 @@ from .._convolution import (
     work_dtype,
 )
 from .._errors import VeilError
+from .._memory import check_memory, image_bytes
 
 __all__ = ["glow", "warn_large_kernel", "weather", "weather_kernel"]
 
@@ -184,6 +185,19 @@ def _apply_operator(arr: np.ndarray, op: tuple[str, np.ndarray], method: str, dt
                           workers=workers)
 
 
+#: Planned working memory of :func:`weather` and :func:`glow` beyond their input, in units
+#: of the image as float64 (one float64 image-sized plane per pixel for the eigenvalues).
+MEMORY_FACTOR: float = 2.0
+
+
+def _check_memory(image: Any) -> None:
+    img64, is64 = image_bytes(image)
+    shape: tuple[int, ...] = tuple(getattr(image, "shape", ()))
+    plane = 8.0 * shape[0] * shape[1] if len(shape) >= 2 else img64
+    check_memory(img64 * (MEMORY_FACTOR + (0.0 if is64 else 1.0)) + 3 * plane,
+                 "simulate.weather")
+
+
 def weather(
     image: Any,
     T: float,
@@ -274,13 +288,14 @@ def weather(
     (dtype('uint8'), (64, 64))
     """
     dtype = work_dtype(image, precision)
+    _check_memory(image)
     arr = check_image(image, channel_axis, dtype=dtype)
     op = _weather_operator(T, q, arr.shape, dtype, model=model, pixel_angle=pixel_angle,
                            pixel_scale=pixel_scale, form=form, energy=energy,
                            max_size=max_size, method=method, glow_scale=glow_scale)
     workers = _validate.check_int(workers, "workers")
     out = _apply_operator(arr, op, method, dtype, workers)
-    return finish_output(out, image, channel_axis)
+    return finish_output(out, image, channel_axis, owned=True)
 
 
 def _light_map(arr: np.ndarray, lights: Any, threshold: float) -> tuple[np.ndarray, np.ndarray]:
@@ -404,6 +419,7 @@ def glow(
     (True, True)
     """
     dtype = work_dtype(image, precision)
+    _check_memory(image)
     arr = check_image(image, channel_axis, dtype=dtype)
     threshold = _validate.check_scalar(threshold, "threshold", low=0.0, high=1.0,
                                        low_open=True)
