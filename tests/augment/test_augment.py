@@ -27,11 +27,13 @@ def _run(code: str) -> str:
 
 # ------------------------------------------------------------------ imports stay light
 
-def test_import_does_not_pull_albumentations_or_torch():
-    out = _run("import sys, veil, veil.augment\n"
-               "from veil.augment import fast_medium, synthetic_depth, sample_range\n"
-               "print('albumentations' in sys.modules, 'torch' in sys.modules)")
-    assert out == "False False"
+def test_import_registers_the_classes_with_albumentations():
+    # a fresh process: the classes are known to albumentations' registry right after import
+    pytest.importorskip("albumentations")
+    out = _run("import veil.augment\n"
+               "from albumentations.core.serialization import SERIALIZABLE_REGISTRY as R\n"
+               "print(all(f'veil.augment.{n}' in R for n in veil.augment.TRANSFORMS))")
+    assert out == "True"
 
 
 def test_without_albumentations_the_plain_protocol_is_used():
@@ -41,8 +43,8 @@ def test_without_albumentations_the_plain_protocol_is_used():
             "img = np.full((24, 32, 3), 100, np.uint8); m = np.ones((24, 32), np.uint8)\n"
             "out = t(image=img, mask=m, bboxes=[(1, 2, 3, 4)])\n"
             "print(type(t).__mro__[-2].__name__, out['mask'] is m, out['bboxes'],"
-            " out['image'].dtype)")
-    assert _run(code) == "_PlainTransform True [(1, 2, 3, 4)] uint8"
+            " out['image'].dtype, 'torch' in sys.modules)")
+    assert _run(code) == "_PlainTransform True [(1, 2, 3, 4)] uint8 False"
 
 
 # ------------------------------------------------------------------ parameter ranges
@@ -310,3 +312,61 @@ def test_replay_and_serialization_roundtrip():
     back = A.from_dict(A.to_dict(A.Compose([va.Haze(p=0.4, visibility=(900.0, 5000.0))])))
     t = back.transforms[0]
     assert type(t) is va.Haze and t.p == 0.4 and tuple(t.visibility) == (900.0, 5000.0)
+
+
+def test_a_saved_pipeline_loads_in_a_fresh_process(tmp_path):
+    A = pytest.importorskip("albumentations")
+    path = tmp_path / "pipe.json"
+    A.save(A.Compose([va.Fog(p=1.0, seed=4, distance=(30.0, 90.0)), va.NightGlow(p=0.5)]),
+           str(path))
+    code = (f"import numpy as np, albumentations as A, veil.augment\n"
+            f"pipe = A.load({str(path)!r})\n"
+            "img = np.full((16, 20, 3), 120, np.uint8)\n"
+            "print(type(pipe.transforms[0]).__name__, pipe.transforms[0].distance,"
+            " pipe(image=img)['image'].shape)")
+    code = code.replace("import numpy as np, albumentations as A, veil.augment",
+                        "import numpy as np, veil.augment\nimport albumentations as A")
+    assert _run(code) == "Fog (30.0, 90.0) (16, 20, 3)"
+
+
+def test_seed_is_serialized_and_from_dict_reproduces():
+    A = pytest.importorskip("albumentations")
+    t = va.Haze(p=1.0, seed=17, distance=(100.0, 900.0))
+    d = A.to_dict(t)
+    assert d["transform"]["seed"] == 17
+    back = A.from_dict(d)
+    np.testing.assert_array_equal(back(image=IMG)["image"],
+                                  va.Haze(p=1.0, seed=17, distance=(100.0, 900.0))(
+                                      image=IMG)["image"])
+
+
+def test_replay_params_are_scalars_and_json_and_read_the_depth_target():
+    import json
+
+    A = pytest.importorskip("albumentations")
+    depth = np.tile(np.linspace(5.0, 120.0, IMG.shape[0])[:, None], (1, IMG.shape[1]))
+    rc = A.ReplayCompose([va.Fog(p=1.0)])
+    out = rc(image=IMG, depth=depth)
+    params = out["replay"]["transforms"][0]["params"]
+    assert all(np.ndim(v) == 0 for k, v in params.items() if k != "shape")
+    json.dumps(out["replay"])                                  # no H x W array inside
+    again = A.ReplayCompose.replay(out["replay"], image=IMG, depth=depth)
+    np.testing.assert_array_equal(out["image"], again["image"])
+    other = A.ReplayCompose.replay(out["replay"], image=IMG, depth=depth * 3)
+    assert not np.array_equal(other["image"], out["image"])    # the depth of the new call
+
+
+@pytest.mark.parametrize("cls", [va.Fog, va.NightGlow, va.MistyGlass])
+def test_nested_lists_are_converted_like_the_rest_of_the_api(cls):
+    img = (IMG[:12, :16].astype(np.float64) / 255).tolist()
+    out = cls(p=1.0, seed=2)(image=img)["image"]
+    ref = cls(p=1.0, seed=2)(image=np.asarray(img))["image"]
+    assert isinstance(out, np.ndarray)
+    np.testing.assert_array_equal(out, ref)
+
+
+@pytest.mark.parametrize("bad", [[["a", "b"], ["c", "d"]], [[1.0, 2.0], [3.0]], "image", 3.0])
+def test_bad_image_containers_raise_veil_error(bad):
+    with pytest.raises(VeilError):
+        va.Fog(p=1.0)(image=bad)
+

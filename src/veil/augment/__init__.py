@@ -54,11 +54,24 @@ every child with ``S`` (albumentations' own rule: the pipeline seed wins); with
 ``Compose(seed=None)`` a veil transform keeps its own ``seed=`` (albumentations would give it
 fresh entropy). Global ``np.random.seed`` / ``random.seed`` have no effect either way.
 
-When albumentations is importable, the classes are subclasses of
-``albumentations.ImageOnlyTransform`` (so ``Compose``, ``OneOf``, serialization of ``repr``
-and ``ReplayCompose`` treat them as native transforms); the subclass is built the first time a
-transform class is accessed, so ``import veil.augment`` does not import albumentations (nor
-torch). Without albumentations they are plain classes with the same calling convention.
+When albumentations is installed, the classes are subclasses of
+``albumentations.ImageOnlyTransform`` (so ``Compose``, ``OneOf``, ``ReplayCompose`` and
+serialization treat them as native transforms): ``import veil.augment`` imports albumentations
+and registers them, so that ``A.load("pipeline.json")`` finds ``veil.augment.Fog`` in a fresh
+process. ``to_dict`` keeps the constructor's ``seed``; a replay (``ReplayCompose``) records the
+drawn scalars, and the depth map is read from the ``depth`` target when the replay is applied.
+Without albumentations they are plain classes with the same calling convention (an
+albumentations that is installed but fails to import gives a ``RuntimeWarning``, not a silent
+fallback). torch is never imported.
+
+In a ``torch.utils.data.DataLoader`` with several workers, give every worker its own stream
+(the albumentations idiom)::
+
+    def worker_init_fn(worker_id):
+        seed = torch.initial_seed() % 2**32   # distinct per worker and per epoch
+        pipeline.set_random_seed(seed)        # an A.Compose; or transform.set_random_seed
+
+otherwise forked workers start from copies of one generator and repeat each other's draws.
 
 To move the depth map with geometric transforms (flips, crops) in a Compose, declare it as a
 mask target: ``A.Compose([...], additional_targets={"depth": "mask"})``.
@@ -66,6 +79,9 @@ mask target: ``A.Compose([...], additional_targets={"depth": "mask"})``.
 
 from __future__ import annotations
 
+import importlib.util
+import types
+import warnings
 from typing import TYPE_CHECKING, Any
 
 from . import _transforms
@@ -91,12 +107,37 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------------------------
-# lazy construction of the public classes
+# the public classes: the preset logic on albumentations' base class (or the plain protocol),
+# built on import so that albumentations' registry knows them (A.load / A.from_dict)
 # --------------------------------------------------------------------------------------------
 
-_BUILT: dict[str, type] = {}
+def _base_class() -> type:
+    if importlib.util.find_spec("albumentations") is None:
+        return _transforms._PlainTransform
+    try:
+        from albumentations.core.transforms_interface import ImageOnlyTransform
+    except Exception as exc:  # installed but broken (e.g. a mismatched dependency)
+        warnings.warn(f"albumentations is installed but does not import ({exc!r}); the "
+                      "veil.augment transforms fall back to the plain protocol (no Compose "
+                      "integration)", RuntimeWarning, stacklevel=3)
+        return _transforms._PlainTransform
+    return ImageOnlyTransform
 
-if TYPE_CHECKING:  # the static view; at run time __getattr__ builds the real classes
+
+def _build(base: type) -> dict[str, type]:
+    built = {}
+    for name in TRANSFORMS:
+        mixin = getattr(_transforms, f"_{name}")
+        ns = {"__module__": __name__, "__qualname__": name, "__doc__": mixin.__doc__}
+
+        def body(d: dict[str, Any], ns: dict[str, Any] = ns) -> None:
+            d.update(ns)
+
+        built[name] = types.new_class(name, (mixin, base), exec_body=body)
+    return built
+
+
+if TYPE_CHECKING:  # the static view of the classes built below
     from ._transforms import _Fog as Fog
     from ._transforms import _Haze as Haze
     from ._transforms import _LensBlur as LensBlur
@@ -105,39 +146,5 @@ if TYPE_CHECKING:  # the static view; at run time __getattr__ builds the real cl
     from ._transforms import _NightGlow as NightGlow
     from ._transforms import _RainVeil as RainVeil
     from ._transforms import _Underwater as Underwater
-
-
-def _base_class() -> type:
-    try:
-        from albumentations.core.transforms_interface import ImageOnlyTransform
-    except ImportError:
-        return _transforms._PlainTransform
-    return ImageOnlyTransform
-
-
-def _build() -> None:
-    import types
-
-    base = _base_class()
-    for name in TRANSFORMS:
-        mixin = getattr(_transforms, f"_{name}")
-        ns = {"__module__": __name__, "__qualname__": name, "__doc__": mixin.__doc__}
-
-        def body(d: dict[str, Any], ns: dict[str, Any] = ns) -> None:
-            d.update(ns)
-
-        cls = types.new_class(name, (mixin, base), exec_body=body)
-        _BUILT[name] = cls
-        globals()[name] = cls
-
-
-def __getattr__(name: str) -> Any:
-    if name in TRANSFORMS:
-        if not _BUILT:
-            _build()
-        return _BUILT[name]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+else:
+    globals().update(_build(_base_class()))

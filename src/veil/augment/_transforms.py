@@ -47,6 +47,20 @@ def _from_float32(out: np.ndarray, dtype: np.dtype) -> np.ndarray:
     return np.maximum(out, 0.0).astype(dtype, copy=False)
 
 
+def _as_array(value: Any, key: str) -> np.ndarray:
+    """Nested lists and other array-likes as an array, as every veil function takes them."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        raise VeilError(f"{key} must be an array of numbers (H, W) or (H, W, C); got a "
+                        f"{type(value).__name__} that is not a regular array") from None
+    if key == "image":
+        _validate.as_float_image(arr, key, min_ndim=2, max_ndim=3)
+    else:
+        _validate.as_float_image(arr, key, min_ndim=3, max_ndim=4)
+    return arr
+
+
 class _VeilMixin:
     """Parameter sampling, depth handling and rendering; the base supplies the protocol."""
 
@@ -127,18 +141,25 @@ class _VeilMixin:
                             "values")
         return arr
 
-    def get_params_dependent_on_data(self, params: dict[str, Any],
-                                     data: Mapping[str, Any]) -> dict[str, Any]:
+    # -- calling: the depth target is read when the parameters are applied ----------------
+    def __call__(self, *args: Any, force_apply: bool = False, **data: Any) -> Any:
+        for key in ("image", "images"):
+            if key in data and data[key] is not None and not isinstance(data[key], np.ndarray):
+                data[key] = _as_array(data[key], key)
+        return super().__call__(*args, force_apply=force_apply, **data)  # type: ignore[misc]
+
+    def apply_with_params(self, params: dict[str, Any], *args: Any, **data: Any) -> Any:
+        # The parameters (self.params, ReplayCompose's replay) hold the drawn scalars only;
+        # the depth comes from the call's "depth" target (or the distance / synthetic road)
+        # each time, so a replay is JSON-serializable and applies to its own depth map.
         image = data.get("image")
         if image is None and data.get("images") is not None:
             image = data["images"][0]
-        shape = params.get("shape")
-        if shape is None:
-            if image is None:
-                raise VeilError("no image: call the transform with image=... (or images=...)")
-            shape = np.shape(image)
-        return {"depth": self._depth_for(tuple(shape), data.get("depth"),
-                                         params.get("distance"))}
+        if image is None:
+            raise VeilError("no image: call the transform with image=... (or images=...)")
+        depth = self._depth_for(np.shape(image), data.get("depth"), params.get("distance"))
+        return super().apply_with_params(  # type: ignore[misc]
+            {**params, "depth": depth}, *args, **data)
 
     # -- rendering ----------------------------------------------------------------------------
     def apply(self, img: np.ndarray, **params: Any) -> np.ndarray:
@@ -163,7 +184,11 @@ class _VeilMixin:
         return (*(name for name, _ in self._ranges), *self._extra_args)
 
     def get_transform_init_args(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.get_transform_init_args_names()}
+        # the constructor's seed is serialized too (albumentations drops "seed" by default),
+        # so A.from_dict(A.to_dict(t)) reproduces t's sequence
+        args = {k: getattr(self, k) for k in self.get_transform_init_args_names()}
+        args["seed"] = self._veil_seed
+        return args
 
 
 class _PlainTransform:
@@ -186,10 +211,6 @@ class _PlainTransform:
 
     # supplied by _VeilMixin, which comes first in the MRO of every transform
     def get_params(self) -> dict[str, Any]:  # pragma: no cover
-        raise NotImplementedError
-
-    def get_params_dependent_on_data(self, params: dict[str, Any],
-                                     data: Mapping[str, Any]) -> dict[str, Any]:  # pragma: no cover
         raise NotImplementedError
 
     def apply(self, img: np.ndarray, **params: Any) -> np.ndarray:  # pragma: no cover
@@ -219,12 +240,14 @@ class _PlainTransform:
             raise VeilError("no image: call the transform with image=... (or images=...)")
         params = self.get_params()
         params["shape"] = np.shape(data[key] if key == "image" else data[key][0])
-        params.update(self.get_params_dependent_on_data(params, data))
         self.params = params
+        return self.apply_with_params(params, **data)
+
+    def apply_with_params(self, params: dict[str, Any], **data: Any) -> dict[str, Any]:
         out = dict(data)
-        if key == "image":
+        if data.get("image") is not None:
             out["image"] = self.apply(data["image"], **params)
-        else:
+        if data.get("images") is not None:
             out["images"] = self.apply_to_images(data["images"], **params)
         return out
 
