@@ -209,3 +209,29 @@ def test_float32_torch_agrees_with_float64():
     out = vt.medium(x, torch.as_tensor(depth, dtype=torch.float32), layers=4, glow_scale=3,
                     **vt.from_media(med, x))
     np.testing.assert_allclose(_hwc(out), ref, atol=F32, rtol=0)
+
+
+def test_default_pixel_angle_is_the_camera_aware_one_everywhere():
+    # pixel_angle=None: 60° over the image width (veil.media.default_pixel_angle) on every path
+    med = media.atmosphere("fog", visibility=40.0)
+    assert med.pixel_angle is None
+    img = _image((30, 48))
+    depth = _depth("ramp-sky", (30, 48), 150.0)
+    ref = simulate.medium(img, med, depth, layers=3)
+    with pytest.warns(UserWarning, match="kernel"):   # 1 mrad: a kernel 29x the image
+        narrow = simulate.medium(img, med.replace(pixel_angle=1e-3), depth, layers=3)
+    assert not np.allclose(ref, narrow, atol=1e-3)
+    np.testing.assert_allclose(fast_medium(img.astype(np.float32), med, depth, layers=3), ref,
+                               atol=F32, rtol=0)
+    x = _chw(img)
+    out = vt.medium(x, torch.as_tensor(depth), layers=3, **vt.from_media(med, x))
+    np.testing.assert_allclose(_hwc(out), ref, atol=F32, rtol=0)
+    spot = _image((30, 48)) * 0.3
+    spot[10, 20] = 1.0
+    g_ref = simulate.glow(spot, 2.0, 0.85, threshold=0.9)
+    np.testing.assert_allclose(fast_glow(spot, 2.0, 0.85, threshold=0.9, glow_scale=1), g_ref,
+                               atol=F32, rtol=0)
+    g = vt.glow(_chw(spot), 2.0, 0.85, threshold=0.9, glow_scale=1)
+    np.testing.assert_allclose(_hwc(g), g_ref, atol=F32, rtol=0)
+    w_ref = simulate.weather(spot, 1.8, 0.9)
+    np.testing.assert_allclose(_hwc(vt.weather(_chw(spot), 1.8, 0.9)), w_ref, atol=F32, rtol=0)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import _grid, _validate
+from .. import _depth, _grid, _validate
 from .._errors import VeilError
 
 
@@ -41,19 +41,11 @@ _EIG_CACHE_SIZE = 96
 BINNED = True
 
 
-def _layer_nodes(finite: np.ndarray, layers: int) -> np.ndarray:
-    """Distances of the depth layers of :func:`veil.simulate.medium` (its one rule)."""
-    from .. import media, simulate
-
-    rule = getattr(media, "layer_nodes", None) or simulate._layer_nodes
-    return np.asarray(rule(finite, layers), dtype=np.float64)
-
-
 def _eigenvalues(T: float, q: float, pixel_angle: float, shape: tuple[int, int]) -> np.ndarray:
     """DCT eigenvalues (float32, read-only) of the glow kernel: the cache of simulate.medium."""
-    from .. import simulate
+    from ..simulate import layers
 
-    return simulate._glow_eigen(T, q, "calibrated", pixel_angle, shape)
+    return layers.glow_eigenvalues(T, q, "calibrated", pixel_angle, shape)
 
 
 def _eig_bin(ti: int, qi: int, pixel_angle: float, shape: tuple[int, int]) -> np.ndarray:
@@ -206,7 +198,8 @@ def fast_glow(image: Any, T: float, q: float, *, threshold: float = 0.95,
     glow_scale : int or "auto"
         As in :func:`veil.simulate.medium`.
     pixel_angle : float, optional
-        Radians per pixel (default :data:`veil.apsf.DEFAULT_PIXEL_ANGLE`).
+        Radians per pixel (default :func:`veil.media.default_pixel_angle` of the width:
+        a 60° field of view, as :func:`veil.simulate.glow`).
 
     Returns
     -------
@@ -226,7 +219,7 @@ def fast_glow(image: Any, T: float, q: float, *, threshold: float = 0.95,
     >>> bool(out[20, 24] > 0.1), bool(abs(float(out.sum()) - img.sum()) < 1e-3)
     (True, True)
     """
-    from .. import apsf
+    from .. import apsf, media
 
     arr = _to_float32(np.asarray(image))
     T = _validate.check_scalar(T, "T", low=0.0, low_open=True)
@@ -244,7 +237,7 @@ def fast_glow(image: Any, T: float, q: float, *, threshold: float = 0.95,
     direct, S = apsf.energy_weights(T, q)
     w = direct / (direct + S)
     out = np.where(mask[..., None], np.float32(w) * f, f)
-    pa = apsf.DEFAULT_PIXEL_ANGLE if pixel_angle is None else _validate.check_scalar(
+    pa = media.default_pixel_angle(W) if pixel_angle is None else _validate.check_scalar(
         pixel_angle, "pixel_angle", low=0.0, high=0.5, low_open=True)
     out += np.float32(1.0 - w) * _coarse_glow(light, T, q, pa, scale)
     np.maximum(out, 0.0, out=out)
@@ -315,10 +308,9 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
     # is clipped there when converting back
     from scipy import fft as sfft
 
-    from .. import apsf, simulate
-    from .. import media as _media
+    from .. import apsf, media
 
-    if not isinstance(medium, _media.Medium):
+    if not isinstance(medium, media.Medium):
         raise VeilError(f"medium must be a veil.media.Medium, got {type(medium).__name__}")
     if medium.thickness is not None or medium.magnification != 1.0:
         raise VeilError("fast_medium renders depth media without magnification; use "
@@ -334,7 +326,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
     gray = arr.ndim == 2
     f = arr[..., None] if gray else arr
     H, W, C = f.shape
-    prm = simulate._medium_channels(medium, C)
+    prm = medium.per_channel(C)
     beta = prm["beta"].astype(np.float32)
     beta_b = prm["beta_b"].astype(np.float32)
     amb = prm["ambient"].astype(np.float32)
@@ -347,7 +339,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
     if z.ndim == 2 and z.shape == (H, 1) and H > 1 and W > 1:
         z = _check_column(z)                            # a depth constant along rows
     else:
-        z = np.asarray(simulate._check_depth(depth, (H, W)), dtype=np.float64)
+        z = np.asarray(_depth.check_depth(depth, (H, W)), dtype=np.float64)
     scale = _grid.check_glow_scale(glow_scale, (H, W))
     if z.ndim == 2 and z.shape[1] == 1:
         ell = z
@@ -377,7 +369,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
     out = np.multiply(f, gain, dtype=np.float32)
     out += veil_
     if np.any(beta > 0) and not sky.all():
-        nodes = _layer_nodes(ell[np.isfinite(ell)], layers)
+        nodes = media.layer_nodes(ell, layers)
         K = nodes.size
         if K == 1:
             wts = [np.where(sky, 0.0, 1.0).astype(np.float32)]
@@ -404,7 +396,8 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
                 mf = _block_mean(np.multiply(f, wk[..., None], dtype=np.float32), scale, inv)
                 mw = _block_mean(wk[..., None], scale, inv)
                 stack[k] = ill * mf - amb * mw
-        pa = apsf.DEFAULT_PIXEL_ANGLE if medium.pixel_angle is None else medium.pixel_angle
+        pa = (media.default_pixel_angle(W) if medium.pixel_angle is None
+              else medium.pixel_angle)
         q = float(medium.q)
         limit = float(getattr(medium, "glow_limit", math.inf))
         spec = sfft.dctn(stack, type=2, axes=(1, 2), norm="ortho", workers=-1,

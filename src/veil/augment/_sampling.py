@@ -11,11 +11,12 @@ from typing import Any
 import numpy as np
 
 from .. import _validate
+from .. import media as _media
 from .._errors import VeilError
 
 #: Horizontal field of view assumed by the transforms (radians): the pixel angle of an
-#: image W pixels wide is ``fov / W`` (1080p: 0.55 mrad; a 64-pixel crop: 16 mrad).
-DEFAULT_FOV = math.radians(60.0)
+#: image W pixels wide is ``fov / W`` (:func:`veil.media.default_pixel_angle`).
+DEFAULT_FOV = _media.DEFAULT_FOV
 
 #: Validation bounds of the common kinds of range.
 POSITIVE = {"low": 0.0, "low_open": True}

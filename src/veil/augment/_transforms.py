@@ -95,7 +95,9 @@ class _VeilMixin:
     def _pixel_angle(self, width: int) -> float:
         # The image spans the horizontal field of view whatever its resolution, so the glow
         # covers the same fraction of a 32-pixel thumbnail as of a 1080p frame.
-        return min(self.fov / max(int(width), 1), 0.5)
+        from .. import media
+
+        return min(media.default_pixel_angle(max(int(width), 1), self.fov), 0.5)
 
     def _angled(self, medium: Any, width: int) -> Any:
         return medium.replace(pixel_angle=self._pixel_angle(width))

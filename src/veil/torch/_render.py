@@ -102,10 +102,11 @@ def _upsample(x: torch.Tensor, shape: tuple[int, int], s: int) -> torch.Tensor:
 # the image formation of veil.simulate.weather / veil.simulate.medium on batches
 # --------------------------------------------------------------------------------------------
 
-def _pixel_angle(pixel_angle: float | None) -> float:
-    from .. import apsf
+def _pixel_angle(pixel_angle: float | None, width: int) -> float:
+    # None: the camera-aware default of every renderer, a 60° field of view over the width
+    from .. import media
 
-    pa = apsf.DEFAULT_PIXEL_ANGLE if pixel_angle is None else pixel_angle
+    pa = media.default_pixel_angle(width) if pixel_angle is None else pixel_angle
     if isinstance(pa, bool) or not isinstance(pa, numbers.Real) or not (
             math.isfinite(pa) and 0 < pa <= 0.5):
         raise VeilError(f"pixel_angle={pixel_angle!r} must be in (0, 0.5] radians per pixel")
@@ -127,7 +128,8 @@ def weather(images: torch.Tensor, T: Any, q: Any, *, pixel_angle: float | None =
     T, q : float or torch.Tensor
         Scalars, ``(B,)`` per sample or ``(B, C)`` per sample and channel; differentiable.
     pixel_angle, energy
-        As in :func:`veil.apsf.kernel`.
+        As in :func:`veil.apsf.kernel`; ``pixel_angle=None`` is
+        :func:`veil.media.default_pixel_angle` of the width (a 60° field of view).
 
     Returns
     -------
@@ -141,9 +143,11 @@ def weather(images: torch.Tensor, T: Any, q: Any, *, pixel_angle: float | None =
 
     Warnings
     --------
-    At the default 1 mrad per pixel the kernels are 1000–1400 pixels wide, so each sample
-    needs FFTs of about (H + 1400) × (W + 1400): fine on a GPU, slow on a CPU for large
-    images. The 40° glow cone and the calibration's limits are those of :mod:`veil.apsf`.
+    The kernels span the 40° glow cone, about 1.3 image widths at the default pixel angle,
+    and are applied at full resolution (:func:`veil.simulate.weather` splits them into a
+    near part and a coarse tail on large images), so each sample needs FFTs of about
+    (H + 1.3 W) × (2.3 W): fine on a GPU, slow on a CPU for large images. The calibration's
+    limits are those of :mod:`veil.apsf`.
 
     Examples
     --------
@@ -155,7 +159,7 @@ def weather(images: torch.Tensor, T: Any, q: Any, *, pixel_angle: float | None =
     (torch.Size([2, 3, 24, 24]), True)
     """
     images = check_images(images)
-    pa = _pixel_angle(pixel_angle)
+    pa = _pixel_angle(pixel_angle, int(images.shape[-1]))
     Tt = param(T, "T", images, low=0.0, low_open=True)
     qt = param(q, "q", images, low=0.0, high=1.0, low_open=True, high_open=True)
     k = apsf_kernel(Tt, qt, pixel_angle=pa, energy=energy, include_direct=True)
@@ -192,19 +196,15 @@ def _depth_tensor(depth: Any, images: torch.Tensor) -> torch.Tensor:
     return torch.where(torch.isnan(d), torch.full_like(d, math.inf), d)
 
 
-def _ray_length(z: torch.Tensor, camera: Any) -> torch.Tensor:
+def _ray_length(z: torch.Tensor, camera: Any, shape: tuple[int, int]) -> torch.Tensor:
+    """Distance along the rays: ``z`` times the factor of :func:`veil.media.ray_length`."""
     if camera is None:
         return z
-    try:
-        fx, fy, cx, cy = (float(v) for v in camera)
-    except (TypeError, ValueError):
-        raise VeilError(f"camera must be (fx, fy, cx, cy) in pixels, got {camera!r}") from None
-    if not (fx > 0 and fy > 0):
-        raise VeilError(f"camera focal lengths must be > 0, got fx={fx}, fy={fy}")
-    H, W = z.shape[-2:]
-    u = (torch.arange(W, dtype=z.dtype, device=z.device) - cx) / fx
-    v = (torch.arange(H, dtype=z.dtype, device=z.device) - cy) / fy
-    return z * torch.sqrt(1.0 + v[:, None] ** 2 + u[None, :] ** 2)
+    from .. import media
+
+    H, W = shape
+    factor = media.ray_length(np.ones((H, W)), (H, W), camera)
+    return z * torch.as_tensor(factor, dtype=z.dtype, device=z.device)
 
 
 def _layer_nodes(ell: torch.Tensor, sky: torch.Tensor, layers: int) -> list[list[float]]:
@@ -213,9 +213,8 @@ def _layer_nodes(ell: torch.Tensor, sky: torch.Tensor, layers: int) -> list[list
     The rule needs only the nearest and farthest finite distances (the median for one
     layer), so those few numbers per sample go to the host, not the depth map.
     """
-    from .. import media, simulate
+    from .. import media
 
-    rule = getattr(media, "layer_nodes", None) or simulate._layer_nodes
     B = ell.shape[0]
     flat = ell.reshape(B, -1)
     if layers == 1:
@@ -227,7 +226,7 @@ def _layer_nodes(ell: torch.Tensor, sky: torch.Tensor, layers: int) -> list[list
         summary = [row[np.isfinite(row)] for row in both]
     nodes = []
     for values in summary:
-        n = np.asarray(rule(values, layers), dtype=np.float64).tolist()
+        n = media.layer_nodes(values, layers).tolist()
         nodes.append(n or [0.0])          # an all-sky sample: no glow
     K = max(len(n) for n in nodes)
     return [n + [n[-1]] * (K - len(n)) for n in nodes]
@@ -353,7 +352,8 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     glow_scale : int or "auto"
         Coarse glow grid factor ("auto": the rule of :func:`veil.simulate.medium`).
     pixel_angle : float, optional
-        Radians per pixel of the full-size image.
+        Radians per pixel of the full-size image (default
+        :func:`veil.media.default_pixel_angle` of the width: a 60° field of view).
 
     Returns
     -------
@@ -388,7 +388,7 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     gl = _glow_limit(glow_limit, images)
     if isinstance(layers, bool) or not isinstance(layers, numbers.Integral) or layers < 1:
         raise VeilError(f"layers={layers!r} must be an integer >= 1")
-    pa = _pixel_angle(pixel_angle)
+    pa = _pixel_angle(pixel_angle, int(images.shape[-1]))
     scale = _grid.check_glow_scale(glow_scale, (H, W))
     qt = param(q, "q", images, low=0.0, high=1.0, low_open=True, high_open=True)
     if bool((qt.detach() != qt.detach()[:, :1]).any()):
@@ -422,7 +422,7 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     bt = param(beta, "beta", images, low=0.0)
     bb = bt if beta_backscatter is None else param(beta_backscatter, "beta_backscatter",
                                                     images, low=0.0)
-    ell = _ray_length(_depth_tensor(depth, images), camera)      # (B, 1, H|1, W|1)
+    ell = _ray_length(_depth_tensor(depth, images), camera, (H, W))   # (B, 1, H|1, W|1)
     ell = ell.expand(B, 1, H, W) if ell.shape[-1] == 1 and (H, W) != (1, 1) else ell
     sky = ~torch.isfinite(ell)
     ell_safe = torch.where(sky, torch.zeros_like(ell), ell)
@@ -491,11 +491,9 @@ def from_media(media: Any, like: torch.Tensor | None = None) -> dict[str, Any]:
         raise VeilError("media of one batch must share one pixel_angle")
     dev = None if like is None else like.device
     dt = torch.float32 if like is None else like.dtype
-    from .. import simulate
-
     # per-channel fields broadcast to the images' channels by the NumPy rule (gray: the mean)
     C = int(like.shape[1]) if like is not None else max(np.size(m.beta) for m in items)
-    fields = [simulate._medium_channels(m, C) for m in items]
+    fields = [m.per_channel(C) for m in items]
 
     def stack(name: str) -> torch.Tensor:
         return torch.as_tensor(np.stack([f[name] for f in fields]), dtype=dt, device=dev)
@@ -545,7 +543,7 @@ def glow(images: torch.Tensor, T: Any, q: Any, *, threshold: Any = 0.95,
     glow_scale : int or "auto"
         Coarse-grid factor ("auto": the rule of :func:`veil.simulate.medium`).
     pixel_angle : float, optional
-        Radians per pixel (default :data:`veil.apsf.DEFAULT_PIXEL_ANGLE`).
+        Radians per pixel (default :func:`veil.media.default_pixel_angle` of the width).
 
     Returns
     -------
@@ -567,7 +565,7 @@ def glow(images: torch.Tensor, T: Any, q: Any, *, threshold: Any = 0.95,
     """
     images = check_images(images)
     B, C, H, W = images.shape
-    pa = _pixel_angle(pixel_angle)
+    pa = _pixel_angle(pixel_angle, int(images.shape[-1]))
     scale = _grid.check_glow_scale(glow_scale, (H, W))
     Tt = param(T, "T", images, low=0.0, low_open=True)[:, 0]
     qt = param(q, "q", images, low=0.0, high=1.0, low_open=True, high_open=True)[:, 0]
