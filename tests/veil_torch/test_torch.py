@@ -265,13 +265,15 @@ def test_transform_call_conventions_pass_targets_through():
     assert not torch.equal(sample["image"], img)
 
 
-def test_transform_matches_the_numpy_transform_parameters():
+def test_transform_renders_like_the_numpy_transform_with_the_same_parameters():
     from veil import augment
 
     img = RNG.random((24, 32, 3)).astype(np.float32)
     t = vt.Mist(p=1.0, seed=5, distance=(200.0, 900.0))
     out = t(torch.as_tensor(np.moveaxis(img, -1, 0).copy()))
-    ref = augment.Mist(p=1.0, seed=5, distance=(200.0, 900.0), fast=False)(image=img)["image"]
+    (params,) = t.params
+    assert 200.0 <= params["distance"] <= 900.0
+    ref = augment.Mist(p=1.0, distance=(200.0, 900.0), fast=False).apply(img, **params)
     np.testing.assert_allclose(np.moveaxis(out.numpy(), 0, -1), ref, atol=1e-4)
 
 

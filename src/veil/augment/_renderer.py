@@ -327,10 +327,8 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
     f = arr[..., None] if gray else arr
     H, W, C = f.shape
     prm = medium.per_channel(C)
-    beta = prm["beta"].astype(np.float32)
-    beta_b = prm["beta_b"].astype(np.float32)
-    amb = prm["ambient"].astype(np.float32)
-    ill = prm["illum"].astype(np.float32)
+    beta, beta_b, amb, ill = (np.asarray(prm[k], dtype=np.float32)
+                              for k in ("beta", "beta_b", "ambient", "illum"))
     if depth is None:
         if medium.distance is None:
             raise VeilError("depth is required (metres: a scalar or an (H, W) map)")

@@ -16,9 +16,10 @@ so that the medium can be fitted by gradient descent or sampled inside a trainin
 - :func:`medium` — SPEC §5: attenuation with the depth-dependent multiple-scattering spread plus
   ambient light, by depth layers with *soft* (linear) layer weights so that the result stays
   differentiable in depth and extinction.
-- :class:`Fog`, :class:`Haze`, ... — torchvision-v2-style transforms (subclasses of
-  ``torchvision.transforms.v2.Transform`` when torchvision imports, otherwise of
-  ``torch.nn.Module`` with the same call conventions).
+- :class:`Fog`, :class:`Haze`, ... — transforms with torchvision v2's calling conventions
+  (``torch.nn.Module`` subclasses: they work in ``v2.Compose`` and pass ``tv_tensors`` masks,
+  boxes and keypoints through), drawing from torch's generator, picklable for DataLoader
+  workers. torchvision is not imported (``HAS_TORCHVISION`` imports it when read).
 
 PyTorch is an optional dependency (``pip install 'veil[torch]'``); ``import veil`` never
 imports it, only ``import veil.torch`` does.
@@ -34,6 +35,8 @@ transform classes).
 
 from __future__ import annotations
 
+from typing import Any
+
 try:
     import torch  # noqa: F401  (the real PyTorch: absolute import)
 except ImportError as exc:  # pragma: no cover - exercised only without torch
@@ -44,7 +47,6 @@ from ._convolution import fft_convolve, pad
 from ._kernels import apsf_kernel
 from ._render import from_media, glow, layer_weights, medium, weather
 from ._transforms import (
-    HAS_TORCHVISION,
     TRANSFORMS,
     Fog,
     Haze,
@@ -76,3 +78,12 @@ __all__ = [
     "pad",
     "weather",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    # HAS_TORCHVISION imports torchvision, so only when asked (import veil.torch does not)
+    if name == "HAS_TORCHVISION":
+        from ._transforms import has_torchvision
+
+        return has_torchvision()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -496,7 +496,8 @@ def from_media(media: Any, like: torch.Tensor | None = None) -> dict[str, Any]:
     fields = [m.per_channel(C) for m in items]
 
     def stack(name: str) -> torch.Tensor:
-        return torch.as_tensor(np.stack([f[name] for f in fields]), dtype=dt, device=dev)
+        rows = [np.asarray(f[name], dtype=np.float64) for f in fields]
+        return torch.as_tensor(np.stack(rows), dtype=dt, device=dev)
 
     lens, const = next(iter(kinds))
     out: dict[str, Any] = {
