@@ -306,3 +306,15 @@ def test_cuda_follows_the_input_device():
         y.cpu().numpy(),
         vt.medium(x.cpu(), torch.full((16, 16), 30.0), beta=0.05, pixel_angle=PA).numpy(),
         atol=1e-5)
+
+
+def test_from_one_medium_broadcasts_over_a_batch():
+    # one Medium for a batch of 2 (the docs/augment.md example): q, glare... of shape (1,)
+    x = torch.rand(2, 3, 20, 24, dtype=torch.float64)
+    depth = torch.full((2, 20, 24), 40.0, dtype=torch.float64)
+    fog = media.atmosphere("fog", visibility=80.0, pixel_angle=PA)
+    out = vt.medium(x, depth, layers=2, **vt.from_media(fog))
+    ref = vt.medium(x, depth, layers=2, **vt.from_media([fog, fog], x))
+    torch.testing.assert_close(out, ref)
+    lens = vt.medium(x, None, **vt.from_media(media.lens(1.0, glare=0.02, pixel_angle=PA)))
+    assert lens.shape == x.shape
