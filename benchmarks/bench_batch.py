@@ -1,9 +1,9 @@
-"""Throughput of veil.batch: simulate serial vs 2 local workers, describe at scale, and the
+"""Throughput of veil.batch: simulate serial vs 2 local workers, describe at scale, re-runs, and the
 effect of MALLOC_TRIM_THRESHOLD_ on a large-array workload in a Dask worker.
 
-Run: ``.venv/bin/python benchmarks/bench_batch.py [simulate] [describe] [malloc] [--quick]``
-(all three by default). Results are printed and written to ``out/bench_batch.json``;
-``docs/scale.md`` quotes them. Targets (issue 8): simulate with 2 workers ≥ 1.7× serial on
+Run: ``.venv/bin/python benchmarks/bench_batch.py [simulate] [describe] [malloc] [rerun]
+[--quick]`` (all four by default). Results are printed and written to ``out/bench_batch.json``;
+``docs/scale.md`` quotes them. Targets: simulate with 2 workers ≥ 1.7× serial on
 200 images of 1280×720; describe ≥ 1000 images/s with 2 workers on 10 000 images of 256×256.
 
 The machine may be shared: each timing is a median of repeats where affordable, and the
@@ -288,10 +288,59 @@ def bench_malloc(work: Path, quick: bool) -> dict:
     return res
 
 
+def bench_rerun(work: Path, quick: bool) -> dict:
+    """``veil batch`` as a user runs it: a first run, then a re-run with nothing left to do.
+
+    40 small images (128 × 96 RGB PNG), weather with T = 2, q = 0.9 at a pixel angle of
+    0.02 rad (a small kernel), the default scheduler (a LocalCluster of 2 worker processes).
+    Each round: a fresh --out, the first run, then the re-run; wall and CPU seconds of the
+    whole command (process start and imports included; CPU includes the worker processes).
+    """
+    import resource
+
+    src = work / "rerun_in"
+    _write_images(src, _smooth_images(40, (96, 128, 3), seed=5))
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    rounds = 1 if quick else 3
+    first, again, first_cpu, again_cpu = [], [], [], []
+    res: dict = {"load_before": _load(), "images": 40, "shape": [96, 128, 3]}
+
+    def cli(out: Path) -> tuple[float, float]:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "veil", "batch", "simulate", str(src), "--out",
+                        str(out), "--T", "2", "--q", "0.9", "--param", "pixel_angle=0.02",
+                        "--workers", "2", "--no-progress"], env=env, check=True,
+                       capture_output=True)
+        wall = time.perf_counter() - t
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        return wall, cpu
+
+    for i in range(rounds):
+        out = work / f"rerun_out{i}"
+        wall, cpu = cli(out)
+        first.append(wall)
+        first_cpu.append(cpu)
+        wall, cpu = cli(out)
+        again.append(wall)
+        again_cpu.append(cpu)
+        shutil.rmtree(out)
+    res |= {"first_wall_s": [round(x, 2) for x in first],
+            "rerun_wall_s": [round(x, 2) for x in again],
+            "first_cpu_s": [round(x, 2) for x in first_cpu],
+            "rerun_cpu_s": [round(x, 2) for x in again_cpu],
+            "ratio_wall_median": round(statistics.median(again) / statistics.median(first), 3),
+            "ratio_cpu_median": round(statistics.median(again_cpu)
+                                      / statistics.median(first_cpu), 3),
+            "load_after": _load()}
+    return res
+
+
 def main() -> None:
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     quick = "--quick" in sys.argv
-    which = args or ["simulate", "describe", "malloc"]
+    which = args or ["simulate", "describe", "malloc", "rerun"]
     OUT.mkdir(exist_ok=True)
     results: dict = {"cpus": os.cpu_count(), "quick": quick,
                      "started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())}
@@ -300,7 +349,7 @@ def main() -> None:
         for name in which:
             t = time.perf_counter()
             results[name] = {"simulate": bench_simulate, "describe": bench_describe,
-                             "malloc": bench_malloc}[name](work, quick)
+                             "malloc": bench_malloc, "rerun": bench_rerun}[name](work, quick)
             results[name]["wall_s"] = round(time.perf_counter() - t, 1)
             print(name, json.dumps(results[name], indent=1), flush=True)
     finally:

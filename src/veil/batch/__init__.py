@@ -21,7 +21,13 @@ Book-keeping rules (no data lost, nothing done twice):
   write to it). Before work starts, every image about to be processed gets a ``"pending"``
   record, so a later run knows which existing outputs are its own half-finished work.
 - A re-run skips an image whose latest record is ``"done"`` with the same job and parameters
-  and whose output still has the recorded SHA-256; everything else is done again.
+  and whose output still has the recorded SHA-256; everything else is done again. This is
+  decided before any cluster starts: with nothing left to do, none starts.
+- The output folder is guarded (:mod:`~veil.batch.outdir`): one run at a time (a lock file,
+  taken over when the run that left it is gone), no write through a symbolic link that
+  leads out of it, and no change to a file veil did not create (a foreign
+  ``manifest.jsonl`` is refused). Results of another job or other parameters make a run
+  refuse unless ``overwrite=True``.
 - A failed image is recorded with its error and counted in :class:`BatchResult`; the command
   line exits non-zero when any failed. Nothing is skipped silently.
 - An image whose worker process died is recomputed elsewhere (Dask reschedules the tasks of a
@@ -37,7 +43,8 @@ or rows of a CSV file with a ``path`` column (which override both).
 Modules: :mod:`~veil.batch.params` (fixed, sampled and CSV parameters),
 :mod:`~veil.batch.inputs` (folders, globs, list files), :mod:`~veil.batch.manifest`,
 :mod:`~veil.batch.registry` (jobs), :mod:`~veil.batch.tasks` (what the workers run),
-:mod:`~veil.batch.executors` (serial, Dask), :mod:`~veil.batch.runner` (:func:`run`) and
+:mod:`~veil.batch.executors` (serial, Dask), :mod:`~veil.batch.outdir` (the lock, writes
+kept inside the output folder), :mod:`~veil.batch.runner` (:func:`run`) and
 :mod:`~veil.batch.chunked` (huge images). Everything public is importable from
 :mod:`veil.batch` itself.
 

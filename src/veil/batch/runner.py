@@ -215,8 +215,6 @@ def run(job: str, inputs: str | os.PathLike | Sequence[str | os.PathLike],
                         "(no ranges, choices or params CSV)")
 
     items = _plan(spec, root, files, out_dir, params, csv_rows, seed, suffix)
-    if spec.check is not None:
-        spec.check(dict(items[0].params))
     # One run at a time on a folder: a second one would compute the same images again or
     # mix its outputs with ours. A lock left by a killed run is detected and taken over.
     lock = OutputLock(out_dir, f"batch job {spec.name!r}").acquire()
@@ -246,6 +244,10 @@ def _run_locked(spec: Job, items: list[WorkItem], out_dir: Path, *, scheduler: A
     # Everything below is decided from the manifest and the files' checksums, before any
     # cluster starts: a re-run with nothing left to do starts none.
     todo, skipped, conflicts = _triage(items, previous, out_dir, overwrite)
+    if todo and spec.check is not None:
+        # Fail fast on a configuration that cannot work at all (the job's own check); with
+        # nothing to do there is nothing to check, and the job's modules are not imported.
+        spec.check(dict(todo[0].params))
     failures: list[tuple[str, str]] = []
     manifest = ManifestWriter(manifest_path)
     t0 = time.perf_counter()
