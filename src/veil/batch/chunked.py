@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -310,13 +311,13 @@ def _parallel_tasks(scheduler: Any) -> int | None:
     """Tasks that run at once on this machine (None: on a cluster, not here)."""
     if scheduler in ("serial", "synchronous"):
         return 1
-    if scheduler is None:
+    if scheduler is None and "distributed" in sys.modules:  # no import just to ask
         try:
             from distributed import get_client
 
             get_client()
             return None  # the active distributed client runs the tasks
-        except (ImportError, ValueError):
+        except ValueError:
             pass
     if scheduler in (None, "threads", "processes"):
         import dask
