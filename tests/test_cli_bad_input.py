@@ -235,3 +235,170 @@ def test_estimate_shape_mismatch(files: dict[str, Path], tmp_path: Path,
     small = io.write_image(tmp_path / "small.png", np.zeros((8, 8), np.uint8))
     code, err = _run(["estimate", str(files["good"]), str(small), *PA], capsys)
     _assert_one_line_error(code, err)
+
+
+# --------------------------------------------------------------------------------------------
+# A malformed-file corpus through the CLI: every case exits non-zero with one line, or
+# succeeds with a correct result (same shape and dtype as the input read by veil.io).
+# --------------------------------------------------------------------------------------------
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    import struct
+    import zlib
+
+    return (struct.pack(">I", len(data)) + kind + data
+            + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+
+def _png_header_only(width: int, height: int, depth: int, colour: int) -> bytes:
+    import struct
+    import zlib
+
+    ihdr = struct.pack(">IIBBBBB", width, height, depth, colour, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr)
+            + _png_chunk(b"IDAT", zlib.compress(b"\x00" * 64)) + _png_chunk(b"IEND", b""))
+
+
+def build_corpus(folder: Path) -> dict[str, tuple[Path, str]]:
+    """Generated files: name → (path, expectation: "ok", "error" or "either")."""
+    import tifffile
+    from PIL import Image
+
+    rng = np.random.default_rng(7)
+    rgb = (rng.random((24, 28, 3)) * 255).astype(np.uint8)
+    gray16 = rng.integers(0, 65535, (24, 28)).astype(np.uint16)
+    rgb16 = rng.integers(0, 65535, (24, 28, 3)).astype(np.uint16)
+    cases: dict[str, tuple[Path, str]] = {}
+
+    def add(name: str, data: bytes, expect: str) -> None:
+        path = folder / name
+        path.write_bytes(data)
+        cases[name] = (path, expect)
+
+    def add_file(name: str, write: Callable[[Path], Any], expect: str) -> None:
+        path = folder / name
+        write(path)
+        cases[name] = (path, expect)
+
+    good_png = io.write_image(folder / "_good.png", rgb).read_bytes()
+    good_jpg = io.write_image(folder / "_good.jpg", rgb).read_bytes()
+    good_tif = io.write_image(folder / "_good.tif", rgb16).read_bytes()
+    png16 = io.write_image(folder / "_good16.png", rgb16).read_bytes()
+    add("truncated.png", good_png[: len(good_png) // 2], "error")
+    add("truncated16.png", png16[: len(png16) // 2], "error")
+    add("truncated.jpg", good_jpg[: len(good_jpg) // 3], "either")   # decoders pad JPEGs
+    add("truncated.tif", good_tif[: len(good_tif) // 2], "error")
+    add("header_only.png", good_png[:33], "error")
+    add("wrong_magic.png", b"\x89PNX" + good_png[4:], "error")
+    add("wrong_magic.tif", b"MM\x00\x2b" + good_tif[4:], "error")
+    add("zero_byte.png", b"", "error")
+    add("zero_byte.tif", b"", "error")
+    add("zero_byte.npy", b"", "error")
+    add("text.png", b"hello, I am not an image\n" * 10, "error")
+    add("text.tif", b"II*\x00 not really a tiff" * 5, "error")
+    add("html.jpg", b"<html><body>404</body></html>", "error")
+    add("bomb_rgba16.png", _png_header_only(15000, 15000, 16, 6), "error")
+    add("bomb_gray8.png", _png_header_only(60000, 60000, 8, 0), "error")
+    add("zero_size.png", _png_header_only(0, 0, 8, 2), "error")
+    add("bad_zlib16.png", png16[:41] + b"\xde\xad\xbe\xef" * 8 + png16[73:], "error")
+    add("jpeg_named.png", good_jpg, "ok")
+    add_file("one_bit.png", lambda p: Image.fromarray(rgb[..., 0] > 128).save(p), "ok")
+    add_file("gray16.png", lambda p: io.write_image(p, gray16), "ok")
+    add_file("rgb16.png", lambda p: io.write_image(p, rgb16), "ok")
+    add_file("rgba16.png", lambda p: io.write_image(
+        p, np.dstack([rgb16, gray16])), "ok")
+    add_file("gray_alpha16.png", lambda p: io.write_image(
+        p, np.dstack([gray16, gray16[::-1]])), "ok")
+    add_file("gray_alpha8.png", lambda p: Image.fromarray(rgb[..., :2].copy()).save(p), "ok")
+    add_file("palette.png", lambda p: Image.fromarray(rgb).convert("P").save(p), "ok")
+    add_file("palette_transparent.png", lambda p: Image.fromarray(rgb).convert("P").save(
+        p, transparency=0), "ok")
+    add_file("cmyk.jpg", lambda p: Image.fromarray(rgb).convert("CMYK").save(p), "ok")
+    add_file("gray.jpg", lambda p: Image.fromarray(rgb[..., 0]).save(p), "ok")
+    add_file("rotated_exif.jpg", lambda p: _save_rotated(Image.fromarray(rgb), p), "ok")
+    add_file("gif_named.png", lambda p: Image.fromarray(rgb).convert("P").save(p, "GIF"),
+             "ok")
+    add_file("tiny.png", lambda p: Image.fromarray(rgb[:1, :1].copy()).save(p), "ok")
+    add_file("multipage.tif", lambda p: tifffile.imwrite(
+        p, np.stack([gray16] * 4), photometric="minisblack"), "ok")
+    add_file("planar.tif", lambda p: tifffile.imwrite(
+        p, np.moveaxis(rgb, -1, 0), photometric="rgb", planarconfig="separate"), "ok")
+    add_file("rgba16.tif", lambda p: tifffile.imwrite(p, np.dstack([rgb16, gray16])), "ok")
+    add_file("float.tif", lambda p: tifffile.imwrite(p, rng.random((24, 28)).astype(
+        np.float32)), "ok")
+    add_file("nan.tif", lambda p: tifffile.imwrite(p, np.full((24, 28), np.nan, np.float32)),
+             "error")
+    add_file("palette.tif", lambda p: tifffile.imwrite(
+        p, rgb[..., 0], colormap=np.tile(np.arange(256, dtype=np.uint16) * 257, (3, 1))),
+        "ok")
+    add_file("bool.tif", lambda p: tifffile.imwrite(p, rgb[..., 0] > 100), "ok")
+    add_file("volume.tif", lambda p: tifffile.imwrite(
+        p, np.zeros((3, 4, 24, 28), np.uint8), photometric="minisblack"),
+             "ok")
+    add_file("cmyk.tif", lambda p: tifffile.imwrite(p, np.dstack([rgb, rgb[..., :1]]),
+                                                   photometric="separated"), "ok")
+    add_file("bmp.bmp", lambda p: Image.fromarray(rgb).save(p), "ok")
+    add_file("webp.webp", lambda p: Image.fromarray(rgb).save(p), "ok")
+    add_file("object.npy", lambda p: np.save(p, np.array([{"a": 1}], dtype=object),
+                                             allow_pickle=True), "error")
+    add_file("four_d.npy", lambda p: np.save(p, np.zeros((2, 3, 24, 28))), "error")
+    add_file("channel_first.npy", lambda p: np.save(p, np.moveaxis(rgb, -1, 0)), "error")
+    add_file("complex.npy", lambda p: np.save(p, np.zeros((24, 28), complex)), "error")
+    add_file("string.npy", lambda p: np.save(p, np.array([["a"] * 28] * 24)), "error")
+    add_file("bool.npy", lambda p: np.save(p, rgb[..., 0] > 100), "ok")
+    add_file("int64.npy", lambda p: np.save(p, rgb[..., 0].astype(np.int64)), "ok")
+    add_file("negative.npy", lambda p: np.save(p, -rgb[..., 0].astype(np.int16)), "error")
+    add_file("float16.npy", lambda p: np.save(p, rng.random((24, 28)).astype(np.float16)),
+             "ok")
+    add_file("inf.npy", lambda p: np.save(p, np.full((24, 28), np.inf)), "error")
+    add_file("empty.npy", lambda p: np.save(p, np.zeros((0, 28))), "error")
+    (folder / "dangling.png").symlink_to(folder / "gone.png")
+    cases["dangling.png"] = (folder / "dangling.png", "error")
+    return cases
+
+
+def _save_rotated(im: Any, path: Path) -> None:
+    exif = im.getexif()
+    exif[0x0112] = 6
+    im.save(path, exif=exif)
+
+
+def test_malformed_corpus_through_the_cli(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from veil import simulate
+
+    corpus_dir = tmp_path / "corpus"
+    corpus_dir.mkdir()
+    cases = build_corpus(corpus_dir)
+    failures = []
+    for name, (path, expect) in sorted(cases.items()):
+        out = tmp_path / "out" / f"{path.name}.tif"
+        out.parent.mkdir(exist_ok=True)
+        code, err = _run(["simulate", "weather", str(path), str(out), "--T", "1", "--q", "0.9",
+                          *PA], capsys)
+        lines = err.strip().splitlines()
+        one_line = (code != 0 and len(lines) == 1 and lines[0].startswith("veil:")
+                    and "Traceback" not in err and not out.exists())
+        ok = False
+        if code == 0:
+            image = io.read_image(path)
+            got = io.read_image(out)
+            want = simulate.weather(image, 1.0, 0.9, pixel_angle=0.05) \
+                if image.ndim == 2 or image.shape[-1] in (1, 3) else None
+            ok = got.dtype == image.dtype and got.shape == image.shape and (
+                want is None or np.array_equal(got, want.astype(got.dtype)))
+        verdict = {"ok": ok, "error": one_line, "either": ok or one_line}[expect]
+        if not verdict:
+            failures.append(f"{name} (expected {expect}): exit {code}, stderr {err.strip()!r}")
+    assert not failures, "\n".join(failures)
+    assert len(cases) >= 50
+
+
+def test_corpus_library_warnings_stay_off_stderr(tmp_path: Path) -> None:
+    """tifffile logs a warning before raising on a broken TIFF: still one line."""
+    bad = tmp_path / "text.tif"
+    bad.write_bytes(b"II*\x00 not really a tiff" * 5)
+    proc = subprocess.run([sys.executable, "-m", "veil", "simulate", "weather", str(bad),
+                           str(tmp_path / "o.tif"), "--T", "1", "--q", "0.9"],
+                          capture_output=True, text=True, timeout=120)
+    _assert_one_line_error(proc.returncode, proc.stderr)

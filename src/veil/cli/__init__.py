@@ -9,6 +9,7 @@ program with one line on stderr and a non-zero exit, never a traceback.
 from __future__ import annotations
 
 import importlib
+import logging
 import re
 import sys
 
@@ -95,6 +96,8 @@ def cli_terms(message: str, command: click.Command) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Console-script entry point: run the CLI, turning user errors into one line."""
     args = list(sys.argv[1:] if argv is None else argv)
+    # tifffile logs its parse warnings on stderr before raising; the error line says it all
+    logging.getLogger("tifffile").setLevel(logging.ERROR + 10)
     try:
         cli.main(args=args, prog_name="veil", standalone_mode=False)
     except click.exceptions.Abort:
