@@ -69,7 +69,11 @@ def as_float_image(
     """
     if isinstance(image, (str, bytes)) or image is None:
         raise VeilError(f"{name} must be a numeric array, got {_describe(image)}")
-    arr = np.asarray(image)
+    try:
+        arr = np.asarray(image)
+    except (ValueError, TypeError) as exc:    # ragged nested lists, objects NumPy refuses
+        raise VeilError(f"{name} must be a rectangular numeric array, got "
+                        f"{_describe(image)} ({exc})") from None
     if arr.dtype == object or arr.dtype.kind not in "biuf":
         raise VeilError(f"{name} must be a real numeric array (bool, integer or float), "
                         f"got dtype {arr.dtype}")

@@ -549,6 +549,8 @@ def write_image(path: str | os.PathLike, image: np.ndarray, *,
             import tifffile
 
             data = arr.astype(np.float32) if arr.dtype == np.float64 else arr
+            if data.ndim == 3 and data.shape[-1] == 1:
+                data = data[..., 0]
             if data.ndim == 3 and data.shape[-1] not in (3, 4):
                 # tifffile would take (H, W, C) for C pages of W x C; say it is one image
                 extra = ["unassalpha"] if data.shape[-1] == 2 else None
