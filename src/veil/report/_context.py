@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import importlib
 import io
 import re
 import sys
@@ -192,16 +191,18 @@ def new_figure(width: float = 7.0, height: float = 4.0) -> Any:
     return fig
 
 
-def optional_import(module: str, extra: str = "report") -> Any:
+def optional_import(module: str) -> Any:
     """Import a third-party ``module`` a section needs, else :class:`SectionUnavailable`.
 
-    The section is then shown as unavailable, with the install hint, instead of failing.
+    The section is then shown as unavailable, with the install hint of
+    :func:`veil._optional.require` (the extra that provides it), instead of failing.
     """
+    from .._optional import MissingDependencyError, require
+
     try:
-        return importlib.import_module(module)
-    except ImportError as exc:
-        raise SectionUnavailable(f"{module} is not installed ({exc}); install it with "
-                                 f"pip install 'veil[{extra}]'") from None
+        return require(module, "this report section")
+    except MissingDependencyError as exc:
+        raise SectionUnavailable(str(exc)) from None
 
 
 def run_subsection(ctx: ReportContext, title: str, fn: Callable[[], str]) -> str:
