@@ -41,5 +41,5 @@ def require(module: str, feature: str) -> ModuleType:
         extra = EXTRAS.get(top)
         hint = f"pip install 'veil[{extra}]'" if extra else f"pip install {top}"
         raise MissingDependencyError(
-            f"{feature} needs the optional package {top!r}, which is not installed: {hint}"
+            f"{top} is not installed ({feature} needs it); install it with {hint}"
         ) from exc
