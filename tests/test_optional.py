@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 
 from veil._optional import EXTRAS, MissingDependencyError, require
@@ -15,20 +17,9 @@ def test_present_module_is_returned() -> None:
                                            ("torch", "torch"), ("cv2", "fast")])
 def test_missing_module_names_its_extra(module: str, extra: str,
                                         monkeypatch: pytest.MonkeyPatch) -> None:
-    import builtins
-
-    real_import = builtins.__import__
-
-    def fake_import(name: str, *args: object, **kwargs: object) -> object:
-        if name.split(".")[0] == module.split(".")[0]:
-            raise ImportError(f"No module named {name!r}")
-        return real_import(name, *args, **kwargs)
-
-    import sys
-
-    for loaded in [m for m in sys.modules if m.split(".")[0] == module.split(".")[0]]:
-        monkeypatch.delitem(sys.modules, loaded)
-    monkeypatch.setattr(builtins, "__import__", fake_import)
+    # a None entry in sys.modules makes the import fail as if the package were absent
+    monkeypatch.setitem(sys.modules, module.split(".")[0], None)
+    monkeypatch.setitem(sys.modules, module, None)
     with pytest.raises(MissingDependencyError, match=rf"veil\[{extra}\]"):
         require(module, "the feature")
     assert EXTRAS[module.split(".")[0]] == extra
