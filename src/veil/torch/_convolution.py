@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -16,6 +18,23 @@ PAD_MODES = ("reflect", "mirror", "wrap", "nearest", "constant")
 # --------------------------------------------------------------------------------------------
 # validation helpers for tensors
 # --------------------------------------------------------------------------------------------
+
+def float32_for_half(fn: Callable[..., torch.Tensor]) -> Callable[..., torch.Tensor]:
+    """Run ``fn`` in float32 on float16 / bfloat16 images and return their dtype.
+
+    ``torch.fft`` has no bfloat16 (and float16 only for powers of two on CUDA), and the
+    glow's sums need more than 8 bits of mantissa; the images are upcast once (autograd
+    follows the cast) and the result is rounded back.
+    """
+    @functools.wraps(fn)
+    def wrapper(images: Any, *args: Any, **kwargs: Any) -> torch.Tensor:
+        if isinstance(images, torch.Tensor) and images.dtype in (torch.float16,
+                                                                 torch.bfloat16):
+            return fn(images.float(), *args, **kwargs).to(images.dtype)
+        return fn(images, *args, **kwargs)
+
+    return wrapper
+
 
 def check_images(images: Any, name: str = "images") -> torch.Tensor:
     if not isinstance(images, torch.Tensor):
@@ -222,6 +241,7 @@ class Spectrum:
         return out[..., self.rh:self.rh + self.H, self.rw:self.rw + self.W]
 
 
+@float32_for_half
 def fft_convolve(images: torch.Tensor, kernels: Any, *, mode: str = "reflect") -> torch.Tensor:
     """Convolve a batch of images with per-sample, per-channel kernels by real FFT.
 

@@ -12,7 +12,7 @@ import torch.nn.functional as F
 
 from .. import _grid
 from .._errors import VeilError
-from ._convolution import Spectrum, check_images, fft_convolve, param
+from ._convolution import Spectrum, check_images, fft_convolve, float32_for_half, param
 from ._kernels import apsf_kernel, calibrated, glow_kernels
 
 # --------------------------------------------------------------------------------------------
@@ -113,6 +113,7 @@ def _pixel_angle(pixel_angle: float | None, width: int) -> float:
     return float(pa)
 
 
+@float32_for_half
 def weather(images: torch.Tensor, T: Any, q: Any, *, pixel_angle: float | None = None,
             energy: float = 0.995) -> torch.Tensor:
     """Weather without ambient light, ``g = f * h_{T,q}`` (SPEC §4 app. 1), batched.
@@ -303,6 +304,7 @@ def _glow_limit(value: Any, images: torch.Tensor) -> torch.Tensor | None:
     return None if bool(torch.isinf(t).all()) else t
 
 
+@float32_for_half
 def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any = 0.875,
            ambient: Any = 0.8, beta_backscatter: Any = None, illumination: Any = 1.0,
            thickness: Any = None, lens: bool = False, glare: Any = 0.0,
@@ -490,7 +492,9 @@ def from_media(media: Any, like: torch.Tensor | None = None) -> dict[str, Any]:
     if len(angles) != 1:
         raise VeilError("media of one batch must share one pixel_angle")
     dev = None if like is None else like.device
-    dt = torch.float32 if like is None else like.dtype
+    # half-precision images are rendered in float32 (float32_for_half): so are the fields
+    dt = (torch.float32 if like is None or like.dtype in (torch.float16, torch.bfloat16)
+          else like.dtype)
     # per-channel fields broadcast to the images' channels by the NumPy rule (gray: the mean)
     C = int(like.shape[1]) if like is not None else max(np.size(m.beta) for m in items)
     fields = [m.per_channel(C) for m in items]
@@ -523,6 +527,7 @@ def from_media(media: Any, like: torch.Tensor | None = None) -> dict[str, Any]:
     return out
 
 
+@float32_for_half
 def glow(images: torch.Tensor, T: Any, q: Any, *, threshold: Any = 0.95,
          glow_scale: int | str = "auto", pixel_angle: float | None = None) -> torch.Tensor:
     """Night glow around the light sources of a batch (SPEC §4 app. 1), differentiable.
