@@ -254,11 +254,16 @@ def apsf_kernel(T: Any, q: Any, *, pixel_angle: float | None = None, energy: flo
 
 
 def glow_kernels(T: torch.Tensor, q: torch.Tensor, pa: float, energy: float = 0.995, *,
-                 include_direct: bool = False) -> torch.Tensor:
-    """The kernels of :func:`apsf_kernel` for any ``T > 0`` (shape at the glow shape point)."""
+                 include_direct: bool = False,
+                 pAS: torch.Tensor | None = None) -> torch.Tensor:
+    """The kernels of :func:`apsf_kernel` for any ``T > 0`` (shape at the glow shape point).
+
+    ``pAS``: :func:`calibrated` at ``(T, q)`` when the caller has it already.
+    """
     from .. import apsf
 
-    pAS = calibrated(T, q)
+    if pAS is None:
+        pAS = calibrated(T, q)
     p, A_px, S = pAS[..., 0], pAS[..., 1] / pa, pAS[..., 2]
     limit = apsf.GLOW_CONE / pa
     R = _energy_radius(p.detach().cpu().double().numpy(), A_px.detach().cpu().double().numpy(),

@@ -251,14 +251,18 @@ class _LayeredGlow:
         self.weights = w                                          # (B, K, H, W)
         qb = q.reshape(B, 1, 1).expand(B, K, C)
         active = T_nodes.detach() > 1e-9                          # no scattering at T = 0
+        # one host evaluation of the calibration for the kernels and their energies
         if C > 1 and not T_nodes.requires_grad and not qb.requires_grad and bool(
                 (T_nodes == T_nodes[..., :1]).all()):
             # grey media (and no gradient wanted through the kernels): one kernel per layer,
             # broadcast over the channels (its spectrum too)
-            self.kernels = glow_kernels(T_nodes[..., :1], qb[..., :1], pa * scale)
+            pAS = calibrated(T_nodes[..., :1], qb[..., :1])
+            self.kernels = glow_kernels(T_nodes[..., :1], qb[..., :1], pa * scale, pAS=pAS)
+            S = pAS[..., 2].expand(B, K, C)
         else:
-            self.kernels = glow_kernels(T_nodes, qb, pa * scale)    # (B, K, C, k, k)
-        S = calibrated(T_nodes, qb)[..., 2]
+            pAS = calibrated(T_nodes, qb)
+            self.kernels = glow_kernels(T_nodes, qb, pa * scale, pAS=pAS)   # (B, K, C, k, k)
+            S = pAS[..., 2]
         if glow_limit is not None:   # S_eff = min(S, glow_limit · e^{-T}) (Medium.glow_limit)
             lim = glow_limit.reshape(B, 1, 1)
             capped = torch.minimum(S, torch.nan_to_num(lim, posinf=0.0) * torch.exp(-T_nodes))
