@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from veil import media, simulate
+from veil import _grid, media, simulate
 from veil.augment import _renderer as augment_renderer
 from veil.augment import fast_glow, fast_medium
 
@@ -110,7 +110,7 @@ def test_medium_numpy_augment_torch_agree(name, depth_kind, size):
     med = _media()[name]
     h, w, scale = size
     if scale == "auto":
-        assert simulate._check_scale("auto", (h, w)) > 1 and h * w > 2 ** 15
+        assert _grid.glow_scale((h, w)) > 1 and h * w > 2 ** 15
     img = _image((h, w))
     depth = _depth(depth_kind, (h, w), _far(med))
     ref = simulate.medium(img, med, depth, layers=4, glow_scale=scale)
