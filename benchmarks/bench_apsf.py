@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from veil import apsf
+from veil.apsf import calibrated as apsf_calibrated
 from veil.apsf import kernels as apsf_kernels
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,6 +56,8 @@ def bench_kernels(repeats: int = 7) -> list[tuple[str, str, int, float, float]]:
         times = []
         for _ in range(repeats):
             apsf_kernels._kernel_cached.cache_clear()
+            apsf_calibrated._single_table.cache_clear()   # the single-scattering table too
+            apsf_calibrated._shape.cache_clear()
             t0 = time.perf_counter()
             h = apsf.kernel(T, Q, model=model, form=form, pixel_scale=s)
             times.append(time.perf_counter() - t0)

@@ -172,8 +172,7 @@ def test_weather_bad_parameters():
         simulate.weather(f, -1.0, 0.9)
     with pytest.raises(VeilError, match="q"):
         simulate.weather(f, 2.0, 1.5)
-    with pytest.raises(VeilError, match="calibrated range"):
-        simulate.weather(f, 2.0, 0.3, pixel_angle=PA)
+    simulate.weather(f, 2.0, 0.3, pixel_angle=PA)   # any q in (0, 1): no error
     with pytest.raises(VeilError, match="image"):
         simulate.weather(np.full((8, 8), np.nan), 2.0, 0.9, pixel_angle=PA)
 

@@ -20,7 +20,7 @@ __all__ = ["apsf_profiles"]
 
 _COLORS = {"calibrated": "C0", "nn": "C1", "ggd": "C2"}
 _LABELS = {
-    "calibrated": "calibrated GGD",
+    "calibrated": "calibrated (single scattering + GGD)",
     "nn": "Narasimhan–Nayar series",
     "ggd": "thesis rule (GGD, p = kT, σ = (1−q)/q rad)",
 }
@@ -43,7 +43,7 @@ def apsf_profiles(T: float, q: float, *, ax: Any = None,
     ax : matplotlib Axes, optional
         Axes to draw into; a new figure is made when omitted.
     models : sequence of {"calibrated", "nn", "ggd"}
-        Models to draw (``"nn"`` is skipped for T ≤ 1, ``"calibrated"`` outside its grid).
+        Models to draw (``"nn"`` is skipped for T ≤ 1).
     oracle : MonteCarloResult, optional
         A :func:`veil.apsf.monte_carlo` result for the same (T, q), drawn as points with
         1-σ error bars.
@@ -89,9 +89,10 @@ def apsf_profiles(T: float, q: float, *, ax: Any = None,
         try:
             if m == "nn":
                 vals = unit(lambda t: _apsf.nn_apsf(t, T, q))
+            elif m == "calibrated":
+                vals = unit(lambda t: _apsf.calibrated_apsf(t, T, q))
             else:
-                g = _apsf.calibrated_params(T, q) if m == "calibrated" else \
-                    _apsf.thesis_params(T, q)
+                g = _apsf.thesis_params(T, q)
                 vals = unit(lambda t, g=g: np.exp(-((t / g.A) ** g.p)))
             ax.plot(np.degrees(th), vals, label=_LABELS[m], color=_COLORS[m])
             drawn.append(vals)

@@ -107,7 +107,7 @@ def test_kernel_too_large_raises():
     (dict(q=1.0), "q"), (dict(q=0.0), "q"), (dict(q=-0.2), "q"), (dict(T=0.0), "T"),
     (dict(T=-1.0), "T"), (dict(T=float("nan")), "T"), (dict(model="foo"), "model"),
     (dict(energy=1.5), "energy"), (dict(pixel_angle=0.0), "pixel_angle"),
-    (dict(form="square"), "form"), (dict(T=20.0), "calibrated range"),
+    (dict(form="square"), "form"),
     (dict(model="nn", T=0.8), "T"),
 ])
 def test_kernel_bad_parameters(kw, match):
@@ -121,7 +121,7 @@ def test_kernel_bad_parameters(kw, match):
 @pytest.mark.parametrize("fn", [
     lambda: apsf.hg_phase(np.nan, 0.5), lambda: apsf.hg_phase(0.1, 1.2),
     lambda: apsf.nn_apsf([0.1, np.inf], 2.0, 0.9), lambda: apsf.ggd_apsf(0.1, -1.0, 0.9),
-    lambda: apsf.calibrated_apsf(np.nan, 2.0, 0.9), lambda: apsf.scattered_fraction(2.0, 0.2),
+    lambda: apsf.calibrated_apsf(np.nan, 2.0, 0.9), lambda: apsf.scattered_fraction(0.0, 0.2),
     lambda: apsf.monte_carlo(0.0, 0.9), lambda: apsf.monte_carlo(2.0, 1.0),
     lambda: apsf.ggd_mellin(0.0, 1.0, 1.0), lambda: apsf.monte_carlo(2.0, 0.9, bins=[0.1, 0.2]),
 ])

@@ -129,3 +129,36 @@ def test_weather_table():
     assert apsf.WEATHER["fog"].q_range == (0.85, 0.9)
     with pytest.raises(TypeError):
         apsf.WEATHER["fog"] = None  # type: ignore[index]
+
+
+# ------------------------------------------------------------------ single scattering
+
+@pytest.mark.parametrize("T,q", [(0.05, 0.5), (1.0, 0.9), (3.0, 0.98)])
+def test_single_scattering_matches_the_integral_along_the_ray(T, q):
+    # T² ∫ e^{-s-r} P(γ) / r² ds along the view ray (source at distance T on the axis)
+    for th in (1e-3, 0.05, 0.4, 2.0):
+        def f(s, th=th):
+            r2 = T * T + s * s - 2 * T * s * math.cos(th)
+            r = math.sqrt(r2)
+            mu = -(s - T * math.cos(th)) / r
+            return math.exp(-s - r) * float(apsf.hg_phase(math.acos(mu), q)) / r2
+        ref = T * T * integrate.quad(f, 0, 80, points=[T * math.cos(th)], limit=500,
+                                     epsrel=1e-10)[0]
+        assert apsf.single_scattering(th, T, q) == pytest.approx(ref, rel=1e-4)
+
+
+def test_single_scattering_thin_isotropic_total():
+    T = 1e-4
+    tot = integrate.quad(lambda t: 2 * np.pi * np.sin(t) * apsf.single_scattering(t, T, 1e-4),
+                         0, np.pi, points=[1e-3, 0.1], limit=200)[0]
+    assert tot == pytest.approx(math.pi ** 2 * T / 4, rel=2e-3)
+
+
+def test_single_scattering_cusp_and_errors():
+    th = np.array([1e-5, 1e-4])
+    v = apsf.single_scattering(th, 0.5, 0.9)
+    assert v[0] / v[1] == pytest.approx(10.0, rel=0.01)        # ~1/θ at the centre
+    with pytest.raises(VeilError):
+        apsf.single_scattering(0.1, 0.0, 0.9)
+    with pytest.raises(VeilError):
+        apsf.single_scattering(np.nan, 1.0, 0.9)

@@ -61,3 +61,26 @@ def test_forward_estimator_agrees_with_backward_reference_within_40_degrees():
     z = (r.radiance[m] - np.asarray(ref["radiance"])[m]) / sig
     assert np.all(np.abs(z) < 4)
     assert abs(r.unscattered_fraction - math.exp(-ref["T"])) < 4 * r.unscattered_error
+
+
+def test_skip_single_plus_exact_single_scattering_is_the_whole_profile():
+    T, q = 0.3, 0.6
+    bins = np.radians([0, 2, 10, 40, 180])
+    full = apsf.monte_carlo(T, q, photons=6000, seed=21, bins=bins)
+    rest = apsf.monte_carlo(T, q, photons=6000, seed=22, bins=bins, skip_single=True)
+    ss = apsf.bin_average(lambda t: apsf.single_scattering(t, T, q), bins)
+    z = (full.radiance - rest.radiance - ss) / np.hypot(full.radiance_error,
+                                                         rest.radiance_error)
+    assert np.all(np.abs(z) < 4)
+    assert rest.radiance_error[0] < 0.5 * full.radiance_error[0]   # the cusp: all single
+
+
+def test_forward_tail_restores_the_diffuse_light():
+    # Thick, nearly isotropic: paths stopped at T + 36 miss ~T/(T + 36) of the diffuse light;
+    # the tail puts it back (the total tends to the diffusion value 3(1 − q)T).
+    T, q = 4.0, 0.3
+    kw = dict(photons=1500, seed=4, method="forward", bins=np.radians([0, 40, 180]))
+    a = apsf.monte_carlo(T, q, **kw)
+    b = apsf.monte_carlo(T, q, forward_tail=True, **kw)
+    assert b.scattered_fraction > a.scattered_fraction * (1 + 0.5 * T / (T + 36))
+    assert b.scattered_fraction == pytest.approx(3 * (1 - q) * T, rel=0.15)

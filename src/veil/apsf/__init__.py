@@ -1,17 +1,21 @@
 """Atmospheric point spread functions (SPEC §4, thesis chapter 2).
 
 The glow of a point source seen through a scattering medium of optical thickness ``T``
-(``T = β d``) with Henyey–Greenstein forward-scattering parameter ``q``. Four models:
+(``T = β d``) with Henyey–Greenstein forward-scattering parameter ``q``. The models:
 
 - :func:`nn_apsf` — the Narasimhan–Nayar Legendre series (CVPR 2003), the reference model of the
   thesis. Measured here, it is about twice too broad against a photon simulation.
 - :func:`ggd_apsf` — the thesis's generalized-Gaussian kernel with its parameter rule
   ``p = kT``, ``σ = (1 − q)/q`` (in radians, or in the thesis's unit-less grid units).
   It fits neither the simulation nor the series; it is kept to reproduce the thesis.
-- :func:`calibrated_apsf` — a generalized Gaussian in angle whose ``(p, σ)`` are interpolated
-  from fits to the photon Monte Carlo oracle (:data:`CALIBRATION_FILE`). This is the
-  default model of :func:`kernel`.
-- :func:`monte_carlo` — the oracle itself: a vectorized backward photon-transport simulation.
+- :func:`single_scattering` — the exact once-scattered light, the glow of thin media.
+- :func:`calibrated_apsf` — the exact single scattering plus two generalized Gaussians in
+  angle for the multiply scattered light, their shares and shapes interpolated from fits to the
+  photon Monte Carlo oracle (:data:`CALIBRATION_FILE`) over T in [0.02, 20], q in
+  [0.02, 0.98], and extended to any ``T > 0``, ``q`` in (0, 1) (:func:`glow_shape_point`,
+  :func:`glow_weights`). This is the default model of :func:`kernel`.
+- :func:`monte_carlo` — the oracle itself: vectorized photon-transport simulations (backward
+  from the observer, or forward from the source).
 
 Profiles are functions of the angle ``θ`` (radians) from the source direction and describe the
 *scattered* light only; the unscattered light (fraction ``exp(−T)``) is a delta at ``θ = 0`` that
@@ -42,9 +46,11 @@ from ._common import (
     GGDParams,
 )
 from .calibrated import (
+    GlowShape,
     calibrated_apsf,
     calibrated_params,
     calibrated_range,
+    calibrated_shape,
     calibration_table,
     energy_weights,
     glow_shape_point,
@@ -61,6 +67,7 @@ from .models import (
     hg_phase,
     nn_apsf,
     nn_terms,
+    single_scattering,
     thesis_params,
 )
 from .oracle import MonteCarloResult, monte_carlo
@@ -78,12 +85,14 @@ __all__ = [
     "THESIS_PIXEL_SCALE",
     "WEATHER",
     "GGDParams",
+    "GlowShape",
     "MonteCarloResult",
     "Weather",
     "bin_average",
     "calibrated_apsf",
     "calibrated_params",
     "calibrated_range",
+    "calibrated_shape",
     "calibration_table",
     "energy_weights",
     "ggd",
@@ -99,5 +108,6 @@ __all__ = [
     "nn_terms",
     "profile_l1",
     "scattered_fraction",
+    "single_scattering",
     "thesis_params",
 ]

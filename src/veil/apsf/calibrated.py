@@ -1,10 +1,21 @@
-"""The calibrated APSF: generalized-Gaussian fits to the photon oracle, and the energy rules.
+"""The calibrated APSF: single scattering (exact) plus a generalized Gaussian fitted to the
+photon oracle for the multiply scattered light, and the energy rules every renderer shares.
 
 The packaged table (:data:`CALIBRATION_FILE`, written by ``benchmarks/calibrate_apsf.py``)
-holds, per node of a ``(T, q)`` grid, the fitted ``(p, σ)`` and the scattered fraction within
-several cones. This module is the one home of the rules every renderer (NumPy,
-``veil.augment``, ``veil.torch``) takes the calibrated kernel's shape and energy from:
-:func:`calibrated_range`, :func:`glow_shape_point`, :func:`glow_weights`, :func:`energy_weights`.
+holds, per node of a ``(T, q)`` grid, the share ``f`` of the glow within the 40° cone that is
+multiply scattered, the two generalized Gaussians (shape ``p``, widths ``σ`` and ``σ_wide``,
+the wide one with share ``w``) that carry it, and the scattered fraction within several cones.
+The glow is (θ ≤ 40°, each part scaled to unit energy within the cone)
+
+``L(θ) = S · [(1 − f) ĝ_ss(θ) + f ((1 − w) ĝ(θ; p, σ) + w ĝ(θ; p, σ_wide))]``,
+
+``ĝ_ss`` the exact once-scattered radiance (:func:`~veil.apsf.models.single_scattering`),
+``ĝ(θ; p, σ) ∝ exp(−(θ/A)^p)`` and ``S`` the scattered fraction within the cone.
+
+This module is the one home of the rules every renderer (NumPy, ``veil.augment``,
+``veil.torch``) takes the calibrated kernel's shape and energy from: :func:`calibrated_range`,
+:func:`glow_shape_point` (where the shape is taken: ``(T, q)`` clamped to the grid) and
+:func:`glow_weights` (the energies, for any ``T ≥ 0``).
 """
 
 from __future__ import annotations
@@ -12,6 +23,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,6 +32,8 @@ from .._errors import VeilError
 from .._validate import check_scalar
 from ._common import (
     CALIBRATION_FILE,
+    GL_W,
+    GL_X,
     GLOW_CONE,
     GGDParams,
     angles,
@@ -27,17 +41,62 @@ from ._common import (
     check_T,
     integrate_sphere,
 )
+from .models import single_scattering
 
 __all__ = [
+    "GlowShape",
     "calibrated_apsf",
     "calibrated_params",
     "calibrated_range",
+    "calibrated_shape",
     "calibration_table",
     "energy_weights",
     "glow_shape_point",
     "glow_weights",
     "scattered_fraction",
 ]
+
+# Logit bound of the shares f and w in the table's splines (|logit| ≤ 12: within 6e-6 of 0 or
+# 1, where the glow's shape no longer depends on them).
+_LOGIT_MAX = 12.0
+
+
+@dataclass(frozen=True)
+class GlowShape:
+    """Shape of the calibrated glow at one ``(T, q)`` (see :func:`calibrated_apsf`).
+
+    Attributes
+    ----------
+    f : float
+        Share of the glow's energy within 40° that is multiply scattered; the rest, ``1 − f``,
+        is the exact single scattering.
+    w : float
+        Share of the multiply scattered light carried by the wide generalized Gaussian.
+    p, sigma, sigma_wide : float
+        Shape of both generalized Gaussians and their standard deviations (radians),
+        ``sigma ≤ sigma_wide``.
+    """
+
+    f: float
+    w: float
+    p: float
+    sigma: float
+    sigma_wide: float
+
+    @property
+    def narrow(self) -> GGDParams:
+        """The narrow generalized Gaussian ``(p, sigma)``."""
+        return GGDParams(self.p, self.sigma)
+
+    @property
+    def wide(self) -> GGDParams:
+        """The wide generalized Gaussian ``(p, sigma_wide)``."""
+        return GGDParams(self.p, self.sigma_wide)
+
+
+def _logit(v: Any) -> np.ndarray:
+    x = np.clip(np.asarray(v, dtype=float), 1e-300, 1.0 - 1e-16)
+    return np.clip(np.log(x) - np.log1p(-x), -_LOGIT_MAX, _LOGIT_MAX)
 
 
 @functools.lru_cache(maxsize=4)
@@ -54,176 +113,33 @@ def _load_calibration(path: str) -> dict[str, Any]:
     kx, ky = min(3, Tg.size - 1), min(3, qg.size - 1)
 
     def spline(values: Any) -> RectBivariateSpline:
-        return RectBivariateSpline(np.log(Tg), qg, np.log(np.asarray(values, dtype=float)),
+        return RectBivariateSpline(np.log(Tg), qg, np.asarray(values, dtype=float),
                                    kx=kx, ky=ky, s=0)
 
     cones = np.radians(np.asarray(data["cone_deg"], dtype=float))
-    frac = np.asarray(data["fraction"], dtype=float)       # (nT, nq, ncone)
+    frac = np.log(np.asarray(data["fraction"], dtype=float))      # (nT, nq, ncone)
     return {
-        "data": data, "T": Tg, "q": qg, "p": spline(data["p"]), "sigma": spline(data["sigma"]),
-        "cones": cones, "fraction": [spline(frac[:, :, i]) for i in range(cones.size)],
+        "data": data, "T": Tg, "q": qg, "log_p": spline(np.log(data["p"])),
+        "log_sigma": spline(np.log(data["sigma"])),
+        "log_ratio": spline(np.log(np.asarray(data["sigma_wide"]) / np.asarray(data["sigma"]))),
+        "logit_f": spline(_logit(data["f"])), "logit_w": spline(_logit(data["w"])),
+        "cones": cones, "log_fraction": [spline(frac[:, :, i]) for i in range(cones.size)],
     }
 
 
+def _table() -> dict[str, Any]:
+    return _load_calibration(str(CALIBRATION_FILE))
+
+
 def calibration_table() -> dict[str, Any]:
-    """The packaged calibration table (a copy of the JSON content of
-    ``data/apsf_calibration.json``: grid, fitted ``p`` and ``σ`` in radians, fit quality,
-    scattered fractions per cone, photons, seed, veil version, date)."""
-    return json.loads(json.dumps(_load_calibration(str(CALIBRATION_FILE))["data"]))
+    """The packaged calibration table: a copy of the JSON content of :data:`CALIBRATION_FILE`.
 
-
-def _calib_check(T: float, q: float) -> dict[str, Any]:
-    cal = _load_calibration(str(CALIBRATION_FILE))
-    Tg, qg = cal["T"], cal["q"]
-    if not (Tg[0] - 1e-12 <= T <= Tg[-1] + 1e-12):
-        raise VeilError(f"T={T:g} is outside the calibrated range [{Tg[0]:g}, {Tg[-1]:g}] of "
-                        "the calibrated APSF; use model='ggd' or 'nn', or monte_carlo()")
-    if not (qg[0] - 1e-12 <= q <= qg[-1] + 1e-12):
-        raise VeilError(f"q={q:g} is outside the calibrated range [{qg[0]:g}, {qg[-1]:g}] of "
-                        "the calibrated APSF; use model='ggd' or 'nn', or monte_carlo()")
-    return cal
-
-
-def calibrated_params(T: float, q: float) -> GGDParams:
-    """GGD parameters (p, σ in radians) of the calibrated model at ``(T, q)``.
-
-    Bicubic spline interpolation of ``log p`` and ``log σ`` over ``(log T, q)`` between the
-    Monte Carlo fits of ``data/apsf_calibration.json``.
-
-    Raises
-    ------
-    VeilError
-        ``(T, q)`` outside the calibrated grid (no extrapolation).
-
-    Examples
-    --------
-    >>> g = calibrated_params(3.0, 0.85)
-    >>> bool(0 < g.p < 2 and 0 < g.sigma < 1)
-    True
+    Grid ``T``, ``q``; per node the multiply scattered share ``f``, the generalized Gaussians
+    ``p``, ``sigma``, ``sigma_wide`` (radians) and ``w``, the scattered fraction per cone
+    (``cone_deg``, ``fraction``), the fit quality (``l1``, ``noise_floor``), photons, seeds
+    and estimator; the veil version and date.
     """
-    T = check_T(T)
-    q = check_q(q)
-    cal = _calib_check(T, q)
-    lt = math.log(T)
-    return GGDParams(p=float(np.exp(cal["p"](lt, q)[0, 0])),
-                     sigma=float(np.exp(cal["sigma"](lt, q)[0, 0])))
-
-
-def scattered_fraction(T: float, q: float, *, within: float = GLOW_CONE) -> float:
-    """Scattered energy reaching the observer, relative to the unattenuated direct light.
-
-    The light scattered into the observer from directions within ``within`` radians of the
-    source direction, in units of the clear-air irradiance ``1/(4π d²)`` — the number to put
-    beside the unscattered ``exp(−T)`` (SPEC §4). Interpolated (bicubic in ``(log T, q)`` and
-    monotone in the cone angle) from the Monte Carlo calibration.
-
-    Parameters
-    ----------
-    T, q : float
-        Optical thickness and forward-scattering parameter (inside the calibrated grid).
-    within : float
-        Cone half-angle in radians, in (0, π]; default :data:`GLOW_CONE` (40°), the extent of
-        the calibrated glow kernel. ``math.pi`` gives all the scattered light.
-
-    Raises
-    ------
-    VeilError
-        Out-of-range ``T``, ``q`` or ``within``.
-
-    Warnings
-    --------
-    In an infinite non-absorbing medium the total scattered light grows like ``3(1 − q)T``
-    (diffusion) and most of it arrives from far off the source direction; only the light
-    within the imaged cone belongs in a kernel.
-
-    Examples
-    --------
-    >>> bool(scattered_fraction(2.0, 0.9) > 0)
-    True
-    """
-    T = check_T(T)
-    q = check_q(q)
-    within = check_scalar(within, "within", low=0.0, high=math.pi, low_open=True)
-    cal = _calib_check(T, q)
-    lt = math.log(T)
-    cones = cal["cones"]
-    vals = np.array([float(np.exp(s(lt, q)[0, 0])) for s in cal["fraction"]])
-    from scipy.interpolate import PchipInterpolator
-
-    # Energy within a cone grows from 0 at θ = 0; interpolate monotonically.
-    xs = np.concatenate([[0.0], cones])
-    ys = np.maximum.accumulate(np.concatenate([[0.0], vals]))
-    return float(PchipInterpolator(xs, ys)(within))
-
-
-def calibrated_apsf(theta: Any, T: float, q: float) -> np.ndarray:
-    """Calibrated APSF: a generalized Gaussian in angle fitted to the photon simulation.
-
-    ``L(θ) = S · exp(−(θ/A)^p) / ∫_{θ<40°} exp(−(θ/A)^p) dΩ`` for θ ≤ 40° and 0 beyond, with
-    ``(p, σ)`` from :func:`calibrated_params` and ``S = scattered_fraction(T, q)``: radiance
-    per steradian relative to the clear-air irradiance, comparable with
-    :attr:`MonteCarloResult.radiance`.
-
-    Parameters
-    ----------
-    theta : array_like
-        Angle(s) from the source direction, radians.
-    T, q : float
-        Inside the calibrated grid (see :func:`calibration_table`).
-
-    Returns
-    -------
-    ndarray
-
-    Raises
-    ------
-    VeilError
-        Outside the calibrated grid, or a non-finite or non-real angle.
-
-    Warnings
-    --------
-    Validated within 40° only (normalized L1 distances in ``docs/apsf.md``). One generalized
-    Gaussian cannot follow both the ``1/θ`` cusp and the broad multiple-scattering pedestal of
-    strongly forward-scattering media: over the calibration grid at q ≥ 0.9 the normalized L1
-    to the oracle is 0.017–0.070 (median 0.045; up to 0.060 even for the best GGD fitted to
-    each run, and 10× the photons do not change it), at q ≤ 0.85 it is 0.014–0.047 (median
-    0.021). The cusp at θ = 0 is finite here while the true glow grows like 1/θ.
-
-    Examples
-    --------
-    >>> L = calibrated_apsf([0.01, 0.3], 2.0, 0.9)
-    >>> bool(L[0] > L[1] > 0)
-    True
-    """
-    th = angles(theta)
-    prm = calibrated_params(T, q)
-    S = scattered_fraction(T, q)
-    norm = _cone_integral(prm.p, prm.A, GLOW_CONE)
-    out = S * np.exp(-((np.abs(th) / prm.A) ** prm.p)) / norm
-    return np.where(np.abs(th) <= GLOW_CONE, out, 0.0)
-
-
-def _cone_integral(p: float, A: float, cone: float) -> float:
-    """∫_{θ<cone} exp(−(θ/A)^p) 2π sin θ dθ by Gauss–Legendre in log-spaced panels."""
-    edges = np.concatenate([[0.0], np.geomspace(cone * 1e-7, cone, 200)])
-    return integrate_sphere(lambda t: np.exp(-((t / A) ** p)), edges)[-1]
-
-
-GL_X, GL_W = np.polynomial.legendre.leggauss(8)
-def energy_weights(T: float, q: float) -> tuple[float, float]:
-    """``(direct, scattered) = (exp(−T), scattered_fraction(T, q))`` (SPEC §4).
-
-    Both relative to the clear-air irradiance; the image-formation kernel is
-    ``direct · δ + scattered · h_glow``.
-
-    Examples
-    --------
-    >>> d, s = energy_weights(2.0, 0.9)
-    >>> round(d, 6)
-    0.135335
-    """
-    T = check_T(T)
-    return float(math.exp(-T)), scattered_fraction(T, q)
+    return json.loads(json.dumps(_table()["data"]))
 
 
 @functools.lru_cache(maxsize=1)
@@ -231,15 +147,16 @@ def calibrated_range() -> tuple[tuple[float, float], tuple[float, float]]:
     """``((T_min, T_max), (q_min, q_max))`` of the packaged calibration grid.
 
     The one home of the range every renderer (NumPy, ``veil.augment``, ``veil.torch``)
-    clamps to; see :func:`glow_weights` and :func:`glow_shape_point`.
+    clamps the kernel's shape to (:func:`glow_shape_point`); energies extend beyond it
+    (:func:`glow_weights`).
 
     Examples
     --------
     >>> (t_lo, t_hi), (q_lo, q_hi) = calibrated_range()
-    >>> bool(0 < t_lo < t_hi and 0 < q_lo < q_hi < 1)
+    >>> bool(0 < t_lo < 0.1 and t_hi >= 20 and q_lo < 0.05 and q_hi >= 0.98)
     True
     """
-    cal = _load_calibration(str(CALIBRATION_FILE))
+    cal = _table()
     Tg, qg = cal["T"], cal["q"]
     return (float(Tg[0]), float(Tg[-1])), (float(qg[0]), float(qg[-1]))
 
@@ -247,13 +164,14 @@ def calibrated_range() -> tuple[tuple[float, float], tuple[float, float]]:
 def glow_shape_point(T: float, q: float) -> tuple[float, float]:
     """The ``(T, q)`` at which the glow kernel's *shape* is taken: clamped to the grid.
 
-    Media whose optical thickness leaves the calibrated grid (thin fog near the camera,
-    very thick far away) use the nearest calibrated shape; their energy follows
-    :func:`glow_weights`.
+    Thinner media than the grid's first ``T`` take its shape (single scattering, within a
+    few per cent of the ``T → 0`` limit there), thicker ones and ``q`` beyond the grid the
+    nearest calibrated shape; their energy follows :func:`glow_weights`.
 
     Examples
     --------
-    >>> glow_shape_point(0.2, 0.5) == (calibrated_range()[0][0], calibrated_range()[1][0])
+    >>> (t_lo, t_hi), (q_lo, q_hi) = calibrated_range()
+    >>> glow_shape_point(50.0, 0.995) == (t_hi, q_hi)
     True
     """
     T = check_scalar(T, "T", low=0.0)
@@ -263,33 +181,283 @@ def glow_shape_point(T: float, q: float) -> tuple[float, float]:
 
 
 @functools.lru_cache(maxsize=4096)
-def _glow_weights_cached(T: float, q: float) -> tuple[float, float]:
-    if T <= 0.0:
-        return 1.0, 0.0
+def _shape(T: float, q: float) -> GlowShape:
+    """The glow's shape at the shape point of ``(T, q)`` (no argument checks)."""
+    Ts, qs = glow_shape_point(T, q)
+    cal = _table()
+    lt = math.log(Ts)
+
+    def at(name: str) -> float:
+        return float(cal[name](lt, qs)[0, 0])
+
+    def share(name: str) -> float:
+        return 1.0 / (1.0 + math.exp(-min(max(at(name), -_LOGIT_MAX), _LOGIT_MAX)))
+
+    sigma = math.exp(at("log_sigma"))
+    return GlowShape(f=share("logit_f"), w=share("logit_w"), p=math.exp(at("log_p")),
+                     sigma=sigma, sigma_wide=sigma * math.exp(max(at("log_ratio"), 0.0)))
+
+
+def calibrated_shape(T: float, q: float) -> GlowShape:
+    """Shape of the calibrated glow at ``(T, q)``: shares and generalized Gaussians.
+
+    Bicubic splines over ``(log T, q)`` of ``logit f``, ``logit w``, ``log p``, ``log σ`` and
+    ``log(σ_wide/σ)`` between the smoothed Monte Carlo fits of the table, taken at
+    :func:`glow_shape_point` (outside the grid, the nearest grid shape).
+
+    Raises
+    ------
+    VeilError
+        ``T ≤ 0`` or ``q`` outside (0, 1).
+
+    Examples
+    --------
+    >>> thin, thick = calibrated_shape(0.05, 0.9), calibrated_shape(20.0, 0.9)
+    >>> bool(thin.f < 0.2 < 0.9 < thick.f), bool(thin.sigma <= thin.sigma_wide)
+    (True, True)
+    """
+    T = check_T(T)
+    q = check_q(q)
+    return _shape(T, q)
+
+
+def calibrated_params(T: float, q: float) -> GGDParams:
+    """Shape ``(p, σ in radians)`` of the calibrated glow's narrow generalized Gaussian.
+
+    ``calibrated_shape(T, q).narrow``: one of the two generalized Gaussians that carry the
+    multiply scattered light (:func:`calibrated_shape` has both and their shares).
+
+    Raises
+    ------
+    VeilError
+        ``T ≤ 0`` or ``q`` outside (0, 1).
+
+    Examples
+    --------
+    >>> g = calibrated_params(3.0, 0.85)
+    >>> bool(0 < g.p < 3 and 0 < g.sigma)
+    True
+    """
+    return calibrated_shape(T, q).narrow
+
+
+@functools.lru_cache(maxsize=4096)
+def _cone_fractions(T: float, q: float) -> tuple[float, ...]:
+    """Scattered fraction within each table cone, for any ``T > 0``: the off-grid rule.
+
+    ``q`` is clamped to the grid; below the smallest T single scattering, ``S ∝ 1 − e^{−T}``,
+    from the grid's first value; above the largest T log-linear in T with the grid's last
+    slope, never growing.
+    """
+    cal = _table()
     (lo, hi), (qlo, qhi) = calibrated_range()
     qc = min(max(q, qlo), qhi)
-    direct = math.exp(-T)
+
+    def at(t: float) -> np.ndarray:
+        lt = math.log(t)
+        return np.array([float(np.exp(s(lt, qc)[0, 0])) for s in cal["log_fraction"]])
+
     if T < lo:
-        # single scattering: S ∝ 1 − exp(−T), anchored at the grid's first value
-        s_lo = energy_weights(lo, qc)[1]
-        return direct, s_lo * (1.0 - direct) / (1.0 - math.exp(-lo))
+        return tuple(at(lo) * (-math.expm1(-T) / -math.expm1(-lo)))
     if T > hi:
-        # log-linear with the grid's last slope, never growing
-        s_hi = energy_weights(hi, qc)[1]
-        s_in = energy_weights(0.8 * hi, qc)[1]
-        slope = min(0.0, math.log(max(s_hi, 1e-300) / max(s_in, 1e-300)) / (0.2 * hi))
-        return direct, s_hi * math.exp(slope * (T - hi))
-    return direct, energy_weights(T, qc)[1]
+        s_hi, s_in = at(hi), at(0.8 * hi)
+        slope = np.minimum(0.0, np.log(np.maximum(s_hi, 1e-300) / np.maximum(s_in, 1e-300))
+                           / (0.2 * hi))
+        return tuple(s_hi * np.exp(slope * (T - hi)))
+    return tuple(at(T))
+
+
+def scattered_fraction(T: float, q: float, *, within: float = GLOW_CONE) -> float:
+    """Scattered energy reaching the observer, relative to the unattenuated direct light.
+
+    The light scattered into the observer from directions within ``within`` radians of the
+    source direction, in units of the clear-air irradiance ``1/(4π d²)`` — the number to put
+    beside the unscattered ``exp(−T)`` (SPEC §4). Interpolated (bicubic in ``(log T, q)`` of
+    the logarithm and monotone in the cone angle) from the Monte Carlo calibration; off the
+    grid, the rule of :func:`glow_weights`.
+
+    Parameters
+    ----------
+    T, q : float
+        Optical thickness (> 0) and forward-scattering parameter in (0, 1).
+    within : float
+        Cone half-angle in radians, in (0, π]; default :data:`GLOW_CONE` (40°), the extent of
+        the calibrated glow kernel. ``math.pi`` gives all the scattered light.
+
+    Raises
+    ------
+    VeilError
+        ``T ≤ 0``, ``q`` outside (0, 1) or ``within`` outside (0, π].
+
+    Warnings
+    --------
+    In an infinite non-absorbing medium the total scattered light grows like ``3(1 − q)T``
+    (diffusion) and most of it arrives from far off the source direction; only the light
+    within the imaged cone belongs in a kernel. Beyond the grid's largest ``T`` the fraction
+    is held from growing (see :func:`glow_weights`).
+
+    Examples
+    --------
+    >>> bool(0 < scattered_fraction(2.0, 0.9) < scattered_fraction(2.0, 0.9, within=np.pi))
+    True
+    """
+    T = check_T(T)
+    q = check_q(q)
+    within = check_scalar(within, "within", low=0.0, high=math.pi, low_open=True)
+    return _fraction_within(float(T), float(q), float(within))
+
+
+def _fraction_within(T: float, q: float, within: float) -> float:
+    from scipy.interpolate import PchipInterpolator
+
+    cones = _table()["cones"]
+    vals = np.asarray(_cone_fractions(T, q))
+    # Energy within a cone grows from 0 at θ = 0; interpolate monotonically.
+    xs = np.concatenate([[0.0], cones])
+    ys = np.maximum.accumulate(np.concatenate([[0.0], vals]))
+    k = int(np.searchsorted(cones, within))
+    if k < cones.size and math.isclose(cones[k], within, rel_tol=1e-12):
+        return float(ys[k + 1])                      # a table cone: its value exactly
+    return float(PchipInterpolator(xs, ys)(within))
+
+
+# Angles at which the single-scattering part is tabulated for rendering: Gauss–Legendre nodes
+# on log-spaced panels up to the cone (the cusp ~1/θ needs the small angles).
+_TAB_EDGES = np.concatenate([[0.0], np.geomspace(GLOW_CONE * 1e-7, GLOW_CONE, 80)])
+_TAB_T = (0.5 * (_TAB_EDGES[1:, None] + _TAB_EDGES[:-1, None])
+          + 0.5 * (_TAB_EDGES[1:, None] - _TAB_EDGES[:-1, None]) * GL_X)
+
+
+@functools.lru_cache(maxsize=256)
+def _single_table(T: float, q: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(log θ nodes, θ · L_ss at the nodes, E_ss = ∫_{θ<40°} L_ss dΩ) at a shape point."""
+    th = _TAB_T.ravel()
+    vals = single_scattering(th, T, q)
+    widths = 0.5 * (_TAB_EDGES[1:] - _TAB_EDGES[:-1])
+    energy = float(np.sum(widths * ((vals.reshape(_TAB_T.shape) * 2.0 * np.pi
+                                     * np.sin(_TAB_T)) @ GL_W)))
+    return np.log(th), th * vals, energy
+
+
+def _single_profile(theta: np.ndarray, T: float, q: float) -> np.ndarray:
+    """Single scattering at a shape point, interpolated (smooth θ·L_ss in log θ), θ ≤ 40°."""
+    log_t, tl, _ = _single_table(T, q)
+    th = np.maximum(np.abs(theta), 1e-300)
+    return np.interp(np.log(th), log_t, tl) / th
+
+
+def glow_parts(T: float, q: float) -> tuple[GlowShape, Any]:
+    """The calibrated glow's shape and its single scattering at :func:`glow_shape_point`.
+
+    ``(shape, single)``: ``single(θ)`` is the exact single scattering scaled to unit energy
+    within the 40° cone (zero beyond). No argument checks.
+    """
+    Ts, qs = glow_shape_point(T, q)
+    e_ss = _single_table(Ts, qs)[2]
+
+    def single(theta: Any) -> np.ndarray:
+        th = np.abs(np.asarray(theta, dtype=float))
+        return np.where(th <= GLOW_CONE, _single_profile(th, Ts, qs) / e_ss, 0.0)
+
+    return _shape(T, q), single
+
+
+@functools.lru_cache(maxsize=256)
+def glow_profile(T: float, q: float) -> Any:
+    """``profile(θ)`` of the calibrated glow's shape at :func:`glow_shape_point`, unit energy
+    within the 40° cone and zero beyond (no argument checks)."""
+    g, single = glow_parts(T, q)
+    A1, A2 = g.narrow.A, g.wide.A
+    c1 = g.f * (1.0 - g.w) / _cone_integral(g.p, A1, GLOW_CONE)
+    c2 = g.f * g.w / _cone_integral(g.p, A2, GLOW_CONE)
+
+    def profile(theta: Any) -> np.ndarray:
+        th = np.abs(np.asarray(theta, dtype=float))
+        glow = ((1.0 - g.f) * single(th) + c1 * np.exp(-((th / A1) ** g.p))
+                + c2 * np.exp(-((th / A2) ** g.p)))
+        return np.where(th <= GLOW_CONE, glow, 0.0)
+
+    return profile
+
+
+def calibrated_apsf(theta: Any, T: float, q: float) -> np.ndarray:
+    """Calibrated APSF: exact single scattering plus two generalized Gaussians (SPEC §4).
+
+    ``L(θ) = S [(1 − f) ĝ_ss(θ) + f ((1 − w) ĝ(θ; p, σ) + w ĝ(θ; p, σ_wide))]`` for θ ≤ 40°
+    and 0 beyond, each part scaled to unit energy within the cone: ``ĝ_ss`` the exact
+    once-scattered radiance (:func:`single_scattering`); ``ĝ(θ; p, σ) ∝ exp(−(θ/A)^p)`` the
+    multiply scattered light, share ``f``, shapes from :func:`calibrated_shape`; and
+    ``S = scattered_fraction(T, q)``: radiance per steradian relative to the clear-air
+    irradiance, comparable with :attr:`MonteCarloResult.radiance`.
+
+    Parameters
+    ----------
+    theta : array_like
+        Angle(s) from the source direction, radians.
+    T, q : float
+        ``T > 0``, ``q`` in (0, 1). The shape is calibrated for T in [0.02, 20] and q in
+        [0.02, 0.98] and taken at the nearest point of that box outside it
+        (:func:`glow_shape_point`); the energy follows :func:`glow_weights`.
+
+    Returns
+    -------
+    ndarray
+
+    Raises
+    ------
+    VeilError
+        ``T ≤ 0``, ``q`` outside (0, 1), or a non-finite or non-real angle.
+
+    Warnings
+    --------
+    Validated within 40° only; the normalized L1 distances to the oracle over the grid and at
+    hold-out points are in ``docs/apsf.md``.
+
+    Examples
+    --------
+    >>> L = calibrated_apsf([0.01, 0.3], 2.0, 0.9)
+    >>> bool(L[0] > L[1] > 0)
+    True
+    """
+    th = angles(theta)
+    T = check_T(T)
+    q = check_q(q)
+    return scattered_fraction(T, q) * glow_profile(float(T), float(q))(th)
+
+
+def _cone_integral(p: float, A: float, cone: float) -> float:
+    """∫_{θ<cone} exp(−(θ/A)^p) 2π sin θ dθ by Gauss–Legendre in log-spaced panels."""
+    edges = np.concatenate([[0.0], np.geomspace(cone * 1e-7, cone, 200)])
+    return float(integrate_sphere(lambda t: np.exp(-((t / A) ** p)), edges)[-1])
+
+
+# --------------------------------------------------------------------------- energy rules
+
+def energy_weights(T: float, q: float) -> tuple[float, float]:
+    """``(direct, scattered) = (exp(−T), scattered_fraction(T, q))`` (SPEC §4).
+
+    Both relative to the clear-air irradiance; the image-formation kernel is
+    ``direct · δ + scattered · h_glow``. The same numbers as :func:`glow_weights` for
+    ``T > 0``.
+
+    Examples
+    --------
+    >>> d, s = energy_weights(2.0, 0.9)
+    >>> round(d, 6)
+    0.135335
+    """
+    T = check_T(T)
+    q = check_q(q)
+    return float(math.exp(-T)), _fraction_within(float(T), float(q), GLOW_CONE)
 
 
 def glow_weights(T: float, q: float) -> tuple[float, float]:
     """``(direct, scattered)`` energy of the image-formation kernel for any ``T ≥ 0``.
 
-    :func:`energy_weights` inside the calibrated grid, extended beyond it — the one rule
-    every renderer uses: ``q`` is clamped to the grid; below the smallest T the scattered
-    fraction follows single scattering, ``S ∝ 1 − exp(−T)``, from the grid's first value;
-    above the largest it is extrapolated log-linearly in T with the grid's last slope
-    (never growing); ``T = 0`` gives ``(1, 0)``.
+    The one rule every renderer uses: the calibrated table inside its grid; ``q`` clamped
+    to the grid; below the smallest T the scattered fraction follows single scattering,
+    ``S ∝ 1 − exp(−T)``, from the grid's first value; above the largest it is extrapolated
+    log-linearly in T with the grid's last slope (never growing); ``T = 0`` gives ``(1, 0)``.
 
     Examples
     --------
@@ -300,4 +468,6 @@ def glow_weights(T: float, q: float) -> tuple[float, float]:
     """
     T = check_scalar(T, "T", low=0.0)
     q = check_q(q)
-    return _glow_weights_cached(float(T), float(q))
+    if T == 0.0:
+        return 1.0, 0.0
+    return energy_weights(T, q)

@@ -23,7 +23,7 @@ from ._common import (
     check_q,
     check_T,
 )
-from .calibrated import calibrated_params, energy_weights
+from .calibrated import energy_weights, glow_parts, glow_profile
 from .models import FORMS, nn_apsf, thesis_params
 
 __all__ = ["KERNEL_MODELS", "kernel"]
@@ -48,7 +48,9 @@ def kernel(T: float, q: float, *, model: str = "calibrated",
     T, q : float
         Optical thickness (> 0; > 1 for ``"nn"``) and forward-scattering parameter in (0, 1).
     model : {"calibrated", "ggd", "thesis", "nn"}
-        ``"calibrated"``: the GGD fitted to the photon simulation (angle). ``"ggd"``: the thesis
+        ``"calibrated"`` (:func:`calibrated_apsf`): exact single scattering plus two GGDs
+        fitted to the photon simulation for the multiply scattered light (angle); any ``T > 0`` and
+        ``q`` in (0, 1), the shape taken at :func:`glow_shape_point`. ``"ggd"``: the thesis
         rule ``p = kT``, ``σ = (1 − q)/q`` read in radians. ``"thesis"``: the same rule on the
         thesis's unit-less grid (``pixel_scale`` pixels per unit, default
         :data:`THESIS_PIXEL_SCALE`, the thesis's 101-sample grid over [−6, 6]). ``"nn"``: the
@@ -59,13 +61,15 @@ def kernel(T: float, q: float, *, model: str = "calibrated",
         Pixels per unit of the model's coordinate (per radian for angle models, per grid unit
         for ``"thesis"``); when given it replaces ``pixel_angle`` (``pixel_angle = 1/scale``).
     form : {"radial", "separable"}
-        Radial profile or the thesis's separable product (GGD models only).
+        Radial profile or the thesis's separable product (GGD models only; for
+        ``"calibrated"`` the GGD parts are separable and the single scattering stays radial).
     energy : float
         Fraction of the model's energy the truncated kernel keeps, in (0, 1].
     include_direct : bool
         False: the glow (scattered light) only. True: the energy-conserving image-formation
         kernel ``w δ + (1 − w) h_glow`` with ``w = exp(−T)/(exp(−T) + scattered_fraction)``,
-        the delta added to the centre pixel (needs the calibration range).
+        the delta added to the centre pixel (energies of :func:`energy_weights`; the kernel
+        tends to the identity as ``T → 0``).
     max_size : int
         Largest accepted side; default :data:`MAX_KERNEL_SIZE`.
     k : float
@@ -83,13 +87,14 @@ def kernel(T: float, q: float, *, model: str = "calibrated",
     Raises
     ------
     VeilError
-        Bad parameters, ``T ≤ 1`` for ``"nn"``, (T, q) outside the calibration for
-        ``"calibrated"`` or ``include_direct``, or a kernel side above ``max_size``.
+        Bad parameters (``T ≤ 0``, ``q`` outside (0, 1), ...), ``T ≤ 1`` for ``"nn"``, or a
+        kernel side above ``max_size``.
 
     Warnings
     --------
-    Physical glow is wide: at the default 1 mrad per pixel the calibrated 40° glow needs kernels
-    of 1230–1400 pixels over the calibrated grid; convolve with an FFT. The ``"ggd"``,
+    Physical glow is wide: at the default 1 mrad per pixel the 40° cone spans 1397 pixels, and
+    the calibrated glow of all but strongly forward-scattering thin media needs most of it;
+    convolve with an FFT. The ``"ggd"``,
     ``"thesis"`` and ``"nn"`` models are kept for comparison and are not physically accurate
     (``docs/apsf.md``).
 
@@ -127,8 +132,21 @@ def kernel(T: float, q: float, *, model: str = "calibrated",
 def _kernel_cached(T: float, q: float, model: str, scale: float, form: str, energy: float,
                    include_direct: bool, max_size: int, k: float, cone: float) -> np.ndarray:
     pa = 1.0 / scale                               # model units per pixel
-    if model in ("calibrated", "ggd", "thesis"):
-        prm = calibrated_params(T, q) if model == "calibrated" else thesis_params(T, q, k=k)
+    if model == "calibrated":
+        limit = cone / pa
+        if form == "separable":
+            g, single = glow_parts(T, q)
+            h = (1.0 - g.f) * _radial_kernel(lambda r: single(r * pa), energy, limit, max_size,
+                                             sin_factor=pa)
+            for share, prm in ((1.0 - g.w, g.narrow), (g.w, g.wide)):
+                part = _separable_kernel(prm.p, prm.A / pa, energy, limit, max_size)
+                h = _add_centred(h, g.f * share * part)
+            h = _symmetrize(h)
+        else:
+            prof = glow_profile(T, q)
+            h = _radial_kernel(lambda r: prof(r * pa), energy, limit, max_size, sin_factor=pa)
+    elif model in ("ggd", "thesis"):
+        prm = thesis_params(T, q, k=k)
         limit = math.inf if model == "thesis" else cone / pa      # in pixels
         if form == "separable":
             h = _separable_kernel(prm.p, prm.A / pa, energy, limit, max_size)
@@ -154,6 +172,16 @@ def _kernel_cached(T: float, q: float, model: str, scale: float, form: str, ener
         h = _symmetrize(h)
     h.setflags(write=False)
     return h
+
+
+def _add_centred(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Sum of two odd square kernels, the smaller one zero-padded about the centre."""
+    if a.shape[0] < b.shape[0]:
+        a, b = b, a
+    out = a.copy()
+    d = (a.shape[0] - b.shape[0]) // 2
+    out[d:d + b.shape[0], d:d + b.shape[0]] += b
+    return out
 
 
 def _symmetrize(h: np.ndarray) -> np.ndarray:

@@ -341,3 +341,77 @@ def ggd_apsf(theta: Any, T: float, q: float, *, k: float = 0.5, form: str = "rad
     """
     prm = thesis_params(T, q, k=k)
     return ggd(theta, prm.p, prm.sigma, y=y, form=form)
+
+
+# --------------------------------------------------------------------------- single scattering
+
+# Panels in w = (γ − θ)/(π − θ) for the single-scattering integral: geometric towards γ = θ,
+# where the Henyey–Greenstein peak sits for θ < 1 − q.
+_SS_W = np.concatenate([[0.0], np.geomspace(1e-8, 1.0, 48)])
+_SS_X, _SS_GW = np.polynomial.legendre.leggauss(12)
+
+
+def _single_scattering(theta: np.ndarray, T: float, q: float) -> np.ndarray:
+    """``sin θ · L_ss(θ) / T`` (bounded, smooth) for θ in (0, π), by Gauss–Legendre."""
+    th = np.clip(theta, 1e-12, math.pi - 1e-9)[..., None, None]
+    lo, hi = _SS_W[:-1, None], _SS_W[1:, None]
+    w = 0.5 * (hi + lo) + 0.5 * (hi - lo) * _SS_X                 # (panels, nodes)
+    span = math.pi - th
+    gam = th + span * w
+    # s + r = T (cos θ + sin θ tan(γ/2)) along the ray (s to the scattering point, r from it
+    # to the source): the attenuation of the once-scattered path.
+    att = np.exp(-T * (np.cos(th) + np.sin(th) * np.tan(0.5 * gam)))
+    vals = att * hg_mu(np.cos(gam), q)
+    return span[..., 0, 0] * np.sum(0.5 * (hi - lo) * (vals @ _SS_GW)[..., None], axis=(-2, -1))
+
+
+def single_scattering(theta: Any, T: float, q: float) -> np.ndarray:
+    """Exact once-scattered radiance of the APSF geometry (SPEC §4), the thin-medium limit.
+
+    ``L_ss(θ) = (T / sin θ) ∫_θ^π exp(−T (cos θ + sin θ tan(γ/2))) P(γ) dγ``: the light of an
+    isotropic point source at optical distance ``T`` scattered once into the view direction at
+    angle ``θ`` from the source (``γ`` the scattering angle, ``P`` the Henyey–Greenstein phase
+    function), per steradian relative to the clear-air irradiance ``1/(4π d²)`` — the units of
+    :attr:`MonteCarloResult.radiance`. As ``T → 0`` it is all the scattered light (multiple
+    scattering is of order ``T² log(1/T)``): over the sphere it then integrates to
+    ``2π T ∫ γ P(γ) dγ`` (``π² T / 4`` for isotropic scattering). Near θ = 0 it grows like
+    ``1/θ`` (the cusp of the glow).
+
+    Parameters
+    ----------
+    theta : array_like
+        Angle(s) from the source direction, radians, in (0, π]; 0 is read as 1e-12.
+    T : float
+        Optical thickness, > 0.
+    q : float
+        Henyey–Greenstein parameter in (0, 1).
+
+    Returns
+    -------
+    ndarray
+        Shape of ``theta``.
+
+    Raises
+    ------
+    VeilError
+        ``T ≤ 0``, ``q`` outside (0, 1), a non-finite or non-real angle.
+
+    Examples
+    --------
+    >>> from scipy.integrate import quad
+    >>> T = 1e-3
+    >>> tot = quad(lambda t: 2 * np.pi * np.sin(t) * single_scattering(t, T, 1e-4), 0, np.pi,
+    ...            points=[1e-3, 0.1])[0]
+    >>> round(tot / (np.pi ** 2 * T / 4), 2)   # nearly isotropic: π² T / 4
+    1.0
+    """
+    T = check_T(T)
+    q = check_q(q)
+    th = np.abs(angles(theta))
+    flat = th.reshape(-1)
+    out = np.empty(flat.shape)
+    for start in range(0, flat.size, 4096):
+        part = flat[start:start + 4096]
+        out[start:start + 4096] = T * _single_scattering(part, T, q) / np.sin(
+            np.clip(part, 1e-12, math.pi - 1e-9))
+    return out.reshape(th.shape)

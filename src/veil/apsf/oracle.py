@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import VeilError
-from .._validate import check_choice, check_int, check_scalar
+from .._validate import check_bool, check_choice, check_int, check_scalar
 from ._common import GLOW_CONE, angles, check_q, check_T, hg_mu
 
 __all__ = ["MonteCarloResult", "monte_carlo"]
@@ -176,17 +176,33 @@ def _len_in_ball(px: np.ndarray, py: np.ndarray, pz: np.ndarray, dx: np.ndarray,
 
 
 def _forward_shell(T: float, q: float, n_total: int, rng: np.random.Generator,
-                   edges: np.ndarray, kill: float, max_orders: int, chunk: int
-                   ) -> tuple[np.ndarray, np.ndarray, int, float]:
+                   edges: np.ndarray, kill: float, max_orders: int, chunk: int,
+                   tail: bool, skip_single: bool) -> tuple[np.ndarray, np.ndarray, int, float]:
     """Forward photons from the source; track-length tally in the shell r = T(1 ± 0.05).
 
     By spherical symmetry the radiance on the sphere r = T is the radiance at the observer;
     the tally is binned by the angle between the photon direction and the outward radius
     where the track crosses r = T (the angle from the source direction seen there).
+
+    With ``tail``, a stopped path adds the light it would still have brought back: the
+    diffusion fluence ``3(1 − q)/(4π r)`` of a point source at ``r`` (its position moved one
+    transport mean free path along its direction) averaged over the sphere r = T is the same
+    function of ``r`` (Newton's shell theorem), and its net flux through the sphere is zero
+    (Gauss), so the returned radiance is isotropic: ``3(1 − q) T² / (4π r)`` per steradian
+    relative to the clear-air irradiance.
     """
     R1, R2 = 0.95 * T, 1.05 * T
     vol = 4.0 / 3.0 * math.pi * (R2 ** 3 - R1 ** 3)
     nb = edges.size - 1
+    omega = 2.0 * np.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
+    norm = 4.0 * math.pi * T * T / (vol * omega)          # tally -> radiance, per photon
+    lstar = 1.0 / (1.0 - q)
+    tail_c = 3.0 * (1.0 - q) * T * T / (4.0 * math.pi) / norm    # in tally units, per bin
+
+    def add_tail(tally: np.ndarray, who: np.ndarray, px: np.ndarray, py: np.ndarray,
+                 pz: np.ndarray, ux: np.ndarray, uy: np.ndarray, uz: np.ndarray) -> None:
+        r = np.sqrt((px + lstar * ux) ** 2 + (py + lstar * uy) ** 2 + (pz + lstar * uz) ** 2)
+        tally.reshape(-1, nb)[who] += tail_c[None, :] / r[:, None]
     s1 = np.zeros(nb)
     s2 = np.zeros(nb)
     unscat = 0
@@ -204,7 +220,7 @@ def _forward_shell(T: float, q: float, n_total: int, rng: np.random.Generator,
             s = rng.exponential(size=idx.size)
             if order == 0:
                 unscat += int(np.count_nonzero(s > T))
-            else:                                    # scattered light only
+            elif order > 1 or not skip_single:      # scattered light only
                 L = (_len_in_ball(x, y, z, dx, dy, dz, s, R2)
                      - _len_in_ball(x, y, z, dx, dy, dz, s, R1))
                 hit = np.nonzero(L > 0)[0]
@@ -223,7 +239,13 @@ def _forward_shell(T: float, q: float, n_total: int, rng: np.random.Generator,
             steps += idx.size
             dx, dy, dz = _hg_scatter(dx, dy, dz, q, rng)
             keep = (x * x + y * y + z * z) < kill * kill
+            if tail and order == max_orders:
+                keep[:] = False
             if not keep.all():
+                if tail:
+                    gone = ~keep
+                    add_tail(tally, idx[gone], x[gone], y[gone], z[gone], dx[gone], dy[gone],
+                             dz[gone])
                 idx = idx[keep]
                 x, y, z, dx, dy, dz = x[keep], y[keep], z[keep], dx[keep], dy[keep], dz[keep]
             if idx.size == 0:
@@ -231,8 +253,6 @@ def _forward_shell(T: float, q: float, n_total: int, rng: np.random.Generator,
         t2 = tally.reshape(n, nb)
         s1 += t2.sum(axis=0)
         s2 += (t2 * t2).sum(axis=0)
-    omega = 2.0 * np.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
-    norm = 4.0 * math.pi * T * T / (vol * omega)          # per photon
     mean = s1 / n_total
     var = np.maximum(s2 / n_total - mean * mean, 0.0)
     return mean * norm, np.sqrt(var / (n_total - 1)) * norm, unscat, steps / n_total
@@ -240,7 +260,8 @@ def _forward_shell(T: float, q: float, n_total: int, rng: np.random.Generator,
 
 def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0, *,
                 bins: Any = None, max_orders: int = 2000, kill_distance: float | None = None,
-                chunk: int = 65_536, method: str = "backward") -> MonteCarloResult:
+                chunk: int = 65_536, method: str = "backward",
+                forward_tail: bool = False, skip_single: bool = False) -> MonteCarloResult:
     """Photon Monte Carlo oracle of the APSF geometry (SPEC §4).
 
     An isotropic point source in an infinite homogeneous medium (extinction 1 per unit length,
@@ -289,6 +310,16 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
         radius; no next-event estimation and no diffusion tail (paths stop at
         ``kill_distance``, default ``T + 36``). An independent check (reciprocity) with much
         smaller error bars; its shell averages the field over ±5 % in distance.
+    forward_tail : bool
+        ``method="forward"`` only: a stopped path adds the light it would still have brought
+        back, from the diffusion Green's function (isotropic at the shell, see the Warnings).
+        Off by default (the stopped paths' light is then missing, a deficit of about
+        ``T / (T + 36)`` of the diffuse light for small q).
+    skip_single : bool
+        Leave the once-scattered light out of the tallies (both methods): its exact value is
+        :func:`single_scattering`, so adding that to the rest gives the whole profile with the
+        noise of the multiply scattered light only (a control variate; the noise falls most
+        where single scattering dominates, thin media).
 
     Returns
     -------
@@ -332,6 +363,8 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
         raise VeilError("bins must be increasing edges in radians starting at 0 and ending at "
                         "most at pi, with at least one bin")
     method = check_choice(method, "method", ("backward", "forward"))
+    forward_tail = check_bool(forward_tail, "forward_tail")
+    skip_single = check_bool(skip_single, "skip_single")
     lstar = 1.0 / (1.0 - q)
     if kill_distance is not None:
         kill = check_scalar(kill_distance, "kill_distance", low=1.05 * T, low_open=True)
@@ -343,7 +376,8 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
     if method == "forward":
         rng = np.random.default_rng(seed)
         rad, err, unscat_n, mean_steps = _forward_shell(T, q, photons, rng, edges, kill,
-                                                        max_orders, chunk)
+                                                        max_orders, chunk, forward_tail,
+                                                        skip_single)
         omega = 2.0 * np.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
         p_un = unscat_n / photons
         return MonteCarloResult(
@@ -377,7 +411,10 @@ def monte_carlo(T: float, q: float, photons: int = 200_000, seed: int | None = 0
         wt = np.sin(th) * (hi - lo) / (np.cos(lo) - np.cos(hi))
         vx, vz = np.sin(th), np.cos(th)
         zero = np.zeros(n)
-        acc = _ray_nee(zero, zero, zero, vx, zero, vz, T, q, rng)   # single scattering
+        if skip_single:
+            acc = np.zeros(n)
+        else:
+            acc = _ray_nee(zero, zero, zero, vx, zero, vz, T, q, rng)   # single scattering
         s1 = rng.exponential(size=n)
         unscat += int(np.count_nonzero(s1 > T))
         x, y, z = s1 * vx, zero.copy(), s1 * vz
