@@ -1,8 +1,9 @@
 """``veil simulate weather|glow``, ``veil estimate``, ``veil restore`` (SPEC §4 applications).
 
 Heavy imports (NumPy, SciPy, veil.apsf) happen inside the commands so ``veil --help`` stays
-fast. Outputs keep the input's dtype and must use the input's suffix; nothing is replaced
-without ``--overwrite``; files are written atomically (:func:`veil.io.write_image`).
+fast. Outputs keep the input's dtype when OUT has the input's format, and are converted when
+its suffix asks for another (``in.png`` → ``out.jpg``); nothing is replaced without
+``--overwrite``; files are written atomically (:func:`veil.io.write_image`).
 
 Extending ``veil restore`` (for the media developer, from ``cli/media.py``'s ``register``)::
 
@@ -20,13 +21,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import click
 
 from .._errors import VeilError
-from ._common import check_output, emit_table
+from ._common import (
+    apply_to_colour,
+    check_output,
+    emit_table,
+    output_path,
+    read_input,
+    write_output,
+)
 
 SIM_EXAMPLES = """\b
 Examples:
@@ -48,8 +55,6 @@ Examples:
   veil restore fog.png clear.png --T 2 --q 0.875 --method richardson_lucy --iterations 30
 """
 
-_JPEG = {".jpg", ".jpeg"}
-
 #: Functions ``(image, options) -> array | None`` tried by ``veil restore`` before the
 #: default deconvolution (see the module docstring).
 RESTORE_HANDLERS: list[Callable[[Any, dict[str, Any]], Any]] = []
@@ -58,40 +63,6 @@ RESTORE_HANDLERS: list[Callable[[Any, dict[str, Any]], Any]] = []
 def add_restore_handler(fn: Callable[[Any, dict[str, Any]], Any]) -> None:
     """Register an extra way of restoring (e.g. ``--medium``) for ``veil restore``."""
     RESTORE_HANDLERS.append(fn)
-
-
-def _same_format(src: str, dst: str) -> Path:
-    a, b = Path(src).suffix.lower(), Path(dst).suffix.lower()
-    if a != b and not (a in _JPEG and b in _JPEG):
-        raise VeilError(f"{dst}: the output keeps the input's format; use the suffix {a!r} "
-                        f"of {src}, not {b!r}")
-    return Path(dst)
-
-
-def _read(path: str) -> Any:
-    from ..io import read_image
-
-    return read_image(path)
-
-
-def _apply(image: Any, fn: Callable[[Any], Any]) -> Any:
-    """Apply ``fn`` to the colour channels, keeping an alpha channel as it is."""
-    import numpy as np
-
-    if image.ndim == 3 and image.shape[-1] in (2, 4):
-        out = fn(image[..., :-1])
-        out = out if out.ndim == 3 else out[..., None]
-        return np.concatenate([out, image[..., -1:]], axis=-1)
-    if image.ndim == 3 and image.shape[-1] == 1:
-        return fn(image[..., 0])[..., None]
-    return fn(image)
-
-
-def _write(dst: Path, image: Any, overwrite: bool) -> None:
-    from ..io import write_image
-
-    write_image(dst, image, overwrite=overwrite)
-    click.echo(str(dst))
 
 
 def _kernel_options(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -132,12 +103,12 @@ def weather_cmd(src: str, dst: str, T: float, q: float, model: str, pixel_angle:
     """Convolve IN with the APSF of (T, q) (direct part + glow) and write OUT."""
     from .. import simulate as sim
 
-    out = _same_format(src, dst)
+    out = output_path(dst)
     check_output(out, overwrite)
-    image = _read(src)
-    res = _apply(image, lambda a: sim.weather(a, T, q, model=model, pixel_angle=pixel_angle,
-                                              pixel_scale=pixel_scale, form=form))
-    _write(out, res, overwrite)
+    image = read_input(src)
+    res = apply_to_colour(image, lambda a: sim.weather(
+        a, T, q, model=model, pixel_angle=pixel_angle, pixel_scale=pixel_scale, form=form))
+    write_output(out, res, overwrite)
 
 
 def _parse_light(text: str) -> tuple[float, ...]:
@@ -168,19 +139,36 @@ def glow_cmd(src: str, dst: str, T: float, q: float, model: str, pixel_angle: fl
 
     from .. import simulate as sim
 
-    out = _same_format(src, dst)
+    out = output_path(dst)
     check_output(out, overwrite)
-    pts = None
-    if lights:
-        parsed = [_parse_light(t) for t in lights]
-        if len({len(p) for p in parsed}) != 1:
-            raise VeilError("--light: give all lights as ROW,COL or all as ROW,COL,I")
-        pts = np.array(parsed)
-    image = _read(src)
-    res = _apply(image, lambda a: sim.glow(a, T, q, lights=pts, threshold=threshold,
-                                           gain=gain, model=model, pixel_angle=pixel_angle,
-                                           pixel_scale=pixel_scale, form=form))
-    _write(out, res, overwrite)
+    options: dict[str, Any] = {"threshold": threshold, "gain": gain, "model": model,
+               "pixel_angle": pixel_angle, "pixel_scale": pixel_scale, "form": form}
+    parsed = [_parse_light(t) for t in lights]
+    groups = [np.array(g) for g in ([p for p in parsed if len(p) == 2],
+                                    [p for p in parsed if len(p) == 3]) if g]
+    image = read_input(src)
+    if len(groups) < 2:
+        pts = groups[0] if groups else None
+        res = apply_to_colour(image, lambda a: sim.glow(a, T, q, lights=pts, **options))
+    else:
+        res = apply_to_colour(image, lambda a: _glow_mixed(a, T, q, groups, options))
+    write_output(out, res, overwrite)
+
+
+def _glow_mixed(image: Any, T: float, q: float, groups: list[Any],
+                options: dict[str, Any]) -> Any:
+    """Glow of lights given partly as ROW,COL and partly as ROW,COL,I.
+
+    The glow is linear in the lights: on the float image, ``glow(ROW,COL lights) +
+    glow(ROW,COL,I lights) − image`` is the glow of all of them (each call replaces its own
+    light pixels by their spread and leaves the rest of the image as it is).
+    """
+    from .. import simulate as sim
+    from .._validate import as_float_image, restore_dtype
+
+    unit = as_float_image(image)
+    parts = [sim.glow(unit, T, q, lights=pts, **options) for pts in groups]
+    return restore_dtype(parts[0] + parts[1] - unit, image)
 
 
 def _finite_or_none(v: Any) -> Any:
@@ -207,7 +195,7 @@ def estimate_cmd(a: str, b: str, model: str, method: str, pixel_angle: float | N
     """
     from .. import estimate
 
-    ga, gb = _read(a), _read(b)
+    ga, gb = read_input(a), read_input(b)
     res = estimate.from_pair(ga[..., :3] if ga.ndim == 3 else ga,
                              gb[..., :3] if gb.ndim == 3 else gb, model=model, method=method,
                              pixel_angle=pixel_angle, pixel_scale=pixel_scale)
@@ -239,23 +227,23 @@ def restore(src: str, dst: str, **options: Any) -> None:
     """Restore IN by deconvolving the APSF of (T, q) and write OUT."""
     from .. import restore as rst
 
-    out = _same_format(src, dst)
+    out = output_path(dst)
     check_output(out, options["overwrite"])
-    image = _read(src)
+    image = read_input(src)
     for handler in RESTORE_HANDLERS:
         res = handler(image, options)
         if res is not None:
-            _write(out, res, options["overwrite"])
+            write_output(out, res, options["overwrite"])
             return
     if options["T"] is None or options["q"] is None:
         raise VeilError("veil restore needs --T and --q (the weather of IN); "
                         "`veil estimate` finds them from two images")
-    res = _apply(image, lambda a: rst.unweather(
+    res = apply_to_colour(image, lambda a: rst.unweather(
         a, options["T"], options["q"], model=options["model"],
         pixel_angle=options["pixel_angle"], pixel_scale=options["pixel_scale"],
         form=options["form"], method=options["method"], balance=options["balance"],
         iterations=options["iterations"]))
-    _write(out, res, options["overwrite"])
+    write_output(out, res, options["overwrite"])
 
 
 def register(group: click.Group) -> None:
