@@ -26,6 +26,7 @@ DOC = ROOT / "docs" / "media.md"
 IMG = ROOT / "docs" / "img"
 BENCH_START, BENCH_END = "<!-- bench:start -->", "<!-- bench:end -->"
 SPLIT_START, SPLIT_END = "<!-- split-error:start -->", "<!-- split-error:end -->"
+MEMORY_START, MEMORY_END = "<!-- memory:start -->", "<!-- memory:end -->"
 
 
 def _show(ax, im, title):
@@ -194,6 +195,9 @@ def main() -> int:
     split = (old[old.index(SPLIT_START):old.index(SPLIT_END) + len(SPLIT_END)]
              if SPLIT_START in old and SPLIT_END in old else
              f"{SPLIT_START}\n(run benchmarks/bench_weather.py --split-error)\n{SPLIT_END}")
+    memory = (old[old.index(MEMORY_START):old.index(MEMORY_END) + len(MEMORY_END)]
+              if MEMORY_START in old and MEMORY_END in old else
+              f"{MEMORY_START}\n(run benchmarks/bench_memory.py)\n{MEMORY_END}")
     d = {k: v[0] for k, v in summary.items()}
     known = "depth known"
     margins = [d[(v, 0.0, "restore.medium, " + known)]
@@ -202,7 +206,7 @@ def main() -> int:
                  - d[(v, 0.0, "dark channel prior (He et al.)")] for v in (30.0, 15.0, 8.0)]
     text = PAGE.format(
         gallery="\n".join(gal), restoration="\n".join(rest), layers="\n".join(lay),
-        glow_scale="\n".join(gs), energy="\n".join(en), bench=bench, split=split,
+        glow_scale="\n".join(gs), energy="\n".join(en), bench=bench, split=split, memory=memory,
         known_margin=f"{min(margins):.1f}–{max(margins):.1f}",
         unknown_margin=f"{min(margins_u):.1f}–{max(margins_u):.1f}",
         seconds=f"{time.perf_counter() - t0:.0f}",
@@ -335,6 +339,19 @@ Weak points: the model is that of `veil.apsf`'s calibration (albedo 1, one HG lo
 are constant over the image; the prior-based transmission inherits the dark channel's
 failure on bright, colourless objects; the flat-port option zooms without refraction
 distortion.
+
+## Memory
+
+`simulate.medium` keeps, besides its output, one channel's transmission at a time, the glow
+operator's per-pixel bin index (int32) and layer weight (float32), and the coarse layer
+stacks; the glow is added back band by band of rows, integers are converted in place. Before
+allocating, `simulate.medium`, `weather` and `glow` estimate their working memory from the
+image's shape and dtype and raise `VeilError` above the limit: `VEIL_MEMORY_LIMIT` (bytes or
+`4G`-style sizes; `0` / `none` switches it off), by default 80 % of the memory available at
+the call (`/proc/meminfo`'s MemAvailable). Peaks scale with the pixel count (the coarse grid's
+share shrinks as the coarse factor grows), so the 1000×750 ratios hold for 4000×3000.
+
+{memory}
 
 ## Speed
 
