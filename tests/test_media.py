@@ -94,11 +94,10 @@ def test_default_q_lies_in_the_apsf_weather_class(weather):
     assert lo <= media.atmosphere(weather).q <= hi
 
 
-def test_illumination_defaults_in_the_measured_range():
-    for w in ("haze", "mist", "fog"):
-        ill = media.atmosphere(w).illumination
-        assert all(0.5 <= x <= 0.8 for x in ill)
-    assert media.atmosphere("clear").illumination == (1.0, 1.0, 1.0)
+def test_illumination_is_relative_one_in_every_preset():
+    for name, med in media.PRESETS.items():
+        assert med.illumination == (1.0,) * med.channels, name
+    assert media.atmosphere("fog", illumination=0.6).illumination == (0.6, 0.6, 0.6)
 
 
 def test_misty_glass_and_lens():

@@ -7,7 +7,8 @@ A :class:`Medium` is a small frozen parameter set, per colour channel (R, G, B o
   the atmosphere; distinct under water, Akkaynak & Treibitz 2018);
 - ``q`` — Henyey–Greenstein forward-scattering parameter of the glow kernel;
 - ``ambient`` — colour of the ambient light (airlight / water veiling light), image units;
-- ``illumination`` — factor by which the scene itself is lit *through* the medium;
+- ``illumination`` — factor by which the scene itself is lit *through* the medium,
+  relative to clear air (1 in every preset);
 - ``model``, ``pixel_angle`` — which :func:`veil.apsf.kernel` builds the glow, and the angle
   one pixel subtends (radians).
 
@@ -113,13 +114,15 @@ AMBIENT: Mapping[str, tuple[float, float, float]] = MappingProxyType({
     "rain": (0.60, 0.62, 0.65),
 })
 
-#: Default illumination factor (the scene lit through the medium). Physically based renders
-#: of a tilted plane under a uniform sky show the scene radiance at 0.5–0.8 of its clear-air
-#: value for haze and fog (SPEC §5); the defaults sit in that range, darker for denser
-#: weather, and 1 for clear air.
+#: Default illumination factor per weather: 1 for every preset. The illumination is
+#: *relative* (SPEC §5): the scene's own radiance as the camera would see it in clear air is
+#: the reference, so depth 0 returns the input exactly and a thin medium brightens the image
+#: towards its veil. The physical light loss of a scene lit through the medium (0.5–0.8 of
+#: the clear-air radiance for haze and fog in physically based renders) stays available as
+#: the ``illumination`` parameter.
 ILLUMINATION: Mapping[str, float] = MappingProxyType({
-    "clear": 1.0, "air": 1.0, "aerosol": 0.9, "haze": 0.8, "mist": 0.7, "fog": 0.6,
-    "rain": 0.65,
+    "clear": 1.0, "air": 1.0, "aerosol": 1.0, "haze": 1.0, "mist": 1.0, "fog": 1.0,
+    "rain": 1.0,
 })
 
 
@@ -159,8 +162,9 @@ class Medium:
         Ambient (airlight / veiling-light) colour in image units (≥ 0). ``None`` is allowed
         only for ``kind="lens"``: the veiling glare then takes the image's mean colour.
     illumination : tuple of float, default (1, 1, 1)
-        Factor in (0, 2] on the scene radiance: the scene is lit through the medium (SPEC §5;
-        0.5–0.8 measured for haze / fog).
+        Factor in (0, 2] on the scene radiance, relative to clear air: 1 (every preset)
+        leaves the scene as bright as the input; below 1 the scene is lit through the medium
+        (SPEC §5; 0.5–0.8 measured for haze / fog).
     model : str, default "calibrated"
         Kernel model passed to :func:`veil.apsf.kernel`.
     pixel_angle : float or None
@@ -354,8 +358,9 @@ def atmosphere(weather: str = "fog", visibility: float | None = None,
     q : float, optional
         HG forward-scattering parameter in (0, 1); default per weather (SPEC §4).
     illumination : float or sequence, optional
-        Scene illumination factor in (0, 2]; default :data:`ILLUMINATION` [weather] — within
-        the 0.5–0.8 measured for haze and fog (SPEC §5).
+        Relative scene illumination in (0, 2]; default :data:`ILLUMINATION` [weather] = 1
+        (depth 0 returns the image). Give the physical light loss of a scene lit through the
+        medium here when it is known (0.5–0.8 measured for haze and fog, SPEC §5).
     model, pixel_angle
         Glow-kernel model and pixel angle (see :class:`Medium`).
 

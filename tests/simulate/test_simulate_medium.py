@@ -216,3 +216,13 @@ def test_medium_default_pixel_angle_is_fov_over_width():
     explicit = fog.replace(pixel_angle=media.default_pixel_angle(48))
     np.testing.assert_array_equal(simulate.medium(img, fog, depth, layers=3),
                                   simulate.medium(img, explicit, depth, layers=3))
+
+
+@pytest.mark.parametrize("name", sorted(n for n, m in media.PRESETS.items()
+                                        if m.thickness is None and m.magnification == 1.0))
+def test_depth_zero_returns_the_input_and_infinite_depth_the_ambient(name):
+    img = np.random.default_rng(12).random((20, 24, 3))
+    med = media.PRESETS[name]
+    np.testing.assert_array_equal(simulate.medium(img, med, 0.0), img)
+    far = simulate.medium(img, med, 1e7)  # beta * depth -> infinity
+    np.testing.assert_allclose(far, np.broadcast_to(med.ambient, img.shape), atol=1e-9)
