@@ -233,7 +233,8 @@ Per channel c, with ℓ the distance along the ray, `T_c = β_c ℓ`, `t_c = e^(
     I_c = ι_c t_c f_c  +  L_c (1 − t^B_c)  +  Σ_y S_c(y) h_(T_c(y),q)(x − y) (ι_c f_c(y) − L_c)
 
 1. **Direct signal** `ι t f`: fine detail follows `exp(−βℓ)`; the scene is lit through the
-   medium (`ι`, defaults 0.6 fog – 0.8 haze, inside the 0.5–0.8 measured in renders, SPEC §5).
+   medium (`ι`, relative to clear air: 1 in every preset, so depth 0 returns the input; give
+   the physical light loss, 0.5–0.8 measured in renders for haze and fog, when known, SPEC §5).
 2. **Veil** `L (1 − t^B)`: the airlight, or Akkaynak & Treibitz's backscatter under water
    (`β^B ≠ β^D` when given).
 3. **Glow**: the multiple-scattered light is the APSF glow (`veil.apsf.kernel`, 40° cone) of
