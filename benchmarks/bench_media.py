@@ -1,4 +1,4 @@
-"""Timings of the participating-media functions on 1920×1080 RGB (issue #6).
+"""Timings of the participating-media functions on 1920×1080 RGB.
 
 Run:  .venv/bin/python benchmarks/bench_media.py
 
@@ -7,7 +7,8 @@ Run:  .venv/bin/python benchmarks/bench_media.py
 - ``restore.medium`` (depth known / unknown) beside ``restore.dark_channel``.
 
 Median of 5 warm runs (kernels cached, as for video frames or a batch) and the first, cold
-run (kernels built). The machine is shared with other developers' jobs: timings are noisy.
+run (kernels built). On a shared machine the wall times are noisy; the CPU time is printed
+beside them.
 The markdown table is printed and written into docs/media.md between the bench markers.
 """
 
@@ -93,8 +94,8 @@ def main() -> int:
         f"1920×1080 RGB (the motorcycle and its depth map, zoomed), fog V = 10 m. Median of "
         f"{RUNS} warm runs (wall clock and this process's CPU time, all threads) and the first "
         "(cold: APSF kernels and their DCT eigenvalues built) run, seconds; "
-        f"{platform.processor() or platform.machine()}, 2 cores shared with other "
-        f"developers' jobs: load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at "
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load "
+        f"average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at "
         f"the end; a load gauge, `np.exp` of 1920×1080 float64, took {exp_ms * 1e3:.1f} ms "
         "(a few ms on an idle core). Written by `benchmarks/bench_media.py`.",
         "",
