@@ -63,7 +63,9 @@ def medium(
               (ι_c f_c(y) − L_c)
 
     - ``ι_c t_c f_c`` — the direct signal: fine detail attenuated by ``exp(−β ℓ)``, the
-      scene lit through the medium (``ι``, SPEC §5: 0.5–0.8 for haze / fog);
+      scene lit through the medium (``ι``, relative to clear air: 1 in every preset, so
+      depth 0 returns the input; the physical loss, 0.5–0.8 for haze / fog, SPEC §5, is a
+      parameter);
     - ``L_c (1 − t^B_c)`` — the veiling light (airlight; Akkaynak & Treibitz's backscatter
       term under water);
     - the last term is the multiple-scattered light, a wide low-frequency glow of weight
@@ -103,7 +105,7 @@ def medium(
         The glow is computed on a grid this many times coarser (block means, kernels at the
         coarse pixel angle) and interpolated back: "auto" keeps images up to 2^15 pixels at
         full resolution and uses 4 for 741×500, 8 for 1080p (measured error in
-        docs/media.md: mean 2e-4, max 2e-3 at 8), coarser where the glow kernel would
+        docs/media.md: mean 5e-4, max 4e-3 at 8), coarser where the glow kernel would
         exceed :data:`veil.apsf.MAX_KERNEL_SIZE` on the coarse grid. The pixel angle is the
         medium's, or :func:`veil.media.default_pixel_angle` of the width (a 60° lens).
     precision : {"auto", "single", "double"}, default "auto"
