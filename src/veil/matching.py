@@ -197,8 +197,6 @@ class Descriptor:
             kwargs["phase"] = True
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             out = np.asarray(fn(batch, **kwargs))
-        if np.iscomplexobj(out):  # defensive: the phase is the real feature
-            out = np.angle(out)
         return out.reshape(batch.shape[0], -1).astype(np.float64, copy=False)
 
 
@@ -270,6 +268,11 @@ def describe(images: Any, descriptor: Descriptor | str = "central") -> np.ndarra
     bad = ~np.isfinite(out)
     if bad.any():
         i, j = (int(a[0]) for a in np.nonzero(bad))
+        if np.isinf(out[i, j]):  # only the intensity-dependent families can overflow
+            raise VeilError(f"image {i}: feature {desc.feature_names[j]} overflows float64 "
+                            f"({out[i, j]!r}): {desc.family} depends on the intensity scale; "
+                            "rescale the image (e.g. to [0, 1]) or use a contrast-invariant "
+                            "family")
         raise VeilError(f"image {i}: feature {desc.feature_names[j]} is {out[i, j]!r} (its "
                         "denominator vanishes, e.g. by a symmetry of the image); choose other "
                         "orders or another family")

@@ -265,13 +265,15 @@ def test_transform_call_conventions_pass_targets_through():
     assert not torch.equal(sample["image"], img)
 
 
-def test_transform_matches_the_numpy_transform_parameters():
+def test_transform_renders_like_the_numpy_transform_with_the_same_parameters():
     from veil import augment
 
     img = RNG.random((24, 32, 3)).astype(np.float32)
     t = vt.Mist(p=1.0, seed=5, distance=(200.0, 900.0))
     out = t(torch.as_tensor(np.moveaxis(img, -1, 0).copy()))
-    ref = augment.Mist(p=1.0, seed=5, distance=(200.0, 900.0), fast=False)(image=img)["image"]
+    (params,) = t.params
+    assert 200.0 <= params["distance"] <= 900.0
+    ref = augment.Mist(p=1.0, distance=(200.0, 900.0), fast=False).apply(img, **params)
     np.testing.assert_allclose(np.moveaxis(out.numpy(), 0, -1), ref, atol=1e-4)
 
 
@@ -304,3 +306,15 @@ def test_cuda_follows_the_input_device():
         y.cpu().numpy(),
         vt.medium(x.cpu(), torch.full((16, 16), 30.0), beta=0.05, pixel_angle=PA).numpy(),
         atol=1e-5)
+
+
+def test_from_one_medium_broadcasts_over_a_batch():
+    # one Medium for a batch of 2 (the docs/augment.md example): q, glare... of shape (1,)
+    x = torch.rand(2, 3, 20, 24, dtype=torch.float64)
+    depth = torch.full((2, 20, 24), 40.0, dtype=torch.float64)
+    fog = media.atmosphere("fog", visibility=80.0, pixel_angle=PA)
+    out = vt.medium(x, depth, layers=2, **vt.from_media(fog))
+    ref = vt.medium(x, depth, layers=2, **vt.from_media([fog, fog], x))
+    torch.testing.assert_close(out, ref)
+    lens = vt.medium(x, None, **vt.from_media(media.lens(1.0, glare=0.02, pixel_angle=PA)))
+    assert lens.shape == x.shape
