@@ -491,9 +491,9 @@ def split_kernel(core: np.ndarray, coarse: np.ndarray, scale: int, inner: float,
     far : ndarray
         Odd-sized, on the coarse grid (offsets ``scale`` pixels apart).
     """
-    phi_core = split_taper(_radii(core.shape[0], 1.0), inner, outer)
     if core.shape[1] != core.shape[0] or coarse.shape[1] != coarse.shape[0]:
         raise VeilError("split_kernel needs square kernels")
+    phi_core = split_taper(_radii(core.shape[0], 1.0), inner, outer)
     phi_coarse = split_taper(_radii(coarse.shape[0], float(scale)), inner, outer)
     near = core * phi_core
     a = float(np.sum(coarse * phi_coarse)) / float(np.sum(near))

@@ -55,8 +55,11 @@ def weather_kernel(T: float, q: float, *, model: str = "calibrated",
 
     ``include_direct=True`` gives ``w δ + (1 − w) h_glow`` with
     ``w = e^{−T} / (e^{−T} + scattered_fraction(T, q))`` (SPEC §4); ``False`` the glow only.
-    Other arguments as in :func:`veil.apsf.kernel` (``None``: its defaults). The result is
-    read-only (shared by the cache).
+    Other arguments as in :func:`veil.apsf.kernel` (``None``: its defaults, e.g.
+    ``apsf.DEFAULT_PIXEL_ANGLE``; :func:`weather` and :func:`glow`, which know the image,
+    use :func:`veil.media.default_pixel_angle` of its width instead). The result is read-only
+    (shared by the cache). This is the full-resolution kernel; :func:`weather` splits wide
+    ones (see its ``glow_scale``).
     """
     T = _validate.check_scalar(T, "T", low=0.0, low_open=True)
     q = _validate.check_scalar(q, "q", low=0.0, high=1.0, low_open=True, high_open=True)
