@@ -390,6 +390,15 @@ add("media", "misty_glass", {}, scalars={"density": NONNEG, "q": Q_BAD,
 add("media", "water", {}, scalars={"jerlov": ["bogus", 3], "depth_of_view": NONNEG,
                                    "q": Q_BAD, "scene_depth": [NAN, -1.0, "x"],
                                    "pixel_angle": POSITIVE, "backscatter": [NAN, -1.0, "x"]})
+add("media", "as_medium", {"medium": "fog"},
+    extra={"medium=bogus": {"medium": "bogus"}, "medium=int": {"medium": 3}})
+add("media", "default_pixel_angle", {"width": 64},
+    scalars={"width": POS_INT, "fov": [NAN, INF, 0.0, -1.0, 4.0, "x"]})
+add("media", "layer_nodes", {"ell": DEPTH, "layers": 3}, scalars={"layers": POS_INT})
+add("media", "ray_length", {"depth": DEPTH, "shape": (16, 16), "camera": (20, 20, 8, 8)},
+    scalars={"depth": [-1.0, "x", None, np.ones((3, 3))],
+             "camera": ["x", (1.0, 2.0), (0.0, 1.0, 1.0, 1.0), (NAN, 1.0, 1.0, 1.0)],
+             "magnification": [NAN, 0.5, "x"]})
 add("media", "preset", {"name": "fog"},
     extra={"name=bogus": {"name": "bogus"}, "name=int": {"name": 3},
            "override=unknown": {"bogus": 1.0}, "override=nan_q": {"q": NAN}})
