@@ -1,5 +1,6 @@
 """The dark channel prior's two statistics (He, Sun & Tang), shared by the single-scattering
-baseline and restoration. A private leaf: imports only NumPy and SciPy.
+baseline and restoration. A private leaf: imports only NumPy, SciPy and the optional
+OpenCV fast path (``cv2.erode``, identical output).
 
 References
 ----------
@@ -11,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._opencv import minimum_filter
+
 __all__ = ["airlight", "dark_channel"]
 
 
@@ -19,9 +22,7 @@ def dark_channel(img: np.ndarray, patch: int) -> np.ndarray:
 
     ``img`` is (H, W, C); the result is (H, W).
     """
-    from scipy import ndimage
-
-    return ndimage.minimum_filter(img.min(axis=-1), size=patch, mode="nearest")
+    return minimum_filter(img.min(axis=-1), patch)
 
 
 def airlight(img: np.ndarray, dark: np.ndarray, fraction: float = 0.001) -> np.ndarray:

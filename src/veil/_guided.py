@@ -1,8 +1,10 @@
 """Guided image filter (He, Sun & Tang) on box filters — a private helper.
 
-No maintained guided filter is among veil's dependencies (``cv2.ximgproc`` ships only with
-opencv-contrib, which is not installed), so this is a small implementation on
-:func:`scipy.ndimage.uniform_filter`, cross-checked in ``tests/restore/test_restore_medium.py``.
+A small implementation on box means (:func:`veil._opencv.box_mean`: ``cv2.boxFilter`` when
+OpenCV is installed, :func:`scipy.ndimage.uniform_filter` otherwise), cross-checked against a
+brute-force filter in ``tests/restore/test_restore_medium.py``. ``cv2.ximgproc.guidedFilter``
+(opencv-contrib only) is not used: its borders differ from these ('nearest'), and the box
+means give most of its speed.
 
 References
 ----------
@@ -14,17 +16,11 @@ K. He, J. Sun, "Fast guided filter", arXiv:1505.00996, 2015 (the ``subsample`` o
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from ._grid import downsample, upsample
+from ._opencv import box_mean
 
 __all__ = ["auto_subsample", "guided_filter"]
-
-
-def _box_mean(x: np.ndarray, r: int) -> np.ndarray:
-    # Mean over a (2r+1)^2 window; 'nearest' borders keep the mean of a constant exact.
-    size = (2 * r + 1, 2 * r + 1) + (1,) * (x.ndim - 2)
-    return ndimage.uniform_filter(x, size=size, mode="nearest")
 
 
 def auto_subsample(shape: tuple[int, int], radius: int) -> int:
@@ -81,26 +77,26 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float, *
         src = _block_mean(src, subsample)
         radius = max(1, round(radius / subsample))
     r = int(radius)
-    mean_p = _box_mean(src, r)
+    mean_p = box_mean(src, r)
     if guide.ndim == 2:
-        mean_i = _box_mean(guide, r)
-        cov_ip = _box_mean(guide * src, r) - mean_i * mean_p
-        var_i = _box_mean(guide * guide, r) - mean_i * mean_i
+        mean_i = box_mean(guide, r)
+        cov_ip = box_mean(guide * src, r) - mean_i * mean_p
+        var_i = box_mean(guide * guide, r) - mean_i * mean_i
         a = cov_ip / (var_i + eps)
         b = mean_p - a * mean_i
-        mean_a, mean_b = _box_mean(a, r), _box_mean(b, r)
+        mean_a, mean_b = box_mean(a, r), box_mean(b, r)
         if subsample > 1:
             mean_a = _bilinear_up(mean_a, shape, subsample)
             mean_b = _bilinear_up(mean_b, shape, subsample)
         return mean_a * full_guide + mean_b
     # Colour guide: a is a 3-vector per pixel, (Σ + εU)^{-1} cov(I, p)  (eq. 19).
-    mean_i = _box_mean(guide, r)
-    cov_ip = _box_mean(guide * src[..., None], r) - mean_i * mean_p[..., None]
+    mean_i = box_mean(guide, r)
+    cov_ip = box_mean(guide * src[..., None], r) - mean_i * mean_p[..., None]
     c = guide.shape[-1]
     sigma = np.empty((*guide.shape[:2], c, c))
     for m in range(c):
         for n in range(m, c):
-            v = _box_mean(guide[..., m] * guide[..., n], r) - mean_i[..., m] * mean_i[..., n]
+            v = box_mean(guide[..., m] * guide[..., n], r) - mean_i[..., m] * mean_i[..., n]
             sigma[..., m, n] = v
             sigma[..., n, m] = v
     sigma += eps * np.eye(c)
@@ -109,7 +105,7 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float, *
     else:
         a = np.linalg.solve(sigma, cov_ip[..., None])[..., 0]
     b = mean_p - np.einsum("...c,...c->...", a, mean_i)
-    mean_a, mean_b = _box_mean(a, r), _box_mean(b, r)
+    mean_a, mean_b = box_mean(a, r), box_mean(b, r)
     if subsample > 1:
         mean_a = _bilinear_up(mean_a, shape, subsample)
         mean_b = _bilinear_up(mean_b, shape, subsample)
