@@ -9,9 +9,9 @@ import numpy as np
 
 from .. import _validate
 from .._convolution import channel_values
+from .._dark import dark_channel as dark_channel_map
 from .._errors import VeilError
 from .._guided import auto_subsample, guided_filter
-from ..simulate import _dark_channel
 
 
 def guided_subsample(subsample: Any, shape: tuple[int, int], radius: int) -> int:
@@ -34,7 +34,7 @@ def dcp_transmission(f: np.ndarray, amb: np.ndarray, patch: int, omega: float, r
                       radius: int, eps: float, subsample: int) -> np.ndarray:
     # He, Sun & Tang eq. (12): t = 1 − ω · dark(I / A); refined by the guided filter (TPAMI
     # 2013 §4.2, replacing the soft matting of the 2009 paper).
-    t = 1.0 - omega * _dark_channel(f / np.maximum(amb, 1e-6), patch)
+    t = 1.0 - omega * dark_channel_map(f / np.maximum(amb, 1e-6), patch)
     if refine:
         guide = f if f.shape[-1] == 3 else f.mean(axis=-1)
         t = guided_filter(guide, t, radius, eps, subsample=subsample)

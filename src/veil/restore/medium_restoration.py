@@ -15,20 +15,14 @@ import numpy as np
 
 from .. import _validate
 from .._convolution import check_image
+from .._dark import airlight
+from .._dark import dark_channel as dark_channel_map
+from .._depth import check_depth
 from .._errors import VeilError
 from .._grid import check_glow_scale, downsample, upsample
 from ..apsf import glow_weights
-from ..media import WEATHER_DEFAULTS, Medium
-from ..simulate import (
-    _airlight,
-    _as_medium,
-    _check_depth,
-    _dark_channel,
-    _Glow,
-    _layer_nodes,
-    _medium_channels,
-    _ray_length,
-)
+from ..media import WEATHER_DEFAULTS, Medium, as_medium, layer_nodes, ray_length
+from ..simulate.layers import LayeredGlow
 from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
 
 
@@ -114,9 +108,9 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
         f = y / (ill * tp)
         f[sky] = I[sky]
         return f, t
-    nodes = _layer_nodes(ell, layers)
-    G = _Glow(ell, (h, w), nodes[:, None] * beta[None, :], nodes, q, model, pixel_angle, scale,
-              glow_limit)
+    nodes = layer_nodes(ell, layers)
+    G = LayeredGlow(ell, (h, w), nodes[:, None] * beta[None, :], nodes, q, model, pixel_angle,
+                    scale, glow_limit)
     wbar = G.layer_stack(np.ones((h, w), np.float32))  # coarse layer weights (K, Hc, Wc)
     # G applied to the constant ambient: its layer stacks are L_c · wbar (no full-size pass)
     y = (y + G.apply_stacks([np.float32(a) * wbar for a in amb])) / ill
@@ -267,14 +261,14 @@ def medium(
                      illumination=(1.0,) * nch, name="unknown")
         known_ambient = False
     else:
-        med = _as_medium(medium)
+        med = as_medium(medium)
         known_ambient = med.ambient is not None
-    p = _medium_channels(med, nch)
+    p: dict[str, Any] = med.per_channel(nch)  # None only where the medium has no value
     if med.kind == "lens":
         raise VeilError("restoring a lens blur: use veil.restore.unweather / deconvolve with "
                         "its kernel (restore.medium inverts media with airlight)")
 
-    z = None if depth is None else _check_depth(depth, (h, w))
+    z = None if depth is None else check_depth(depth, (h, w))
     # 1. Ambient.
     dark = None
     if isinstance(ambient, str):
@@ -290,20 +284,20 @@ def medium(
         if sky is not None and sky.any():
             amb = np.median(f[sky], axis=0)
         else:
-            dark = _dark_channel(f, patch)
-            amb = _airlight(f, dark, 0.001)
+            dark = dark_channel_map(f, patch)
+            amb = airlight(f, dark, 0.001)
     # 2. Transmission (as a distance map ℓ and per-channel extinction).
     if p["thickness"] is not None:
         T = p["thickness"]
         ell = np.ones((h, w))
         beta, beta_b, method = T, T, "constant"
     elif z is not None:
-        ell = np.broadcast_to(np.asarray(_ray_length(z, (h, w), camera), float), (h, w))
+        ell = np.broadcast_to(np.asarray(ray_length(z, (h, w), camera), float), (h, w))
         beta, beta_b, method = p["beta"], p["beta_b"], "depth"
     else:
         sub = guided_subsample("auto", (h, w), radius)
         if dark is None:
-            dark = _dark_channel(f, patch)
+            dark = dark_channel_map(f, patch)
         tau = dcp_transmission(f, amb, patch, omega, True, radius, eps, sub)
         tau = np.clip(tau, 1e-3, 1.0)
         bmean = float(np.mean(p["beta"])) if np.any(p["beta"] > 0) else 1.0

@@ -9,7 +9,8 @@ import numpy as np
 
 from .. import _validate
 from .._convolution import check_image
-from ..simulate import _airlight, _dark_channel
+from .._dark import airlight
+from .._dark import dark_channel as dark_channel_map
 from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
 from .medium_restoration import MediumRestoration
 
@@ -110,8 +111,8 @@ def dark_channel(
     eps = _validate.check_scalar(eps, "eps", low=0.0, low_open=True)
     fraction = _validate.check_scalar(fraction, "fraction", low=0.0, high=1.0, low_open=True)
     sub = guided_subsample(subsample, f.shape[:2], radius)
-    dark = _dark_channel(f, patch)
-    amb = _airlight(f, dark, fraction) if ambient is None else check_ambient(ambient,
+    dark = dark_channel_map(f, patch)
+    amb = airlight(f, dark, fraction) if ambient is None else check_ambient(ambient,
                                                                                f.shape[-1])
     t = dcp_transmission(f, amb, patch, omega, refine, radius, eps, sub)
     out = (f - amb) / np.maximum(t, t0)[..., None] + amb
