@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -83,6 +84,78 @@ def _eigenvalues(kernel: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return (_cos_matrix(h, rh) @ quad) @ _cos_matrix(w, rw).T
 
 
+@dataclass(frozen=True)
+class Cells:
+    """Groups of DCT coefficients that share one kernel eigenvalue in the fit.
+
+    Attributes
+    ----------
+    labels : (H·W,) ndarray
+        Cell of every coefficient (raveled).
+    band : (n,) ndarray
+        Band label of every cell (0: the DC coefficient, dropped by the fit).
+    count : (n,) ndarray
+        Coefficients per cell.
+    nu : (n,) ndarray
+        Mean radial frequency ``hypot(k / 2H, l / 2W)`` of every cell, cycles per pixel.
+    """
+
+    labels: np.ndarray
+    band: np.ndarray
+    count: np.ndarray
+    nu: np.ndarray
+
+
+def coefficient_cells(shape: tuple[int, int]) -> Cells:
+    """One cell per coefficient: the fit uses every coefficient's own eigenvalue."""
+    labels, _, _ = _bands(shape)
+    h, w = shape
+    nu = np.hypot(np.arange(h)[:, None] / (2 * h), np.arange(w)[None, :] / (2 * w)).ravel()
+    return Cells(np.arange(h * w), labels, np.ones(h * w), nu)
+
+
+_CELL_CACHE: OrderedDict[tuple[int, int], Cells] = OrderedDict()
+
+#: Radial frequencies below this many DCT indices keep one cell per distinct frequency.
+_EXACT_INDICES = 32
+#: Relative width of a cell above that (nested inside the bands).
+_CELL_WIDTH = 1e-3
+
+
+def frequency_cells(shape: tuple[int, int]) -> Cells:
+    """Cells of (nearly) equal radial frequency, for a kernel whose eigenvalues depend on it.
+
+    Every distinct ``hypot(k/H, l/W)`` below :data:`_EXACT_INDICES` indices is a cell (where
+    the eigenvalues change fastest); above, cells are 0.1 % of the frequency wide, nested in
+    the fit's bands: a few thousand cells for any image size.
+    """
+    hit = _CELL_CACHE.get(shape)
+    if hit is not None:
+        return hit
+    h, w = shape
+    band_labels, _, _ = _bands(shape)
+    k = np.arange(h, dtype=np.int64)[:, None]
+    m = np.arange(w, dtype=np.int64)[None, :]
+    exact_key = (k * k * w * w + m * m * h * h).ravel()  # (H W ρ)², an integer
+    rho = np.sqrt(exact_key.astype(np.float64)) / (h * w)
+    low = rho < _EXACT_INDICES / max(h, w)
+    key = exact_key.copy()
+    offset = int(exact_key[low].max()) + 1 if np.any(low) else 0
+    sub = np.floor(np.log(np.maximum(rho, 1e-300) * max(h, w)) / np.log1p(_CELL_WIDTH))
+    key[~low] = offset + band_labels[~low] * 10_000_000 + sub[~low].astype(np.int64)
+    _, labels = np.unique(key, return_inverse=True)
+    labels = labels.ravel()
+    count = np.bincount(labels).astype(np.float64)
+    band = np.zeros(count.size, dtype=np.intp)
+    band[labels] = band_labels
+    nu = np.bincount(labels, weights=rho / 2.0) / count
+    out = Cells(labels, band, count, nu)
+    _CELL_CACHE[shape] = out
+    while len(_CELL_CACHE) > 4:
+        _CELL_CACHE.popitem(last=False)
+    return out
+
+
 class _BandModel:
     """Second-moment model of the band statistics of a pair (the weighted fit's data).
 
@@ -96,11 +169,12 @@ class _BandModel:
     ``Cov = (v1 v2 − λ1 λ2 s (v1 / ρ + ρ v2)) / n_b``, ``s`` the scene power ``m12 / (λ1 λ2)``.
     The noise variances are intercepts, solved in closed form for every trial kernel pair
     (variable projection), so they need no separate estimate; the weights are refreshed
-    between rounds (iteratively reweighted least squares).
+    between rounds (iteratively reweighted least squares). Eigenvalues are given per
+    :class:`Cells` (one per coefficient, or one per radial frequency).
     """
 
     def __init__(self, g1: np.ndarray, g2: np.ndarray, shape: tuple[int, int],
-                 v_floor: float, noise: tuple[float, float] | None) -> None:
+                 v_floor: float, noise: tuple[float, float] | None, cells: Cells) -> None:
         self.labels, counts, self.nb = _bands(shape)
         nc = g1.shape[0]
         self.counts = counts  # coefficients per band per channel (for eigenvalue means)
@@ -114,14 +188,16 @@ class _BandModel:
         self.m11, self.m22 = band(p11), band(p22)
         p12 = (g1 * g2).sum(axis=0)
         self.m12 = band(p12)
-        self.p12 = p12
-        self._band = band
+        self.cell_band = cells.band
+        self.cell_count = cells.count
+        self.cell_p12 = np.bincount(cells.labels, weights=p12, minlength=cells.count.size)
         self.v_floor = v_floor
         h, w = shape
         rho = np.hypot(np.arange(h)[:, None] / h, np.arange(w)[None, :] / w).ravel()
         low = np.flatnonzero((rho < 16.0 / max(h, w)) & (rho > 0))
         rest = np.flatnonzero(rho >= 16.0 / max(h, w))
         self.subset = np.concatenate([low, rest[:: max(1, rest.size // 6000)]])
+        self.subset_cells = cells.labels[self.subset]
         self.fixed = None if noise is None else np.array(noise, dtype=np.float64)
 
     def hf_intercept(self, mii: np.ndarray) -> float:
@@ -138,9 +214,17 @@ class _BandModel:
         coef = np.linalg.lstsq(A, y * wt, rcond=None)[0]
         return float(coef[1]) if coef[1] > 0 else float("inf")
 
+    def _cell_sum(self, x: np.ndarray) -> np.ndarray:
+        # band sums of per-cell values
+        return np.bincount(self.cell_band, weights=x, minlength=self.nb + 1)[1:]
+
+    def _coefficient_mean(self, x: np.ndarray) -> np.ndarray:
+        # band means over coefficients of a per-cell function of the eigenvalues
+        return self._cell_sum(self.cell_count * x) / self.counts
+
     def lam(self, full: np.ndarray) -> np.ndarray:
-        return np.bincount(self.labels, weights=full.ravel(),
-                           minlength=self.nb + 1)[1:] / self.counts
+        """Band means of per-cell eigenvalues."""
+        return self._coefficient_mean(full)
 
     def weights(self, l1: np.ndarray, l2: np.ndarray, v: np.ndarray,
                 full: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
@@ -152,18 +236,20 @@ class _BandModel:
             c22 = (l2 * l2 * s + v2) * (v2 + v1 / (rho * rho)) + v2 * v2
             c12 = v1 * v2 - l1 * l2 * s * (v1 / rho + rho * v2)
         else:
-            # Per coefficient with its own λ1, λ2: the band's covariance keeps the spread of
-            # the ratio inside the band (it is far from rank one at low frequency).
+            # Per cell with its own λ1, λ2: the band's covariance keeps the spread of the
+            # ratio inside the band (it is far from rank one at low frequency).
             # The scene power enters per band (F² ≈ m12 / (λ1 λ2) of the band), not per
             # coefficient: weights built from each coefficient's own G² follow the noise of
             # the statistics they weight, which biased T and q low at 30 dB (measured).
+            # Per-sample covariances: means over the band's coefficients (every channel of a
+            # coefficient shares its eigenvalue).
             rk = full[0] / full[1]
-            band = self._band
-            sk = np.concatenate([[0.0], np.maximum(self.m12 / (l1 * l2), 0.0)])[self.labels]
+            mean = self._coefficient_mean
+            sk = np.concatenate([[0.0], np.maximum(self.m12 / (l1 * l2), 0.0)])[self.cell_band]
             k1, k2 = full[0], full[1]
-            c11 = band((k1 * k1 * sk + v1) * (v1 + rk * rk * v2)) + v1 * v1
-            c22 = band((k2 * k2 * sk + v2) * (v2 + v1 / (rk * rk))) + v2 * v2
-            c12 = v1 * v2 - band(k1 * k2 * sk * (v1 / rk + rk * v2))
+            c11 = mean((k1 * k1 * sk + v1) * (v1 + rk * rk * v2)) + v1 * v1
+            c22 = mean((k2 * k2 * sk + v2) * (v2 + v1 / (rk * rk))) + v2 * v2
+            c12 = v1 * v2 - mean(k1 * k2 * sk * (v1 / rk + rk * v2))
             c11 = np.maximum(c11, v1 * v1)
             c22 = np.maximum(c22, v2 * v2)
         det = np.maximum(c11 * c22 - c12 * c12, 1e-12 * c11 * c22)
@@ -177,10 +263,10 @@ class _BandModel:
             rho = l1 / l2
             d1 = self.m11 - rho * self.m12
             d2 = self.m22 - self.m12 / rho
-        else:  # every coefficient's own ratio: exact, whatever the width of the bands
+        else:  # every cell's own ratio: exact, whatever the width of the bands
             rk = full[0] / full[1]
-            d1 = self.m11 - self._band(rk * self.p12)
-            d2 = self.m22 - self._band(self.p12 / rk)
+            d1 = self.m11 - self._cell_sum(rk * self.cell_p12) / self.n
+            d2 = self.m22 - self._cell_sum(self.cell_p12 / rk) / self.n
         a, b, c = w
         if self.fixed is not None:
             v = self.fixed
@@ -233,15 +319,26 @@ def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
     return out
 
 
-def fit_fourier(a: np.ndarray, b: np.ndarray, kfn: Callable[[float, float], np.ndarray],
-                lo: np.ndarray, hi: np.ndarray, sig1: float, sig2: float, *,
-                v_floor: float = 0.0, noise: tuple[float, float] | None = None) -> FitResult:
+def kernel_transfer(kfn: Callable[[float, float], np.ndarray], shape: tuple[int, int]
+                    ) -> Callable[[float, float], np.ndarray]:
+    """Every coefficient's eigenvalue of a rendered kernel (for :func:`coefficient_cells`)."""
+    return lambda T, q: _eigenvalues(kfn(T, q), shape).ravel()
+
+
+def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float], np.ndarray],
+                cells: Cells, lo: np.ndarray, hi: np.ndarray, sig1: float, sig2: float, *,
+                v_floor: float = 0.0, noise: tuple[float, float] | None = None,
+                progress: Callable[[int], None] | None = None,
+                start_transfer: Callable[[float, float], np.ndarray] | None = None
+                ) -> FitResult:
     """The weighted band fit of :func:`veil.estimate.from_pair` (``method="fourier"``).
 
-    ``a``, ``b``: the pair (b's mean already equalized to a's); ``kfn(T, q)``: the
-    image-formation kernel; ``lo``, ``hi``: bounds of ``(T1, q1, T2, q2)``; ``sig1``,
-    ``sig2``: starting noise σ; ``v_floor``: smallest noise variance (quantization);
-    ``noise``: fixed noise variances, or None to fit them.
+    ``a``, ``b``: the pair (b's mean already equalized to a's); ``transfer(T, q)``: the
+    image-formation kernel's eigenvalue in every cell of ``cells``; ``lo``, ``hi``: bounds
+    of ``(T1, q1, T2, q2)``; ``sig1``, ``sig2``: starting noise σ; ``v_floor``: smallest
+    noise variance (quantization); ``noise``: fixed noise variances, or None to fit them;
+    ``progress(n)``: called with the number of kernels evaluated so far;
+    ``start_transfer``: ``transfer`` for the starting grid (default: ``transfer``).
     """
     nc = 1 if a.ndim == 2 else a.shape[-1]
     g1 = dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
@@ -249,7 +346,16 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, kfn: Callable[[float, float], np.n
     shape = a.shape[:2]
     scale_v = float(max(np.var(a), np.var(b)))
     floor = max(v_floor, 1e-14 * scale_v)
-    bm = _BandModel(g1, g2, shape, floor, noise)
+    bm = _BandModel(g1, g2, shape, floor, noise, cells)
+    evaluated = [0]
+
+    def eigen(t: float, q: float, start: bool = False) -> np.ndarray:
+        evaluated[0] += 1
+        if progress is not None:
+            progress(evaluated[0])
+        fn = start_transfer if start and start_transfer is not None else transfer
+        return np.maximum(fn(t, q), 1e-9)
+
     m = 2 * bm.nb
     fmemo: OrderedDict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
@@ -258,7 +364,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, kfn: Callable[[float, float], np.n
         key = (float(t), float(q))
         hit = fmemo.get(key)
         if hit is None:
-            full = np.maximum(_eigenvalues(kfn(t, q), shape).ravel(), 1e-9)
+            full = eigen(t, q)
             hit = (full, np.maximum(bm.lam(full), 1e-9))
             fmemo[key] = hit
             while len(fmemo) > 8:
@@ -297,8 +403,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, kfn: Callable[[float, float], np.n
     # exact per coefficient (band means of λ are too coarse at low frequency for ranking).
     sub = bm.subset
     gs1, gs2 = g1[:, sub], g2[:, sub]
-    subl: list[np.ndarray] = [np.maximum(_eigenvalues(kfn(t, q), shape).ravel()[sub], 1e-9)
-                              for t, q in grid]
+    subl: list[np.ndarray] = [eigen(t, q, start=True)[bm.subset_cells] for t, q in grid]
     scored = []
     for i, li in enumerate(subl):
         for j, lj in enumerate(subl):

@@ -2,22 +2,35 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .. import _validate
 from .._convolution import check_image
 from .._errors import VeilError
 from .._noise import noise_floor, quantization_variance
-from ..apsf import calibration_table
+from ..apsf import DEFAULT_PIXEL_ANGLE, GLOW_CONE, calibration_table
+from ..media import default_pixel_angle
 from ..moments import mellin_transform
 from ..restore import estimate_noise
 from ..simulate import weather_kernel
 from ._fitting import PARAMETER_SCALE, FitResult, uncertainty
-from ._fourier import fit_fourier
+from ._fourier import (
+    Cells,
+    coefficient_cells,
+    fit_fourier,
+    frequency_cells,
+    kernel_transfer,
+)
+from ._transfer import RadialTransfer
+
+#: Glow radii (pixels) up to which the Fourier fit renders the 2-D kernels.
+_RENDER_BELOW = 64.0
 
 #: Methods accepted by :func:`from_pair`.
 PAIR_METHODS = ("fourier", "mellin")
@@ -111,6 +124,34 @@ def _kernel_fn(model: Any, pixel_angle: float | None, pixel_scale: float | None,
                                        include_direct=True, max_size=max_size)
 
 
+def _fourier_model(model: Any, pixel_angle: float | None, pixel_scale: float | None,
+                   form: str, max_size: int | None, shape: tuple[int, int]
+                   ) -> tuple[Callable[[float, float], np.ndarray], Cells]:
+    """The kernels' eigenvalues for the Fourier fit, and the cells they are given on.
+
+    The default calibrated radial kernel: from its radial profile (a Hankel transform per
+    (T, q), :class:`~veil.estimate._transfer.RadialTransfer`) on cells of equal radial
+    frequency. Other models, callables and kernels of at most :data:`_RENDER_BELOW` pixels'
+    radius (cheap to render, and coarse enough on the pixel grid for the lattice to matter):
+    every coefficient's eigenvalue of the rendered 2-D kernel.
+    """
+    if isinstance(model, str) and model == "calibrated" and form == "radial":
+        if pixel_scale is not None:
+            pa = 1.0 / _validate.check_scalar(pixel_scale, "pixel_scale", low=0.0,
+                                              low_open=True)
+        elif pixel_angle is not None:
+            pa = _validate.check_scalar(pixel_angle, "pixel_angle", low=0.0, low_open=True)
+        else:
+            pa = DEFAULT_PIXEL_ANGLE  # not reached from from_pair (the default is filled in)
+        if max_size is not None:
+            _validate.check_int(max_size, "max_size", minimum=1)
+        if GLOW_CONE / pa > _RENDER_BELOW:
+            cells = frequency_cells(shape)
+            return RadialTransfer(cells.nu, pa), cells
+    kfn = _kernel_fn(model, pixel_angle, pixel_scale, form, max_size)
+    return kernel_transfer(kfn, shape), coefficient_cells(shape)
+
+
 def _solve(residual_fn: Callable[[np.ndarray], np.ndarray], starts: list[np.ndarray],
            lo: np.ndarray, hi: np.ndarray) -> Any:
     from scipy.optimize import least_squares
@@ -141,6 +182,7 @@ def from_pair(
     channel_axis: int | None = -1,
     min_ncc: float = 0.3,
     fit_noise: bool = True,
+    progress: Callable[[int], None] | None = None,
 ) -> PairEstimate:
     """Estimate both images' weather (T, q) from two registered images of one scene.
 
@@ -179,8 +221,14 @@ def from_pair(
         Kernel model of :func:`veil.apsf.kernel`, or a function ``(T, q) -> kernel`` (odd,
         symmetric, summing to one).
     method : {"fourier", "mellin"}
-    pixel_angle, pixel_scale, form, max_size
-        Passed to :func:`veil.apsf.kernel`.
+    pixel_angle : float, optional
+        Radians per pixel; ``None`` (and no ``pixel_scale``):
+        :func:`veil.media.default_pixel_angle` of the image width (a 60° lens), as
+        :func:`veil.simulate.weather` uses.
+    pixel_scale, form, max_size
+        Passed to :func:`veil.apsf.kernel`. The default calibrated radial kernel is not
+        rendered (its eigenvalues come from its radial profile), so ``max_size`` only
+        applies to the other models.
     T_range, q_range : (float, float) or None
         Search ranges; ``None``: the calibrated range of :mod:`veil.apsf` (the direct/glow
         energy split needs it for every model), or (0.3, 8) and (0.5, 0.98) for a callable
@@ -196,6 +244,9 @@ def from_pair(
         Colour axis of 3-D images (channels are used together).
     min_ncc : float
         Refuse pairs whose normalized cross-correlation is below this.
+    progress : callable, optional
+        ``progress(n)`` is called after each kernel evaluation with the number done so far
+        (a few hundred per fit; e.g. to drive a progress bar).
 
     Returns
     -------
@@ -269,6 +320,8 @@ def from_pair(
                         "first")
     b0, gain = b, float(a.mean() / b.mean())
     b = b * gain
+    if pixel_angle is None and pixel_scale is None and not callable(model) and model != "thesis":
+        pixel_angle = default_pixel_angle(a.shape[1])  # a 60° lens, as simulate.weather
     kfn = _kernel_fn(model, pixel_angle, pixel_scale, form, max_size)
     lo = np.array([t_lo, q_lo, t_lo, q_lo])
     hi = np.array([t_hi, q_hi, t_hi, q_hi])
@@ -282,8 +335,14 @@ def from_pair(
     if method == "fourier":
         vq = max(quantization_variance(g1, a), quantization_variance(g2, b0))
         fixed = None if noise is None or fit_noise else (sig1**2, (sig2 * gain) ** 2)
-        fitted = fit_fourier(a, b, kfn, lo, hi, sig1, sig2 * gain, v_floor=0.5 * vq,
-                             noise=fixed)
+        transfer, cells = _fourier_model(model, pixel_angle, pixel_scale, form, max_size,
+                                         a.shape[:2])
+        # Hundreds of small matrix-vector products: BLAS threads only contend for them.
+        with threadpool_limits(limits=1, user_api="blas") if isinstance(
+                transfer, RadialTransfer) else contextlib.nullcontext():
+            fitted = fit_fourier(a, b, transfer, cells, lo, hi, sig1, sig2 * gain,
+                                 v_floor=0.5 * vq, noise=fixed, progress=progress,
+                                 start_transfer=getattr(transfer, "exact", None))
     else:
         fitted = _fit_mellin(a, b, kfn, lo, hi, sig1, sig2)
     return _pair_estimate(fitted, method)
