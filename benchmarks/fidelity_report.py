@@ -37,6 +37,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from PIL import Image
 from scipy.optimize import least_squares
 
 import veil
@@ -234,8 +235,10 @@ def figure(name: str, ref: dict[str, Any], preds: dict[str, np.ndarray]) -> str:
     fig.tight_layout()
     IMG.mkdir(parents=True, exist_ok=True)
     out = IMG / f"fidelity_{name}.png"
-    fig.savefig(out, dpi=72)
+    fig.savefig(out, dpi=64)
     plt.close(fig)
+    # A 64-colour palette: the maps are noise, which a full-colour PNG cannot compress.
+    Image.open(out).convert("RGB").quantize(64).save(out, optimize=True)
     return out.relative_to(DOC.parent).as_posix()
 
 
@@ -271,7 +274,7 @@ def evaluate(path: Path) -> dict[str, Any]:
 
 
 def _fmt3(v: np.ndarray) -> str:
-    return "/".join(f"{x:.2f}" for x in v)
+    return "/".join(f"{x:.3g}" if 0 < abs(x) < 0.1 else f"{x:.2f}" for x in v)
 
 
 def write(rows: list[dict[str, Any]]) -> str:
