@@ -6,7 +6,7 @@ PIP    := $(BIN)/python -m pip
 STAMP  := $(VENV)/.installed
 SMOKE  := build/smoke-venv
 
-.PHONY: demo test lint bench smoke clean venv
+.PHONY: demo test lint bench smoke references fidelity clean venv
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +43,20 @@ smoke: $(STAMP)-test
 	$(PYTHON) -m venv $(SMOKE)
 	$(SMOKE)/bin/python -m pip install -qq "$$(ls dist/veil-*.whl)[batch]" "numpy<2.4" "pandas<3"
 	cd build && ./smoke-venv/bin/python ../tests/smoke.py ../dist
+
+# The Mitsuba 3 reference suite (about 1.5 h on one free core) and the fidelity page.
+MITSUBA_VENV ?= .venv-mitsuba
+LIBLLVM ?= /usr/lib/x86_64-linux-gnu/libLLVM-19.so
+$(MITSUBA_VENV)/bin/python:
+	$(PYTHON) -m venv $(MITSUBA_VENV)
+	$(MITSUBA_VENV)/bin/python -m pip install -qq -c constraints.txt mitsuba drjit scikit-image numpy
+
+references: $(MITSUBA_VENV)/bin/python
+	test -e $(LIBLLVM) || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19)
+	DRJIT_LIBLLVM_PATH=$(LIBLLVM) nice -n 10 $(MITSUBA_VENV)/bin/python benchmarks/render_references.py
+
+fidelity: $(STAMP)-test
+	$(BIN)/python benchmarks/fidelity_report.py
 
 bench: $(STAMP)-test
 	for f in benchmarks/bench_*.py; do $(BIN)/python $$f || exit 1; done
