@@ -167,10 +167,12 @@ def test_working_memory_is_checked_before_anything_is_read(tmp_path, monkeypatch
         batch.map_chunked(image, None, lambda b: b, radius=4, chunks=64, max_memory="1M")
     assert batch.map_chunked(image, None, lambda b: b, radius=4, chunks=64,
                              max_memory="1G").shape == (300, 200)
-    monkeypatch.setenv("VEIL_MAX_MEMORY", "100K")
-    with pytest.raises(VeilError, match="VEIL_MAX_MEMORY"):
+    monkeypatch.setenv("VEIL_MEMORY_LIMIT", "100K")
+    with pytest.raises(VeilError, match="VEIL_MEMORY_LIMIT"):
         batch.map_chunked(image, None, lambda b: b, radius=4, chunks=64)
-    monkeypatch.delenv("VEIL_MAX_MEMORY")
+    monkeypatch.setenv("VEIL_MEMORY_LIMIT", "off")  # disables the check
+    assert batch.map_chunked(image, None, lambda b: b, radius=4, chunks=64).shape == (300, 200)
+    monkeypatch.delenv("VEIL_MEMORY_LIMIT")
     # A file source is refused on its shape alone: no tile of it is read.
     src = tmp_path / "big.npy"
     np.lib.format.open_memmap(src, mode="w+", dtype=np.float32, shape=(4000, 3000))

@@ -253,3 +253,15 @@ def test_a_rerun_with_nothing_to_do_starts_no_executor(tmp_path, monkeypatch):
     (out / "img02.png").write_bytes(b"damaged")
     with pytest.raises(AssertionError, match="executor"):
         batch.run("test_blur", src, out, progress=False)
+
+
+def test_without_dask_the_error_names_the_extra_and_serial_still_runs(tmp_path, monkeypatch):
+    import sys
+
+    src = tmp_path / "in"
+    make_images(src, 2)
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
+    with pytest.raises(ImportError, match=r"pip install 'veil\[batch\]'.*|.*serial"):
+        batch.run("test_blur", src, tmp_path / "out", progress=False)
+    res = batch.run("test_blur", src, tmp_path / "out", scheduler="serial", progress=False)
+    assert (res.done, res.failed) == (2, 0)

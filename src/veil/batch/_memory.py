@@ -1,8 +1,9 @@
 """Working-memory estimates checked before the chunked paths allocate anything.
 
-The limit is ``max_memory=`` when given, else the ``VEIL_MAX_MEMORY`` environment variable
-(bytes, or a number with a K / M / G / T suffix), else 90 % of the memory the system reports
-as available (``MemAvailable`` on Linux).
+The limit is ``max_memory=`` when given, else the ``VEIL_MEMORY_LIMIT`` environment variable
+(bytes, or a number with a K / M / G / T suffix; ``0`` / ``none`` / ``off`` disables the
+check), else 80 % of the memory the system reports as available (``MemAvailable`` on Linux).
+The same variable and share as the whole-image guard of the simulations.
 """
 
 from __future__ import annotations
@@ -14,6 +15,12 @@ from pathlib import Path
 from .._errors import VeilError
 
 _UNITS = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
+
+#: The environment variable that sets the limit.
+ENV = "VEIL_MEMORY_LIMIT"
+#: Share of the available memory a computation may plan to use when no limit is set.
+AVAILABLE_FRACTION = 0.8
+_OFF = ("0", "none", "off", "inf")
 
 
 def available_memory() -> int | None:
@@ -61,13 +68,16 @@ def memory_limit(max_memory: object = None) -> tuple[int | None, str]:
     """The limit in bytes (None: unknown, no check) and where it came from, for messages."""
     if max_memory is not None:
         return parse_bytes(max_memory, "max_memory"), "max_memory"
-    env = os.environ.get("VEIL_MAX_MEMORY")
-    if env:
-        return parse_bytes(env, "VEIL_MAX_MEMORY"), "VEIL_MAX_MEMORY"
+    env = os.environ.get(ENV)
+    if env is not None and env.strip():
+        if env.strip().lower() in _OFF:
+            return None, f"{ENV}={env}"
+        return parse_bytes(env, ENV), f"{ENV}={env}"
     available = available_memory()
     if available is None:
-        return None, "unknown"
-    return int(0.9 * available), f"90 % of the available {format_bytes(available)}"
+        return None, "available memory unknown"
+    return (int(AVAILABLE_FRACTION * available),
+            f"{AVAILABLE_FRACTION:.0%} of the {format_bytes(available)} available")
 
 
 def check_memory(needed: int, what: str, max_memory: object = None, hint: str = "") -> None:
@@ -81,4 +91,4 @@ def check_memory(needed: int, what: str, max_memory: object = None, hint: str = 
         return
     raise VeilError(f"{what} needs about {format_bytes(needed)} of working memory, more than "
                     f"the limit of {format_bytes(limit)} ({source}); {hint or 'use less data'}"
-                    " (or raise max_memory= / VEIL_MAX_MEMORY)")
+                    f" (or raise max_memory= / {ENV})")

@@ -19,6 +19,7 @@ import numpy as np
 
 from .. import io as vio
 from .._errors import VeilError
+from .._optional import require
 from .._validate import check_bool, check_choice, check_finite, check_int, check_scalar
 from ._common import error_text
 from ._memory import check_memory
@@ -74,7 +75,7 @@ def _closing(arr: Any, store: Any) -> Iterator[Any]:
 
 
 def _open_chunked(src: str | os.PathLike | np.ndarray, chunks: int) -> Any:
-    import dask.array as da
+    da = require("dask.array", "veil.batch's chunked images")
 
     if isinstance(src, np.ndarray):
         if src.dtype.kind not in "biuf":
@@ -89,8 +90,7 @@ def _open_chunked(src: str | os.PathLike | np.ndarray, chunks: int) -> Any:
     suffix = p.suffix.lower()
     try:
         if suffix == ".zarr":
-            import zarr
-
+            zarr = require("zarr", "reading a Zarr store")
             z = zarr.open_array(str(p), mode="r")
             view = _ChunkFile(str(p), "zarr", z.shape, z.dtype)
         elif suffix in (".tif", ".tiff"):
@@ -215,7 +215,7 @@ def map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | No
     max_memory : int or str, optional
         Working-memory limit in bytes (``"4G"`` works too) for the tasks that run at once
         on this machine (and the result, when ``dst`` is None); default: the
-        ``VEIL_MAX_MEMORY`` environment variable, else 90 % of the available memory. It is
+        ``VEIL_MEMORY_LIMIT`` environment variable, else 80 % of the available memory. It is
         checked from the shapes and dtypes before anything is read or allocated.
 
     Returns
@@ -251,7 +251,7 @@ def _map_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike | N
                  func: Callable[[np.ndarray], np.ndarray], *, radius: int, chunks: int,
                  boundary: str, dtype: Any, overwrite: bool, scheduler: Any,
                  tile: int, max_memory: int | str | None, copies: int) -> Path | np.ndarray:
-    import dask.array as da
+    da = require("dask.array", "veil.batch's chunked images")
 
     if not callable(func):
         raise VeilError(f"func must be a callable block -> block, got {func!r}")
@@ -407,8 +407,7 @@ def _store_chunked(out: Any, target: Path, tile: int, overwrite: bool,
     if not parent.exists():
         raise VeilError(f"{target}: folder {parent} does not exist")
     if suffix == ".zarr":
-        import zarr
-
+        zarr = require("zarr", "writing a Zarr store")
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=parent))
         try:
             store = tmp / "data.zarr"

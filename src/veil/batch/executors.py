@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 from .._errors import VeilError
+from .._optional import require
 from .._validate import check_int
 from ._common import error_text
 from .registry import Job
@@ -109,7 +110,9 @@ def make_executor(scheduler: Any, workers: int | None) -> SerialExecutor | DaskE
     """The executor for ``run(scheduler=, workers=)`` (see :func:`veil.batch.run`)."""
     if scheduler == "serial":
         return SerialExecutor()
-    from distributed import Client, LocalCluster
+    distributed = require("distributed", "veil.batch on Dask (scheduler='serial' runs without "
+                          "it)")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
     if scheduler is not None and not isinstance(scheduler, str):
         if isinstance(scheduler, Client):

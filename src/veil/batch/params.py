@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import VeilError
+from .._optional import require
 from .._validate import check_int, check_scalar
 from ._common import plain
 
@@ -167,8 +168,7 @@ def read_params_csv(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
     VeilError
         No such file, not a CSV, no ``path`` column, or a path listed twice.
     """
-    import pandas as pd
-
+    pd = require("pandas", "a params CSV")
     p = Path(path)
     if not p.is_file():
         raise VeilError(f"params CSV {p}: no such file")

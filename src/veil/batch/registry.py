@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import io as vio
 from .._errors import VeilError
+from .._optional import require
 from .._validate import check_bool, check_choice, check_int
 
 __all__ = ["Job", "describe_images", "jobs", "register_job", "resolve_func", "restore_image",
@@ -304,8 +305,7 @@ def describe_images(images: Sequence[np.ndarray] | np.ndarray, *, family: str = 
         # Colour → luminance here; gray images stay in their dtype, converted to float once
         # by describe (reading them as float first would cost a second pass).
         images = [vio.to_gray(im) if np.ndim(im) == 3 else im for im in images]
-    import pandas as pd
-
+    pd = require("pandas", "the describe job's table")
     descriptor = matching.Descriptor(family, orders=orders, n=n)
     features = np.asarray(matching.describe(images, descriptor), dtype=np.float64)
     return pd.DataFrame(features, columns=list(descriptor.feature_names))

@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import io as vio
 from .._errors import VeilError
+from .._optional import require
 from .._validate import check_int
 from ._common import error_text
 from .executors import make_executor
@@ -447,9 +448,8 @@ def _records(spec: Job, chunk: list[WorkItem], result: Any, out_dir: Path,
 
 def _write_part(out_dir: Path, paths: list[str], features: np.ndarray,
                 columns: list[str]) -> str:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
+    pa = require("pyarrow", "a table job's Parquet parts")
+    pq = require("pyarrow.parquet", "a table job's Parquet parts")
     parts = out_dir / PARTS_DIR
     rel = f"{PARTS_DIR}/part-{uuid.uuid4().hex}.parquet"
     check_inside(out_dir, out_dir / rel)
@@ -463,9 +463,9 @@ def _write_part(out_dir: Path, paths: list[str], features: np.ndarray,
 
 def _assemble_table(out_dir: Path, table_path: Path) -> None:
     """One Parquet table from the parts that hold each input's latest done record."""
-    import pyarrow as pa
-    import pyarrow.compute as pc
-    import pyarrow.parquet as pq
+    pa = require("pyarrow", "a table job's Parquet table")
+    pc = require("pyarrow.compute", "a table job's Parquet table")
+    pq = require("pyarrow.parquet", "a table job's Parquet table")
 
     latest = read_manifest(out_dir / MANIFEST_NAME)
     by_part: dict[str, list[str]] = {}
