@@ -12,7 +12,7 @@ import torch.nn.functional as F
 
 from .. import _grid
 from .._errors import VeilError
-from ._convolution import Spectrum, check_images, fft_convolve, param
+from ._convolution import Spectrum, check_images, fft_convolve, float32_for_half, param
 from ._kernels import apsf_kernel, calibrated, glow_kernels
 
 # --------------------------------------------------------------------------------------------
@@ -102,16 +102,18 @@ def _upsample(x: torch.Tensor, shape: tuple[int, int], s: int) -> torch.Tensor:
 # the image formation of veil.simulate.weather / veil.simulate.medium on batches
 # --------------------------------------------------------------------------------------------
 
-def _pixel_angle(pixel_angle: float | None) -> float:
-    from .. import apsf
+def _pixel_angle(pixel_angle: float | None, width: int) -> float:
+    # None: the camera-aware default of every renderer, a 60° field of view over the width
+    from .. import media
 
-    pa = apsf.DEFAULT_PIXEL_ANGLE if pixel_angle is None else pixel_angle
+    pa = media.default_pixel_angle(width) if pixel_angle is None else pixel_angle
     if isinstance(pa, bool) or not isinstance(pa, numbers.Real) or not (
             math.isfinite(pa) and 0 < pa <= 0.5):
         raise VeilError(f"pixel_angle={pixel_angle!r} must be in (0, 0.5] radians per pixel")
     return float(pa)
 
 
+@float32_for_half
 def weather(images: torch.Tensor, T: Any, q: Any, *, pixel_angle: float | None = None,
             energy: float = 0.995) -> torch.Tensor:
     """Weather without ambient light, ``g = f * h_{T,q}`` (SPEC §4 app. 1), batched.
@@ -127,7 +129,8 @@ def weather(images: torch.Tensor, T: Any, q: Any, *, pixel_angle: float | None =
     T, q : float or torch.Tensor
         Scalars, ``(B,)`` per sample or ``(B, C)`` per sample and channel; differentiable.
     pixel_angle, energy
-        As in :func:`veil.apsf.kernel`.
+        As in :func:`veil.apsf.kernel`; ``pixel_angle=None`` is
+        :func:`veil.media.default_pixel_angle` of the width (a 60° field of view).
 
     Returns
     -------
@@ -141,9 +144,11 @@ def weather(images: torch.Tensor, T: Any, q: Any, *, pixel_angle: float | None =
 
     Warnings
     --------
-    At the default 1 mrad per pixel the kernels are 1000–1400 pixels wide, so each sample
-    needs FFTs of about (H + 1400) × (W + 1400): fine on a GPU, slow on a CPU for large
-    images. The 40° glow cone and the calibration's limits are those of :mod:`veil.apsf`.
+    The kernels span the 40° glow cone, about 1.3 image widths at the default pixel angle,
+    and are applied at full resolution (:func:`veil.simulate.weather` splits them into a
+    near part and a coarse tail on large images), so each sample needs FFTs of about
+    (H + 1.3 W) × (2.3 W): fine on a GPU, slow on a CPU for large images. The calibration's
+    limits are those of :mod:`veil.apsf`.
 
     Examples
     --------
@@ -155,7 +160,7 @@ def weather(images: torch.Tensor, T: Any, q: Any, *, pixel_angle: float | None =
     (torch.Size([2, 3, 24, 24]), True)
     """
     images = check_images(images)
-    pa = _pixel_angle(pixel_angle)
+    pa = _pixel_angle(pixel_angle, int(images.shape[-1]))
     Tt = param(T, "T", images, low=0.0, low_open=True)
     qt = param(q, "q", images, low=0.0, high=1.0, low_open=True, high_open=True)
     k = apsf_kernel(Tt, qt, pixel_angle=pa, energy=energy, include_direct=True)
@@ -192,19 +197,15 @@ def _depth_tensor(depth: Any, images: torch.Tensor) -> torch.Tensor:
     return torch.where(torch.isnan(d), torch.full_like(d, math.inf), d)
 
 
-def _ray_length(z: torch.Tensor, camera: Any) -> torch.Tensor:
+def _ray_length(z: torch.Tensor, camera: Any, shape: tuple[int, int]) -> torch.Tensor:
+    """Distance along the rays: ``z`` times the factor of :func:`veil.media.ray_length`."""
     if camera is None:
         return z
-    try:
-        fx, fy, cx, cy = (float(v) for v in camera)
-    except (TypeError, ValueError):
-        raise VeilError(f"camera must be (fx, fy, cx, cy) in pixels, got {camera!r}") from None
-    if not (fx > 0 and fy > 0):
-        raise VeilError(f"camera focal lengths must be > 0, got fx={fx}, fy={fy}")
-    H, W = z.shape[-2:]
-    u = (torch.arange(W, dtype=z.dtype, device=z.device) - cx) / fx
-    v = (torch.arange(H, dtype=z.dtype, device=z.device) - cy) / fy
-    return z * torch.sqrt(1.0 + v[:, None] ** 2 + u[None, :] ** 2)
+    from .. import media
+
+    H, W = shape
+    factor = media.ray_length(np.ones((H, W)), (H, W), camera)
+    return z * torch.as_tensor(factor, dtype=z.dtype, device=z.device)
 
 
 def _layer_nodes(ell: torch.Tensor, sky: torch.Tensor, layers: int) -> list[list[float]]:
@@ -213,9 +214,8 @@ def _layer_nodes(ell: torch.Tensor, sky: torch.Tensor, layers: int) -> list[list
     The rule needs only the nearest and farthest finite distances (the median for one
     layer), so those few numbers per sample go to the host, not the depth map.
     """
-    from .. import media, simulate
+    from .. import media
 
-    rule = getattr(media, "layer_nodes", None) or simulate._layer_nodes
     B = ell.shape[0]
     flat = ell.reshape(B, -1)
     if layers == 1:
@@ -227,7 +227,7 @@ def _layer_nodes(ell: torch.Tensor, sky: torch.Tensor, layers: int) -> list[list
         summary = [row[np.isfinite(row)] for row in both]
     nodes = []
     for values in summary:
-        n = np.asarray(rule(values, layers), dtype=np.float64).tolist()
+        n = media.layer_nodes(values, layers).tolist()
         nodes.append(n or [0.0])          # an all-sky sample: no glow
     K = max(len(n) for n in nodes)
     return [n + [n[-1]] * (K - len(n)) for n in nodes]
@@ -251,14 +251,18 @@ class _LayeredGlow:
         self.weights = w                                          # (B, K, H, W)
         qb = q.reshape(B, 1, 1).expand(B, K, C)
         active = T_nodes.detach() > 1e-9                          # no scattering at T = 0
+        # one host evaluation of the calibration for the kernels and their energies
         if C > 1 and not T_nodes.requires_grad and not qb.requires_grad and bool(
                 (T_nodes == T_nodes[..., :1]).all()):
             # grey media (and no gradient wanted through the kernels): one kernel per layer,
             # broadcast over the channels (its spectrum too)
-            self.kernels = glow_kernels(T_nodes[..., :1], qb[..., :1], pa * scale)
+            pAS = calibrated(T_nodes[..., :1], qb[..., :1])
+            self.kernels = glow_kernels(T_nodes[..., :1], qb[..., :1], pa * scale, pAS=pAS)
+            S = pAS[..., 2].expand(B, K, C)
         else:
-            self.kernels = glow_kernels(T_nodes, qb, pa * scale)    # (B, K, C, k, k)
-        S = calibrated(T_nodes, qb)[..., 2]
+            pAS = calibrated(T_nodes, qb)
+            self.kernels = glow_kernels(T_nodes, qb, pa * scale, pAS=pAS)   # (B, K, C, k, k)
+            S = pAS[..., 2]
         if glow_limit is not None:   # S_eff = min(S, glow_limit · e^{-T}) (Medium.glow_limit)
             lim = glow_limit.reshape(B, 1, 1)
             capped = torch.minimum(S, torch.nan_to_num(lim, posinf=0.0) * torch.exp(-T_nodes))
@@ -304,6 +308,7 @@ def _glow_limit(value: Any, images: torch.Tensor) -> torch.Tensor | None:
     return None if bool(torch.isinf(t).all()) else t
 
 
+@float32_for_half
 def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any = 0.875,
            ambient: Any = 0.8, beta_backscatter: Any = None, illumination: Any = 1.0,
            thickness: Any = None, lens: bool = False, glare: Any = 0.0,
@@ -353,7 +358,8 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     glow_scale : int or "auto"
         Coarse glow grid factor ("auto": the rule of :func:`veil.simulate.medium`).
     pixel_angle : float, optional
-        Radians per pixel of the full-size image.
+        Radians per pixel of the full-size image (default
+        :func:`veil.media.default_pixel_angle` of the width: a 60° field of view).
 
     Returns
     -------
@@ -388,7 +394,7 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     gl = _glow_limit(glow_limit, images)
     if isinstance(layers, bool) or not isinstance(layers, numbers.Integral) or layers < 1:
         raise VeilError(f"layers={layers!r} must be an integer >= 1")
-    pa = _pixel_angle(pixel_angle)
+    pa = _pixel_angle(pixel_angle, int(images.shape[-1]))
     scale = _grid.check_glow_scale(glow_scale, (H, W))
     qt = param(q, "q", images, low=0.0, high=1.0, low_open=True, high_open=True)
     if bool((qt.detach() != qt.detach()[:, :1]).any()):
@@ -422,7 +428,7 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     bt = param(beta, "beta", images, low=0.0)
     bb = bt if beta_backscatter is None else param(beta_backscatter, "beta_backscatter",
                                                     images, low=0.0)
-    ell = _ray_length(_depth_tensor(depth, images), camera)      # (B, 1, H|1, W|1)
+    ell = _ray_length(_depth_tensor(depth, images), camera, (H, W))   # (B, 1, H|1, W|1)
     ell = ell.expand(B, 1, H, W) if ell.shape[-1] == 1 and (H, W) != (1, 1) else ell
     sky = ~torch.isfinite(ell)
     ell_safe = torch.where(sky, torch.zeros_like(ell), ell)
@@ -490,15 +496,16 @@ def from_media(media: Any, like: torch.Tensor | None = None) -> dict[str, Any]:
     if len(angles) != 1:
         raise VeilError("media of one batch must share one pixel_angle")
     dev = None if like is None else like.device
-    dt = torch.float32 if like is None else like.dtype
-    from .. import simulate
-
+    # half-precision images are rendered in float32 (float32_for_half): so are the fields
+    dt = (torch.float32 if like is None or like.dtype in (torch.float16, torch.bfloat16)
+          else like.dtype)
     # per-channel fields broadcast to the images' channels by the NumPy rule (gray: the mean)
     C = int(like.shape[1]) if like is not None else max(np.size(m.beta) for m in items)
-    fields = [simulate._medium_channels(m, C) for m in items]
+    fields = [m.per_channel(C) for m in items]
 
     def stack(name: str) -> torch.Tensor:
-        return torch.as_tensor(np.stack([f[name] for f in fields]), dtype=dt, device=dev)
+        rows = [np.asarray(f[name], dtype=np.float64) for f in fields]
+        return torch.as_tensor(np.stack(rows), dtype=dt, device=dev)
 
     lens, const = next(iter(kinds))
     out: dict[str, Any] = {
@@ -524,6 +531,7 @@ def from_media(media: Any, like: torch.Tensor | None = None) -> dict[str, Any]:
     return out
 
 
+@float32_for_half
 def glow(images: torch.Tensor, T: Any, q: Any, *, threshold: Any = 0.95,
          glow_scale: int | str = "auto", pixel_angle: float | None = None) -> torch.Tensor:
     """Night glow around the light sources of a batch (SPEC §4 app. 1), differentiable.
@@ -545,7 +553,7 @@ def glow(images: torch.Tensor, T: Any, q: Any, *, threshold: Any = 0.95,
     glow_scale : int or "auto"
         Coarse-grid factor ("auto": the rule of :func:`veil.simulate.medium`).
     pixel_angle : float, optional
-        Radians per pixel (default :data:`veil.apsf.DEFAULT_PIXEL_ANGLE`).
+        Radians per pixel (default :func:`veil.media.default_pixel_angle` of the width).
 
     Returns
     -------
@@ -567,7 +575,7 @@ def glow(images: torch.Tensor, T: Any, q: Any, *, threshold: Any = 0.95,
     """
     images = check_images(images)
     B, C, H, W = images.shape
-    pa = _pixel_angle(pixel_angle)
+    pa = _pixel_angle(pixel_angle, int(images.shape[-1]))
     scale = _grid.check_glow_scale(glow_scale, (H, W))
     Tt = param(T, "T", images, low=0.0, low_open=True)[:, 0]
     qt = param(q, "q", images, low=0.0, high=1.0, low_open=True, high_open=True)[:, 0]
