@@ -316,6 +316,9 @@ add("simulate", "dct_eigenvalues", {"kernel": K3, "shape": (16, 16)},
 add("simulate", "weather_kernel", _SIM_KW,
     scalars={"T": T_BAD, "q": Q_BAD, "model": ["bogus"], "pixel_angle": POSITIVE,
              "energy": [NAN, 0.0, 1.5], "max_size": [0, -1, "9"], "form": ["bogus"]})
+add("simulate", "weather_eigenvalues", {"shape": (16, 16), **_SIM_KW},
+    scalars={"T": T_BAD, "q": Q_BAD, "pixel_angle": POSITIVE, "shape": [(16,), "x", (0, 4)],
+             "glow_scale": [0, -1, "bogus"], "precision": ["bogus"]})
 add("simulate", "weather", {"image": IMG, **_SIM_KW}, images={"image": IMG},
     scalars={"T": T_BAD, "q": Q_BAD, "model": ["bogus"], "pixel_angle": POSITIVE,
              "pixel_scale": POSITIVE, "energy": [NAN, 0.0, 1.5], "max_size": [0, -1],

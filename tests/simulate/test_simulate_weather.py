@@ -288,3 +288,18 @@ def test_large_kernel_warns():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         simulate.weather(img, 2.0, 0.9)  # the default never warns
+
+
+def test_weather_eigenvalues_are_the_operator_of_weather():
+    from scipy import fft as sfft
+
+    img = np.random.default_rng(13).random((256, 320))  # split (coarse factor 2)
+    lam = simulate.weather_eigenvalues(2.0, 0.875, img.shape, precision="double")
+    out = simulate.weather(img, 2.0, 0.875, precision="double")
+    spec = sfft.dctn(img, type=2, norm="ortho") * lam
+    np.testing.assert_allclose(sfft.idctn(spec, type=2, norm="ortho"), out, atol=1e-12)
+    small = simulate.weather_eigenvalues(2.0, 0.9, (40, 50), pixel_angle=0.02)
+    k = simulate.weather_kernel(2.0, 0.9, pixel_angle=0.02)
+    np.testing.assert_allclose(small, simulate.dct_eigenvalues(k, (40, 50)), atol=1e-6)
+    with pytest.raises(VeilError, match="shape"):
+        simulate.weather_eigenvalues(2.0, 0.9, (40,))

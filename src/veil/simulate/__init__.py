@@ -20,7 +20,7 @@ from .._convolution import CONVOLVE_METHODS, CONVOLVE_MODES, convolve, dct_eigen
 from . import layers
 from .baseline import single_scattering
 from .depth_media import medium
-from .weathering import glow, weather, weather_kernel
+from .weathering import glow, weather, weather_eigenvalues, weather_kernel
 
 __all__ = [
     "CONVOLVE_METHODS",
@@ -31,6 +31,7 @@ __all__ = [
     "medium",
     "single_scattering",
     "weather",
+    "weather_eigenvalues",
     "weather_kernel",
 ]
 

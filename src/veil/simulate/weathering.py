@@ -15,6 +15,7 @@ from .._convolution import (
     check_image,
     convolve_array,
     convolve_eigen,
+    dct_lambda,
     finish_output,
     split_kernel,
     split_lambda,
@@ -23,7 +24,7 @@ from .._convolution import (
 from .._errors import VeilError
 from .._memory import check_memory, image_bytes
 
-__all__ = ["glow", "warn_large_kernel", "weather", "weather_kernel"]
+__all__ = ["glow", "warn_large_kernel", "weather", "weather_eigenvalues", "weather_kernel"]
 
 
 @functools.lru_cache(maxsize=64)
@@ -176,6 +177,42 @@ def _weather_operator(T: float, q: float, shape: tuple[int, ...], dtype: type, *
     near, far = parts
     warn_large_kernel(far.shape[0] * scale, shape)
     return "eigen", split_lambda(near, far, scale, (shape[0], shape[1]), dtype)
+
+
+def weather_eigenvalues(T: float, q: float, shape: tuple[int, int], *,
+                        model: str = "calibrated", pixel_angle: float | None = None,
+                        pixel_scale: float | None = None, form: str = "radial",
+                        energy: float = 0.995, max_size: int | None = None,
+                        glow_scale: int | str = "auto", precision: str = "single"
+                        ) -> np.ndarray:
+    """DCT eigenvalues (reflect borders) of the kernel :func:`weather` applies on ``shape``.
+
+    The operator of ``weather(image, T, q, ...)`` for an image of ``shape`` (H, W), as used
+    by deconvolution: ``DCT(weather(f)) = λ · DCT(f)`` per channel. Wide kernels are split
+    (near part at full resolution, far tail on the coarse grid, see :func:`weather`'s
+    ``glow_scale``), so any image size and pixel angle has eigenvalues without an oversized
+    kernel. ``pixel_angle=None``: :func:`veil.media.default_pixel_angle` of ``shape[1]``.
+
+    Returns
+    -------
+    (H, W) ndarray, float32 (``precision="single"``) or float64, read-only (cached).
+
+    Examples
+    --------
+    >>> lam = weather_eigenvalues(2.0, 0.9, (48, 64))
+    >>> lam.shape, round(float(lam[0, 0]), 5)
+    ((48, 64), 1.0)
+    """
+    if not isinstance(shape, (tuple, list)) or len(shape) != 2:
+        raise VeilError(f"shape must be an (H, W) pair of integers, got {shape!r}")
+    hw = (_validate.check_int(shape[0], "shape[0]", minimum=1),
+          _validate.check_int(shape[1], "shape[1]", minimum=1))
+    _validate.check_choice(precision, "precision", ("single", "double"))
+    dtype = np.float64 if precision == "double" else np.float32
+    kind, value = _weather_operator(T, q, hw, dtype, model=model, pixel_angle=pixel_angle,
+                                    pixel_scale=pixel_scale, form=form, energy=energy,
+                                    max_size=max_size, method="auto", glow_scale=glow_scale)
+    return value if kind == "eigen" else dct_lambda(value, hw, dtype)
 
 
 def _apply_operator(arr: np.ndarray, op: tuple[str, np.ndarray], method: str, dtype: type,
