@@ -20,7 +20,7 @@ __all__ = ["apsf_profiles"]
 
 _COLORS = {"calibrated": "C0", "nn": "C1", "ggd": "C2"}
 _LABELS = {
-    "calibrated": "calibrated (single scattering + GGD)",
+    "calibrated": "calibrated (single scattering + two GGDs)",
     "nn": "Narasimhan–Nayar series",
     "ggd": "thesis rule (GGD, p = kT, σ = (1−q)/q rad)",
 }
