@@ -97,6 +97,13 @@ def main(argv: list[str] | None = None) -> int:
         out.append("(one run of each, not repeated: on this 2-core machine shared by several "
                    "developers the wall time depends mostly on the load; the CPU time of the "
                    "process is the fairer number)")
+    if ns.no_mc and DOC.exists():
+        # keep the oracle rows of the previous run (the kernels were re-measured only)
+        old = DOC.read_text(encoding="utf-8")
+        if START in old and "| oracle |" in old:
+            block = old[old.index(START):old.index(END)]
+            out += ["", "Oracle (from an earlier run of this script):", ""]
+            out += block[block.index("| oracle |"):].rstrip().splitlines()
     table = "\n".join(out)
     print(table)
     if DOC.exists():
