@@ -281,11 +281,20 @@ def main() -> int:
         f"{len(hold) - len(hmiss)} of {len(hold)} hold-out points. Where a value is close to "
         "the target, compare it with the noise floor: part of every L1 here is the oracle's "
         "own noise.")
-    add("- q ≥ 0.9, the old single GGD's known miss (L1 0.045–0.070 at q = 0.95 over "
-        "T = 1–8; 0.060 at the hold-out T = 1.8, q = 0.95 of issue 14): with the exact single "
-        "scattering carrying the cusp, see the q = 0.92–0.98 columns above.")
-    add("- The series and the thesis rule stay as independent references (their L1 above); "
-        "both are far from the oracle.")
+    hi_q = [r["l1_calibrated"] for r in grid if r["q"] >= 0.9]
+    worst = max(grid, key=lambda r: r["noise_floor"])
+    h18 = [r["l1_calibrated"] for r in hold if math.isclose(r["T"], 1.8)]
+    add("- q ≥ 0.9, where the previous single-GGD calibration missed (L1 0.045–0.070 at "
+        "q = 0.95 over T = 1–8, 0.060 at a hold-out T = 1.8, q = 0.95): now at most "
+        f"{max(hi_q):.3f} over the nodes with q ≥ 0.9"
+        + (f", {h18[0]:.3f} at the hold-out T = 1.8, q = 0.95" if h18 else "") + ".")
+    add("- Many nodes sit at the oracle's noise floor (the two tables above): there the L1 "
+        "measures the oracle's noise more than the model; the floor was driven to about "
+        "0.012 where the time allowed (largest: "
+        f"{worst['noise_floor']:.3f} at T = {worst['T']:g}, q = {worst['q']:g}).")
+    add("- The series and the thesis rule stay as independent references (their L1 above): "
+        "far from the oracle except in the diffuse regime (thick, weakly forward media), "
+        "where every broad, nearly flat profile is close.")
     add("- Beyond 40° nothing is validated; the kernel is cut at the 40° cone. Beyond the "
         "grid (T > 20, q > 0.98, q < 0.02) the shape is the nearest node's, not validated.")
     add("- Not cross-checked against an independent physically based renderer here.")

@@ -82,6 +82,15 @@ def main(argv: list[str] | None = None) -> int:
     for model, form, n, ms, cms in rows:
         out.append(f"| {model} | {form} | {n}×{n} | {ms:.1f} | {cms:.2f} | "
                    f"{'yes' if ms <= 50 else 'no'} |")
+    times = []
+    for _ in range(5):
+        apsf_calibrated._single_table.cache_clear()
+        t0 = time.perf_counter()
+        apsf_calibrated._single_table(T, Q)
+        times.append(time.perf_counter() - t0)
+    out += ["", f"The uncached calibrated kernel includes its single-scattering table "
+            f"({statistics.median(times) * 1e3:.0f} ms here), built once per (T, q) and cached "
+            f"(load average {os.getloadavg()[0]:.1f} during this run)."]
     if not ns.no_mc:
         out += ["", "| oracle | photons | wall s | CPU s (this process) | load average | "
                 "≤ 60 s |", "|---|---|---|---|---|---|"]
