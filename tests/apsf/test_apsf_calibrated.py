@@ -95,7 +95,7 @@ def test_thin_limit_is_single_scattering():
     T, q = 1e-3, 0.9
     cum = integrate.quad(lambda t: 2 * np.pi * np.sin(t) * apsf.single_scattering(t, T, q),
                          0, apsf.GLOW_CONE, points=[1e-4, 1e-3, 1e-2, 0.1], limit=500)[0]
-    assert apsf.scattered_fraction(T, q) == pytest.approx(cum, rel=0.05)
+    assert apsf.scattered_fraction(T, q) == pytest.approx(cum, rel=0.01)
     th = np.radians([0.1, 1.0, 5.0, 20.0])
     ratio = apsf.calibrated_apsf(th, T, q) / apsf.single_scattering(th, T, q)
     np.testing.assert_allclose(ratio / ratio.mean(), 1.0, atol=0.1)

@@ -51,6 +51,8 @@ __all__ = [
     "calibrated_shape",
     "calibration_table",
     "energy_weights",
+    "glow_parts",
+    "glow_profile",
     "glow_shape_point",
     "glow_weights",
     "scattered_fraction",
@@ -350,8 +352,17 @@ def glow_parts(T: float, q: float) -> tuple[GlowShape, Any]:
     """The calibrated glow's shape and its single scattering at :func:`glow_shape_point`.
 
     ``(shape, single)``: ``single(θ)`` is the exact single scattering scaled to unit energy
-    within the 40° cone (zero beyond). No argument checks.
+    within the 40° cone (zero beyond); the parts a renderer needs to build the kernel of
+    :func:`calibrated_apsf` from (as :func:`veil.apsf.kernel` does).
+
+    Examples
+    --------
+    >>> shape, single = glow_parts(2.0, 0.9)
+    >>> bool(0 < shape.f < 1), bool(single(0.01) > single(0.1) > 0), float(single(1.0))
+    (True, True, 0.0)
     """
+    T = check_T(T)
+    q = check_q(q)
     Ts, qs = glow_shape_point(T, q)
     e_ss = _single_table(Ts, qs)[2]
 
@@ -362,10 +373,21 @@ def glow_parts(T: float, q: float) -> tuple[GlowShape, Any]:
     return _shape(T, q), single
 
 
-@functools.lru_cache(maxsize=256)
 def glow_profile(T: float, q: float) -> Any:
-    """``profile(θ)`` of the calibrated glow's shape at :func:`glow_shape_point`, unit energy
-    within the 40° cone and zero beyond (no argument checks)."""
+    """``profile(θ)`` of the calibrated glow's shape at :func:`glow_shape_point`: unit energy
+    within the 40° cone, zero beyond (``calibrated_apsf / scattered_fraction``).
+
+    Examples
+    --------
+    >>> prof = glow_profile(2.0, 0.9)
+    >>> bool(prof(0.01) > prof(0.3) > 0)
+    True
+    """
+    return _glow_profile(check_T(T), check_q(q))
+
+
+@functools.lru_cache(maxsize=256)
+def _glow_profile(T: float, q: float) -> Any:
     g, single = glow_parts(T, q)
     A1, A2 = g.narrow.A, g.wide.A
     c1 = g.f * (1.0 - g.w) / _cone_integral(g.p, A1, GLOW_CONE)
@@ -422,7 +444,7 @@ def calibrated_apsf(theta: Any, T: float, q: float) -> np.ndarray:
     th = angles(theta)
     T = check_T(T)
     q = check_q(q)
-    return scattered_fraction(T, q) * glow_profile(float(T), float(q))(th)
+    return scattered_fraction(T, q) * _glow_profile(float(T), float(q))(th)
 
 
 def _cone_integral(p: float, A: float, cone: float) -> float:
