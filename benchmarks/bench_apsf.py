@@ -82,6 +82,15 @@ def main(argv: list[str] | None = None) -> int:
     for model, form, n, ms, cms in rows:
         out.append(f"| {model} | {form} | {n}×{n} | {ms:.1f} | {cms:.2f} | "
                    f"{'yes' if ms <= 50 else 'no'} |")
+    times = []
+    for _ in range(5):
+        apsf_calibrated._single_table.cache_clear()
+        t0 = time.perf_counter()
+        apsf_calibrated._single_table(T, Q)
+        times.append(time.perf_counter() - t0)
+    out += ["", f"The uncached calibrated kernel includes its single-scattering table "
+            f"({statistics.median(times) * 1e3:.0f} ms here), built once per (T, q) and cached "
+            f"(load average {os.getloadavg()[0]:.1f} during this run)."]
     if not ns.no_mc:
         out += ["", "| oracle | photons | wall s | CPU s (this process) | load average | "
                 "≤ 60 s |", "|---|---|---|---|---|---|"]
@@ -97,6 +106,13 @@ def main(argv: list[str] | None = None) -> int:
         out.append("(one run of each, not repeated: on this 2-core machine shared by several "
                    "developers the wall time depends mostly on the load; the CPU time of the "
                    "process is the fairer number)")
+    if ns.no_mc and DOC.exists():
+        # keep the oracle rows of the previous run (the kernels were re-measured only)
+        old = DOC.read_text(encoding="utf-8")
+        if START in old and "| oracle |" in old:
+            block = old[old.index(START):old.index(END)]
+            out += ["", "Oracle (from an earlier run of this script):", ""]
+            out += block[block.index("| oracle |"):].rstrip().splitlines()
     table = "\n".join(out)
     print(table)
     if DOC.exists():
