@@ -7,6 +7,7 @@ import pytest
 from skimage import data, metrics, restoration, transform
 
 from veil import VeilError, restore, simulate
+from veil._convolution import dct_lambda
 from veil.restore.deconvolution import _richardson_lucy
 
 PA = 0.02
@@ -74,7 +75,7 @@ def test_richardson_lucy_stops_at_noise_level(scene):
     k = _gauss_kernel()
     rng = np.random.default_rng(1)
     g = simulate.convolve(scene, k) + rng.normal(0, 0.02, scene.shape)
-    _, iters = _richardson_lucy(np.clip(g, 0, None), k, 200, 0.02,
+    _, iters = _richardson_lucy(np.clip(g, 0, None), ("kernel", k), 200, 0.02,
                                         np.dtype(np.float64), -1)
     assert 0 < iters < 200
 
@@ -103,3 +104,27 @@ def test_bad_inputs():
         restore.deconvolve(np.ones((16, 16)), np.ones((2, 2)))
     with pytest.raises(VeilError, match="iterations"):
         restore.deconvolve(np.ones((16, 16)), k, method="richardson_lucy", iterations=0)
+
+
+def test_unweather_any_pixel_angle_inverts_weather():
+    # Default settings on a wide frame: pixel angle 60°/4096 (a 7.6k-pixel glow kernel at
+    # full resolution); the split operator needs no kernel-size limit, and unweather inverts
+    # exactly what weather applied.
+    rng = np.random.default_rng(4)
+    f = transform.resize(data.camera() / 255.0, (48, 4096)) * 0.8 + 0.1 * rng.random((48, 4096))
+    g = simulate.weather(f, 2.0, 0.9, precision="double")
+    r = restore.unweather(g, 2.0, 0.9, precision="double", noise=1e-6)
+    assert np.abs(r - f).mean() < 0.05 * np.abs(g - f).mean()
+    r = restore.unweather(g, 2.0, 0.9, precision="double", method="tikhonov")
+    assert np.abs(r - f).mean() < 0.2 * np.abs(g - f).mean()
+
+
+def test_richardson_lucy_on_dct_eigenvalues_matches_the_kernel(scene):
+    # unweather's split operator reaches Richardson–Lucy as DCT eigenvalues
+    k = _gauss_kernel()
+    g = simulate.convolve(scene, k, precision="double")
+    lam = dct_lambda(k, scene.shape, np.dtype(np.float64))
+    a, n_a = _richardson_lucy(g, ("kernel", k), 20, 0.0, np.dtype(np.float64), 1)
+    b, n_b = _richardson_lucy(g, ("eigen", lam), 20, 0.0, np.dtype(np.float64), 1)
+    assert n_a == n_b == 20
+    np.testing.assert_allclose(a, b, atol=1e-10)

@@ -98,20 +98,26 @@ class Cells:
         Coefficients per cell.
     nu : (n,) ndarray
         Mean radial frequency ``hypot(k / 2H, l / 2W)`` of every cell, cycles per pixel.
+    cos4, cos8 : (n,) ndarray
+        Mean ``cos 4ψ``, ``cos 8ψ`` of the frequency angle ``ψ = atan2(k / 2H, l / 2W)``.
     """
 
     labels: np.ndarray
     band: np.ndarray
     count: np.ndarray
     nu: np.ndarray
+    cos4: np.ndarray
+    cos8: np.ndarray
 
 
 def coefficient_cells(shape: tuple[int, int]) -> Cells:
     """One cell per coefficient: the fit uses every coefficient's own eigenvalue."""
     labels, _, _ = _bands(shape)
     h, w = shape
-    nu = np.hypot(np.arange(h)[:, None] / (2 * h), np.arange(w)[None, :] / (2 * w)).ravel()
-    return Cells(np.arange(h * w), labels, np.ones(h * w), nu)
+    fy, fx = np.arange(h)[:, None] / (2 * h), np.arange(w)[None, :] / (2 * w)
+    psi = np.arctan2(fy, fx).ravel()
+    return Cells(np.arange(h * w), labels, np.ones(h * w), np.hypot(fy, fx).ravel(),
+                 np.cos(4 * psi), np.cos(8 * psi))
 
 
 _CELL_CACHE: OrderedDict[tuple[int, int], Cells] = OrderedDict()
@@ -149,7 +155,10 @@ def frequency_cells(shape: tuple[int, int]) -> Cells:
     band = np.zeros(count.size, dtype=np.intp)
     band[labels] = band_labels
     nu = np.bincount(labels, weights=rho / 2.0) / count
-    out = Cells(labels, band, count, nu)
+    psi = np.arctan2(np.arange(h)[:, None] / h, np.arange(w)[None, :] / w).ravel()
+    cos4 = np.bincount(labels, weights=np.cos(4 * psi)) / count
+    cos8 = np.bincount(labels, weights=np.cos(8 * psi)) / count
+    out = Cells(labels, band, count, nu, cos4, cos8)
     _CELL_CACHE[shape] = out
     while len(_CELL_CACHE) > 4:
         _CELL_CACHE.popitem(last=False)
@@ -174,7 +183,9 @@ class _BandModel:
     """
 
     def __init__(self, g1: np.ndarray, g2: np.ndarray, shape: tuple[int, int],
-                 v_floor: float, noise: tuple[float, float] | None, cells: Cells) -> None:
+                 v_floor: float, noise: tuple[float, float] | None, cells: Cells,
+                 model_error: float = 0.0) -> None:
+        self.model_error = model_error
         self.labels, counts, self.nb = _bands(shape)
         nc = g1.shape[0]
         self.counts = counts  # coefficients per band per channel (for eigenvalue means)
@@ -252,6 +263,17 @@ class _BandModel:
             c12 = v1 * v2 - mean(k1 * k2 * sk * (v1 / rk + rk * v2))
             c11 = np.maximum(c11, v1 * v1)
             c22 = np.maximum(c22, v2 * v2)
+            if self.model_error > 0:
+                # Eigenvalues known to ±ε only: the ratio ρ = λ1/λ2 errs by
+                # δρ = ρ ε sqrt(1/λ1² + 1/λ2²) in every coefficient of a band alike, a
+                # systematic error of d1 (−m12 δρ) and d2 (m12 δρ / ρ²) that does not average
+                # down over the band's n samples (per-sample variance n δd²).
+                rho = l1 / l2
+                drho2 = (self.model_error * rho) ** 2 * (1.0 / (l1 * l1) + 1.0 / (l2 * l2))
+                sys2 = self.n * self.m12 * self.m12 * drho2
+                c11 = c11 + sys2
+                c22 = c22 + sys2 / rho**4
+                c12 = c12 - sys2 / (rho * rho)
         det = np.maximum(c11 * c22 - c12 * c12, 1e-12 * c11 * c22)
         # W = n C^-1, as (a, b, c) of [[a, b], [b, c]]
         return self.n * c22 / det, -self.n * c12 / det, self.n * c11 / det
@@ -329,8 +351,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
                 cells: Cells, lo: np.ndarray, hi: np.ndarray, sig1: float, sig2: float, *,
                 v_floor: float = 0.0, noise: tuple[float, float] | None = None,
                 progress: Callable[[int], None] | None = None,
-                start_transfer: Callable[[float, float], np.ndarray] | None = None
-                ) -> FitResult:
+                start_transfer: Callable[[float, float], np.ndarray] | None = None,
+                model_error: float = 0.0) -> FitResult:
     """The weighted band fit of :func:`veil.estimate.from_pair` (``method="fourier"``).
 
     ``a``, ``b``: the pair (b's mean already equalized to a's); ``transfer(T, q)``: the
@@ -338,7 +360,9 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     of ``(T1, q1, T2, q2)``; ``sig1``, ``sig2``: starting noise σ; ``v_floor``: smallest
     noise variance (quantization); ``noise``: fixed noise variances, or None to fit them;
     ``progress(n)``: called with the number of kernels evaluated so far;
-    ``start_transfer``: ``transfer`` for the starting grid (default: ``transfer``).
+    ``start_transfer``: ``transfer`` for the starting grid (default: ``transfer``);
+    ``model_error``: absolute accuracy of the eigenvalues ``transfer`` gives (enters the
+    weights, so the standard errors cover it).
     """
     nc = 1 if a.ndim == 2 else a.shape[-1]
     g1 = dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
@@ -346,7 +370,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     shape = a.shape[:2]
     scale_v = float(max(np.var(a), np.var(b)))
     floor = max(v_floor, 1e-14 * scale_v)
-    bm = _BandModel(g1, g2, shape, floor, noise, cells)
+    bm = _BandModel(g1, g2, shape, floor, noise, cells, model_error)
     evaluated = [0]
 
     def eigen(t: float, q: float, start: bool = False) -> np.ndarray:
@@ -404,12 +428,13 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     sub = bm.subset
     gs1, gs2 = g1[:, sub], g2[:, sub]
     subl: list[np.ndarray] = [eigen(t, q, start=True)[bm.subset_cells] for t, q in grid]
+    lams = np.array(subl)  # (grid, subset)
     scored = []
     for i, li in enumerate(subl):
-        for j, lj in enumerate(subl):
-            if i != j:
-                rr = (lj * gs1 - li * gs2) ** 2 / (lj * lj * v[0] + li * li * v[1])
-                scored.append((float(rr.sum()), i, j))
+        # every j at once: (λj G1 − λi G2)² / (λj² v1 + λi² v2), summed over channels
+        num = ((lams[:, None, :] * gs1[None] - li[None, None, :] * gs2[None]) ** 2).sum(axis=1)
+        chi = (num / (lams * lams * v[0] + li * li * v[1])).sum(axis=1)
+        scored.extend((float(chi[j]), i, j) for j in range(len(subl)) if j != i)
     scored.sort()
 
     from scipy.optimize import least_squares

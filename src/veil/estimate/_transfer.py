@@ -27,8 +27,16 @@ from .. import apsf
 #: over the last quarter of the band): (ramp start, ramp end, panel width px, nodes per panel,
 #: highest frequency in cycles per pixel) for each part beyond the first.
 _LEVELS = ((32.0, 64.0, 2.5, 4, 0.2),)
-#: Intervals of the lazily evaluated scattered-fraction table along log T and along q.
-_TABLE_STEPS = 20
+#: Intervals per axis of the lazily evaluated tables of the scattered fraction and of the
+#: glow's shape (p, A) over the calibrated range (the calibration grid has 5): the tables
+#: follow the exact values within 2e-3 (S) and 1e-4 (p, A), relative.
+_SCATTERED_STEPS = 10
+#: Absolute accuracy assumed for the eigenvalues (measured: ~1e-4 at low frequencies, where
+#: the pair's information is, 4e-4 at most; tests/estimate checks it).
+_ACCURACY = 2e-4
+#: Highest frequency (cycles per pixel) of the square truncation's corner harmonics.
+_CORNER_BAND = 0.05
+_SHAPE_STEPS = 20
 
 
 def _panels(lo: float, hi: float, width: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -45,51 +53,58 @@ def _panels(lo: float, hi: float, width: float, nodes: int) -> tuple[np.ndarray,
     return (0.5 * (b + a) + 0.5 * (b - a) * x).ravel(), (0.5 * (b - a) * w).ravel()
 
 
-class ScatteredTable:
-    """``log S(T, q)`` (:func:`veil.apsf.energy_weights`' scattered fraction), evaluated
-    lazily on a fine grid (:data:`_TABLE_STEPS` intervals per axis) and interpolated by Catmull–Rom
-    splines in ``(log T, q)`` (C¹, so finite-difference Jacobians stay smooth).
+class NodeTable:
+    """A smooth function of ``(T, q)`` over the calibrated range, evaluated lazily at the
+    nodes of a regular grid in ``(log T, q)`` (``steps`` intervals per axis) and
+    interpolated between them by Catmull–Rom splines (C¹, so the fit's finite-difference
+    Jacobians stay smooth; exact for quadratics).
 
-    Each exact value costs a few milliseconds (spline and cone interpolation); a fit asks
-    for hundreds of nearby ones.
+    The calibrated APSF's scattered fraction and shape cost about a millisecond or more each
+    (bicubic splines, cone interpolation); a fit asks for hundreds of nearby values.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, fn: Callable[[float, float], np.ndarray], steps: int) -> None:
         (t_lo, t_hi), (q_lo, q_hi) = apsf.calibrated_range()
+        self.fn = fn
         self.x0, self.q0 = math.log(t_lo), q_lo
-        self.nx = self.nq = _TABLE_STEPS
-        self.dx = (math.log(t_hi) - self.x0) / self.nx
-        self.dq = (q_hi - q_lo) / self.nq
-        self.values: dict[tuple[int, int], float] = {}
+        self.n = steps
+        self.dx = (math.log(t_hi) - self.x0) / steps
+        self.dq = (q_hi - q_lo) / steps
+        self.values: dict[tuple[int, int], np.ndarray] = {}
 
-    def _node(self, i: int, j: int) -> float:
+    def _node(self, i: int, j: int) -> np.ndarray:
         # Outside the grid: linear extrapolation from the two nodes inside.
-        if i < 0:
-            return 2.0 * self._node(0, j) - self._node(1, j)
-        if i > self.nx:
-            return 2.0 * self._node(self.nx, j) - self._node(self.nx - 1, j)
-        if j < 0:
-            return 2.0 * self._node(i, 0) - self._node(i, 1)
-        if j > self.nq:
-            return 2.0 * self._node(i, self.nq) - self._node(i, self.nq - 1)
+        n = self.n
+        if i < 0 or i > n:
+            edge = 0 if i < 0 else n
+            return 2.0 * self._node(edge, j) - self._node(edge + (1 if i < 0 else -1), j)
+        if j < 0 or j > n:
+            edge = 0 if j < 0 else n
+            return 2.0 * self._node(i, edge) - self._node(i, edge + (1 if j < 0 else -1))
         hit = self.values.get((i, j))
         if hit is None:
             T = math.exp(self.x0 + i * self.dx)
-            q = self.q0 + j * self.dq
-            hit = self.values[(i, j)] = math.log(max(apsf.energy_weights(T, q)[1], 1e-300))
+            hit = self.values[(i, j)] = np.asarray(self.fn(T, self.q0 + j * self.dq),
+                                                   dtype=np.float64)
         return hit
 
-    def __call__(self, T: float, q: float) -> float:
+    def __call__(self, T: float, q: float) -> np.ndarray:
         u = (math.log(T) - self.x0) / self.dx
         v = (q - self.q0) / self.dq
-        i = min(max(math.floor(u), 0), self.nx - 1)
-        j = min(max(math.floor(v), 0), self.nq - 1)
-        wu, wv = _catmull_rom(u - i), _catmull_rom(v - j)
-        total = 0.0
-        for a in range(4):
-            row = sum(wv[b] * self._node(i - 1 + a, j - 1 + b) for b in range(4))
-            total += wu[a] * row
-        return math.exp(total)
+        i = min(max(math.floor(u), 0), self.n - 1)
+        j = min(max(math.floor(v), 0), self.n - 1)
+        nodes = np.array([[self._node(i - 1 + a, j - 1 + b) for b in range(4)]
+                          for a in range(4)])
+        return np.einsum("a,b,abk->k", _catmull_rom(u - i), _catmull_rom(v - j), nodes)
+
+
+def _log_scattered(T: float, q: float) -> np.ndarray:
+    return np.array([math.log(max(apsf.energy_weights(T, q)[1], 1e-300))])
+
+
+def _log_shape(T: float, q: float) -> np.ndarray:
+    prm = apsf.calibrated_params(T, q)
+    return np.array([math.log(prm.p), math.log(prm.A)])
 
 
 def _raised_cosine(x: np.ndarray) -> np.ndarray:
@@ -97,14 +112,18 @@ def _raised_cosine(x: np.ndarray) -> np.ndarray:
     return 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0.0, 1.0))
 
 
-def _catmull_rom(t: float) -> tuple[float, float, float, float]:
+def _catmull_rom(t: float) -> np.ndarray:
     t2, t3 = t * t, t * t * t
-    return (0.5 * (-t3 + 2 * t2 - t), 0.5 * (3 * t3 - 5 * t2 + 2),
-            0.5 * (-3 * t3 + 4 * t2 + t), 0.5 * (t3 - t2))
+    return np.array([0.5 * (-t3 + 2 * t2 - t), 0.5 * (3 * t3 - 5 * t2 + 2),
+                     0.5 * (-3 * t3 + 4 * t2 + t), 0.5 * (t3 - t2)])
 
 
 class RadialTransfer:
     """``λ(ν)`` of the calibrated image-formation kernel at fixed radial frequencies.
+
+    Against the rendered kernels' exact eigenvalues (1–4 mrad per pixel, the calibrated
+    range): about 1e-4 at low frequencies, at most 4e-4 (the pixel lattice); :attr:`accuracy`
+    is what the fit assumes.
 
     Parameters
     ----------
@@ -114,16 +133,20 @@ class RadialTransfer:
         Radians per pixel.
     energy : float
         Energy fraction the rendered kernel keeps (its truncation square).
-    scattered : callable, optional
-        ``(T, q) -> S``, the scattered fraction; default :class:`ScatteredTable`.
     """
 
     def __init__(self, nu: np.ndarray, pixel_angle: float, *, energy: float = 0.995,
-                 scattered: Callable[[float, float], float] | None = None) -> None:
+                 harmonics: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.nu = np.asarray(nu, dtype=np.float64)
+        #: Absolute accuracy of the eigenvalues (the fit's model-error term).
+        self.accuracy = _ACCURACY
+        # Mean cos(4ψ), cos(8ψ) of the frequency angle ψ at each frequency (the square
+        # truncation's angular harmonics); None: radial only.
+        self.harmonics = harmonics
         self.pixel_angle = float(pixel_angle)
         self.energy = float(energy)
-        self.scattered = ScatteredTable() if scattered is None else scattered
+        self.scattered = NodeTable(_log_scattered, _SCATTERED_STEPS)
+        self.shape = NodeTable(_log_shape, _SHAPE_STEPS)
         self.limit = apsf.GLOW_CONE / self.pixel_angle  # the cone's radius, pixels
         top = max(float(self.nu.max()) if self.nu.size else 0.0, 1e-3)
         positive = self.nu[self.nu > 0]
@@ -163,13 +186,38 @@ class RadialTransfer:
         self.bounds = np.cumsum([0] + [r.size for r in radii])
         self.parts = parts
         self.order = np.argsort(self.r, kind="stable")
+        self.sorted_r = self.r[self.order]
+        # The renderer's energy quadrature (veil.apsf.kernel: 1500 geometric intervals, 8
+        # Gauss–Legendre nodes each), so the truncation square is the same integer size —
+        # a one-pixel difference moves the low-frequency eigenvalues by ~4e-4.
+        edges = np.concatenate([[0.0], np.geomspace(self.limit * 1e-7, self.limit, 1500)])
+        x8, w8 = np.polynomial.legendre.leggauss(8)
+        a8, b8 = edges[:-1, None], edges[1:, None]
+        self.energy_edges = edges
+        self.energy_r = 0.5 * (b8 + a8) + 0.5 * (b8 - a8) * x8
+        self.energy_w = (0.5 * (b8[:, 0] - a8[:, 0]))[:, None] * w8[None, :] \
+            * 2.0 * np.pi * self.energy_r * np.sinc(self.energy_r * self.pixel_angle / np.pi)
+        # The square's corners (radii between its half-side and sqrt(2) times it): angular
+        # harmonics 4 and 8 of the square's indicator, transformed with J4 and J8 at the
+        # low frequencies where they matter (tapered to zero by _CORNER_BAND).
+        corner_top = min(_CORNER_BAND, top)
+        self.corner_grid = np.unique(np.concatenate([
+            np.geomspace(min(lo, corner_top) / 1.001, corner_top, 120),
+            np.linspace(0.0, corner_top, int(min(150, max(32, 3 * self.limit * corner_top))))]))
+        arg = 2.0 * np.pi * self.corner_grid[:, None] * self.sorted_r[None, :]
+        self.corner_bessel = (special.jv(4, arg).astype(np.float32),
+                              special.jv(8, arg).astype(np.float32))
+        self.corner_taper = 1.0 - _raised_cosine((self.nu - 0.75 * corner_top)
+                                                 / (0.25 * corner_top))
         self._check_profile()
 
-    def _profile(self, T: float, q: float) -> np.ndarray:
+    def _profile(self, T: float, q: float, exact: bool = False,
+                 r: np.ndarray | None = None) -> np.ndarray:
         # The calibrated glow in angle, exp(−(θ/A)^p) within the cone (calibrated_apsf's form).
-        prm = apsf.calibrated_params(T, q)
-        theta = self.r * self.pixel_angle
-        return np.where(theta <= apsf.GLOW_CONE, np.exp(-((theta / prm.A) ** prm.p)), 0.0)
+        log_p, log_a = _log_shape(T, q) if exact else self.shape(T, q)
+        theta = (self.r if r is None else r) * self.pixel_angle
+        return np.where(theta <= apsf.GLOW_CONE,
+                        np.exp(-((theta / math.exp(log_a)) ** math.exp(log_p))), 0.0)
 
     def _check_profile(self) -> None:
         # The shape must be calibrated_apsf's (up to its normalization); a changed model form
@@ -178,24 +226,42 @@ class RadialTransfer:
         T, q = math.sqrt(t_lo * t_hi), 0.5 * (q_lo + q_hi)
         theta = self.r * self.pixel_angle
         ref = np.asarray(apsf.calibrated_apsf(np.minimum(theta, math.pi), T, q))
-        mine = self._profile(T, q)
+        mine = self._profile(T, q, exact=True)
         if not np.allclose(mine * (ref[0] / mine[0]), ref, rtol=1e-6, atol=1e-12 * ref[0]):
             raise RuntimeError("veil.estimate: the calibrated APSF's profile is no longer "
                                "exp(-(θ/A)^p); update veil.estimate._transfer")
 
-    def glow(self, T: float, q: float) -> np.ndarray:
-        """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``)."""
-        dens = self._profile(T, q) * self.weight
+    def glow(self, T: float, q: float, exact: bool = False) -> np.ndarray:
+        """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``); ``exact``: the
+        calibrated shape itself rather than its table."""
+        dens = self._profile(T, q, exact) * self.weight
         # Truncation of the rendered kernel: the smallest square (half-side R + 1/2) holding
         # `energy` of the profile's energy within the cone.
-        cum = np.cumsum(dens[self.order])
-        rho = float(np.interp(self.energy * cum[-1], cum, self.r[self.order]))
+        sorted_dens = dens[self.order]
+        ring = (self._profile(T, q, exact, self.energy_r) * self.energy_w).sum(axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(ring)])
+        rho = float(np.interp(self.energy * cum[-1], cum, self.energy_edges))
         half = max(0, math.ceil(min(rho, self.limit) - 0.5 - 1e-9)) + 0.5
         out = self.r > half
+        corner = np.zeros_like(self.nu)
         if np.any(out):
+            # Beyond the half-side h the square covers the angles [α, π/2 − α] of each
+            # quadrant, α = arccos(h / r): harmonics c0 = 1 − 4α/π, c4 = −(2/π) sin 4α,
+            # c8 = −(1/π) sin 8α of its indicator.
             dens = dens.copy()
             dens[out] *= np.clip(1.0 - (4.0 / np.pi) * np.arccos(half / self.r[out]), 0.0, 1.0)
-        lam = np.zeros_like(self.nu)
+            if self.harmonics is not None:
+                start = int(np.searchsorted(self.sorted_r, half, side="right"))
+                alpha = np.arccos(half / self.sorted_r[start:])
+                d = sorted_dens[start:]
+                for (j_m, cos_m), c_m in zip(
+                        zip(self.corner_bessel, self.harmonics),
+                        (-(2.0 / np.pi) * np.sin(4 * alpha), -(1.0 / np.pi) * np.sin(8 * alpha))):
+                    part = j_m[:, start:] @ (d * c_m).astype(np.float32)
+                    corner += cos_m * np.interp(self.nu, self.corner_grid,
+                                                part.astype(np.float64))
+                corner *= self.corner_taper
+        lam = corner
         total = 0.0
         for k, (grid, bessel, taper) in enumerate(self.parts):
             part = bessel @ dens[self.bounds[k]:self.bounds[k + 1]].astype(np.float32)
@@ -205,13 +271,13 @@ class RadialTransfer:
 
     def __call__(self, T: float, q: float) -> np.ndarray:
         """``λ(ν)`` of the energy-conserving kernel ``w δ + (1 − w) g``."""
-        return self._mix(math.exp(-T), self.scattered(T, q), T, q)
-
-    def exact(self, T: float, q: float) -> np.ndarray:
-        """The same with the scattered fraction computed exactly (no table: for isolated
-        evaluations such as the starting grid of a fit)."""
-        return self._mix(*apsf.energy_weights(T, q), T, q)
-
-    def _mix(self, direct: float, scattered: float, T: float, q: float) -> np.ndarray:
+        direct, scattered = math.exp(-T), math.exp(float(self.scattered(T, q)[0]))
         w = direct / (direct + scattered)
         return w + (1.0 - w) * self.glow(T, q)
+
+    def exact(self, T: float, q: float) -> np.ndarray:
+        """The same from the calibrated APSF itself, without the tables (for isolated
+        evaluations such as the starting grid of a fit)."""
+        direct, scattered = apsf.energy_weights(T, q)
+        w = direct / (direct + scattered)
+        return w + (1.0 - w) * self.glow(T, q, exact=True)

@@ -147,7 +147,7 @@ def _fourier_model(model: Any, pixel_angle: float | None, pixel_scale: float | N
             _validate.check_int(max_size, "max_size", minimum=1)
         if GLOW_CONE / pa > _RENDER_BELOW:
             cells = frequency_cells(shape)
-            return RadialTransfer(cells.nu, pa), cells
+            return RadialTransfer(cells.nu, pa, harmonics=(cells.cos4, cells.cos8)), cells
     kfn = _kernel_fn(model, pixel_angle, pixel_scale, form, max_size)
     return kernel_transfer(kfn, shape), coefficient_cells(shape)
 
@@ -342,7 +342,8 @@ def from_pair(
                 transfer, RadialTransfer) else contextlib.nullcontext():
             fitted = fit_fourier(a, b, transfer, cells, lo, hi, sig1, sig2 * gain,
                                  v_floor=0.5 * vq, noise=fixed, progress=progress,
-                                 start_transfer=getattr(transfer, "exact", None))
+                                 start_transfer=getattr(transfer, "exact", None),
+                                 model_error=getattr(transfer, "accuracy", 0.0))
     else:
         fitted = _fit_mellin(a, b, kfn, lo, hi, sig1, sig2)
     return _pair_estimate(fitted, method)

@@ -17,6 +17,7 @@ from .._convolution import (
     check_image,
     check_kernel,
     convolve_array,
+    convolve_eigen,
     dct_forward,
     dct_inverse,
     dct_lambda,
@@ -26,7 +27,7 @@ from .._convolution import (
 )
 from .._errors import VeilError
 from .._noise import haar_mad, noise_floor
-from ..simulate import weather_kernel
+from ..simulate.weathering import _weather_operator
 
 #: Methods accepted by :func:`deconvolve`.
 DECONVOLVE_METHODS = ("wiener", "richardson_lucy", "tikhonov")
@@ -154,22 +155,33 @@ def _gcv_alpha(spec: np.ndarray, lam: np.ndarray, reg: np.ndarray) -> float:
     return best_alpha
 
 
-def _richardson_lucy(arr: np.ndarray, kernel: np.ndarray, iterations: int, sigma: float,
-                     dtype: np.dtype, workers: int) -> tuple[np.ndarray, int]:
-    # Richardson (1972), Lucy (1974): x <- x * (h^T * (g / (h * x))). The APSF kernel is
-    # symmetric, so h^T = h. Early stop (discrepancy principle): once the residual's RMS
-    # reaches the noise level, further iterations only fit noise.
+def _richardson_lucy(arr: np.ndarray, operator: tuple[str, np.ndarray], iterations: int,
+                     sigma: float, dtype: np.dtype, workers: int) -> tuple[np.ndarray, int]:
+    # Richardson (1972), Lucy (1974): x <- x * (h^T * (g / (h * x))). Early stop
+    # (discrepancy principle): once the residual's RMS reaches the noise level, further
+    # iterations only fit noise.
+    kind, value = operator
+    prec = "double" if dtype == np.float64 else "single"
+
+    def forward(x: np.ndarray) -> np.ndarray:
+        if kind == "eigen":
+            return convolve_eigen(x, value, workers)
+        return convolve_array(x, value, precision=prec, workers=workers)
+
+    def adjoint(x: np.ndarray) -> np.ndarray:
+        if kind == "eigen":  # symmetric: h^T = h
+            return convolve_eigen(x, value, workers)
+        return convolve_array(x, value[::-1, ::-1], precision=prec, workers=workers)
+
     g = np.maximum(arr.astype(dtype, copy=False), 0)
     eps = dtype.type(1e-6)
     x = np.full_like(g, g.mean()) if g.mean() > 0 else g.copy()
-    prec = "double" if dtype == np.float64 else "single"
     for it in range(1, iterations + 1):
-        est = convolve_array(x, kernel, precision=prec, workers=workers)
+        est = forward(x)
         resid = float(np.sqrt(np.mean((est - g) ** 2)))
         if resid <= sigma:
             return x, it - 1
-        x = x * convolve_array(g / np.maximum(est, eps), kernel[::-1, ::-1], precision=prec,
-                          workers=workers)
+        x = x * adjoint(g / np.maximum(est, eps))
     return x, iterations
 
 
@@ -256,18 +268,30 @@ def deconvolve(
     >>> bool(np.abs(r - f).mean() < np.abs(g - f).mean())
     True
     """
-    from scipy import fft as sfft
-
-    _validate.check_choice(method, "method", DECONVOLVE_METHODS)
     _validate.check_choice(precision, "precision", ("auto", "single", "double"))
-    iterations = _validate.check_int(iterations, "iterations", minimum=1)
-    workers = _validate.check_int(workers, "workers")
-    if balance is not None:
-        balance = _validate.check_scalar(balance, "balance", low=0.0)
     dtype = np.dtype(np.float64 if precision == "double" or (
         precision == "auto" and np.asarray(image).dtype == np.float64) else np.float32)
     arr = check_image(image, channel_axis, dtype=dtype.type)
     k = check_kernel(kernel)
+    return _deconvolve(image, arr, ("kernel", k), dtype, method=method, balance=balance,
+                       noise=noise, iterations=iterations, channel_axis=channel_axis,
+                       workers=workers)
+
+
+def _deconvolve(image: Any, arr: np.ndarray, operator: tuple[str, np.ndarray],
+                dtype: np.dtype, *, method: str, balance: float | None, noise: float | None,
+                iterations: int, channel_axis: int | None, workers: int) -> np.ndarray:
+    """:func:`deconvolve` of the checked image ``arr`` by ``("kernel", k)`` or by a
+    symmetric operator's DCT eigenvalues ``("eigen", λ)`` (:func:`unweather`'s split
+    kernel)."""
+    from scipy import fft as sfft
+
+    _validate.check_choice(method, "method", DECONVOLVE_METHODS)
+    iterations = _validate.check_int(iterations, "iterations", minimum=1)
+    workers = _validate.check_int(workers, "workers")
+    if balance is not None:
+        balance = _validate.check_scalar(balance, "balance", low=0.0)
+    kind, k = operator
     if noise is None:
         sig = np.atleast_1d(estimate_noise(arr, channel_axis=-1, average=False))
         sigma = np.maximum(sig, noise_floor(image))
@@ -275,11 +299,13 @@ def deconvolve(
         sigma = np.full(1 if arr.ndim == 2 else arr.shape[-1],
                         _validate.check_scalar(noise, "noise", low=0.0))
     if method == "richardson_lucy":
-        out, _ = _richardson_lucy(arr, k, iterations, float(np.mean(sigma)), dtype, workers)
+        out, _ = _richardson_lucy(arr, operator, iterations, float(np.mean(sigma)), dtype,
+                                  workers)
         return finish_output(out, image, channel_axis)
 
-    if is_symmetric(k):
-        lam = dct_lambda(k, arr.shape[:2], dtype)
+    if kind == "eigen" or is_symmetric(k):
+        lam = k.astype(dtype, copy=False) if kind == "eigen" else dct_lambda(k, arr.shape[:2],
+                                                                             dtype)
         spec = dct_forward(arr, workers)
         back = lambda s: dct_inverse(s, arr.ndim, workers)  # noqa: E731
         real = True
@@ -351,6 +377,7 @@ def unweather(
     form: str = "radial",
     energy: float = 0.995,
     max_size: int | None = None,
+    glow_scale: int | str = "auto",
     method: str = "wiener",
     balance: float | None = None,
     noise: float | None = None,
@@ -361,9 +388,13 @@ def unweather(
 ) -> np.ndarray:
     """Undo :func:`veil.simulate.weather`: deconvolve with the APSF of (T, q).
 
-    Builds the energy-conserving image-formation kernel
-    (:func:`veil.simulate.weather_kernel`, ``include_direct=True``) and calls
-    :func:`deconvolve`. Parameters as in those two functions.
+    Inverts the operator :func:`veil.simulate.weather` applies — the energy-conserving
+    image-formation kernel (:func:`veil.simulate.weather_kernel`, ``include_direct=True``),
+    its wide glow on a coarse grid where the full-resolution kernel would be too large
+    (``glow_scale``), so any image size and pixel angle works — and deconvolves as
+    :func:`deconvolve` does. ``pixel_angle=None`` (and no ``pixel_scale``):
+    :func:`veil.media.default_pixel_angle` of the image width, a 60° lens, as in
+    :func:`veil.simulate.weather`. Other parameters as in those functions.
 
     Returns
     -------
@@ -397,10 +428,16 @@ def unweather(
     >>> bool(np.abs(r - f).mean() < 0.2 * np.abs(g - f).mean())
     True
     """
-    k = weather_kernel(T, q, model=model, pixel_angle=pixel_angle, pixel_scale=pixel_scale,
-                       form=form, energy=energy, include_direct=True, max_size=max_size)
-    return deconvolve(image, k, method=method, balance=balance, noise=noise,
-                      iterations=iterations, precision=precision, channel_axis=channel_axis,
-                      workers=workers)
+    _validate.check_choice(precision, "precision", ("auto", "single", "double"))
+    dtype = np.dtype(np.float64 if precision == "double" or (
+        precision == "auto" and np.asarray(image).dtype == np.float64) else np.float32)
+    arr = check_image(image, channel_axis, dtype=dtype.type)
+    operator = _weather_operator(T, q, arr.shape, dtype.type, model=model,
+                                 pixel_angle=pixel_angle, pixel_scale=pixel_scale, form=form,
+                                 energy=energy, max_size=max_size, method="dct",
+                                 glow_scale=glow_scale)
+    return _deconvolve(image, arr, operator, dtype, method=method, balance=balance,
+                       noise=noise, iterations=iterations, channel_axis=channel_axis,
+                       workers=workers)
 
 
