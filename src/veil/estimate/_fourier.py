@@ -429,7 +429,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     gs1, gs2 = g1[:, sub], g2[:, sub]
     subl: list[np.ndarray] = [eigen(t, q, start=True)[bm.subset_cells] for t, q in grid]
     lams = np.array(subl)  # (grid, subset)
-    scored = []
+    scored: list[tuple[float, int, int]] = []
     for i, li in enumerate(subl):
         # every j at once: (λj G1 − λi G2)² / (λj² v1 + λi² v2), summed over channels
         num = ((lams[:, None, :] * gs1[None] - li[None, None, :] * gs2[None]) ** 2).sum(axis=1)
