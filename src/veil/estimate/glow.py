@@ -1,0 +1,258 @@
+"""Weather from one night image: (T, q) from the glow around point lights (SPEC §4)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import _validate
+from .._convolution import check_image
+from .._errors import VeilError
+from ..apsf import calibrated_range
+from ..media import default_pixel_angle
+from ..restore import estimate_noise
+from ..simulate import glow as render_glow
+
+#: Most lights found automatically (the brightest ones).
+MAX_LIGHTS = 8
+
+
+@dataclass(frozen=True)
+class GlowEstimate:
+    """Weather parameters from the glow around point lights (:func:`from_glow`).
+
+    Attributes
+    ----------
+    T, q : float
+        Optical thickness and forward-scattering parameter.
+    T_se, q_se : float
+        Standard errors from the Jacobian (``inf`` when undetermined).
+    lights : (n, 2) ndarray
+        (row, col) of the lights used.
+    intensities : (n,) ndarray
+        Their fitted intensities (total flux before scattering).
+    background : float
+        The fitted constant background around the lights.
+    residual : float
+        RMS of the residuals in noise units (about 1 when the model explains the glow).
+    determined : bool
+        Whether the fit determines both parameters.
+    reason : str
+        Why not (empty when determined).
+    """
+
+    T: float
+    q: float
+    T_se: float
+    q_se: float
+    lights: np.ndarray
+    intensities: np.ndarray
+    background: float
+    residual: float
+    determined: bool
+    reason: str
+
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (arrays as lists, for JSON)."""
+        out = dict(asdict(self))
+        out["lights"] = np.asarray(self.lights).tolist()
+        out["intensities"] = np.asarray(self.intensities).tolist()
+        return out
+
+
+def find_lights(gray: np.ndarray, threshold: float = 0.95,
+                max_lights: int = MAX_LIGHTS) -> np.ndarray:
+    """(row, col) of point lights: the brightest pixel of each connected region at or
+    above ``threshold`` × the image's peak, brightest first, at most ``max_lights``."""
+    from scipy import ndimage
+
+    peak = float(gray.max())
+    if peak <= 0:
+        return np.zeros((0, 2), dtype=np.intp)
+    labels, n = ndimage.label(gray >= threshold * peak)
+    if n == 0:
+        return np.zeros((0, 2), dtype=np.intp)
+    pos = ndimage.maximum_position(gray, labels, index=np.arange(1, n + 1))
+    vals = np.array([gray[p] for p in pos])
+    order = np.argsort(-vals, kind="stable")[:max_lights]
+    return np.array([pos[i] for i in order], dtype=np.intp).reshape(-1, 2)
+
+
+def from_glow(
+    image: Any,
+    lights: Any = None,
+    *,
+    model: str = "calibrated",
+    pixel_angle: float | None = None,
+    radius: int | None = None,
+    threshold: float = 0.95,
+    T_range: tuple[float, float] | None = None,
+    q_range: tuple[float, float] | None = None,
+    noise: float | None = None,
+    channel_axis: int | None = -1,
+) -> GlowEstimate:
+    """Estimate the weather (T, q) from the glow around point lights in one night image.
+
+    Narasimhan & Nayar's use of the APSF: a point light seen through a scattering medium
+    keeps the unscattered fraction ``e^{−T}`` in its own pixel and spreads the scattered
+    light as the glow ``S(T, q) h_{T,q}``; the ratio of the two fixes T and the glow's
+    shape fixes q. The image is modelled, within ``radius`` pixels of every light, as
+    ``b + Σ_i I_i (h_{T,q} * δ_i)`` (b off the lights' own pixels) — exactly the operator of :func:`veil.simulate.glow`
+    (borders, coarse glow grid and all) — with the background ``b`` and the intensities
+    ``I_i`` solved linearly for every trial (T, q) and (T, q) fitted by
+    :func:`scipy.optimize.least_squares` from the best point of a coarse grid.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array_like
+        The night image (colour: the channels' mean is used; the glow is the same in each).
+    lights : (n, 2) array_like, optional
+        (row, col) of the lights; ``None``: found automatically (:func:`find_lights`: the
+        brightest pixel of each region above ``threshold`` × the peak, at most
+        :data:`MAX_LIGHTS`).
+    model : str
+        Kernel model (as in :func:`veil.simulate.glow`).
+    pixel_angle : float, optional
+        Radians per pixel; ``None``: :func:`veil.media.default_pixel_angle` of the width.
+    radius : int, optional
+        Pixels around each light used in the fit; default a quarter of the smaller side
+        (at most 96).
+    threshold : float
+        Light detection threshold (fraction of the peak), in (0, 1].
+    T_range, q_range : (float, float), optional
+        Search ranges; default the calibrated range of :mod:`veil.apsf`.
+    noise : float, optional
+        Noise σ (float units); ``None``: :func:`veil.restore.estimate_noise`.
+    channel_axis : int or None
+
+    Returns
+    -------
+    GlowEstimate
+
+    Raises
+    ------
+    VeilError
+        Bad image or parameters, no light found, lights outside the image.
+
+    Notes
+    -----
+    Weak points: the background is taken as constant near the lights (a textured scene
+    under the glow biases q); saturated lights (8-bit images) lose the direct fraction,
+    which biases T high; the lights must be points (a lamp wider than a pixel reads as a
+    glow).
+
+    References
+    ----------
+    S. G. Narasimhan and S. K. Nayar, "Shedding light on the weather", CVPR 2003.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from veil import simulate
+    >>> night = np.full((96, 96), 0.02); night[40, 50] = 1.0
+    >>> foggy = simulate.glow(night, 2.5, 0.85, lights=[(40, 50)], precision="double")
+    >>> est = from_glow(foggy, lights=[(40, 50)], noise=1e-4)
+    >>> round(est.T, 2), round(est.q, 3)
+    (2.5, 0.85)
+    """
+    from scipy.optimize import least_squares
+
+    arr = check_image(image, channel_axis, dtype=np.float64)
+    gray = arr if arr.ndim == 2 else arr.mean(axis=-1)
+    h, w = gray.shape
+    threshold = _validate.check_scalar(threshold, "threshold", low=0.0, high=1.0, low_open=True)
+    (dt_lo, dt_hi), (dq_lo, dq_hi) = calibrated_range()
+    T_range = (dt_lo, dt_hi) if T_range is None else T_range
+    q_range = (dq_lo, dq_hi) if q_range is None else q_range
+    t_lo = _validate.check_scalar(T_range[0], "T_range[0]", low=0.0, low_open=True)
+    t_hi = _validate.check_scalar(T_range[1], "T_range[1]", low=t_lo, low_open=True)
+    q_lo = _validate.check_scalar(q_range[0], "q_range[0]", low=0.0, high=1.0, low_open=True)
+    q_hi = _validate.check_scalar(q_range[1], "q_range[1]", low=q_lo, high=1.0,
+                                  low_open=True, high_open=True)
+    pa = default_pixel_angle(w) if pixel_angle is None else _validate.check_scalar(
+        pixel_angle, "pixel_angle", low=0.0, low_open=True)
+    rad = min(96, max(4, min(h, w) // 4)) if radius is None else _validate.check_int(
+        radius, "radius", minimum=1)
+    if lights is None:
+        pts = find_lights(gray, threshold)
+        if pts.shape[0] == 0:
+            raise VeilError("no light found in the image (no pixel above threshold × peak); "
+                            "pass lights=[(row, col), ...]")
+    else:
+        pts = np.asarray(lights, dtype=float)
+        if pts.ndim == 1 and pts.size == 2:
+            pts = pts[None]
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] == 0:
+            raise VeilError(f"lights must be an (n, 2) array of (row, col), got shape "
+                            f"{pts.shape}")
+        _validate.check_finite(pts, "lights")
+        pts = np.rint(pts).astype(np.intp)
+        if np.any((pts[:, 0] < 0) | (pts[:, 0] >= h) | (pts[:, 1] < 0) | (pts[:, 1] >= w)):
+            raise VeilError(f"lights must lie inside the image (rows 0..{h - 1}, cols "
+                            f"0..{w - 1})")
+    if noise is None:
+        sigma = max(float(estimate_noise(gray, channel_axis=None)), 1e-6 * float(np.ptp(gray))
+                    + 1e-12)
+    else:
+        sigma = max(_validate.check_scalar(noise, "noise", low=0.0), 1e-12)
+    rows, cols = np.mgrid[0:h, 0:w]
+    near = np.zeros((h, w), bool)
+    for r, c in pts:
+        near |= (rows - r) ** 2 + (cols - c) ** 2 <= rad * rad
+    data = gray[near]
+    unit = np.zeros((h, w))
+
+    # The background term: constant, but not at the lights' own pixels (simulate.glow
+    # replaces them by the light; a light's pixel is light, not scene).
+    flat = np.ones((h, w))
+    flat[pts[:, 0], pts[:, 1]] = 0.0
+    background = flat[near]
+
+    def basis(T: float, q: float) -> np.ndarray:
+        cols_ = [background]
+        for r, c in pts:
+            unit[r, c] = 1.0
+            spread = render_glow(unit, T, q, lights=[(int(r), int(c))], model=model,
+                                 pixel_angle=pa, precision="double")
+            unit[r, c] = 0.0
+            cols_.append(spread[near])
+        return np.stack(cols_, axis=1)
+
+    def solve(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        A = basis(float(x[0]), float(x[1]))
+        coef = np.linalg.lstsq(A, data, rcond=None)[0]
+        return (A @ coef - data) / sigma, coef
+
+    lo, hi = np.array([t_lo, q_lo]), np.array([t_hi, q_hi])
+    grid = [(t, q) for t in np.geomspace(t_lo, t_hi, 5) for q in np.linspace(q_lo, q_hi, 4)]
+    costs = [float(np.sum(solve(np.array(g))[0] ** 2)) for g in grid]
+    x0 = np.clip(np.array(grid[int(np.argmin(costs))]), lo + 1e-6 * (hi - lo),
+                 hi - 1e-6 * (hi - lo))
+    res = least_squares(lambda x: solve(x)[0], x0, bounds=(lo, hi),
+                        x_scale=np.array([1.0, 0.05]), diff_step=1e-4, max_nfev=60)
+    resid, coef = solve(res.x)
+    m = resid.size
+    s = float(np.sqrt(np.sum(resid**2) / max(m - 2 - coef.size, 1)))
+    jac = np.asarray(res.jac)
+    ok, reason = True, ""
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * max(s, 1.0) ** 2
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    except np.linalg.LinAlgError:
+        se = np.full(2, np.inf)
+        ok, reason = False, "the glow does not determine (T, q) (singular Jacobian)"
+    edge = np.isclose(res.x, lo, rtol=0, atol=1e-3 * (hi - lo)) | np.isclose(
+        res.x, hi, rtol=0, atol=1e-3 * (hi - lo))
+    if ok and np.any(edge):
+        ok, reason = False, ("the optimum is at the edge of the search range (T_range, "
+                             "q_range)")
+    if ok and s > 3.0:
+        ok, reason = False, (f"poor fit (RMS residual {s:.3g} noise units): the lights may "
+                             "be saturated or not points, or the background not constant")
+    if ok and (se[0] > 0.25 * res.x[0] or se[1] > 0.05):
+        ok, reason = False, f"weakly determined: T ±{se[0]:.2g}, q ±{se[1]:.2g}"
+    return GlowEstimate(T=float(res.x[0]), q=float(res.x[1]), T_se=float(se[0]),
+                        q_se=float(se[1]), lights=pts.copy(), intensities=coef[1:].copy(),
+                        background=float(coef[0]), residual=s, determined=ok, reason=reason)

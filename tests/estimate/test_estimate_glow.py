@@ -1,0 +1,52 @@
+"""Tests of veil.estimate.from_glow: (T, q) from the glow around point lights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from veil import VeilError, estimate, simulate
+
+
+def _night(shape=(96, 128), lights=((30, 40), (60, 95)), level=0.03, flux=200.0):
+    # A dark uniform scene with point lamps (HDR float: a lamp is far brighter than the
+    # scene, its glow spreads over thousands of pixels).
+    img = np.full(shape, level)
+    for r, c in lights:
+        img[r, c] = flux
+    return img
+
+
+@pytest.mark.parametrize("truth", [(1.6, 0.78), (3.5, 0.9)])
+def test_recovers_simulated_glow_with_noise_and_found_lights(truth):
+    rng = np.random.default_rng(1)
+    img = _night()
+    g = simulate.glow(img, *truth, precision="double")
+    g = g + rng.normal(0, 2e-3, g.shape)
+    est = estimate.from_glow(g)
+    assert {tuple(p) for p in est.lights} == {(30, 40), (60, 95)}
+    assert est.determined, est.reason
+    assert abs(est.T / truth[0] - 1) <= 0.10
+    assert abs(est.q - truth[1]) <= 0.03
+    for val, se, t in ((est.T, est.T_se, truth[0]), (est.q, est.q_se, truth[1])):
+        assert 0 < se < np.inf and abs(val - t) < 4 * se + 1e-3
+
+
+def test_given_lights_colour_and_as_dict():
+    img = np.repeat(_night(lights=((40, 60),))[..., None], 3, axis=-1)
+    g = simulate.glow(img, 2.2, 0.85, lights=[(40, 60)], precision="double")
+    est = estimate.from_glow(g, lights=[(40, 60)], noise=1e-4)
+    assert abs(est.T - 2.2) < 0.05 and abs(est.q - 0.85) < 0.005
+    d = est.as_dict()
+    assert d["lights"] == [[40, 60]] and set(d) >= {"T", "q", "T_se", "q_se", "determined"}
+
+
+def test_errors():
+    with pytest.raises(VeilError, match="no light"):
+        estimate.from_glow(np.zeros((32, 32)))
+    with pytest.raises(VeilError, match="lights"):
+        estimate.from_glow(_night(), lights=[(500, 3)])
+    with pytest.raises(VeilError, match="lights"):
+        estimate.from_glow(_night(), lights=np.ones((2, 3)))
+    with pytest.raises(VeilError, match="threshold"):
+        estimate.from_glow(_night(), threshold=0.0)
