@@ -59,7 +59,10 @@ def quantize8(g: np.ndarray) -> np.ndarray:
 
 def stage_estimation(size: int, seed: int = 0, snrs: tuple[float, ...] = (40.0, 30.0),
                      methods: tuple[str, ...] = ("fourier", "mellin"), uint8: bool = False,
-                     n_images: int = 8) -> pd.DataFrame:
+                     n_images: int = 8, pixel_angle: float | None = None) -> pd.DataFrame:
+    """Pairs weathered and estimated with ``pixel_angle`` (None: the default settings,
+    60° over the width, in both simulate.weather and from_pair)."""
+    kw = {} if pixel_angle is None else {"pixel_angle": pixel_angle}
     rng = np.random.default_rng(seed)
     imgs = experiments.bundled_images(IMAGES[:n_images], size=size)
     pre = presets()
@@ -76,16 +79,16 @@ def stage_estimation(size: int, seed: int = 0, snrs: tuple[float, ...] = (40.0, 
                 T2 = float(rng.uniform(1.2, 6.0))
                 if abs(T1 - T2) < 0.5:
                     T2 = T1 + 0.5 if T1 < 5.5 else T1 - 0.5
-                g1, _ = add_noise(simulate.weather(f, T1, q1, pixel_angle=PA,
+                g1, _ = add_noise(simulate.weather(f, T1, q1, **kw,
                                                    precision="double"), snr, rng)
-                g2, _ = add_noise(simulate.weather(f, T2, q2, pixel_angle=PA,
+                g2, _ = add_noise(simulate.weather(f, T2, q2, **kw,
                                                    precision="double"), snr, rng)
                 if uint8:
                     g1, g2 = quantize8(g1), quantize8(g2)
                 for method in methods:
                     t0 = time.perf_counter()
                     try:
-                        e = estimate.from_pair(g1, g2, pixel_angle=PA, method=method)
+                        e = estimate.from_pair(g1, g2, method=method, **kw)
                         vals = (e.T1, e.q1, e.T2, e.q2, e.determined, e.reason)
                         ses = (e.T1_se, e.q1_se, e.T2_se, e.q2_se)
                     except Exception as exc:
@@ -274,9 +277,9 @@ def page(est: pd.DataFrame | None, rest: pd.DataFrame | None, inv: pd.DataFrame 
         + ", ".join(f"{n} (q = {q:g})" for n, q in pre.items())
         + (f"; {', '.join(skipped)} (q outside that range) cannot be rendered with the "
            "energy-conserving kernel and are not measured." if skipped else "."),
-        f"Pixel angle of all measurements: {PA:g} rad/px (a wide lens on images of "
-        f"~{meta.get('size', '')} px; the default 1 mrad/px would need kernels ten times wider "
-        "than these images).",
+        f"Pixel angle of the restoration and invariance measurements: {PA:g} rad/px (a wide "
+        f"lens on images of ~{meta.get('size', '')} px); the estimation stage uses the default "
+        "settings (60° over the width) unless --pixel-angle is given.",
         "",
         "## Two-image estimation (SPEC §4 app. 2)",
         "",
@@ -404,6 +407,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="estimation: the first N bundled images (fewer for large sizes)")
     ap.add_argument("--uint8", action="store_true",
                     help="estimation: quantize the noisy pair to 8 bits (what a file holds)")
+    ap.add_argument("--pixel-angle", type=float, default=None,
+                    help="estimation: radians per pixel (default: the default settings)")
     args = ap.parse_args(argv)
     methods = tuple(args.methods.split(","))
     OUT.mkdir(parents=True, exist_ok=True)
@@ -413,7 +418,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, fn in (("estimation", lambda: stage_estimation(args.size, snrs=snrs,
                                                              methods=methods,
                                                              uint8=args.uint8,
-                                                             n_images=args.images)),
+                                                             n_images=args.images,
+                                                             pixel_angle=args.pixel_angle)),
                      ("restoration", lambda: stage_restoration(args.size)),
                      ("invariance", lambda: stage_invariance(128, args.repeats))):
         path = OUT / f"weather_{name}.csv"
