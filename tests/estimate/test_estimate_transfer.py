@@ -12,6 +12,10 @@ from veil import apsf, estimate, simulate
 from veil.estimate import _transfer
 from veil.estimate._fourier import _eigenvalues, frequency_cells
 
+pytestmark = pytest.mark.skipif(
+    not _transfer.profile_is_ggd(),
+    reason="the calibrated glow is not one generalized Gaussian: from_pair renders kernels")
+
 
 @pytest.mark.parametrize("pixel_angle", [0.004, 0.0025])
 def test_radial_transfer_matches_rendered_kernels(pixel_angle):

@@ -20,6 +20,7 @@ import numpy as np
 from scipy import special
 
 from .. import apsf
+from .._errors import VeilError
 
 #: The profile is split smoothly (raised-cosine ramps between these radii, pixels) into a
 #: near part (the cusp), transformed at every frequency, and smoother parts transformed only
@@ -118,6 +119,23 @@ def _catmull_rom(t: float) -> np.ndarray:
                      0.5 * (-3 * t3 + 4 * t2 + t), 0.5 * (t3 - t2)])
 
 
+def profile_is_ggd(theta: np.ndarray | None = None) -> bool:
+    """Whether the calibrated glow's shape is one generalized Gaussian ``exp(−(θ/A)^p)``
+    with :func:`veil.apsf.calibrated_params` (the form :class:`RadialTransfer` tabulates),
+    checked against :func:`veil.apsf.calibrated_apsf` at the middle of the calibrated range."""
+    (t_lo, t_hi), (q_lo, q_hi) = apsf.calibrated_range()
+    T, q = math.sqrt(t_lo * t_hi), 0.5 * (q_lo + q_hi)
+    th = np.linspace(1e-4, apsf.GLOW_CONE, 64) if theta is None else np.asarray(theta)
+    try:
+        prm = apsf.calibrated_params(T, q)
+    except (VeilError, AttributeError):
+        return False
+    ref = np.asarray(apsf.calibrated_apsf(th, T, q), dtype=np.float64)
+    mine = np.where(th <= apsf.GLOW_CONE, np.exp(-((th / prm.A) ** prm.p)), 0.0)
+    return bool(ref[0] > 0 and np.allclose(mine * (ref[0] / mine[0]), ref, rtol=1e-6,
+                                           atol=1e-12 * ref[0]))
+
+
 class RadialTransfer:
     """``λ(ν)`` of the calibrated image-formation kernel at fixed radial frequencies.
 
@@ -209,7 +227,9 @@ class RadialTransfer:
                               special.jv(8, arg).astype(np.float32))
         self.corner_taper = 1.0 - _raised_cosine((self.nu - 0.75 * corner_top)
                                                  / (0.25 * corner_top))
-        self._check_profile()
+        if not profile_is_ggd(self.r * self.pixel_angle):
+            raise VeilError("the calibrated APSF's profile is no longer a single "
+                            "exp(-(θ/A)^p); RadialTransfer does not apply (render the kernels)")
 
     def _profile(self, T: float, q: float, exact: bool = False,
                  r: np.ndarray | None = None) -> np.ndarray:
@@ -218,18 +238,6 @@ class RadialTransfer:
         theta = (self.r if r is None else r) * self.pixel_angle
         return np.where(theta <= apsf.GLOW_CONE,
                         np.exp(-((theta / math.exp(log_a)) ** math.exp(log_p))), 0.0)
-
-    def _check_profile(self) -> None:
-        # The shape must be calibrated_apsf's (up to its normalization); a changed model form
-        # would otherwise go unnoticed here.
-        (t_lo, t_hi), (q_lo, q_hi) = apsf.calibrated_range()
-        T, q = math.sqrt(t_lo * t_hi), 0.5 * (q_lo + q_hi)
-        theta = self.r * self.pixel_angle
-        ref = np.asarray(apsf.calibrated_apsf(np.minimum(theta, math.pi), T, q))
-        mine = self._profile(T, q, exact=True)
-        if not np.allclose(mine * (ref[0] / mine[0]), ref, rtol=1e-6, atol=1e-12 * ref[0]):
-            raise RuntimeError("veil.estimate: the calibrated APSF's profile is no longer "
-                               "exp(-(θ/A)^p); update veil.estimate._transfer")
 
     def glow(self, T: float, q: float, exact: bool = False) -> np.ndarray:
         """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``); ``exact``: the

@@ -99,10 +99,10 @@ def from_glow(
     keeps the unscattered fraction ``e^{−T}`` in its own pixel and spreads the scattered
     light as the glow ``S(T, q) h_{T,q}``; the ratio of the two fixes T and the glow's
     shape fixes q. The image is modelled, within ``radius`` pixels of every light, as
-    ``b + Σ_i I_i (h_{T,q} * δ_i)`` (b off the lights' own pixels) — exactly the operator of :func:`veil.simulate.glow`
-    (borders, coarse glow grid and all) — with the background ``b`` and the intensities
-    ``I_i`` solved linearly for every trial (T, q) and (T, q) fitted by
-    :func:`scipy.optimize.least_squares` from the best point of a coarse grid.
+    ``b + Σ_i I_i (h_{T,q} * δ_i)`` (b off the lights' own pixels) — exactly the operator
+    of :func:`veil.simulate.glow` (borders, coarse glow grid and all) — with the background
+    ``b`` and the intensities ``I_i`` solved linearly for every trial (T, q) and (T, q)
+    fitted by :func:`scipy.optimize.least_squares` from the best point of a coarse grid.
 
     Parameters
     ----------

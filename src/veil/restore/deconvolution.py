@@ -27,7 +27,7 @@ from .._convolution import (
 )
 from .._errors import VeilError
 from .._noise import haar_mad, noise_floor
-from ..simulate.weathering import _weather_operator
+from ..simulate import weather_eigenvalues
 
 #: Methods accepted by :func:`deconvolve`.
 DECONVOLVE_METHODS = ("wiener", "richardson_lucy", "tikhonov")
@@ -432,11 +432,11 @@ def unweather(
     dtype = np.dtype(np.float64 if precision == "double" or (
         precision == "auto" and np.asarray(image).dtype == np.float64) else np.float32)
     arr = check_image(image, channel_axis, dtype=dtype.type)
-    operator = _weather_operator(T, q, arr.shape, dtype.type, model=model,
-                                 pixel_angle=pixel_angle, pixel_scale=pixel_scale, form=form,
-                                 energy=energy, max_size=max_size, method="dct",
-                                 glow_scale=glow_scale)
-    return _deconvolve(image, arr, operator, dtype, method=method, balance=balance,
+    lam = weather_eigenvalues(T, q, arr.shape[:2], model=model, pixel_angle=pixel_angle,
+                              pixel_scale=pixel_scale, form=form, energy=energy,
+                              max_size=max_size, glow_scale=glow_scale,
+                              precision="double" if dtype == np.float64 else "single")
+    return _deconvolve(image, arr, ("eigen", lam), dtype, method=method, balance=balance,
                        noise=noise, iterations=iterations, channel_axis=channel_axis,
                        workers=workers)
 
