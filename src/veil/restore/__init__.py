@@ -4,20 +4,25 @@
   or estimated APSF (:mod:`veil.restore.deconvolution`).
 - :func:`medium`, :class:`MediumRestoration` — depth-aware restoration through a
   participating medium (:mod:`veil.restore.medium_restoration`).
+- :func:`estimate_medium`, :class:`MediumEstimate` — blind estimation of the medium
+  (:mod:`veil.restore.blind`).
 - :func:`dark_channel` — the dark channel prior (:mod:`veil.restore.priors`).
 """
 
 from __future__ import annotations
 
 from .deconvolution import DECONVOLVE_METHODS, deconvolve, estimate_noise, unweather
+from .blind import MediumEstimate, estimate_medium
 from .medium_restoration import MediumRestoration, medium
 from .priors import dark_channel
 
 __all__ = [
     "DECONVOLVE_METHODS",
+    "MediumEstimate",
     "MediumRestoration",
     "dark_channel",
     "deconvolve",
+    "estimate_medium",
     "estimate_noise",
     "medium",
     "unweather",

@@ -29,6 +29,7 @@ from ..simulate import (
     _medium_channels,
     _ray_length,
 )
+from .blind import restore_blind
 from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
 
 
@@ -274,6 +275,17 @@ def medium(
         raise VeilError("restoring a lens blur: use veil.restore.unweather / deconvolve with "
                         "its kernel (restore.medium inverts media with airlight)")
 
+    if medium is None and (ambient is None or (isinstance(ambient, str)
+                                               and ambient == "estimate")):
+        # blind: strength set from the data (shrinks towards the input where unreliable)
+        del layers, iterations, t0, deconvolve, omega, radius, eps, scale
+        out, est, _ = restore_blind(np.asarray(f, dtype=np.float64), patch)
+        out = np.clip(out, 0.0, max(1.0, float(f.max())))
+        res = restore_output(out[..., 0] if gray else out, image, channel_axis)
+        return MediumRestoration(
+            image=res, ambient=np.asarray(est.medium.ambient, dtype=np.float64),
+            transmission=np.repeat(est.transmission[..., None], nch, axis=-1),
+            medium=est.medium, distance=est.depth, dark=est.dark, method="blind")
     z = None if depth is None else _check_depth(depth, (h, w))
     # 1. Ambient.
     dark = None
