@@ -69,9 +69,8 @@ class MediumEstimate:
 
 
 def _auto_patch(shape: tuple[int, int]) -> int:
-    # 15 px at the paper's ~600×400 images; smaller on small images (an odd size ≥ 3)
-    side = int(round(min(shape) / 30))
-    return int(np.clip(side | 1, 3, 15))
+    # the paper's 15 px; on images under 60 px a side, a quarter of the shorter side (odd)
+    return int(np.clip((min(shape) // 4) | 1, 1, 15))
 
 
 def _estimate(f: np.ndarray, patch: int, omega: float, fraction: float
@@ -130,7 +129,7 @@ def estimate_medium(
     camera : (fx, fy, cx, cy), optional
         Intrinsics for the distance along the ray.
     patch : int or "auto", default "auto"
-        Dark channel window (``"auto"``: about 1/30 of the shorter side, odd, 3 to 15).
+        Dark channel window (``"auto"``: 15, or a quarter of the shorter side if smaller).
     omega : float, default 0.95
         Fraction of the haze the prior attributes to the medium, in (0, 1].
     fraction : float, default 0.001
@@ -203,14 +202,27 @@ def estimate_medium(
                           ambient_std=amb_std, visibility=3.912 / beta, dark=dark)
 
 
-def restore_blind(f: np.ndarray, patch: int | str = "auto"
+def _grey_strength(amb: np.ndarray) -> float:
+    """Global strength from the greyness ``min(L) / max(L)`` of the horizon radiance.
+
+    The prior's single transmission holds for wavelength-independent extinction (fog,
+    haze: a grey or near-grey L); a strongly coloured L (water, where red is lost first)
+    means per-channel extinction the prior cannot see, so the inverse is held off: full
+    strength from greyness 0.9, none below 0.75.
+    """
+    grey = float(np.min(amb) / max(float(np.max(amb)), 1e-6))
+    return float(np.clip((grey - 0.75) / 0.15, 0.0, 1.0))
+
+
+def restore_blind(f: np.ndarray, patch: int | str = 15
                   ) -> tuple[np.ndarray, MediumEstimate, np.ndarray]:
     """Blind restoration that shrinks towards the input where the estimate is unreliable.
 
     ``J = (I − L (1 − t̃)) / t̃`` with ``t̃ = max(t, 0.1)``, blended per pixel with the
-    input, ``out = w J + (1 − w) I``, by ``w = t² / (t² + σ_t² + σ_n²/c²)`` (a Wiener-type
-    weight: the estimate's own uncertainty and the noise gain ``σ_n / t`` against the
-    local contrast ``c``). Returns the image, the estimate and the weight.
+    input, ``out = w J + (1 − w) I``, by ``w = s · t² / (t² + σ_t²)`` (a Wiener-type weight
+    on the estimate's own uncertainty, tapered to 0 below ``t = 0.1`` where the noise gain
+    ``1 / t`` dominates) and the global strength ``s`` of :func:`_grey_strength`. Returns
+    the image, the estimate and the weight.
     """
     est = estimate_medium(f, patch=patch)
     amb = np.asarray(est.medium.ambient, dtype=np.float64)
@@ -218,6 +230,7 @@ def restore_blind(f: np.ndarray, patch: int | str = "auto"
     tt = np.maximum(t, _T_FLOOR)[..., None]
     J = (f - amb * (1.0 - tt)) / tt
     weight = t ** 2 / (t ** 2 + est.transmission_std ** 2)
+    weight = weight * _grey_strength(amb)
     weight = np.where(t < _T_FLOOR, weight * t / _T_FLOOR, weight)[..., None]
     out = weight * J + (1.0 - weight) * f
     return out, est, weight[..., 0]

@@ -1,0 +1,165 @@
+"""Restoration measured on data veil did not make → docs/restoration.md.
+
+Run:  PYTHONPATH=src .venv/bin/python benchmarks/restoration_report.py [--scale 4] [--no-write]
+
+Cases (each at three densities unless a render):
+- classical single-scattering fog (Koschmieder, ``I = J t + L (1 − t)``, ``t = exp(−β z)``,
+  β = 3.912 / V, L a sky colour) on the Middlebury motorcycle with its real depth;
+- the Akkaynak–Treibitz underwater model (``I = J e^{−β^D z} + B∞ (1 − e^{−β^B z})``, distinct
+  β^D, β^B per channel, SPEC §5.1) on the motorcycle;
+- veil's own model (:func:`veil.simulate.medium`) on the motorcycle;
+- the Mitsuba 3 references in benchmarks/references/*.npz (clear + hazy + distance).
+
+Rows: the degraded input, the dark channel prior (``restore.dark_channel``), veil blind
+(``restore.medium(img)``) and veil informed (``restore.medium(img, medium, depth)`` with the
+medium as a user would describe it: the preset for the visibility / water, the true ambient).
+Metrics: PSNR, PSNR after the best per-channel gain, SSIM, CIEDE2000, and the error of the
+blind transmission / depth where the truth is known.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from skimage.color import deltaE_ciede2000, rgb2lab
+from skimage.metrics import structural_similarity
+
+from veil import data, media, restore, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "restoration.md"
+START, END = "<!-- report:start -->", "<!-- report:end -->"
+SKY = (0.85, 0.88, 0.92)
+VISIBILITIES = (30.0, 15.0, 7.5)            # m, the motorcycle is 2–5 m deep
+WATER_BD = np.array([0.33, 0.20, 0.29])     # R, G, B m⁻¹ (Jerlov 3C K_d)
+WATER_BB = np.array([0.25, 0.18, 0.22])     # backscatter coefficients, distinct from β^D
+WATER_B = np.array([0.10, 0.35, 0.40])      # veiling light B∞
+WATER_SCALES = (1.0, 2.0, 4.0)
+
+
+def psnr(x: np.ndarray, ref: np.ndarray) -> float:
+    mse = float(np.mean((x - ref) ** 2))
+    return 10 * np.log10(1.0 / max(mse, 1e-12))
+
+
+def gain_psnr(x: np.ndarray, ref: np.ndarray) -> float:
+    num = (x * ref).reshape(-1, 3).sum(0)
+    den = np.maximum((x * x).reshape(-1, 3).sum(0), 1e-12)
+    return psnr(np.clip(x * (num / den), 0, None), ref)
+
+
+def metrics(x: np.ndarray, ref: np.ndarray) -> dict[str, float]:
+    x = np.clip(np.asarray(x, float), 0, 1)
+    return {"psnr": psnr(x, ref), "gain": gain_psnr(x, ref),
+            "ssim": float(structural_similarity(x, ref, channel_axis=-1, data_range=1.0)),
+            "de": float(np.mean(deltaE_ciede2000(rgb2lab(x), rgb2lab(ref))))}
+
+
+def motorcycle_cases(scale: int):
+    img, z = data.motorcycle(as_float=True, fill_invalid=True)
+    img, z = img[::scale, ::scale].copy(), z[::scale, ::scale].copy()
+    pa = 0.002 * scale  # ~40° over 741 px
+    L = np.array(SKY)
+    for name, V in zip(("thin", "medium", "dense"), VISIBILITIES):
+        beta = 3.912 / V
+        t = np.exp(-beta * z)[..., None]
+        informed = media.atmosphere("fog", visibility=V, ambient=SKY, pixel_angle=pa)
+        yield (f"classical fog, V = {V:g} m ({name})", img, img * t + L * (1 - t), z, t[..., 0],
+               informed)
+    for name, k in zip(("thin", "medium", "dense"), WATER_SCALES):
+        td = np.exp(-k * WATER_BD * z[..., None])
+        tb = np.exp(-k * WATER_BB * z[..., None])
+        informed = media.Medium(beta=tuple(k * WATER_BD), beta_backscatter=tuple(k * WATER_BB),
+                                q=0.9, ambient=tuple(WATER_B), pixel_angle=pa, kind="water")
+        yield (f"underwater A–T, ×{k:g} ({name})", img, img * td + WATER_B * (1 - tb), z,
+               td.mean(-1), informed)
+    for name, V in zip(("thin", "medium", "dense"), VISIBILITIES):
+        fog = media.atmosphere("fog", visibility=V, pixel_angle=pa)
+        yield (f"veil model, fog V = {V:g} m ({name})", img, simulate.medium(img, fog, z), z,
+               np.exp(-fog.beta[1] * z), fog)
+
+
+def mitsuba_cases():
+    for path in sorted((ROOT / "benchmarks" / "references").glob("*.npz")):
+        d = np.load(path, allow_pickle=False)
+        scene = json.loads(str(d["scene"]))
+        clear = np.asarray(d["clear"], float)
+        hazy = np.asarray(d["hazy"], float)
+        peak = max(float(clear.max()), float(hazy.max()), 1e-6)
+        clear, hazy = np.clip(clear / peak, 0, 1), np.clip(hazy / peak, 0, 1)
+        dist = np.asarray(d["distance"], float)
+        sig = float(np.mean(scene["sigma_t"]))
+        horizon = tuple(float(v) for v in np.asarray(d["horizon"], float).reshape(-1, 3).mean(0)
+                        / peak)
+        informed = media.atmosphere("fog", visibility=3.912 / sig, ambient=horizon,
+                                    pixel_angle=scene["pixel_angle"])
+        yield (f"Mitsuba {scene['name']} (σ_t = {sig:g} m⁻¹)", clear, hazy, dist,
+               np.exp(-sig * dist), informed)
+
+
+def run(scale: int) -> tuple[list[dict], float]:
+    rows = []
+    t_start = time.perf_counter()
+    for label, clear, hazy, z, t_true, informed in [*motorcycle_cases(scale), *mitsuba_cases()]:
+        est = restore.estimate_medium(hazy, z)
+        t_err = float(np.mean(np.abs(est.transmission - t_true)))
+        ok = t_true > 0.05
+        d_err = float(np.median(np.abs(est.depth[ok] - z[ok]) / z[ok])) if ok.any() else np.nan
+        outs = {"degraded input": hazy,
+                "dark channel prior": restore.dark_channel(hazy),
+                "veil blind": restore.medium(hazy).image,
+                "veil informed": restore.medium(hazy, informed, z).image}
+        low = float(np.mean(t_true < 0.05))
+        rows.append({"case": label, "t_err": t_err, "depth_err": d_err, "low_t": low,
+                     "results": {k: metrics(v, clear) for k, v in outs.items()}})
+    return rows, time.perf_counter() - t_start
+
+
+def table(rows: list[dict]) -> str:
+    lines = ["| case | method | PSNR | gain PSNR | SSIM | ΔE00 |",
+             "|---|---|---:|---:|---:|---:|"]
+    for r in rows:
+        for k, m in r["results"].items():
+            lines.append(f"| {r['case']} | {k} | {m['psnr']:.2f} | {m['gain']:.2f} | "
+                         f"{m['ssim']:.3f} | {m['de']:.2f} |")
+    lines += ["", "| case | blind t MAE | blind depth-from-haze median rel. error | "
+              "fraction t < 0.05 | blind − max(input, DCP) PSNR / gain / SSIM | "
+              "informed − DCP PSNR |", "|---|---:|---:|---:|---|---:|"]
+    for r in rows:
+        res = r["results"]
+        ref = {k: max(res["degraded input"][k], res["dark channel prior"][k])
+               for k in ("psnr", "gain", "ssim")}
+        b = res["veil blind"]
+        lines.append(
+            f"| {r['case']} | {r['t_err']:.3f} | {r['depth_err']:.2f} | {r['low_t']:.2f} | "
+            f"{b['psnr'] - ref['psnr']:+.2f} / {b['gain'] - ref['gain']:+.2f} / "
+            f"{b['ssim'] - ref['ssim']:+.3f} | "
+            f"{res['veil informed']['psnr'] - res['dark channel prior']['psnr']:+.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scale", type=int, default=4, help="motorcycle subsampling (default 4)")
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    args = ap.parse_args(argv)
+    rows, seconds = run(args.scale)
+    md = (f"Settings: motorcycle subsampled by {args.scale} "
+          f"({(500 + args.scale - 1) // args.scale}×{(741 + args.scale - 1) // args.scale} px); "
+          f"default parameters everywhere; run time {seconds:.0f} s.\n\n" + table(rows))
+    print(md)
+    if not args.no_write and DOC.exists():
+        text = DOC.read_text()
+        if START in text and END in text:
+            head, rest = text.split(START, 1)
+            DOC.write_text(head + START + "\n" + md + "\n" + END + rest.split(END, 1)[1])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
