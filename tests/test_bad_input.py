@@ -492,6 +492,12 @@ add("batch", "register_job", {"name": "sweep_job", "func": lambda a: a},
     extra={"name=builtin": {"name": "simulate"}})
 
 # ----------------------------------------------------------------- flags given a non-bool
+add("restore", "estimate_medium", {"image": RGB, "depth": DEPTH},
+    images={"image": RGB, "depth": DEPTH},
+    scalars={"patch": [0, -1, 2.5, "bogus"], "omega": [NAN, 0.0, 1.5, "x"],
+             "fraction": [NAN, 0.0, 1.5, "x"], "channel_axis": [5]},
+    extra={"depth=negative": {"depth": -DEPTH}, "depth=wrong_shape": {"depth": np.ones((4, 4))}},
+    skip=(*_SKY, "depth=none"))          # None: relative depth from the image
 _FLAG = ["yes", 2]
 add("degrade", "anisotropic_scale", {"image": IMG, "r": 1.2, "t": 0.8},
     scalars={"preserve_mass": _FLAG})
@@ -615,7 +621,7 @@ def test_sweep_covers_every_public_function() -> None:
               "data.Camera", "experiments.DegradationType", "experiments.ThesisTable",
               "degrade.Degradation", "apsf.GGDParams", "apsf.MonteCarloResult",
               "apsf.Weather", "apsf.calibration_table", "apsf.calibrated_range",
-              "restore.MediumRestoration",
+              "restore.MediumRestoration", "restore.MediumEstimate",
               "estimate.PairEstimate"}
     missing = []
     for mod in (moments, invariants, degrade, matching, experiments, apsf, simulate, restore,

@@ -187,6 +187,7 @@ def estimate_medium(
     q = WEATHER_DEFAULTS["fog"].q
     if z is None:
         med = Medium(beta=(1.0,) * nch, q=q, ambient=tuple(float(a) for a in amb),
+                     illumination=(1.0,) * nch,
                      name="estimated")
         return MediumEstimate(medium=med, transmission=t, transmission_std=t_std,
                               depth=rel_depth, depth_std=rel_std, ambient_std=amb_std,
@@ -196,6 +197,7 @@ def estimate_medium(
     beta = float(np.median(rel_depth[ok] / ell[ok])) if ok.any() else 0.0
     beta = max(beta, 1e-9)
     med = Medium(beta=(beta,) * nch, q=q, ambient=tuple(float(a) for a in amb),
+                 illumination=(1.0,) * nch,
                  name="estimated")
     return MediumEstimate(medium=med, transmission=t, transmission_std=t_std,
                           depth=rel_depth / beta, depth_std=rel_std / beta,
