@@ -143,11 +143,46 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def bench(runs: int = 3) -> str:
+    """Wall time of restore.medium on 1920×1080 RGB, blind and informed (median of ``runs``
+    warm runs after one cold run)."""
+    import statistics
+
+    from scipy import ndimage
+
+    moto, depth = data.motorcycle(as_float=True, fill_invalid=True)
+    zoom = (1080 / moto.shape[0], 1920 / moto.shape[1])
+    img = np.clip(ndimage.zoom(moto, (*zoom, 1), order=1), 0, 1)
+    z = ndimage.zoom(depth, zoom, order=0)
+    fog = media.atmosphere("fog", visibility=15.0, pixel_angle=0.002 * 741 / 1920)
+    hazy = simulate.medium(img, fog, z)
+    lines = ["| call (1920×1080 RGB float64) | cold s | median warm s |", "|---|---:|---:|"]
+    calls = {"restore.medium(img) (blind)": lambda: restore.medium(hazy),
+             "restore.medium(img, fog, depth) (informed)": lambda: restore.medium(hazy, fog, z),
+             "restore.estimate_medium(img)": lambda: restore.estimate_medium(hazy),
+             "restore.dark_channel(img)": lambda: restore.dark_channel(hazy)}
+    for name, fn in calls.items():
+        t0 = time.perf_counter()
+        fn()
+        cold = time.perf_counter() - t0
+        warm = []
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            fn()
+            warm.append(time.perf_counter() - t0)
+        lines.append(f"| {name} | {cold:.2f} | {statistics.median(warm):.2f} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scale", type=int, default=4, help="motorcycle subsampling (default 4)")
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument("--bench", action="store_true", help="only time restore.medium at 1080p")
     args = ap.parse_args(argv)
+    if args.bench:
+        print(bench())
+        return 0
     rows, seconds = run(args.scale)
     md = (f"Settings: motorcycle subsampled by {args.scale} "
           f"({(500 + args.scale - 1) // args.scale}×{(741 + args.scale - 1) // args.scale} px); "

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import _dark, _validate
+from .. import _validate
 from .._convolution import check_image
 from .._guided import auto_subsample, guided_filter
 from ..media import WEATHER_DEFAULTS, Medium
@@ -55,7 +55,7 @@ class MediumEstimate:
     visibility : float or None
         Koschmieder visibility ``3.912 / β`` (m) when a depth was given.
     dark : (H, W) ndarray
-        The dark channel of the input.
+        The dark channel of ``I / L`` (the prior's haze, ``t = 1 − ω · dark``).
     """
 
     medium: Medium
@@ -73,20 +73,33 @@ def _auto_patch(shape: tuple[int, int]) -> int:
     return int(np.clip((min(shape) // 4) | 1, 1, 15))
 
 
+def _channel_min(f: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
+    # a reduction over slices: much faster than a strided min over the last axis
+    chans = [f[..., c] if scale is None else f[..., c] / scale[c] for c in range(f.shape[-1])]
+    return np.minimum.reduce(chans)
+
+
 def _estimate(f: np.ndarray, patch: int, omega: float, fraction: float
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Ambient, its std, transmission, its std and the dark channel of an (H, W, C) image."""
+    """Ambient, its std, transmission, its std and the dark channel of I / L."""
+    from scipy import ndimage
+
     h, w, _ = f.shape
-    dark = _dark.dark_channel(f, patch)
-    n = max(8, round(fraction * dark.size))
-    n = min(n, dark.size)
-    idx = np.argpartition(dark.reshape(-1), dark.size - n)[-n:]
-    opaque = f.reshape(-1, f.shape[-1])[idx]
+    # L is a robust statistic: on large images, search every other pixel (a quarter the work)
+    step = 2 if h * w > 2 ** 18 else 1
+    sub = f[::step, ::step]
+    dark_sub = ndimage.minimum_filter(_channel_min(sub), size=max(1, patch // step | 1),
+                                      mode="nearest")
+    n = min(max(8, round(fraction * dark_sub.size)), dark_sub.size)
+    idx = np.argpartition(dark_sub.reshape(-1), dark_sub.size - n)[-n:]
+    opaque = sub.reshape(-1, f.shape[-1])[idx].astype(np.float64)
     # the brighter half of the most opaque pixels: robust against a single hot pixel
     bright = opaque[np.argsort(opaque.sum(axis=-1))[n // 2:]]
     amb = np.maximum(bright.mean(axis=0), 1e-3)
     amb_std = bright.std(axis=0)
-    raw = 1.0 - omega * _dark.dark_channel(f / amb, patch)
+    dark = ndimage.minimum_filter(_channel_min(f, amb.astype(f.dtype)), size=patch,
+                                  mode="nearest")
+    raw = 1.0 - omega * dark
     radius = max(4, 4 * patch)
     guide = f if f.shape[-1] == 3 else f.mean(axis=-1)
     t = guided_filter(guide, raw, radius, 1e-3, subsample=auto_subsample((h, w), radius))
@@ -172,8 +185,9 @@ def estimate_medium(
     """
     arr = check_image(image, channel_axis)
     f = arr[..., None] if arr.ndim == 2 else arr
-    f = np.asarray(f, dtype=np.float64)
     h, w, nch = f.shape
+    # float32 arithmetic above 2^20 pixels (as simulate.medium's precision="auto")
+    f = np.asarray(f, dtype=np.float64 if h * w <= 2 ** 20 else np.float32)
     if isinstance(patch, str):
         _validate.check_choice(patch, "patch", ["auto"])
         patch = _auto_patch((h, w))
@@ -226,13 +240,15 @@ def restore_blind(f: np.ndarray, patch: int | str = 15
     ``1 / t`` dominates) and the global strength ``s`` of :func:`_grey_strength`. Returns
     the image, the estimate and the weight.
     """
+    h, w = f.shape[:2]
+    f = np.asarray(f, dtype=np.float64 if h * w <= 2 ** 20 else np.float32)
     est = estimate_medium(f, patch=patch)
-    amb = np.asarray(est.medium.ambient, dtype=np.float64)
-    t = est.transmission
-    tt = np.maximum(t, _T_FLOOR)[..., None]
-    J = (f - amb * (1.0 - tt)) / tt
-    weight = t ** 2 / (t ** 2 + est.transmission_std ** 2)
-    weight = weight * _grey_strength(amb)
-    weight = np.where(t < _T_FLOOR, weight * t / _T_FLOOR, weight)[..., None]
-    out = weight * J + (1.0 - weight) * f
-    return out, est, weight[..., 0]
+    amb = np.asarray(est.medium.ambient, dtype=f.dtype)
+    t = est.transmission.astype(f.dtype, copy=False)
+    weight = t ** 2 / (t ** 2 + est.transmission_std.astype(f.dtype, copy=False) ** 2)
+    weight *= f.dtype.type(_grey_strength(amb))
+    weight = np.where(t < _T_FLOOR, weight * t / _T_FLOOR, weight)
+    # w J + (1 − w) I = I + w (1 / t̃ − 1) (I − L)
+    gain = weight * (1.0 / np.maximum(t, _T_FLOOR) - 1.0)
+    out = f + (f - amb) * gain[..., None]
+    return out, est, weight

@@ -29,8 +29,8 @@ from ..simulate import (
     _medium_channels,
     _ray_length,
 )
-from .blind import restore_blind
 from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
+from .blind import restore_blind
 
 
 @dataclass(frozen=True)
@@ -279,7 +279,7 @@ def medium(
                                                and ambient == "estimate")):
         # blind: strength set from the data (shrinks towards the input where unreliable)
         del layers, iterations, t0, deconvolve, omega, radius, eps, scale
-        out, est, _ = restore_blind(np.asarray(f, dtype=np.float64), patch)
+        out, est, _ = restore_blind(f, patch)
         out = np.clip(out, 0.0, max(1.0, float(f.max())))
         res = restore_output(out[..., 0] if gray else out, image, channel_axis)
         return MediumRestoration(
