@@ -17,9 +17,9 @@ import numpy as np
 
 from .. import _validate
 from .._convolution import check_image
+from .._depth import check_depth
 from .._guided import auto_subsample, guided_filter
-from ..media import WEATHER_DEFAULTS, Medium
-from ..simulate import _check_depth, _ray_length
+from ..media import WEATHER_DEFAULTS, Medium, ray_length
 
 # Spread of the dark channel of haze-free images (He, Sun & Tang 2009, Fig. 5: ~90 % of the
 # pixels of outdoor images have dark channel below 25/255): the relative error of the prior's
@@ -194,7 +194,7 @@ def estimate_medium(
     patch = _validate.check_int(patch, "patch", minimum=1)
     omega = _validate.check_scalar(omega, "omega", low=0.0, high=1.0, low_open=True)
     fraction = _validate.check_scalar(fraction, "fraction", low=0.0, high=1.0, low_open=True)
-    z = None if depth is None else _check_depth(depth, (h, w))
+    z = None if depth is None else check_depth(depth, (h, w))
     amb, amb_std, t, t_std, dark = _estimate(f, patch, omega, fraction)
     rel_depth = -np.log(t)
     rel_std = t_std / t
@@ -206,7 +206,7 @@ def estimate_medium(
         return MediumEstimate(medium=med, transmission=t, transmission_std=t_std,
                               depth=rel_depth, depth_std=rel_std, ambient_std=amb_std,
                               visibility=None, dark=dark)
-    ell = np.broadcast_to(np.asarray(_ray_length(z, (h, w), camera), float), (h, w))
+    ell = np.broadcast_to(np.asarray(ray_length(z, (h, w), camera), float), (h, w))
     ok = np.isfinite(ell) & (ell > 0) & (t > 0.05) & (t < 0.95)
     beta = float(np.median(rel_depth[ok] / ell[ok])) if ok.any() else 0.0
     beta = max(beta, 1e-9)
