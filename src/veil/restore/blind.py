@@ -230,6 +230,17 @@ def _grey_strength(amb: np.ndarray) -> float:
     return float(np.clip((grey - 0.75) / 0.15, 0.0, 1.0))
 
 
+def _haze_strength(t: np.ndarray) -> float:
+    """Global strength from the mean estimated haze ``h = mean(1 − t)``.
+
+    The prior's estimate ``1 − t (1 − dark(J / L))`` is biased up by the clear scene's own
+    dark channel (0.1–0.2 for bright, colourful scenes): an estimated haze of that order is
+    mostly bias, so the inverse is held off: none below h = 0.2, full from 0.35.
+    """
+    haze = float(np.mean(1.0 - t))
+    return float(np.clip((haze - 0.2) / 0.15, 0.0, 1.0))
+
+
 def restore_blind(f: np.ndarray, patch: int | str = 15
                   ) -> tuple[np.ndarray, MediumEstimate, np.ndarray]:
     """Blind restoration that shrinks towards the input where the estimate is unreliable.
@@ -237,8 +248,9 @@ def restore_blind(f: np.ndarray, patch: int | str = 15
     ``J = (I − L (1 − t̃)) / t̃`` with ``t̃ = max(t, 0.1)``, blended per pixel with the
     input, ``out = w J + (1 − w) I``, by ``w = s · t² / (t² + σ_t²)`` (a Wiener-type weight
     on the estimate's own uncertainty, tapered to 0 below ``t = 0.1`` where the noise gain
-    ``1 / t`` dominates) and the global strength ``s`` of :func:`_grey_strength`. Returns
-    the image, the estimate and the weight.
+    ``1 / t`` dominates) and the global strength ``s`` (the product of
+    :func:`_grey_strength` and :func:`_haze_strength`). Returns the image, the estimate and
+    the weight.
     """
     h, w = f.shape[:2]
     f = np.asarray(f, dtype=np.float64 if h * w <= 2 ** 20 else np.float32)
@@ -246,7 +258,7 @@ def restore_blind(f: np.ndarray, patch: int | str = 15
     amb = np.asarray(est.medium.ambient, dtype=f.dtype)
     t = est.transmission.astype(f.dtype, copy=False)
     weight = t ** 2 / (t ** 2 + est.transmission_std.astype(f.dtype, copy=False) ** 2)
-    weight *= f.dtype.type(_grey_strength(amb))
+    weight *= f.dtype.type(_grey_strength(amb) * _haze_strength(t))
     weight = np.where(t < _T_FLOOR, weight * t / _T_FLOOR, weight)
     # w J + (1 − w) I = I + w (1 / t̃ − 1) (I − L)
     gain = weight * (1.0 / np.maximum(t, _T_FLOOR) - 1.0)
