@@ -88,18 +88,26 @@ def mitsuba_cases():
     for path in sorted((ROOT / "benchmarks" / "references").glob("*.npz")):
         d = np.load(path, allow_pickle=False)
         scene = json.loads(str(d["scene"]))
+        sig = np.asarray(scene["sigma_t"], float)
+        if not np.any(sig > 0):
+            continue                        # clear air: nothing to restore
         clear = np.asarray(d["clear"], float)
         hazy = np.asarray(d["hazy"], float)
-        peak = max(float(clear.max()), float(hazy.max()), 1e-6)
+        # a robust white point (lamps are far brighter than the scene)
+        peak = max(float(np.percentile(clear, 99.5)), 1e-6)
         clear, hazy = np.clip(clear / peak, 0, 1), np.clip(hazy / peak, 0, 1)
         dist = np.asarray(d["distance"], float)
-        sig = float(np.mean(scene["sigma_t"]))
-        horizon = tuple(float(v) for v in np.asarray(d["horizon"], float).reshape(-1, 3).mean(0)
-                        / peak)
-        informed = media.atmosphere("fog", visibility=3.912 / sig, ambient=horizon,
-                                    pixel_angle=scene["pixel_angle"])
-        yield (f"Mitsuba {scene['name']} (σ_t = {sig:g} m⁻¹)", clear, hazy, dist,
-               np.exp(-sig * dist), informed)
+        horizon = tuple(float(v) for v in
+                        np.clip(np.asarray(d["horizon"], float).reshape(-1, 3).mean(0) / peak,
+                                1e-3, None))
+        informed = media.atmosphere(
+            "fog", visibility=3.912 / float(sig.mean()), ambient=horizon,
+            pixel_angle=scene["pixel_angle"]).replace(beta=tuple(sig),
+                                                      beta_backscatter=tuple(sig))
+        t_true = np.exp(-np.where(np.isfinite(dist), dist, np.inf)[..., None] * sig).mean(-1)
+        label = "/".join(f"{v:g}" for v in sig) if np.ptp(sig) > 0 else f"{sig[0]:g}"
+        yield (f"Mitsuba {scene['name']} (σ_t = {label} m⁻¹)", clear, hazy, dist, t_true,
+               informed)
 
 
 def run(scale: int) -> tuple[list[dict], float]:
@@ -108,7 +116,7 @@ def run(scale: int) -> tuple[list[dict], float]:
     for label, clear, hazy, z, t_true, informed in [*motorcycle_cases(scale), *mitsuba_cases()]:
         est = restore.estimate_medium(hazy, z)
         t_err = float(np.mean(np.abs(est.transmission - t_true)))
-        ok = t_true > 0.05
+        ok = (t_true > 0.05) & np.isfinite(z)
         d_err = float(np.median(np.abs(est.depth[ok] - z[ok]) / z[ok])) if ok.any() else np.nan
         outs = {"degraded input": hazy,
                 "dark channel prior": restore.dark_channel(hazy),
