@@ -49,7 +49,8 @@ class MediumRestoration:
         The dark channel of the input, when the prior was used.
     method : str
         ``"depth"`` (depth and medium), ``"constant"`` (a thin layer of known thickness),
-        ``"dark_channel"`` (transmission from the prior).
+        ``"dark_channel"`` (transmission from the prior), ``"blind"`` (no medium, no depth:
+        :func:`veil.restore.estimate_medium` and a data-driven strength).
     """
 
     image: np.ndarray
@@ -176,13 +177,22 @@ def medium(
        against the full forward model (so depth edges are handled consistently with the
        simulation).
 
+    **Blind** (no medium, no depth, no ambient): the medium is estimated by
+    :func:`veil.restore.estimate_medium` and the single-scattering inverse is blended with
+    the input, ``out = w J + (1 − w) I``, ``w`` smaller where t is small or uncertain and
+    held off globally where the prior does not apply (a coloured horizon radiance, as under
+    water) or the estimated haze is of the order of the prior's own bias; the noise gain is
+    bounded by 10 (t floored at 0.1). ``layers``, ``iterations``, ``t0``, ``deconvolve``,
+    ``omega``, ``radius``, ``eps`` and ``glow_scale`` are not used there.
+
     Parameters
     ----------
     image : (H, W, C) or (H, W) array_like
         Degraded image (dtype kept).
     medium : veil.media.Medium or str, optional
-        The medium (or a preset name). ``None``: fog-like defaults (q of fog, ι = 1, grey,
-        ambient estimated) with the transmission from the prior.
+        The medium (or a preset name). ``None``: the blind path above (with ``ambient``
+        given: fog-like defaults, q of fog, ι = 1, grey, with the transmission from the
+        prior).
     depth : float or (H, W) array_like, optional
         z-depth in metres (inf / NaN = sky: those pixels are returned as observed). Needs a
         medium.
