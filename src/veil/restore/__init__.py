@@ -11,8 +11,8 @@
 
 from __future__ import annotations
 
-from .deconvolution import DECONVOLVE_METHODS, deconvolve, estimate_noise, unweather
 from .blind import MediumEstimate, estimate_medium
+from .deconvolution import DECONVOLVE_METHODS, deconvolve, estimate_noise, unweather
 from .medium_restoration import MediumRestoration, medium
 from .priors import dark_channel
 
