@@ -24,6 +24,7 @@ from ..apsf import glow_weights
 from ..media import WEATHER_DEFAULTS, Medium, as_medium, layer_nodes, ray_length
 from ..simulate.layers import LayeredGlow
 from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
+from .blind import restore_blind
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,8 @@ class MediumRestoration:
         The dark channel of the input, when the prior was used.
     method : str
         ``"depth"`` (depth and medium), ``"constant"`` (a thin layer of known thickness),
-        ``"dark_channel"`` (transmission from the prior).
+        ``"dark_channel"`` (transmission from the prior), ``"blind"`` (no medium, no depth:
+        :func:`veil.restore.estimate_medium` and a data-driven strength).
     """
 
     image: np.ndarray
@@ -175,13 +177,22 @@ def medium(
        against the full forward model (so depth edges are handled consistently with the
        simulation).
 
+    **Blind** (no medium, no depth, no ambient): the medium is estimated by
+    :func:`veil.restore.estimate_medium` and the single-scattering inverse is blended with
+    the input, ``out = w J + (1 − w) I``, ``w`` smaller where t is small or uncertain and
+    held off globally where the prior does not apply (a coloured horizon radiance, as under
+    water) or the estimated haze is of the order of the prior's own bias; the noise gain is
+    bounded by 10 (t floored at 0.1). ``layers``, ``iterations``, ``t0``, ``deconvolve``,
+    ``omega``, ``radius``, ``eps`` and ``glow_scale`` are not used there.
+
     Parameters
     ----------
     image : (H, W, C) or (H, W) array_like
         Degraded image (dtype kept).
     medium : veil.media.Medium or str, optional
-        The medium (or a preset name). ``None``: fog-like defaults (q of fog, ι = 1, grey,
-        ambient estimated) with the transmission from the prior.
+        The medium (or a preset name). ``None``: the blind path above (with ``ambient``
+        given: fog-like defaults, q of fog, ι = 1, grey, with the transmission from the
+        prior).
     depth : float or (H, W) array_like, optional
         z-depth in metres (inf / NaN = sky: those pixels are returned as observed). Needs a
         medium.
@@ -268,6 +279,17 @@ def medium(
         raise VeilError("restoring a lens blur: use veil.restore.unweather / deconvolve with "
                         "its kernel (restore.medium inverts media with airlight)")
 
+    if medium is None and (ambient is None or (isinstance(ambient, str)
+                                               and ambient == "estimate")):
+        # blind: strength set from the data (shrinks towards the input where unreliable)
+        del layers, iterations, t0, deconvolve, omega, radius, eps, scale
+        out, est, _ = restore_blind(f, patch)
+        out = np.clip(out, 0.0, max(1.0, float(f.max())))
+        res = restore_output(out[..., 0] if gray else out, image, channel_axis)
+        return MediumRestoration(
+            image=res, ambient=np.asarray(est.medium.ambient, dtype=np.float64),
+            transmission=np.repeat(est.transmission[..., None], nch, axis=-1),
+            medium=est.medium, distance=est.depth, dark=est.dark, method="blind")
     z = None if depth is None else check_depth(depth, (h, w))
     # 1. Ambient.
     dark = None
