@@ -277,6 +277,15 @@ for _f in ("calibrated_params", "energy_weights", "thesis_params", "nn_terms",
            "scattered_fraction"):
     add("apsf", _f, {"T": 1.0, "q": 0.9}, scalars={"T": T_BAD, "q": Q_BAD})
 add("apsf", "scattered_fraction", {"T": 1.0, "q": 0.9}, scalars={"within": POSITIVE})
+_NIGHT = np.zeros((24, 24))
+_NIGHT[12, 12] = 1.0
+add("estimate", "find_lights", {"gray": _NIGHT}, images={"gray": _NIGHT},
+    scalars={"threshold": [NAN, 0.0, 1.5, "0.9"], "max_lights": POS_INT})
+add("estimate", "from_glow", {"image": _NIGHT, "pixel_angle": PA}, images={"image": _NIGHT},
+    scalars={"pixel_angle": POSITIVE, "threshold": [NAN, 0.0, 1.5, "0.9"]})
+add("apsf", "calibrated_shape", {"T": 1.0, "q": 0.9}, scalars={"T": T_BAD, "q": Q_BAD})
+add("apsf", "single_scattering", {"theta": _TH, "T": 1.0, "q": 0.9}, arrays={"theta": _TH},
+    scalars={"T": T_BAD, "q": Q_BAD})
 for _f in ("glow_weights", "glow_shape_point"):
     add("apsf", _f, {"T": 1.0, "q": 0.9}, scalars={"T": [NAN, -1.0, "1", None], "q": Q_BAD})
 add("apsf", "thesis_params", {"T": 1.0, "q": 0.9}, scalars={"k": POSITIVE})
@@ -632,7 +641,8 @@ def test_sweep_covers_every_public_function() -> None:
     exempt = {"io.atomic_write", "batch.run", "batch.jobs", "batch.BatchResult", "batch.Job",
               "data.Camera", "experiments.DegradationType", "experiments.ThesisTable",
               "degrade.Degradation", "apsf.GGDParams", "apsf.MonteCarloResult",
-              "apsf.Weather", "apsf.calibration_table", "apsf.calibrated_range",
+              "apsf.Weather", "apsf.calibration_table", "apsf.calibrated_range", "apsf.GlowShape",
+              "estimate.GlowEstimate",
               "restore.MediumRestoration", "restore.MediumEstimate",
               "estimate.PairEstimate"}
     missing = []

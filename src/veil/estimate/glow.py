@@ -65,9 +65,21 @@ class GlowEstimate:
 def find_lights(gray: np.ndarray, threshold: float = 0.95,
                 max_lights: int = MAX_LIGHTS) -> np.ndarray:
     """(row, col) of point lights: the brightest pixel of each connected region at or
-    above ``threshold`` × the image's peak, brightest first, at most ``max_lights``."""
+    above ``threshold`` × the image's peak, brightest first, at most ``max_lights``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> night = np.zeros((32, 32)); night[8, 9] = 1.0; night[20, 25] = 0.99
+    >>> find_lights(night).tolist()
+    [[8, 9], [20, 25]]
+    """
     from scipy import ndimage
 
+    gray = _validate.as_float_image(gray, "gray", min_ndim=2, max_ndim=2)
+    threshold = _validate.check_scalar(threshold, "threshold", low=0.0, high=1.0,
+                                       low_open=True)
+    max_lights = _validate.check_int(max_lights, "max_lights", minimum=1)
     peak = float(gray.max())
     if peak <= 0:
         return np.zeros((0, 2), dtype=np.intp)
