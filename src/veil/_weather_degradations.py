@@ -3,9 +3,9 @@
 :func:`register` adds, through :func:`veil.experiments.register_degradation`, one
 degradation per :data:`veil.apsf.WEATHER` preset inside the calibrated range of the APSF
 (strength = optical thickness T, q = the preset's typical q), and the same weather after a
-random shift and scaling with sensor noise. Presets outside the calibrated q range (air,
-aerosol) are skipped and listed in the return value, because the energy-conserving kernel
-needs the calibrated scattered fraction.
+random shift and scaling with sensor noise. A preset outside the calibrated q range would be
+skipped and listed in the return value (the energy-conserving kernel needs the calibrated
+scattered fraction); the calibration covers every preset today.
 
 The blur is :func:`veil.degrade.blur` with the kernel of :func:`veil.simulate.weather_kernel`
 (zero canvas grown by the kernel radius), so the object's total light is kept, as the
@@ -15,8 +15,8 @@ Examples
 --------
 >>> from veil import _weather_degradations as wd
 >>> added, skipped = wd.register(pixel_angle=0.05)
->>> "weather_fog" in added, "air" in skipped
-(True, True)
+>>> "weather_fog" in added, "weather_air" in added, skipped
+(True, True, [])
 """
 
 from __future__ import annotations
