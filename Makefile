@@ -34,7 +34,7 @@ test: $(STAMP)-test
 lint: $(STAMP)-test
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy
-	# PYTHONPATH=src $(BIN)/lint-imports   (enabled once the package split lands)
+	PYTHONPATH=src $(BIN)/lint-imports
 
 # The wheel and sdist in a fresh venv beside a neighbour pinned elsewhere (numpy<2.4, pandas<3).
 smoke: $(STAMP)-test

@@ -73,7 +73,7 @@ def test_all_invariants_at_extreme_scales(c):
                                        err_msg=family)
 
 
-def _check_power_law(got, ref, c, degree, rtol=1e-10):
+def _check_power_law(got, ref, c, degree):
     """``got == ref · c^degree`` where that is a normal float64; 0 / ±inf where it is not."""
     got, ref = np.broadcast_arrays(np.asarray(got), np.asarray(ref))
     degree = np.broadcast_to(degree, ref.shape)
