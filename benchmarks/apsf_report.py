@@ -144,7 +144,7 @@ def main() -> int:
         "the oracle (`apsf.scattered_fraction`, any cone).")
     add("")
     add(f"Table: a {len(Tg)} × {len(qg)} grid, T ∈ {{{', '.join(f'{t:g}' for t in Tg)}}}, "
-        f"q ∈ {{{', '.join(f'{q:g}' for q in qg)}}}. Per node the three parameters were "
+        f"q ∈ {{{', '.join(f'{q:g}' for q in qg)}}}. Per node the five parameters were "
         "fitted to the oracle (minimizing the L1 below), then smoothed jointly over the grid "
         "(the summed L1 plus a penalty on second differences of log p, log σ, log σ_wide/σ, "
         "logit f and logit w); "
@@ -190,8 +190,10 @@ def main() -> int:
         "estimator (whose own diffusion tail is independent of this one).")
     add("- estimator per node: backward for T < 0.5 and q ≤ 0.6 (lowest noise there), "
         "forward elsewhere (the backward estimator's weights are heavy-tailed for q ≥ 0.9 and "
-        "thick low-q media: floor 0.065 at T = 0.35, q = 0.98 and 0.16 at T = 10, q = 0.2 "
-        "against 0.029 and ≈ 0.03 forward at similar cost).")
+        "thick low-q media: noise floor 0.065 at T = 0.35, q = 0.98 with 20 000 photons and "
+        "0.16 at T = 10, q = 0.2 with 8 000, against 0.029 forward at T = 0.35, q = 0.98 "
+        "with 40 000 in a tenth of the time, and 0.015–0.018 forward at T = 7.5–12, q = 0.25 "
+        "with 10 000–15 000).")
     add("- runs in passes with new seeds until each node's noise floor is ≤ 0.012 or the "
         "time budget ends; the runs of a node are merged (photon-weighted).")
     add("")

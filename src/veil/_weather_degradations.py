@@ -15,8 +15,8 @@ Examples
 --------
 >>> from veil import _weather_degradations as wd
 >>> added, skipped = wd.register(pixel_angle=0.05)
->>> "weather_fog" in added, "air" in skipped
-(True, True)
+>>> "weather_fog" in added, "weather_air" in added, skipped
+(True, True, [])
 """
 
 from __future__ import annotations

@@ -12,7 +12,6 @@ from .. import _validate
 from .._convolution import check_image
 from .._errors import VeilError
 from .._noise import noise_floor, quantization_variance
-from ..apsf import calibration_table
 from ..moments import mellin_transform
 from ..restore import estimate_noise
 from ..simulate import weather_kernel
@@ -182,9 +181,8 @@ def from_pair(
     pixel_angle, pixel_scale, form, max_size
         Passed to :func:`veil.apsf.kernel`.
     T_range, q_range : (float, float) or None
-        Search ranges; ``None``: the calibrated range of :mod:`veil.apsf` (the direct/glow
-        energy split needs it for every model), or (0.3, 8) and (0.5, 0.98) for a callable
-        ``model``.
+        Search ranges; ``None``: T in [1, 8] and q in [0.7, 0.95], or (0.3, 8) and
+        (0.5, 0.98) for a callable ``model``.
     noise : (float, float) or None
         Noise σ of each image (float units); ``None``: :func:`veil.restore.estimate_noise`
         capped by the high-frequency band statistics. For ``"fourier"`` these only start
@@ -239,8 +237,9 @@ def from_pair(
         if callable(model):
             dt, dq = (0.3, 8.0), (0.5, 0.98)
         else:
-            cal = calibration_table()
-            dt, dq = (min(cal["T"]), max(cal["T"])), (min(cal["q"]), max(cal["q"]))
+            # Not the whole calibrated box (T 0.02–20, q 0.02–0.98): over it this search
+            # settles on a wrong optimum (T 2.1 and 0.55 for a true 3 and 1.5).
+            dt, dq = (1.0, 8.0), (0.7, 0.95)
         T_range = dt if T_range is None else T_range
         q_range = dq if q_range is None else q_range
     t_lo = _validate.check_scalar(T_range[0], "T_range[0]", low=0.0, low_open=True)
