@@ -316,6 +316,9 @@ add("simulate", "dct_eigenvalues", {"kernel": K3, "shape": (16, 16)},
 add("simulate", "weather_kernel", _SIM_KW,
     scalars={"T": T_BAD, "q": Q_BAD, "model": ["bogus"], "pixel_angle": POSITIVE,
              "energy": [NAN, 0.0, 1.5], "max_size": [0, -1, "9"], "form": ["bogus"]})
+add("simulate", "weather_eigenvalues", {"shape": (16, 16), **_SIM_KW},
+    scalars={"T": T_BAD, "q": Q_BAD, "pixel_angle": POSITIVE, "shape": [(16,), "x", (0, 4)],
+             "glow_scale": [0, -1, "bogus"], "precision": ["bogus"]})
 add("simulate", "weather", {"image": IMG, **_SIM_KW}, images={"image": IMG},
     scalars={"T": T_BAD, "q": Q_BAD, "model": ["bogus"], "pixel_angle": POSITIVE,
              "pixel_scale": POSITIVE, "energy": [NAN, 0.0, 1.5], "max_size": [0, -1],
@@ -390,6 +393,15 @@ add("media", "misty_glass", {}, scalars={"density": NONNEG, "q": Q_BAD,
 add("media", "water", {}, scalars={"jerlov": ["bogus", 3], "depth_of_view": NONNEG,
                                    "q": Q_BAD, "scene_depth": [NAN, -1.0, "x"],
                                    "pixel_angle": POSITIVE, "backscatter": [NAN, -1.0, "x"]})
+add("media", "as_medium", {"medium": "fog"},
+    extra={"medium=bogus": {"medium": "bogus"}, "medium=int": {"medium": 3}})
+add("media", "default_pixel_angle", {"width": 64},
+    scalars={"width": POS_INT, "fov": [NAN, INF, 0.0, -1.0, 4.0, "x"]})
+add("media", "layer_nodes", {"ell": DEPTH, "layers": 3}, scalars={"layers": POS_INT})
+add("media", "ray_length", {"depth": DEPTH, "shape": (16, 16), "camera": (20, 20, 8, 8)},
+    scalars={"depth": [-1.0, "x", None, np.ones((3, 3))],
+             "camera": ["x", (1.0, 2.0), (0.0, 1.0, 1.0, 1.0), (NAN, 1.0, 1.0, 1.0)],
+             "magnification": [NAN, 0.5, "x"]})
 add("media", "preset", {"name": "fog"},
     extra={"name=bogus": {"name": "bogus"}, "name=int": {"name": 3},
            "override=unknown": {"bogus": 1.0}, "override=nan_q": {"q": NAN}})
@@ -492,6 +504,12 @@ add("batch", "register_job", {"name": "sweep_job", "func": lambda a: a},
     extra={"name=builtin": {"name": "simulate"}})
 
 # ----------------------------------------------------------------- flags given a non-bool
+add("restore", "estimate_medium", {"image": RGB, "depth": DEPTH},
+    images={"image": RGB, "depth": DEPTH},
+    scalars={"patch": [0, -1, 2.5, "bogus"], "omega": [NAN, 0.0, 1.5, "x"],
+             "fraction": [NAN, 0.0, 1.5, "x"], "channel_axis": [5]},
+    extra={"depth=negative": {"depth": -DEPTH}, "depth=wrong_shape": {"depth": np.ones((4, 4))}},
+    skip=(*_SKY, "depth=none"))          # None: relative depth from the image
 _FLAG = ["yes", 2]
 add("degrade", "anisotropic_scale", {"image": IMG, "r": 1.2, "t": 0.8},
     scalars={"preserve_mass": _FLAG})
@@ -615,7 +633,7 @@ def test_sweep_covers_every_public_function() -> None:
               "data.Camera", "experiments.DegradationType", "experiments.ThesisTable",
               "degrade.Degradation", "apsf.GGDParams", "apsf.MonteCarloResult",
               "apsf.Weather", "apsf.calibration_table", "apsf.calibrated_range",
-              "restore.MediumRestoration",
+              "restore.MediumRestoration", "restore.MediumEstimate",
               "estimate.PairEstimate"}
     missing = []
     for mod in (moments, invariants, degrade, matching, experiments, apsf, simulate, restore,
