@@ -25,6 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "media.md"
 IMG = ROOT / "docs" / "img"
 BENCH_START, BENCH_END = "<!-- bench:start -->", "<!-- bench:end -->"
+SPLIT_START, SPLIT_END = "<!-- split-error:start -->", "<!-- split-error:end -->"
+MEMORY_START, MEMORY_END = "<!-- memory:start -->", "<!-- memory:end -->"
 
 
 def _show(ax, im, title):
@@ -132,7 +134,7 @@ def restoration() -> tuple[list[str], dict]:
 
 
 def layer_error() -> list[str]:
-    # the per-pixel scatter reference of tests/test_simulate_medium.py, on 40x40
+    # the per-pixel scatter reference of tests/simulate/test_simulate_medium.py, on 40x40
     rng = np.random.default_rng(7)
     img = rng.random((40, 40, 3))
     z = np.repeat(np.linspace(5.0, 40.0, 20), 2)[:, None] * np.ones((1, 40))
@@ -143,8 +145,8 @@ def layer_error() -> list[str]:
     glow = np.zeros_like(img)
     for v in np.unique(z):
         T = float(beta[0] * v)
-        S = min(simulate._energy_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
-        Tk, qk = simulate._kernel_Tq(T, med.q)
+        S = min(apsf.glow_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
+        Tk, qk = apsf.glow_shape_point(T, med.q)
         k = apsf.kernel(Tk, qk, pixel_angle=med.pixel_angle)
         glow += S * simulate.convolve(np.where((z == v)[..., None], ill * img - amb, 0.0), k,
                                       method="fft", precision="double")
@@ -172,7 +174,7 @@ def glow_scale_error() -> list[str]:
 def energy_table() -> list[str]:
     rows = []
     for T in (0.25, 0.5, 1.0, 2.0, 4.0, 8.0):
-        t, S = simulate._energy_weights(T, 0.875)
+        t, S = apsf.glow_weights(T, 0.875)
         rows.append(f"| {T:g} | {t:.3f} | {S:.3f} | {min(S, 1.4 * t):.3f} | "
                     f"{(t + min(S, 1.4 * t)) / t:.2f} |")
     return rows
@@ -190,6 +192,12 @@ def main() -> int:
     bench = (old[old.index(BENCH_START):old.index(BENCH_END) + len(BENCH_END)]
              if BENCH_START in old and BENCH_END in old else
              f"{BENCH_START}\n(run benchmarks/bench_media.py)\n{BENCH_END}")
+    split = (old[old.index(SPLIT_START):old.index(SPLIT_END) + len(SPLIT_END)]
+             if SPLIT_START in old and SPLIT_END in old else
+             f"{SPLIT_START}\n(run benchmarks/bench_weather.py --split-error)\n{SPLIT_END}")
+    memory = (old[old.index(MEMORY_START):old.index(MEMORY_END) + len(MEMORY_END)]
+              if MEMORY_START in old and MEMORY_END in old else
+              f"{MEMORY_START}\n(run benchmarks/bench_memory.py)\n{MEMORY_END}")
     d = {k: v[0] for k, v in summary.items()}
     known = "depth known"
     margins = [d[(v, 0.0, "restore.medium, " + known)]
@@ -198,7 +206,7 @@ def main() -> int:
                  - d[(v, 0.0, "dark channel prior (He et al.)")] for v in (30.0, 15.0, 8.0)]
     text = PAGE.format(
         gallery="\n".join(gal), restoration="\n".join(rest), layers="\n".join(lay),
-        glow_scale="\n".join(gs), energy="\n".join(en), bench=bench,
+        glow_scale="\n".join(gs), energy="\n".join(en), bench=bench, split=split, memory=memory,
         known_margin=f"{min(margins):.1f}–{max(margins):.1f}",
         unknown_margin=f"{min(margins_u):.1f}–{max(margins_u):.1f}",
         seconds=f"{time.perf_counter() - t0:.0f}",
@@ -225,7 +233,8 @@ Per channel c, with ℓ the distance along the ray, `T_c = β_c ℓ`, `t_c = e^(
     I_c = ι_c t_c f_c  +  L_c (1 − t^B_c)  +  Σ_y S_c(y) h_(T_c(y),q)(x − y) (ι_c f_c(y) − L_c)
 
 1. **Direct signal** `ι t f`: fine detail follows `exp(−βℓ)`; the scene is lit through the
-   medium (`ι`, defaults 0.6 fog – 0.8 haze, inside the 0.5–0.8 measured in renders, SPEC §5).
+   medium (`ι`, relative to clear air: 1 in every preset, so depth 0 returns the input; give
+   the physical light loss, 0.5–0.8 measured in renders for haze and fog, when known, SPEC §5).
 2. **Veil** `L (1 − t^B)`: the airlight, or Akkaynak & Treibitz's backscatter under water
    (`β^B ≠ β^D` when given).
 3. **Glow**: the multiple-scattered light is the APSF glow (`veil.apsf.kernel`, 40° cone) of
@@ -277,6 +286,21 @@ motorcycle in fog V = 10 m:
 |---|---|---|
 {glow_scale}
 
+**Any pixel angle: the split kernel.** The glow of the 40° cone spans 1.33× the image width
+at the default pixel angle (`veil.media.default_pixel_angle`: a 60° lens, `fov / width`), so
+at 1080p its full-resolution kernel would be 2539 pixels wide and at 8K over 10 000.
+`simulate.weather` and `simulate.glow` therefore split it (`veil._convolution.split_kernel`):
+the near part — the cusp and the direct light, up to `4 s` pixels, fading out by `8 s` with a
+raised cosine — stays at full resolution; the far tail is the kernel built on a grid `s` times
+coarser (`veil._grid.kernel_scale`: the coarse-grid rule of `simulate.medium`, coarser where
+the kernel would exceed `apsf.MAX_KERNEL_SIZE`), weighted by one minus the same taper. The two
+are added as DCT eigenvalues of one full-resolution kernel (`split_eigenvalues`: the tail's
+cosine sums by two small matrix products, times the block response), so the image is
+transformed once at full resolution, never resampled, and the kernel sums to exactly 1
+(energy conserved). `glow_scale=1` gives the full-resolution kernel.
+
+{split}
+
 ## Media on bundled images
 
 The motorcycle (Middlebury 2014, scikit-image) with its metric depth (2.1–5.0 m,
@@ -316,6 +340,19 @@ Weak points: the model is that of `veil.apsf`'s calibration (albedo 1, one HG lo
 are constant over the image; the prior-based transmission inherits the dark channel's
 failure on bright, colourless objects; the flat-port option zooms without refraction
 distortion.
+
+## Memory
+
+`simulate.medium` keeps, besides its output, one channel's transmission at a time, the glow
+operator's per-pixel bin index (int32) and layer weight (float32), and the coarse layer
+stacks; the glow is added back band by band of rows, integers are converted in place. Before
+allocating, `simulate.medium`, `weather` and `glow` estimate their working memory from the
+image's shape and dtype and raise `VeilError` above the limit: `VEIL_MEMORY_LIMIT` (bytes or
+`4G`-style sizes; `0` / `none` switches it off), by default 80 % of the memory available at
+the call (`/proc/meminfo`'s MemAvailable). Peaks scale with the pixel count (the coarse grid's
+share shrinks as the coarse factor grows), so the 1000×750 ratios hold for 4000×3000.
+
+{memory}
 
 ## Speed
 

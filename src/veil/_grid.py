@@ -10,6 +10,7 @@ they cannot drift apart. Imports only NumPy and ``_validate``.
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,18 @@ def glow_scale(shape: tuple[int, int]) -> int:
     s = 1
     while (shape[0] * shape[1] / (s * s) > GLOW_GRID_PIXELS
            and min(shape) / (2 * s) >= GLOW_GRID_MIN_SIDE):
+        s *= 2
+    return s
+
+
+def kernel_scale(shape: tuple[int, int], radius: float, max_side: int) -> int:
+    """Coarse-grid factor for a kernel of ``radius`` full-resolution pixels.
+
+    :func:`glow_scale`, doubled until the kernel on the coarse grid (``radius / s``) has a side
+    of at most ``max_side`` pixels, so no image size or pixel angle needs an oversized kernel.
+    """
+    s = glow_scale(shape)
+    while 2 * math.ceil(radius / s) + 1 > max_side:
         s *= 2
     return s
 
@@ -81,3 +94,23 @@ def upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
     lo, hi, fr = interp_taps(shape[1], x.shape[1], s)
     a = x[:, lo]
     return a + fr[None, :, None] * (x[:, hi] - a)
+
+
+def upsample_add(x: np.ndarray, out: np.ndarray, s: int, rows: int = 128) -> None:
+    """``out += upsample(x, out.shape[:2], s)`` in blocks of ``rows`` rows.
+
+    The same float32 interpolation as :func:`upsample`, without a full-size temporary.
+    """
+    if s == 1:
+        out += x
+        return
+    h, w = out.shape[:2]
+    x = x.astype(np.float32, copy=False)
+    lo_r, hi_r, fr_r = interp_taps(h, x.shape[0], s)
+    lo_c, hi_c, fr_c = interp_taps(w, x.shape[1], s)
+    for r0 in range(0, h, rows):
+        r1 = min(h, r0 + rows)
+        a = x[lo_r[r0:r1]]
+        band = a + fr_r[r0:r1, None, None] * (x[hi_r[r0:r1]] - a)
+        b = band[:, lo_c]
+        out[r0:r1] += b + fr_c[None, :, None] * (band[:, hi_c] - b)

@@ -1,0 +1,473 @@
+"""The calibrated APSF: single scattering (exact) plus a generalized Gaussian fitted to the
+photon oracle for the multiply scattered light, and the energy rules every renderer shares.
+
+The packaged table (:data:`CALIBRATION_FILE`, written by ``benchmarks/calibrate_apsf.py``)
+holds, per node of a ``(T, q)`` grid, the share ``f`` of the glow within the 40° cone that is
+multiply scattered, the two generalized Gaussians (shape ``p``, widths ``σ`` and ``σ_wide``,
+the wide one with share ``w``) that carry it, and the scattered fraction within several cones.
+The glow is (θ ≤ 40°, each part scaled to unit energy within the cone)
+
+``L(θ) = S · [(1 − f) ĝ_ss(θ) + f ((1 − w) ĝ(θ; p, σ) + w ĝ(θ; p, σ_wide))]``,
+
+``ĝ_ss`` the exact once-scattered radiance (:func:`~veil.apsf.models.single_scattering`),
+``ĝ(θ; p, σ) ∝ exp(−(θ/A)^p)`` and ``S`` the scattered fraction within the cone.
+
+This module is the one home of the rules every renderer (NumPy, ``veil.augment``,
+``veil.torch``) takes the calibrated kernel's shape and energy from: :func:`calibrated_range`,
+:func:`glow_shape_point` (where the shape is taken: ``(T, q)`` clamped to the grid) and
+:func:`glow_weights` (the energies, for any ``T ≥ 0``).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._errors import VeilError
+from .._validate import check_scalar
+from ._common import (
+    CALIBRATION_FILE,
+    GL_W,
+    GL_X,
+    GLOW_CONE,
+    GGDParams,
+    angles,
+    check_q,
+    check_T,
+    integrate_sphere,
+)
+from .models import single_scattering
+
+__all__ = [
+    "GlowShape",
+    "calibrated_apsf",
+    "calibrated_params",
+    "calibrated_range",
+    "calibrated_shape",
+    "calibration_table",
+    "energy_weights",
+    "glow_shape_point",
+    "glow_weights",
+    "scattered_fraction",
+]
+
+# Logit bound of the shares f and w in the table's splines (|logit| ≤ 12: within 6e-6 of 0 or
+# 1, where the glow's shape no longer depends on them).
+_LOGIT_MAX = 12.0
+
+
+@dataclass(frozen=True)
+class GlowShape:
+    """Shape of the calibrated glow at one ``(T, q)`` (see :func:`calibrated_apsf`).
+
+    Attributes
+    ----------
+    f : float
+        Share of the glow's energy within 40° that is multiply scattered; the rest, ``1 − f``,
+        is the exact single scattering.
+    w : float
+        Share of the multiply scattered light carried by the wide generalized Gaussian.
+    p, sigma, sigma_wide : float
+        Shape of both generalized Gaussians and their standard deviations (radians),
+        ``sigma ≤ sigma_wide``.
+    """
+
+    f: float
+    w: float
+    p: float
+    sigma: float
+    sigma_wide: float
+
+    @property
+    def narrow(self) -> GGDParams:
+        """The narrow generalized Gaussian ``(p, sigma)``."""
+        return GGDParams(self.p, self.sigma)
+
+    @property
+    def wide(self) -> GGDParams:
+        """The wide generalized Gaussian ``(p, sigma_wide)``."""
+        return GGDParams(self.p, self.sigma_wide)
+
+
+def _logit(v: Any) -> np.ndarray:
+    x = np.clip(np.asarray(v, dtype=float), 1e-300, 1.0 - 1e-16)
+    return np.clip(np.log(x) - np.log1p(-x), -_LOGIT_MAX, _LOGIT_MAX)
+
+
+@functools.lru_cache(maxsize=4)
+def _load_calibration(path: str) -> dict[str, Any]:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, json.JSONDecodeError) as exc:
+        raise VeilError(f"cannot read the APSF calibration table {path}: {exc}") from None
+    from scipy.interpolate import RectBivariateSpline
+
+    Tg = np.asarray(data["T"], dtype=float)
+    qg = np.asarray(data["q"], dtype=float)
+    kx, ky = min(3, Tg.size - 1), min(3, qg.size - 1)
+
+    def spline(values: Any) -> RectBivariateSpline:
+        return RectBivariateSpline(np.log(Tg), qg, np.asarray(values, dtype=float),
+                                   kx=kx, ky=ky, s=0)
+
+    cones = np.radians(np.asarray(data["cone_deg"], dtype=float))
+    frac = np.log(np.asarray(data["fraction"], dtype=float))      # (nT, nq, ncone)
+    return {
+        "data": data, "T": Tg, "q": qg, "log_p": spline(np.log(data["p"])),
+        "log_sigma": spline(np.log(data["sigma"])),
+        "log_ratio": spline(np.log(np.asarray(data["sigma_wide"]) / np.asarray(data["sigma"]))),
+        "logit_f": spline(_logit(data["f"])), "logit_w": spline(_logit(data["w"])),
+        "cones": cones, "log_fraction": [spline(frac[:, :, i]) for i in range(cones.size)],
+    }
+
+
+def _table() -> dict[str, Any]:
+    return _load_calibration(str(CALIBRATION_FILE))
+
+
+def calibration_table() -> dict[str, Any]:
+    """The packaged calibration table: a copy of the JSON content of :data:`CALIBRATION_FILE`.
+
+    Grid ``T``, ``q``; per node the multiply scattered share ``f``, the generalized Gaussians
+    ``p``, ``sigma``, ``sigma_wide`` (radians) and ``w``, the scattered fraction per cone
+    (``cone_deg``, ``fraction``), the fit quality (``l1``, ``noise_floor``), photons, seeds
+    and estimator; the veil version and date.
+    """
+    return json.loads(json.dumps(_table()["data"]))
+
+
+@functools.lru_cache(maxsize=1)
+def calibrated_range() -> tuple[tuple[float, float], tuple[float, float]]:
+    """``((T_min, T_max), (q_min, q_max))`` of the packaged calibration grid.
+
+    The one home of the range every renderer (NumPy, ``veil.augment``, ``veil.torch``)
+    clamps the kernel's shape to (:func:`glow_shape_point`); energies extend beyond it
+    (:func:`glow_weights`).
+
+    Examples
+    --------
+    >>> (t_lo, t_hi), (q_lo, q_hi) = calibrated_range()
+    >>> bool(0 < t_lo < 0.1 and t_hi >= 20 and q_lo < 0.05 and q_hi >= 0.98)
+    True
+    """
+    cal = _table()
+    Tg, qg = cal["T"], cal["q"]
+    return (float(Tg[0]), float(Tg[-1])), (float(qg[0]), float(qg[-1]))
+
+
+def glow_shape_point(T: float, q: float) -> tuple[float, float]:
+    """The ``(T, q)`` at which the glow kernel's *shape* is taken: clamped to the grid.
+
+    Thinner media than the grid's first ``T`` take its shape (single scattering, within a
+    few per cent of the ``T → 0`` limit there), thicker ones and ``q`` beyond the grid the
+    nearest calibrated shape; their energy follows :func:`glow_weights`.
+
+    Examples
+    --------
+    >>> (t_lo, t_hi), (q_lo, q_hi) = calibrated_range()
+    >>> glow_shape_point(50.0, 0.995) == (t_hi, q_hi)
+    True
+    """
+    T = check_scalar(T, "T", low=0.0)
+    q = check_q(q)
+    (lo, hi), (qlo, qhi) = calibrated_range()
+    return min(max(T, lo), hi), min(max(q, qlo), qhi)
+
+
+@functools.lru_cache(maxsize=4096)
+def _shape(T: float, q: float) -> GlowShape:
+    """The glow's shape at the shape point of ``(T, q)`` (no argument checks)."""
+    Ts, qs = glow_shape_point(T, q)
+    cal = _table()
+    lt = math.log(Ts)
+
+    def at(name: str) -> float:
+        return float(cal[name](lt, qs)[0, 0])
+
+    def share(name: str) -> float:
+        return 1.0 / (1.0 + math.exp(-min(max(at(name), -_LOGIT_MAX), _LOGIT_MAX)))
+
+    sigma = math.exp(at("log_sigma"))
+    return GlowShape(f=share("logit_f"), w=share("logit_w"), p=math.exp(at("log_p")),
+                     sigma=sigma, sigma_wide=sigma * math.exp(max(at("log_ratio"), 0.0)))
+
+
+def calibrated_shape(T: float, q: float) -> GlowShape:
+    """Shape of the calibrated glow at ``(T, q)``: shares and generalized Gaussians.
+
+    Bicubic splines over ``(log T, q)`` of ``logit f``, ``logit w``, ``log p``, ``log σ`` and
+    ``log(σ_wide/σ)`` between the smoothed Monte Carlo fits of the table, taken at
+    :func:`glow_shape_point` (outside the grid, the nearest grid shape).
+
+    Raises
+    ------
+    VeilError
+        ``T ≤ 0`` or ``q`` outside (0, 1).
+
+    Examples
+    --------
+    >>> thin, thick = calibrated_shape(0.05, 0.9), calibrated_shape(20.0, 0.9)
+    >>> bool(thin.f < 0.2 < 0.9 < thick.f), bool(thin.sigma <= thin.sigma_wide)
+    (True, True)
+    """
+    T = check_T(T)
+    q = check_q(q)
+    return _shape(T, q)
+
+
+def calibrated_params(T: float, q: float) -> GGDParams:
+    """Shape ``(p, σ in radians)`` of the calibrated glow's narrow generalized Gaussian.
+
+    ``calibrated_shape(T, q).narrow``: one of the two generalized Gaussians that carry the
+    multiply scattered light (:func:`calibrated_shape` has both and their shares).
+
+    Raises
+    ------
+    VeilError
+        ``T ≤ 0`` or ``q`` outside (0, 1).
+
+    Examples
+    --------
+    >>> g = calibrated_params(3.0, 0.85)
+    >>> bool(0 < g.p < 3 and 0 < g.sigma)
+    True
+    """
+    return calibrated_shape(T, q).narrow
+
+
+@functools.lru_cache(maxsize=4096)
+def _cone_fractions(T: float, q: float) -> tuple[float, ...]:
+    """Scattered fraction within each table cone, for any ``T > 0``: the off-grid rule.
+
+    ``q`` is clamped to the grid; below the smallest T single scattering, ``S ∝ 1 − e^{−T}``,
+    from the grid's first value; above the largest T log-linear in T with the grid's last
+    slope, never growing.
+    """
+    cal = _table()
+    (lo, hi), (qlo, qhi) = calibrated_range()
+    qc = min(max(q, qlo), qhi)
+
+    def at(t: float) -> np.ndarray:
+        lt = math.log(t)
+        return np.array([float(np.exp(s(lt, qc)[0, 0])) for s in cal["log_fraction"]])
+
+    if T < lo:
+        return tuple(at(lo) * (-math.expm1(-T) / -math.expm1(-lo)))
+    if T > hi:
+        s_hi, s_in = at(hi), at(0.8 * hi)
+        slope = np.minimum(0.0, np.log(np.maximum(s_hi, 1e-300) / np.maximum(s_in, 1e-300))
+                           / (0.2 * hi))
+        return tuple(s_hi * np.exp(slope * (T - hi)))
+    return tuple(at(T))
+
+
+def scattered_fraction(T: float, q: float, *, within: float = GLOW_CONE) -> float:
+    """Scattered energy reaching the observer, relative to the unattenuated direct light.
+
+    The light scattered into the observer from directions within ``within`` radians of the
+    source direction, in units of the clear-air irradiance ``1/(4π d²)`` — the number to put
+    beside the unscattered ``exp(−T)`` (SPEC §4). Interpolated (bicubic in ``(log T, q)`` of
+    the logarithm and monotone in the cone angle) from the Monte Carlo calibration; off the
+    grid, the rule of :func:`glow_weights`.
+
+    Parameters
+    ----------
+    T, q : float
+        Optical thickness (> 0) and forward-scattering parameter in (0, 1).
+    within : float
+        Cone half-angle in radians, in (0, π]; default :data:`GLOW_CONE` (40°), the extent of
+        the calibrated glow kernel. ``math.pi`` gives all the scattered light.
+
+    Raises
+    ------
+    VeilError
+        ``T ≤ 0``, ``q`` outside (0, 1) or ``within`` outside (0, π].
+
+    Warnings
+    --------
+    In an infinite non-absorbing medium the total scattered light grows like ``3(1 − q)T``
+    (diffusion) and most of it arrives from far off the source direction; only the light
+    within the imaged cone belongs in a kernel. Beyond the grid's largest ``T`` the fraction
+    is held from growing (see :func:`glow_weights`).
+
+    Examples
+    --------
+    >>> bool(0 < scattered_fraction(2.0, 0.9) < scattered_fraction(2.0, 0.9, within=np.pi))
+    True
+    """
+    T = check_T(T)
+    q = check_q(q)
+    within = check_scalar(within, "within", low=0.0, high=math.pi, low_open=True)
+    return _fraction_within(float(T), float(q), float(within))
+
+
+def _fraction_within(T: float, q: float, within: float) -> float:
+    from scipy.interpolate import PchipInterpolator
+
+    cones = _table()["cones"]
+    vals = np.asarray(_cone_fractions(T, q))
+    # Energy within a cone grows from 0 at θ = 0; interpolate monotonically.
+    xs = np.concatenate([[0.0], cones])
+    ys = np.maximum.accumulate(np.concatenate([[0.0], vals]))
+    k = int(np.searchsorted(cones, within))
+    if k < cones.size and math.isclose(cones[k], within, rel_tol=1e-12):
+        return float(ys[k + 1])                      # a table cone: its value exactly
+    return float(PchipInterpolator(xs, ys)(within))
+
+
+# Angles at which the single-scattering part is tabulated for rendering: Gauss–Legendre nodes
+# on log-spaced panels up to the cone (the cusp ~1/θ needs the small angles).
+_TAB_EDGES = np.concatenate([[0.0], np.geomspace(GLOW_CONE * 1e-7, GLOW_CONE, 80)])
+_TAB_T = (0.5 * (_TAB_EDGES[1:, None] + _TAB_EDGES[:-1, None])
+          + 0.5 * (_TAB_EDGES[1:, None] - _TAB_EDGES[:-1, None]) * GL_X)
+
+
+@functools.lru_cache(maxsize=256)
+def _single_table(T: float, q: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(log θ nodes, θ · L_ss at the nodes, E_ss = ∫_{θ<40°} L_ss dΩ) at a shape point."""
+    th = _TAB_T.ravel()
+    vals = single_scattering(th, T, q)
+    widths = 0.5 * (_TAB_EDGES[1:] - _TAB_EDGES[:-1])
+    energy = float(np.sum(widths * ((vals.reshape(_TAB_T.shape) * 2.0 * np.pi
+                                     * np.sin(_TAB_T)) @ GL_W)))
+    return np.log(th), th * vals, energy
+
+
+def _single_profile(theta: np.ndarray, T: float, q: float) -> np.ndarray:
+    """Single scattering at a shape point, interpolated (smooth θ·L_ss in log θ), θ ≤ 40°."""
+    log_t, tl, _ = _single_table(T, q)
+    th = np.maximum(np.abs(theta), 1e-300)
+    return np.interp(np.log(th), log_t, tl) / th
+
+
+def glow_parts(T: float, q: float) -> tuple[GlowShape, Any]:
+    """The calibrated glow's shape and its single scattering at :func:`glow_shape_point`.
+
+    ``(shape, single)``: ``single(θ)`` is the exact single scattering scaled to unit energy
+    within the 40° cone (zero beyond). No argument checks.
+    """
+    Ts, qs = glow_shape_point(T, q)
+    e_ss = _single_table(Ts, qs)[2]
+
+    def single(theta: Any) -> np.ndarray:
+        th = np.abs(np.asarray(theta, dtype=float))
+        return np.where(th <= GLOW_CONE, _single_profile(th, Ts, qs) / e_ss, 0.0)
+
+    return _shape(T, q), single
+
+
+@functools.lru_cache(maxsize=256)
+def glow_profile(T: float, q: float) -> Any:
+    """``profile(θ)`` of the calibrated glow's shape at :func:`glow_shape_point`, unit energy
+    within the 40° cone and zero beyond (no argument checks)."""
+    g, single = glow_parts(T, q)
+    A1, A2 = g.narrow.A, g.wide.A
+    c1 = g.f * (1.0 - g.w) / _cone_integral(g.p, A1, GLOW_CONE)
+    c2 = g.f * g.w / _cone_integral(g.p, A2, GLOW_CONE)
+
+    def profile(theta: Any) -> np.ndarray:
+        th = np.abs(np.asarray(theta, dtype=float))
+        glow = ((1.0 - g.f) * single(th) + c1 * np.exp(-((th / A1) ** g.p))
+                + c2 * np.exp(-((th / A2) ** g.p)))
+        return np.where(th <= GLOW_CONE, glow, 0.0)
+
+    return profile
+
+
+def calibrated_apsf(theta: Any, T: float, q: float) -> np.ndarray:
+    """Calibrated APSF: exact single scattering plus two generalized Gaussians (SPEC §4).
+
+    ``L(θ) = S [(1 − f) ĝ_ss(θ) + f ((1 − w) ĝ(θ; p, σ) + w ĝ(θ; p, σ_wide))]`` for θ ≤ 40°
+    and 0 beyond, each part scaled to unit energy within the cone: ``ĝ_ss`` the exact
+    once-scattered radiance (:func:`single_scattering`); ``ĝ(θ; p, σ) ∝ exp(−(θ/A)^p)`` the
+    multiply scattered light, share ``f``, shapes from :func:`calibrated_shape`; and
+    ``S = scattered_fraction(T, q)``: radiance per steradian relative to the clear-air
+    irradiance, comparable with :attr:`MonteCarloResult.radiance`.
+
+    Parameters
+    ----------
+    theta : array_like
+        Angle(s) from the source direction, radians.
+    T, q : float
+        ``T > 0``, ``q`` in (0, 1). The shape is calibrated for T in [0.02, 20] and q in
+        [0.02, 0.98] and taken at the nearest point of that box outside it
+        (:func:`glow_shape_point`); the energy follows :func:`glow_weights`.
+
+    Returns
+    -------
+    ndarray
+
+    Raises
+    ------
+    VeilError
+        ``T ≤ 0``, ``q`` outside (0, 1), or a non-finite or non-real angle.
+
+    Warnings
+    --------
+    Validated within 40° only; the normalized L1 distances to the oracle over the grid and at
+    hold-out points are in ``docs/apsf.md``.
+
+    Examples
+    --------
+    >>> L = calibrated_apsf([0.01, 0.3], 2.0, 0.9)
+    >>> bool(L[0] > L[1] > 0)
+    True
+    """
+    th = angles(theta)
+    T = check_T(T)
+    q = check_q(q)
+    return scattered_fraction(T, q) * glow_profile(float(T), float(q))(th)
+
+
+def _cone_integral(p: float, A: float, cone: float) -> float:
+    """∫_{θ<cone} exp(−(θ/A)^p) 2π sin θ dθ by Gauss–Legendre in log-spaced panels."""
+    edges = np.concatenate([[0.0], np.geomspace(cone * 1e-7, cone, 200)])
+    return float(integrate_sphere(lambda t: np.exp(-((t / A) ** p)), edges)[-1])
+
+
+# --------------------------------------------------------------------------- energy rules
+
+def energy_weights(T: float, q: float) -> tuple[float, float]:
+    """``(direct, scattered) = (exp(−T), scattered_fraction(T, q))`` (SPEC §4).
+
+    Both relative to the clear-air irradiance; the image-formation kernel is
+    ``direct · δ + scattered · h_glow``. The same numbers as :func:`glow_weights` for
+    ``T > 0``.
+
+    Examples
+    --------
+    >>> d, s = energy_weights(2.0, 0.9)
+    >>> round(d, 6)
+    0.135335
+    """
+    T = check_T(T)
+    q = check_q(q)
+    return float(math.exp(-T)), _fraction_within(float(T), float(q), GLOW_CONE)
+
+
+def glow_weights(T: float, q: float) -> tuple[float, float]:
+    """``(direct, scattered)`` energy of the image-formation kernel for any ``T ≥ 0``.
+
+    The one rule every renderer uses: the calibrated table inside its grid; ``q`` clamped
+    to the grid; below the smallest T the scattered fraction follows single scattering,
+    ``S ∝ 1 − exp(−T)``, from the grid's first value; above the largest it is extrapolated
+    log-linearly in T with the grid's last slope (never growing); ``T = 0`` gives ``(1, 0)``.
+
+    Examples
+    --------
+    >>> glow_weights(0.0, 0.9)
+    (1.0, 0.0)
+    >>> glow_weights(2.0, 0.9) == energy_weights(2.0, 0.9)
+    True
+    """
+    T = check_scalar(T, "T", low=0.0)
+    q = check_q(q)
+    if T == 0.0:
+        return 1.0, 0.0
+    return energy_weights(T, q)

@@ -1,0 +1,193 @@
+"""The layered glow operator of :func:`veil.simulate.medium`, shared with restoration.
+
+The glow of every depth layer is summed in the DCT domain (reflect borders are exact there,
+see :func:`veil.simulate.dct_eigenvalues`), on a grid ``scale`` times coarser than the image:
+the glow is wide and low-frequency, the sharp detail travels in the direct term at full size.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from .. import _grid
+from .._convolution import dct_eigenvalues
+from ..media import default_pixel_angle
+from .weathering import warn_large_kernel, weather_kernel
+
+__all__ = ["STACK_SLICE", "LayeredGlow", "glow_eigenvalues"]
+
+#: Pixels per slice when the layer stacks are accumulated (bounds the temporary memory).
+STACK_SLICE: int = 2 ** 14
+
+
+@functools.lru_cache(maxsize=48)
+def glow_eigenvalues(T: float, q: float, model: str, pixel_angle: float | None,
+                     shape: tuple[int, int], include_direct: bool = False) -> np.ndarray:
+    """DCT-domain eigenvalues (float32, read-only) of the glow kernel h_{T,q} on ``shape``."""
+    k = weather_kernel(T, q, model=model, pixel_angle=pixel_angle,
+                       include_direct=include_direct)
+    lam = dct_eigenvalues(k, shape).astype(np.float32)
+    lam.setflags(write=False)
+    return lam
+
+
+class LayeredGlow:
+    """The layered glow operator ``G x = Σ_k S_k · h_k * (W_k x)`` of :func:`veil.simulate.medium`.
+
+    Layers are distances ``nodes`` (m); per channel the optical thickness of layer k is
+    ``T_kc = beta_c · nodes[k]`` (or the medium's constant thickness), ``S_kc`` the scattered
+    fraction and ``h_kc`` the glow kernel of :func:`veil.apsf.kernel` at the coarse grid's
+    pixel angle ``scale · pixel_angle`` (``None``: :func:`veil.media.default_pixel_angle` of
+    the image width). ``W_k`` are hat functions in ℓ (each pixel split
+    linearly between its two neighbouring layers); the masked images are block-averaged onto
+    the coarse grid in one pass (``np.bincount``), transformed together by one DCT-II per
+    channel, weighted by the kernels' DCT eigenvalues, summed over layers and transformed
+    back once.
+    """
+
+    def __init__(self, ell: np.ndarray | float, shape: tuple[int, int], T_nodes: np.ndarray,
+                 nodes: np.ndarray, q: float, model: str, pixel_angle: float | None,
+                 scale: int, glow_limit: float = math.inf):
+        from .. import apsf
+
+        h, w = shape
+        self.shape, self.nodes, self.scale = shape, nodes, scale
+        hc, wc = -(-h // scale), -(-w // scale)
+        self.coarse = (hc, wc)
+        pa = default_pixel_angle(w) if pixel_angle is None else pixel_angle
+        warn_large_kernel(2 * math.ceil(apsf.GLOW_CONE / pa) + 1, shape)
+        K = T_nodes.shape[0]
+        self.T = T_nodes  # (K, C)
+        self.S = np.zeros_like(T_nodes)
+        # the cached unit-weight eigenvalues of each (layer, channel); None: no scattering
+        self._lam: list[list[np.ndarray | None]] = [[None] * T_nodes.shape[1]
+                                                    for _ in range(K)]
+        for k in range(K):
+            for c in range(T_nodes.shape[1]):
+                t = float(T_nodes[k, c])
+                if not np.isfinite(t) or t <= 1e-9:
+                    continue  # no scattering at T = 0
+                # Glow weight: the APSF's scattered fraction, capped at glow_limit · e^{-T}
+                # (see Medium.glow_limit).
+                self.S[k, c] = min(apsf.glow_weights(t, float(q))[1], glow_limit * math.exp(-t))
+                tk, qk = apsf.glow_shape_point(t, float(q))
+                self._lam[k][c] = glow_eigenvalues(round(tk, 12), qk, str(model),
+                                                   float(pa * scale), self.coarse)
+        # Layer index k0 and fraction a of every pixel (ℓ between nodes k0 and k0 + 1);
+        # the sky goes to a dummy layer K that is dropped.
+        ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), shape)
+        finite = np.isfinite(ell_map)
+        if K == 1:
+            k0 = np.zeros(shape, np.int64)
+            a = np.zeros(shape, np.float32)
+        else:
+            pos = np.interp(np.where(finite, ell_map, nodes[0]), nodes, np.arange(K))
+            k0 = np.minimum(np.floor(pos).astype(np.int64), K - 2)
+            a = (pos - k0).astype(np.float32)
+        k0 = np.where(finite, k0, K)
+        a = np.where(finite, a, 0.0).astype(np.float32)
+        rows = np.arange(h) // scale
+        cols = np.arange(w) // scale
+        block = (rows[:, None] * wc + cols[None, :]).reshape(-1)
+        nb = hc * wc
+        # One bin index per pixel, block-major (block, layer k0): a band of rows touches a
+        # contiguous range of bins, and the share a of layer k0 + 1 lands in the next bin
+        # (see layer_stack), so no second index array is kept.
+        index = block * (K + 1) + k0.reshape(-1)
+        self._index = index.astype(np.int32) if (K + 1) * nb < 2 ** 31 else index
+        del index
+        self._a = a.reshape(-1)
+        self._nbins = (K + 1) * nb
+        counts = np.bincount(block, minlength=nb).astype(np.float32)
+        self._inv_count = 1.0 / np.maximum(counts, 1.0)
+        self.finite = finite
+
+    def channel_eig(self, c: int) -> np.ndarray:
+        """``S_kc λ_kc`` of channel ``c``: (K, Hc, Wc) float32 (built on demand)."""
+        out = np.zeros((len(self._lam), *self.coarse), np.float32)
+        for k, row in enumerate(self._lam):
+            lam = row[c]
+            if lam is not None:
+                out[k] = self.S[k, c] * lam
+        return out
+
+    @property
+    def eig(self) -> np.ndarray:
+        """``S λ`` of every layer and channel: (K, C, Hc, Wc) float32 (built on demand)."""
+        return np.stack([self.channel_eig(c) for c in range(self.T.shape[1])], axis=1)
+
+    def layer_stack(self, xc: np.ndarray, gain: float = 1.0, offset: float = 0.0
+                    ) -> np.ndarray:
+        """Block means of ``W_k · (gain · x − offset)`` for one channel ``x`` (H, W).
+
+        Returns (K, Hc, Wc) float32. Computed in slices of :data:`STACK_SLICE` pixels, so
+        the memory beyond the operator's own arrays stays small.
+        """
+        K = self.T.shape[0]
+        h, w = self.shape
+        hc, wc = self.coarse
+        nb = hc * wc
+        flat = xc.reshape(-1)
+        stack = np.empty((nb, K), np.float32)  # block-major; each band fills its own blocks
+        band = max(self.scale, STACK_SLICE // w // self.scale * self.scale)  # rows per slice
+        for r0 in range(0, h, band):
+            r1 = min(h, r0 + band)
+            part = slice(r0 * w, r1 * w)
+            b0, b1 = (r0 // self.scale) * wc, -(-r1 // self.scale) * wc
+            lo, n = b0 * (K + 1), (b1 - b0) * (K + 1)
+            x = flat[part]
+            if gain != 1.0 or offset != 0.0:
+                x = gain * x - offset
+            x = x.astype(np.float32)
+            ax = self._a[part] * x
+            x -= ax
+            bins = self._index[part] - lo
+            sums = np.bincount(bins, weights=x, minlength=n)
+            if K > 1:
+                # a pixel between layers k0 and k0 + 1 gives the share a to layer k0 + 1,
+                # the next bin (the sky, in the dummy layer K, has a = 0)
+                sums[1:] += np.bincount(bins, weights=ax, minlength=n)[:-1]
+            means = sums.reshape(b1 - b0, K + 1)[:, :K] * self._inv_count[b0:b1, None]
+            stack[b0:b1] = means
+        return np.ascontiguousarray(stack.T).reshape(K, hc, wc)
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """``Σ_k S_k h_k * (W_k x)`` for ``x`` (H, W, C): each source spreads by its layer."""
+        return self.apply_stacks([self.layer_stack(x[..., c]) for c in range(x.shape[-1])])
+
+    def apply_stacks(self, stacks: list[np.ndarray]) -> np.ndarray:
+        """The glow from per-channel coarse layer stacks (K, Hc, Wc) (see layer_stack)."""
+        return _grid.upsample(self._coarse_glow(stacks), self.shape, self.scale)
+
+    def add_stacks(self, out: np.ndarray, stacks: list[np.ndarray]) -> None:
+        """``out += apply_stacks(stacks)`` for ``out`` (H, W, C), without a full-size glow."""
+        _grid.upsample_add(self._coarse_glow(stacks), out, self.scale)
+
+    def channel_spectrum(self, stack: np.ndarray, c: int) -> np.ndarray:
+        """The coarse glow of channel ``c`` in the DCT domain, from its layer stack: (Hc, Wc).
+
+        Channel by channel, so only one stack is held at a time; :meth:`add_spectra` then
+        transforms all channels back and adds them to the image.
+        """
+        from scipy import fft as sfft
+
+        spec = sfft.dctn(stack, type=2, axes=(1, 2), norm="ortho", workers=-1)
+        return np.einsum("kij,kij->ij", spec, self.channel_eig(c))
+
+    def add_spectra(self, out: np.ndarray, spectra: np.ndarray) -> None:
+        """``out += upsample(IDCT(spectra))`` for coarse spectra (Hc, Wc, C) (in place)."""
+        from scipy import fft as sfft
+
+        coarse = sfft.idctn(spectra, type=2, axes=(0, 1), norm="ortho", workers=-1)
+        _grid.upsample_add(coarse, out, self.scale)
+
+    def _coarse_glow(self, stacks: list[np.ndarray]) -> np.ndarray:
+        from scipy import fft as sfft
+
+        acc = np.empty((*self.coarse, len(stacks)), np.float32)
+        for c, stack in enumerate(stacks):
+            acc[..., c] = self.channel_spectrum(stack, c)
+        return sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1)
