@@ -50,3 +50,5 @@ def test_cli_terms_translates_python_arguments():
                      cmd) == "a: already exists; pass --overwrite to replace"
     assert cli_terms("give channel_axis= for colour", cmd) == "give channel_axis= for colour"
     assert _invoked_command(["estimate", "a", "b"]).name == "estimate"
+    top = _invoked_command(["match", "q.png", "--db", "x"])
+    assert cli_terms("--top=5 is out of range", top) == "--top=5 is out of range"

@@ -52,7 +52,7 @@ def _invoked_command(argv: list[str]) -> click.Command:
     return command
 
 
-_ASSIGNMENT = re.compile(r"\b([A-Za-z_][A-Za-z0-9_]*)=('[^']*'|\"[^\"]*\"|[^\s,;)]*)")
+_ASSIGNMENT = re.compile(r"(?<![-\w])([A-Za-z_][A-Za-z0-9_]*)=('[^']*'|\"[^\"]*\"|[^\s,;)]*)")
 _LEADING_NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?= (?:must|is|has|needs) )")
 
 
