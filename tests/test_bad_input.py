@@ -280,6 +280,9 @@ add("apsf", "scattered_fraction", {"T": 1.0, "q": 0.9}, scalars={"within": POSIT
 for _f in ("glow_weights", "glow_shape_point"):
     add("apsf", _f, {"T": 1.0, "q": 0.9}, scalars={"T": [NAN, -1.0, "1", None], "q": Q_BAD})
 add("apsf", "thesis_params", {"T": 1.0, "q": 0.9}, scalars={"k": POSITIVE})
+add("apsf", "calibrated_shape", {"T": 1.0, "q": 0.9}, scalars={"T": T_BAD, "q": Q_BAD})
+add("apsf", "single_scattering", {"theta": _TH, "T": 1.0, "q": 0.9}, arrays={"theta": _TH},
+    scalars={"T": T_BAD, "q": Q_BAD})
 add("apsf", "ggd", {"x": _TH, "p": 1.5, "sigma": 0.3}, arrays={"x": _TH},
     scalars={"p": POSITIVE, "sigma": POSITIVE, "form": ["bogus", 3]})
 add("apsf", "ggd_mellin", {"s": 2.0, "p": 1.5, "sigma": 0.3},
@@ -427,7 +430,10 @@ add("io", "to_gray", {"image": RGB}, images={"image": RGB},
     extra={"image=4_channels": {"image": RNG.random((16, 16, 4, 2))}})
 add("io", "write_image", {"path": "unused.png", "image": IMG}, images={"image": IMG},
     extra={"path=none": {"path": None}, "path=int": {"path": 3}})
-add("io", "read_image", {"path": "missing.png"}, scalars={"max_pixels": [0, -1, "x"]},
+add("io", "read_image", {"path": "missing.png"},
+    scalars={"max_pixels": [0, -1, "x"], "max_bytes": [0, -1, "x"], "page": [-1, 1.5, "0"]},
+    extra={"path=none": {"path": None}, "path=int": {"path": 3}})
+add("io", "convert_for", {"path": "out.jpg", "image": IMG}, images={"image": IMG},
     extra={"path=none": {"path": None}, "path=int": {"path": 3}})
 
 # ------------------------------------------------------------------------------ augment
@@ -623,7 +629,7 @@ def test_sweep_covers_every_public_function() -> None:
     exempt = {"io.atomic_write", "batch.run", "batch.jobs", "batch.BatchResult", "batch.Job",
               "data.Camera", "experiments.DegradationType", "experiments.ThesisTable",
               "degrade.Degradation", "apsf.GGDParams", "apsf.MonteCarloResult",
-              "apsf.Weather", "apsf.calibration_table", "apsf.calibrated_range",
+              "apsf.Weather", "apsf.GlowShape", "apsf.calibration_table", "apsf.calibrated_range",
               "restore.MediumRestoration",
               "estimate.PairEstimate"}
     missing = []

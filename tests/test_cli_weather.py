@@ -146,10 +146,11 @@ def test_sixteen_bit_colour_in_sixteen_bit_out(tmp_path):
 
 def test_errors_name_cli_options(clear_png, tmp_path, capsys):
     src, _ = clear_png
-    assert main(["simulate", "weather", str(src), str(tmp_path / "o.png"), "--T", "0.05",
-                 "--q", "0.9", "--pixel-angle", PA]) != 0
+    assert main(["simulate", "weather", str(src), str(tmp_path / "o.png"), "--T", "2",
+                 "--q", "0.9", "--model", "nn", "--form", "separable", "--pixel-angle",
+                 PA]) != 0
     err = capsys.readouterr().err
-    assert "model='" not in err and "model=" not in err
+    assert "--form radial" in err and "form=" not in err and "model=" not in err
     assert main(["simulate", "weather", str(src), str(tmp_path / "o.png"), "--T", "1",
                  "--q", "0", "--pixel-angle", PA]) != 0
     err = capsys.readouterr().err

@@ -31,6 +31,7 @@ __all__ = [
     "MAX_BYTES",
     "MAX_PIXELS",
     "atomic_write",
+    "convert_for",
     "read_image",
     "to_gray",
     "write_image",
@@ -487,7 +488,10 @@ def convert_for(path: str | os.PathLike, image: Any) -> np.ndarray:
     array([[  0, 255]], dtype=uint8)
     """
     suffix = _as_path(path).suffix.lower()
-    arr = np.asarray(image)
+    arr = as_float_image(image, "image", min_ndim=2, max_ndim=3) if not isinstance(
+        image, np.ndarray) or image.dtype.kind not in "biuf" else image
+    if arr.ndim not in (2, 3) or arr.size == 0:
+        raise VeilError(f"image must be (H, W) or (H, W, C), got shape {arr.shape}")
     if arr.dtype == np.bool_:
         arr = arr.astype(np.uint8) * np.uint8(255)
     dtypes = _FORMAT_DTYPES.get(suffix)
