@@ -47,17 +47,18 @@ PATH_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp", ".np
 COARSE = "0.05"
 SIDE = 48
 
-#: Examples known to fail, with the failure; each is a strict xfail, so a fix shows up.
-KNOWN_BROKEN: dict[str, str] = {
-    "veil batch --help": "example 2 after example 1 (same --out, new --depth) fails every "
-                         "image: 'done earlier with job simulate and params {...}; pass "
-                         "overwrite=True (--overwrite) to redo it'",
-    "docs/augment.md:90": "vt.medium(images, depth, layers=4, **vt.from_media(preset('fog'))) "
-                          "with a batch of 2: VeilError 'q has shape (1,); accepted: a "
-                          "scalar, (B,)=(2,) ...'",
-    "docs/scale.md:12": "the same sequence as `veil batch --help`: the second command "
-                        "fails every image ('done earlier ... pass overwrite=True')",
-}
+#: Examples known to fail: (document or ``veil CMD --help``, a line of the example) → the
+#: failure. Each is a strict xfail, so a fix shows up. Empty now: the batch --out sequence
+#: and augment.md's ``vt.from_media`` batch example were fixed.
+KNOWN_BROKEN: dict[tuple[str, str], str] = {}
+
+
+def known_broken(example: Example) -> str | None:
+    source = example.where.rsplit(":", 1)[0] if ".md:" in example.where else example.where
+    for (where, snippet), reason in KNOWN_BROKEN.items():
+        if where == source and snippet in example.text:
+            return reason
+    return None
 
 #: Commands too slow for the suite (``veil report --quick``: 60-110 s a call on 2 shared
 #: cores); run with ``VEIL_SLOW_EXAMPLES=1``.
@@ -243,15 +244,15 @@ def shell_commands(text: str) -> list[Command]:
         if ">" in tokens:
             at = tokens.index(">")
             stdout_to, tokens = tokens[at + 1], tokens[:at]
-        program = Path(tokens[0]).name
+        words = [t for t in tokens if not re.match(r"^[A-Z_]+=", t)]   # VAR=value prefixes
+        program = Path(words[0]).name if words else ""
         cmd = Command(tokens[1:], line, stdout_to)
-        env = [t for t in tokens if re.match(r"^[A-Z_]+=", t)]
         if program == "make":
             cmd.skip = f"`{line}`: a make target (builds the environment, runs the suite)"
-        elif program != "veil" and not env:
-            cmd.skip = f"`{line}`: not a veil command"
-        elif env or any("tcp://" in t for t in tokens):
+        elif program == "dask" or any("tcp://" in t for t in tokens):
             cmd.skip = f"`{line}`: needs a Dask cluster (scheduler address)"
+        elif program != "veil" or len(words) != len(tokens):
+            cmd.skip = f"`{line}`: not a veil command"
         out.append(cmd)
     return out
 
@@ -484,8 +485,8 @@ def run_doctest(example: Example, cwd: Path, monkeypatch: pytest.MonkeyPatch) ->
 @pytest.mark.parametrize(
     "example",
     [pytest.param(e, id=e.where, marks=[pytest.mark.xfail(strict=True,
-                                                           reason=KNOWN_BROKEN[e.where])]
-                  if e.where in KNOWN_BROKEN else []) for e in ALL])
+                                                           reason=known_broken(e) or "")]
+                  if known_broken(e) else []) for e in ALL])
 def test_example_runs(example: Example, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                       capsys: pytest.CaptureFixture[str]) -> None:
     if example.kind == "shell":
