@@ -17,6 +17,7 @@ import click
 
 from .. import __version__
 from .._errors import VeilError
+from .._optional import MissingDependencyError
 
 # Modules that define click commands and a ``register(group)`` function.
 _COMMAND_MODULES: list[str] = ["demo", "report", "batch", "weather", "media", "recognition"]
@@ -110,6 +111,10 @@ def main(argv: list[str] | None = None) -> int:
         message = " ".join(cli_terms(str(exc), _invoked_command(args)).split())
         click.echo(f"veil: error: {message}", err=True)
         return 2
+    except MissingDependencyError as exc:
+        # an optional package is missing: the message names the extra to install
+        click.echo(f"veil: error: {exc}", err=True)
+        return 1
     except (OSError, MemoryError) as exc:
         click.echo(f"veil: error: {exc}", err=True)
         return 1
