@@ -155,3 +155,24 @@ def test_errors_name_cli_options(clear_png, tmp_path, capsys):
                  "--q", "0", "--pixel-angle", PA]) != 0
     err = capsys.readouterr().err
     assert "--q 0" in err and "q=" not in err
+
+
+def test_estimate_drives_a_progress_counter(clear_png, monkeypatch):
+    """`veil estimate` hands the fit a progress callback (a tqdm counter on a terminal)."""
+    from veil import estimate
+    from veil.cli import _common
+
+    src, _ = clear_png
+    seen = {}
+    real = estimate.from_pair
+
+    def spy(*args, **kwargs):
+        seen["progress"] = kwargs.get("progress")
+        return real(*args, **{**kwargs, "progress": kwargs["progress"]})
+
+    monkeypatch.setattr(estimate, "from_pair", spy)
+    assert main(["estimate", str(src), str(src), "--pixel-angle", PA, "--format", "json"]) == 0
+    assert callable(seen["progress"])
+    with _common.fit_progress("test", disable=True) as step:
+        step(3)
+        step(7)

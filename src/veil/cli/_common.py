@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -93,6 +94,25 @@ def progress(items: Iterable[Any], *, desc: str, total: int | None = None,
         disable = not sys.stderr.isatty()
     return tqdm(items, desc=desc, total=total, disable=disable, file=sys.stderr,
                 unit="img", dynamic_ncols=True)
+
+
+@contextlib.contextmanager
+def fit_progress(desc: str, *, disable: bool | None = None) -> Iterator[Callable[[int], None]]:
+    """A tqdm counter without a total for callbacks ``step(n_done)`` (terminal only)."""
+    from tqdm.auto import tqdm
+
+    if disable is None:
+        disable = not sys.stderr.isatty()
+    bar = tqdm(desc=desc, total=None, disable=disable, file=sys.stderr, unit="eval",
+               dynamic_ncols=True)
+
+    def step(done: int) -> None:
+        bar.update(max(0, int(done) - bar.n))
+
+    try:
+        yield step
+    finally:
+        bar.close()
 
 
 def echo_err(msg: str) -> None:

@@ -30,6 +30,7 @@ from ._common import (
     apply_to_colour,
     check_output,
     emit_table,
+    fit_progress,
     output_path,
     read_input,
     write_output,
@@ -196,9 +197,13 @@ def estimate_cmd(a: str, b: str, model: str, method: str, pixel_angle: float | N
     from .. import estimate
 
     ga, gb = read_input(a), read_input(b)
-    res = estimate.from_pair(ga[..., :3] if ga.ndim == 3 else ga,
-                             gb[..., :3] if gb.ndim == 3 else gb, model=model, method=method,
-                             pixel_angle=pixel_angle, pixel_scale=pixel_scale)
+    # The fit has no known number of steps: a bar that counts kernel evaluations, on a
+    # terminal only (stderr), so scripted runs stay quiet.
+    with fit_progress("estimating (kernel evaluations)") as step:
+        res = estimate.from_pair(ga[..., :3] if ga.ndim == 3 else ga,
+                                 gb[..., :3] if gb.ndim == 3 else gb, model=model,
+                                 method=method, pixel_angle=pixel_angle,
+                                 pixel_scale=pixel_scale, progress=step)
     row = {"a": a, "b": b, **res.as_dict()}
     if fmt == "json":
         row = {k: _finite_or_none(v) for k, v in row.items()}
