@@ -1,4 +1,11 @@
-"""The calibrated APSF of :mod:`veil.apsf` in torch, differentiable in ``T`` and ``q``."""
+"""The calibrated APSF of :mod:`veil.apsf` in torch, differentiable in ``T`` and ``q``.
+
+The kernels are :func:`veil.apsf.kernel` itself, rendered on the host per sample (cached), so
+the torch kernels equal the NumPy ones and a rule changed there changes here; their
+derivatives in ``T`` and ``q`` are central differences of those same renders (in ``log T``
+and ``q``), contracted with the incoming gradient. Only the ``(T, q)`` tensors (a few numbers
+per sample) and the kernels cross to the host, never an image.
+"""
 
 from __future__ import annotations
 
@@ -12,158 +19,151 @@ import torch.nn.functional as F
 
 from .._errors import VeilError
 
+#: Central-difference step in ``log T`` and in ``q`` for the kernels' derivatives: the
+#: calibrated splines are smooth, so the truncation error (~step²) and the rounding error of
+#: the float64 renders (~1e-16 / step) are both far below float32 resolution.
+FD_STEP: float = 1e-5
+
+#: ``q`` stays this far inside (0, 1) when it is stepped for a difference.
+_Q_MARGIN: float = 1e-9
+
 
 @functools.lru_cache(maxsize=4096)
-def _calib_scalar(T: float, q: float) -> tuple[float, float, float]:
-    # (p, A, S): the kernel shape at apsf.glow_shape_point and the scattered energy of
-    # apsf.glow_weights — the rules of every renderer, for any T > 0
+def _scattered_scalar(T: float, q: float) -> float:
     from .. import apsf
 
-    g = apsf.calibrated_params(*apsf.glow_shape_point(T, q))
-    return (g.p, g.A, apsf.glow_weights(T, q)[1])
+    return apsf.glow_weights(T, q)[1]
 
 
-def _calib_numpy(T: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """(p, A, S) at each (T, q) (float64, shape (..., 3))."""
-    T = np.asarray(T, dtype=np.float64)
-    q = np.asarray(q, dtype=np.float64)
-    out = np.zeros((*T.shape, 3))
+def _scattered_numpy(T: np.ndarray, q: np.ndarray) -> np.ndarray:
+    out = np.zeros(T.shape)
     for idx in np.ndindex(T.shape):
-        out[idx] = _calib_scalar(float(T[idx]), float(q[idx]))
+        out[idx] = _scattered_scalar(float(T[idx]), float(q[idx]))
     return out
 
 
-class Calibrated(torch.autograd.Function):
-    """``(p, A, S)(T, q)`` of :mod:`veil.apsf` with derivatives, for any ``T > 0``.
+def _steps(Tn: np.ndarray, qn: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(T_up, T_down, q_up, q_down)``: the central-difference points of every sample."""
+    T_up, T_dn = Tn * math.exp(FD_STEP), Tn * math.exp(-FD_STEP)
+    q_up = np.minimum(qn + FD_STEP, 1.0 - _Q_MARGIN)
+    q_dn = np.maximum(qn - FD_STEP, _Q_MARGIN)
+    return T_up, T_dn, q_up, q_dn
 
-    ``p`` and ``A`` (the GGD shape and scale, radians) of the kernel shape at
-    :func:`veil.apsf.glow_shape_point` and ``S`` the scattered energy of
-    :func:`veil.apsf.glow_weights`: the forward values are those functions themselves (so the
-    torch kernels equal the NumPy ones and a rule changed there changes here); the
-    derivatives are central differences of those smooth interpolants (bicubic splines in
-    ``(log T, q)``). Outside the calibrated grid the shape is constant (zero derivative) and
-    ``S`` follows the off-grid rule.
 
-    The values are computed on the host (NumPy, cached per scalar): one transfer of the
-    ``(T, q)`` tensors (a few numbers per sample) per call, not of any image.
+def _as_numpy(t: torch.Tensor) -> np.ndarray:
+    return t.detach().cpu().double().numpy()
+
+
+class Scattered(torch.autograd.Function):
+    """``S(T, q)``, the scattered energy of :func:`veil.apsf.glow_weights`, for ``T > 0``.
+
+    The forward values are that function's; the derivatives central differences of it.
     """
 
     @staticmethod
     def forward(ctx: Any, T: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        Tn = T.detach().cpu().double().numpy()
-        qn = q.detach().cpu().double().numpy()
         ctx.save_for_backward(T, q)
-        return torch.as_tensor(_calib_numpy(Tn, qn), dtype=T.dtype, device=T.device)
+        return torch.as_tensor(_scattered_numpy(_as_numpy(T), _as_numpy(q)), dtype=T.dtype,
+                               device=T.device)
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         T, q = ctx.saved_tensors
-        if getattr(ctx, "jac", None) is None:   # computed once, reused by repeated backward
-            ctx.jac = Calibrated._jacobian(T, q)
-        dT, dq = ctx.jac
-        g = grad.detach().cpu().double().numpy()
-        gT = torch.as_tensor((g * dT).sum(-1), dtype=T.dtype, device=T.device)
-        gq = torch.as_tensor((g * dq).sum(-1), dtype=q.dtype, device=q.device)
-        return gT, gq
-
-    @staticmethod
-    def _jacobian(T: torch.Tensor, q: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-        Tn = T.detach().cpu().double().numpy()
-        qn = q.detach().cpu().double().numpy()
-        h = 1e-6
-        lt = np.log(Tn)
-        up_q = np.minimum(qn + h, 1.0 - 1e-12)
-        dn_q = np.maximum(qn - h, 1e-12)
-        dT = (_calib_numpy(np.exp(lt + h), qn) - _calib_numpy(np.exp(lt - h), qn)) / (
-            2 * h * Tn[..., None])                                  # d/dT = d/dlogT / T
-        dq = (_calib_numpy(Tn, up_q) - _calib_numpy(Tn, dn_q)) / (up_q - dn_q)[..., None]
-        return dT, dq
+        Tn, qn = _as_numpy(T), _as_numpy(q)
+        T_up, T_dn, q_up, q_dn = _steps(Tn, qn)
+        dT = (_scattered_numpy(T_up, qn) - _scattered_numpy(T_dn, qn)) / (T_up - T_dn)
+        dq = (_scattered_numpy(Tn, q_up) - _scattered_numpy(Tn, q_dn)) / (q_up - q_dn)
+        g = _as_numpy(grad)
+        return (torch.as_tensor(g * dT, dtype=T.dtype, device=T.device),
+                torch.as_tensor(g * dq, dtype=q.dtype, device=q.device))
 
 
-def calibrated(T: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-    """``(..., 3)`` tensor of ``(p, A, S)``; ``T <= 0`` gives ``S = 0`` (no scattering)."""
+def scattered(T: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    """Scattered energy ``S`` of :func:`veil.apsf.glow_weights`; ``T <= 0`` gives ``S = 0``."""
     positive = T > 0
-    safe = torch.where(positive, T, torch.full_like(T, 1e-9))   # the shape of the thinnest
-    out = Calibrated.apply(safe, q)
-    keep = torch.stack([torch.ones_like(positive), torch.ones_like(positive), positive], -1)
-    return torch.where(keep, out, torch.zeros_like(out))
+    safe = torch.where(positive, T, torch.ones_like(T))
+    out = Scattered.apply(safe, q)
+    return torch.where(positive, out, torch.zeros_like(out))
 
 
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+@functools.lru_cache(maxsize=512)
+def _glow_scalar(T: float, q: float, pa: float, energy: float) -> np.ndarray:
+    """The glow kernel of :func:`veil.apsf.kernel` (shape at its glow shape point)."""
+    from .. import apsf
+
+    return np.asarray(apsf.kernel(T, q, pixel_angle=pa, energy=energy, include_direct=False),
+                      dtype=np.float64)
 
 
-def _energy_radius(p: np.ndarray, A_px: np.ndarray, pa: float, energy: float,
-                   limit: float) -> np.ndarray:
-    """Half-size R of each kernel: the rule of :func:`veil.apsf.kernel` (radial form).
+def _pad_to(h: np.ndarray, size: int) -> np.ndarray:
+    d = (size - h.shape[-1]) // 2
+    return np.pad(h, ((d, d), (d, d))) if d else h
 
-    The radius enclosing ``energy`` of the profile's energy (1-D Gauss–Legendre quadrature
-    on log-spaced panels, the same panels as :mod:`veil.apsf`), rounded to the smallest odd
-    square. Integer, so not differentiated.
+
+def _glow_numpy(T: np.ndarray, q: np.ndarray, pa: float, energy: float) -> list[np.ndarray]:
+    return [_glow_scalar(float(T[idx]), float(q[idx]), pa, energy) for idx in np.ndindex(T.shape)]
+
+
+def _difference(up: list[np.ndarray], down: list[np.ndarray], step: np.ndarray,
+                size: int) -> np.ndarray:
+    """Central differences of the kernels on the common odd side ``size`` (cropped beyond).
+
+    A difference kernel wider than ``size`` (a step that grew the truncation square) is
+    cropped: the forward kernel is zero there, so the gradient cannot reach those pixels.
     """
-    out = np.zeros(p.shape, dtype=np.int64)
-    for idx in np.ndindex(p.shape):
-        out[idx] = _radius_scalar(float(p[idx]), float(A_px[idx]), pa, energy, limit)
+    out = np.zeros((len(up), size, size))
+    for i, (a, b) in enumerate(zip(up, down)):
+        side = max(a.shape[-1], b.shape[-1], size)
+        diff = (_pad_to(a, side) - _pad_to(b, side)) / step[i]
+        d = (side - size) // 2
+        out[i] = diff[d:d + size, d:d + size]
     return out
 
 
-@functools.lru_cache(maxsize=4096)
-def _radius_scalar(p: float, A_px: float, pa: float, energy: float, limit: float) -> int:
-    edges = np.concatenate([[0.0], np.geomspace(limit * 1e-7, limit, 1500)])
-    lo, hi = edges[:-1, None], edges[1:, None]
-    t = 0.5 * (hi + lo) + 0.5 * (hi - lo) * _GL_X          # (panels, 8)
-    v = np.exp(-((t / A_px) ** p)) * np.sinc(t * pa / np.pi)
-    v = np.where(t <= limit, v, 0.0)
-    cum = np.cumsum(0.5 * (hi[:, 0] - lo[:, 0]) * ((v * 2 * np.pi * t) @ _GL_W))
-    rho = float(np.interp(energy * cum[-1], np.concatenate([[0.0], cum]), edges))
-    return max(0, math.ceil(min(rho, limit) - 0.5 - 1e-9))
+class GlowKernels(torch.autograd.Function):
+    """Glow kernels of :func:`veil.apsf.kernel` at each ``(T, q)`` (``T > 0``), on one size.
 
-
-def _radial_kernels(p: torch.Tensor, A_px: torch.Tensor, R: np.ndarray, pa: float,
-                    limit: float) -> torch.Tensor:
-    """Pixel-integrated radial kernels, the sampling scheme of :func:`veil.apsf.kernel`.
-
-    Pixel centres, 16×16 supersampling within 6 pixels of the centre, 64×64 (by symmetry a
-    quarter) in the centre pixel, square truncation at each kernel's ``R``, normalized to 1.
-    All kernels are returned on the common size ``2 max(R) + 1`` (zeros outside their own
-    square), shape ``(*p.shape, S, S)``.
+    Returns ``(*T.shape, k, k)``: each sample's kernel zero-padded about the centre to the
+    largest side ``k``. Backward: central differences of the same renders in ``log T`` and
+    ``q`` (two extra renders per sample and parameter, cached), contracted with the
+    incoming gradient.
     """
-    shape = p.shape
-    p = p.reshape(-1)
-    A = A_px.reshape(-1)
-    Rn = torch.as_tensor(R.reshape(-1), device=p.device)
-    Rmax = int(R.max()) if R.size else 0
-    dev, dt = p.device, p.dtype
 
-    def prof(r: torch.Tensor) -> torch.Tensor:
-        # r: (..., a, b) pixel radii; the kernel parameters broadcast over a leading N axis
-        extra = r.ndim - 2
-        pe = p.reshape(-1, *([1] * (extra + 2)))
-        Ae = A.reshape(-1, *([1] * (extra + 2)))
-        v = torch.exp(-((r / Ae) ** pe)) * torch.sinc(r * (pa / math.pi))
-        return torch.where(r <= limit, v, torch.zeros_like(v))
+    @staticmethod
+    def forward(ctx: Any, T: torch.Tensor, q: torch.Tensor, pa: float,
+                energy: float) -> torch.Tensor:
+        Tn, qn = _as_numpy(T), _as_numpy(q)
+        kernels = _glow_numpy(Tn, qn, pa, energy)
+        size = max((k.shape[-1] for k in kernels), default=1)
+        stack = np.stack([_pad_to(k, size) for k in kernels]) if kernels else \
+            np.zeros((0, 1, 1))
+        ctx.save_for_backward(T, q)
+        ctx.pa, ctx.energy, ctx.size = pa, energy, size
+        return torch.as_tensor(stack.reshape(*Tn.shape, size, size), dtype=T.dtype,
+                               device=T.device)
 
-    ax = torch.arange(Rmax + 1, device=dev, dtype=dt)
-    r = torch.sqrt(ax[:, None] ** 2 + ax[None, :] ** 2)
-    r = torch.where(r == 0, torch.ones_like(r), r)          # (0, 0) is replaced below
-    quad = prof(r)                                           # (N, R+1, R+1)
-    ns = min(Rmax + 1, 6)
-    sub = (torch.arange(16, device=dev, dtype=dt) + 0.5) / 16 - 0.5
-    cx = ax[:ns, None] + sub[None, :]                        # (ns, 16)
-    rr = torch.sqrt(cx[:, None, :, None] ** 2 + cx[None, :, None, :] ** 2)  # (ns, ns, 16, 16)
-    zone = prof(rr).mean(dim=(-2, -1))                      # (N, ns, ns)
-    s = (torch.arange(64, device=dev, dtype=dt) + 0.5) / 128
-    rc = torch.sqrt(s[:, None] ** 2 + s[None, :] ** 2)
-    centre = prof(rc).mean(dim=(-2, -1))                     # (N,)
-    quad = torch.cat([torch.cat([zone, quad[:, :ns, ns:]], dim=2), quad[:, ns:, :]], dim=1)
-    quad = torch.cat([torch.cat([centre.reshape(-1, 1, 1), quad[:, :1, 1:]], dim=2),
-                      quad[:, 1:, :]], dim=1)
-    keep = ax[None, :] <= Rn[:, None].to(dt)                  # (N, R+1)
-    quad = quad * (keep[:, :, None] & keep[:, None, :]).to(dt)
-    top = torch.cat([quad.flip(1)[:, :-1], quad], dim=1)     # rows -R..R
-    full = torch.cat([top.flip(2)[:, :, :-1], top], dim=2)  # cols -R..R
-    total = full.sum(dim=(-2, -1), keepdim=True)
-    full = full / torch.where(total > 0, total, torch.ones_like(total))
-    return full.reshape(*shape, 2 * Rmax + 1, 2 * Rmax + 1)
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor
+                 ) -> tuple[torch.Tensor | None, torch.Tensor | None, None, None]:
+        T, q = ctx.saved_tensors
+        Tn, qn = _as_numpy(T), _as_numpy(q)
+        T_up, T_dn, q_up, q_dn = _steps(Tn, qn)
+        g = _as_numpy(grad).reshape(-1, ctx.size, ctx.size)
+        gT = gq = None
+        if ctx.needs_input_grad[0]:
+            dT = _difference(_glow_numpy(T_up, qn, ctx.pa, ctx.energy),
+                             _glow_numpy(T_dn, qn, ctx.pa, ctx.energy),
+                             (T_up - T_dn).reshape(-1), ctx.size)
+            gT = torch.as_tensor((g * dT).sum(axis=(-2, -1)).reshape(Tn.shape),
+                                 dtype=T.dtype, device=T.device)
+        if ctx.needs_input_grad[1]:
+            dq = _difference(_glow_numpy(Tn, q_up, ctx.pa, ctx.energy),
+                             _glow_numpy(Tn, q_dn, ctx.pa, ctx.energy),
+                             (q_up - q_dn).reshape(-1), ctx.size)
+            gq = torch.as_tensor((g * dq).sum(axis=(-2, -1)).reshape(qn.shape),
+                                 dtype=q.dtype, device=q.device)
+        return gT, gq, None, None
 
 
 def apsf_kernel(T: Any, q: Any, *, pixel_angle: float | None = None, energy: float = 0.995,
@@ -171,10 +171,10 @@ def apsf_kernel(T: Any, q: Any, *, pixel_angle: float | None = None, energy: flo
                 device: Any = None, dtype: Any = None) -> torch.Tensor:
     """The calibrated APSF kernel of :func:`veil.apsf.kernel`, in torch, differentiable.
 
-    Same model (generalized Gaussian in angle with ``(p, σ)`` from the Monte Carlo
-    calibration, the solid-angle factor of the equidistant projection, the 40° cone), same
-    pixel integration and truncation (radial form), so the kernels equal the NumPy ones to
-    rounding — but ``T`` and ``q`` may be tensors that require gradients, of any shape.
+    The kernels are those of :func:`veil.apsf.kernel` (radial form, rendered on the host
+    and cached), so they equal the NumPy ones to rounding — but ``T`` and ``q`` may be
+    tensors that require gradients, of any shape. The derivatives in ``T`` and ``q`` are
+    central differences of the same renders (step :data:`FD_STEP` in ``log T`` and ``q``).
 
     Parameters
     ----------
@@ -254,22 +254,20 @@ def apsf_kernel(T: Any, q: Any, *, pixel_angle: float | None = None, energy: flo
 
 
 def glow_kernels(T: torch.Tensor, q: torch.Tensor, pa: float, energy: float = 0.995, *,
-                 include_direct: bool = False,
-                 pAS: torch.Tensor | None = None) -> torch.Tensor:
+                 include_direct: bool = False, S: torch.Tensor | None = None) -> torch.Tensor:
     """The kernels of :func:`apsf_kernel` for any ``T > 0`` (shape at the glow shape point).
 
-    ``pAS``: :func:`calibrated` at ``(T, q)`` when the caller has it already.
+    ``T <= 0`` (no scattering) gets the thinnest calibrated shape, with no derivative.
+    ``S``: :func:`scattered` at ``(T, q)`` when the caller has it already (``include_direct``).
     """
     from .. import apsf
 
-    if pAS is None:
-        pAS = calibrated(T, q)
-    p, A_px, S = pAS[..., 0], pAS[..., 1] / pa, pAS[..., 2]
-    limit = apsf.GLOW_CONE / pa
-    R = _energy_radius(p.detach().cpu().double().numpy(), A_px.detach().cpu().double().numpy(),
-                       pa, energy, limit)
-    h = _radial_kernels(p, A_px, R, pa, limit)
+    (t_lo, _), _ = apsf.calibrated_range()
+    safe = torch.where(T > 0, T, torch.full_like(T, t_lo))
+    h = GlowKernels.apply(safe, q, float(pa), float(energy))
     if include_direct:
+        if S is None:
+            S = scattered(T, q)
         direct = torch.exp(-T)
         w = (direct / (direct + S))[..., None, None]
         c = h.shape[-1] // 2

@@ -13,7 +13,7 @@ import torch.nn.functional as F
 from .. import _grid
 from .._errors import VeilError
 from ._convolution import Spectrum, check_images, fft_convolve, float32_for_half, param
-from ._kernels import apsf_kernel, calibrated, glow_kernels
+from ._kernels import apsf_kernel, glow_kernels, scattered
 
 # --------------------------------------------------------------------------------------------
 # soft depth layers
@@ -251,18 +251,15 @@ class _LayeredGlow:
         self.weights = w                                          # (B, K, H, W)
         qb = q.reshape(B, 1, 1).expand(B, K, C)
         active = T_nodes.detach() > 1e-9                          # no scattering at T = 0
-        # one host evaluation of the calibration for the kernels and their energies
         if C > 1 and not T_nodes.requires_grad and not qb.requires_grad and bool(
                 (T_nodes == T_nodes[..., :1]).all()):
             # grey media (and no gradient wanted through the kernels): one kernel per layer,
             # broadcast over the channels (its spectrum too)
-            pAS = calibrated(T_nodes[..., :1], qb[..., :1])
-            self.kernels = glow_kernels(T_nodes[..., :1], qb[..., :1], pa * scale, pAS=pAS)
-            S = pAS[..., 2].expand(B, K, C)
+            self.kernels = glow_kernels(T_nodes[..., :1], qb[..., :1], pa * scale)
+            S = scattered(T_nodes[..., :1], qb[..., :1]).expand(B, K, C)
         else:
-            pAS = calibrated(T_nodes, qb)
-            self.kernels = glow_kernels(T_nodes, qb, pa * scale, pAS=pAS)   # (B, K, C, k, k)
-            S = pAS[..., 2]
+            self.kernels = glow_kernels(T_nodes, qb, pa * scale)   # (B, K, C, k, k)
+            S = scattered(T_nodes, qb)
         if glow_limit is not None:   # S_eff = min(S, glow_limit · e^{-T}) (Medium.glow_limit)
             lim = glow_limit.reshape(B, 1, 1)
             capped = torch.minimum(S, torch.nan_to_num(lim, posinf=0.0) * torch.exp(-T_nodes))
@@ -590,7 +587,7 @@ def glow(images: torch.Tensor, T: Any, q: Any, *, threshold: Any = 0.95,
     mask = ((lum.detach() >= (thr.detach() * peak)[:, None, None]) & (peak > 0)[:, None, None])
     m = mask[:, None].to(images.dtype)
     light = images * m
-    S = calibrated(Tt, qt)[..., 2]
+    S = scattered(Tt, qt)
     direct = torch.exp(-Tt)
     w = (direct / (direct + S)).reshape(B, 1, 1, 1)
     k = apsf_kernel(Tt, qt, pixel_angle=pa * scale)                       # (B, k, k)
