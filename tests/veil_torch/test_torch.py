@@ -80,7 +80,7 @@ def test_bad_inputs_raise():
     with pytest.raises(VeilError):
         vt.medium(torch.rand(1, 3, 8, 8), -torch.ones(8, 8), beta=0.1, pixel_angle=PA)
     with pytest.raises(VeilError, match="calibrated"):
-        vt.apsf_kernel(20.0, 0.9, pixel_angle=PA)
+        vt.apsf_kernel(50.0, 0.9, pixel_angle=PA)   # beyond the grid
 
 
 # ------------------------------------------------------------------ kernels

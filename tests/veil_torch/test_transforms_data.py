@@ -83,7 +83,9 @@ def test_same_on_batch_draws_once():
     for _ in range(6):
         y = t(x)
         assert all(p == t.params[0] for p in t.params)
-        assert all(torch.equal(y[0], y[i]) for i in range(5))
+        # equal up to rounding: torch's batched FFT rounds the batch's last entries
+        # differently for some sizes (SIMD groups), so identical samples may differ by an ulp
+        assert all(torch.allclose(y[0], y[i], rtol=0, atol=1e-6) for i in range(5))
     per_sample = vt.Fog(p=1.0, seed=0)(x)
     assert not torch.equal(per_sample[0], per_sample[1])
     with pytest.raises(VeilError):
