@@ -21,7 +21,9 @@ from .._errors import VeilError
 
 #: Central-difference step in ``log T`` and in ``q`` for the kernels' derivatives: the
 #: calibrated splines are smooth, so the truncation error (~step²) and the rounding error of
-#: the float64 renders (~1e-16 / step) are both far below float32 resolution.
+#: the float64 renders (~1e-16 / step) are both far below float32 resolution. A step that
+#: changes a kernel's truncation square (integer, renormalized) gives a spurious jump; at
+#: this step that happens only for ``(T, q)`` within ~1e-5 of such a change.
 FD_STEP: float = 1e-5
 
 #: ``q`` stays this far inside (0, 1) when it is stepped for a difference.
@@ -87,7 +89,8 @@ def scattered(T: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
     return torch.where(positive, out, torch.zeros_like(out))
 
 
-@functools.lru_cache(maxsize=512)
+# as many kernels as veil.apsf.kernel keeps (wide kernels are megabytes each)
+@functools.lru_cache(maxsize=64)
 def _glow_scalar(T: float, q: float, pa: float, energy: float) -> np.ndarray:
     """The glow kernel of :func:`veil.apsf.kernel` (shape at its glow shape point)."""
     from .. import apsf
