@@ -240,9 +240,9 @@ class Medium:
             s(self, "ambient", _channels(self.ambient, "ambient"))
         s(self, "illumination", _channels(self.illumination, "illumination", low=0.0,
                                           low_open=True, high=2.0))
-        from .apsf import _MODELS  # lazy: the kernel models live with the APSF
+        from .apsf import KERNEL_MODELS  # lazy: the kernel models live with the APSF
 
-        check_choice(self.model, "model", _MODELS)
+        check_choice(self.model, "model", KERNEL_MODELS)
         if self.pixel_angle is not None:
             s(self, "pixel_angle", check_scalar(self.pixel_angle, "pixel_angle", low=0.0,
                                                 low_open=True, high=0.5))
