@@ -7,6 +7,7 @@ covariance (:class:`_BandModel`) and started from a grid of kernel pairs.
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -19,6 +20,9 @@ from ._fitting import PARAMETER_SCALE, FitResult, uncertainty
 
 #: Fits from this many grid starts in distinct basins (see :func:`fit_fourier`).
 _STARTS = 3
+#: Largest spacing of the starting grid: a factor in T, a step in q.
+_GRID_T_STEP = 1.6
+_GRID_Q_STEP = 0.1
 
 _BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, int]] = {}
 
@@ -421,7 +425,13 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             f"chi2 per band statistic {chi_one:.3g}): identical conditions determine neither "
             "(T, q)", bm.nb)
 
-    grid = [(t, q) for t in np.geomspace(lo[0], hi[0], 8) for q in np.linspace(lo[1], hi[1], 5)]
+    # The starting grid keeps its spacing (a factor _GRID_T_STEP in T, _GRID_Q_STEP in q)
+    # however wide the search box: a coarser grid misses the basin of the optimum in the
+    # long shallow valley of the pair's ratio (seen over the calibrated range T 0.02-20).
+    n_t = int(np.clip(math.ceil(math.log(hi[0] / lo[0]) / math.log(_GRID_T_STEP)) + 1, 8, 16))
+    n_q = int(np.clip(math.ceil((hi[1] - lo[1]) / _GRID_Q_STEP) + 1, 5, 11))
+    grid = [(t, q) for t in np.geomspace(lo[0], hi[0], n_t)
+            for q in np.linspace(lo[1], hi[1], n_q)]
     # Rank the grid pairs by the profile chi² (λ2 G1 − λ1 G2)² / (λ2² v1 + λ1² v2) on a
     # subset of coefficients (every low-frequency one, a stride of the rest): cheap, and
     # exact per coefficient (band means of λ are too coarse at low frequency for ranking).
