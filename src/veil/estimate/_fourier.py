@@ -480,8 +480,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     starts: list[np.ndarray] = []
     for _, i, j in scored:
         x0 = np.array([*grid[i], *grid[j]])
-        if all(np.max(np.abs(np.log(x0[::2] / s0[::2]))) > 0.3
-               or np.max(np.abs(x0[1::2] - s0[1::2])) > 0.1 for s0 in starts):
+        # Distinct in both T: starts that differ only in q (or one T) fall into one basin.
+        if all(np.min(np.abs(np.log(x0[::2] / s0[::2]))) > 0.3 for s0 in starts):
             starts.append(x0)
         if len(starts) >= _STARTS:
             break
