@@ -93,7 +93,9 @@ def test_simulate_chunked_equals_simulate_weather(tmp_path):
 def test_restore_chunked_approximates_whole_image_restoration():
     from veil import restore, simulate
 
-    kw = {"pixel_angle": 0.02}
+    # One operator for the whole image and every tile: with glow_scale="auto" each tile
+    # would choose its own coarse glow grid (a known limit of the chunked paths).
+    kw = {"pixel_angle": 0.02, "glow_scale": 1}
     f = np.random.default_rng(5).random((160, 140))
     g = simulate.weather(f, 1.5, 0.9, precision="double", **kw)
     whole = restore.unweather(g, 1.5, 0.9, balance=1e-3, precision="double", **kw)

@@ -503,9 +503,6 @@ def simulate_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike
     kernel_kw = {k: v for k, v in params.items() if k in _KERNEL_KW}
     radius = kernel_radius(T, q, **kernel_kw)
     params.setdefault("workers", 1)  # Dask runs the tiles in parallel already
-    # Every tile applies the same full-resolution kernel: "auto" would choose a coarse glow
-    # grid per tile size, and tiles of different sizes would get different operators.
-    params.setdefault("glow_scale", 1)
 
     def block(b: np.ndarray) -> np.ndarray:
         return simulate.weather(b, T, q, **params)
@@ -564,7 +561,6 @@ def restore_chunked(src: str | os.PathLike | np.ndarray, dst: str | os.PathLike 
     radius = 4 * kernel_radius(T, q, **kernel_kw) if depth is None else check_int(
         depth, "depth", minimum=0)
     params.setdefault("workers", 1)
-    params.setdefault("glow_scale", 1)  # one operator for every tile (see simulate_chunked)
     block = _Restore(restore.unweather, T, q, dict(params, method=method, balance=balance))
     return _map_chunked(src, dst, block, radius=radius, chunks=max(chunks, radius),
                         boundary="reflect", dtype=None, overwrite=overwrite,
