@@ -10,14 +10,8 @@
 
 from __future__ import annotations
 
-from typing import Any
-
-import numpy as np
-
-from .. import _convolution, _dark, _depth, _grid
-from .. import media as _media
 from .._convolution import CONVOLVE_METHODS, CONVOLVE_MODES, convolve, dct_eigenvalues
-from . import layers
+from . import layers as layers  # the layered glow operator restoration shares
 from .baseline import single_scattering
 from .depth_media import medium
 from .weathering import glow, weather, weather_eigenvalues, weather_kernel
@@ -34,42 +28,3 @@ __all__ = [
     "weather_eigenvalues",
     "weather_kernel",
 ]
-
-# Names other modules still import from here; their homes are the leaf modules and
-# veil.media. Remove once no module imports them from veil.simulate.
-_Glow = layers.LayeredGlow
-_glow_eigen = layers.glow_eigenvalues
-_airlight = _dark.airlight
-_as_channels = _convolution.as_channels
-_as_medium = _media.as_medium
-_channel_values = _convolution.channel_values
-_check_depth = _depth.check_depth
-_check_image = _convolution.check_image
-_check_kernel = _convolution.check_kernel
-_check_scale = _grid.check_glow_scale
-_convolve = _convolution.convolve_array
-_dark_channel = _dark.dark_channel
-_dct_forward = _convolution.dct_forward
-_dct_inverse = _convolution.dct_inverse
-_dct_lambda = _convolution.dct_lambda
-_downsample = _grid.downsample
-_from_channels = _convolution.from_channels
-_is_symmetric = _convolution.is_symmetric
-_layer_nodes = _media.layer_nodes
-_output = _convolution.finish_output
-_upsample = _grid.upsample
-
-
-def _medium_channels(med: _media.Medium, n: int) -> dict[str, np.ndarray | None]:
-    return med.per_channel(n)
-
-
-def _ray_length(z: Any, shape: tuple[int, int], camera: Any,
-                magnification: float = 1.0) -> np.ndarray | float:
-    return _media.ray_length(z, shape, camera, magnification=magnification)
-
-
-def _energy_weights(T: float, q: float) -> tuple[float, float]:
-    from .. import apsf
-
-    return apsf.glow_weights(T, q)
