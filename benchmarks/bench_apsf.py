@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from veil import apsf
+from veil.apsf import _single as apsf_single
 from veil.apsf import calibrated as apsf_calibrated
 from veil.apsf import kernels as apsf_kernels
 
@@ -56,7 +57,7 @@ def bench_kernels(repeats: int = 7) -> list[tuple[str, str, int, float, float]]:
         times = []
         for _ in range(repeats):
             apsf_kernels._kernel_cached.cache_clear()
-            apsf_calibrated._single_table.cache_clear()   # the single-scattering table too
+            apsf_single.shape_at.cache_clear()   # the single-scattering table too
             apsf_calibrated._shape.cache_clear()
             t0 = time.perf_counter()
             h = apsf.kernel(T, Q, model=model, form=form, pixel_scale=s)
@@ -84,12 +85,13 @@ def main(argv: list[str] | None = None) -> int:
                    f"{'yes' if ms <= 50 else 'no'} |")
     times = []
     for _ in range(5):
-        apsf_calibrated._single_table.cache_clear()
+        apsf_single.shape_at.cache_clear()
         t0 = time.perf_counter()
-        apsf_calibrated._single_table(T, Q)
+        apsf_single.shape_at(T, Q)
         times.append(time.perf_counter() - t0)
-    out += ["", f"The uncached calibrated kernel includes its single-scattering table "
-            f"({statistics.median(times) * 1e3:.0f} ms here), built once per (T, q) and cached "
+    out += ["", f"The uncached calibrated kernel includes its single-scattering shape, "
+            f"interpolated from the packaged table "
+            f"({statistics.median(times) * 1e3:.0f} ms here) once per (T, q), then cached "
             f"(load average {os.getloadavg()[0]:.1f} during this run)."]
     if not ns.no_mc:
         out += ["", "| oracle | photons | wall s | CPU s (this process) | load average | "

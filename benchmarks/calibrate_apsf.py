@@ -23,6 +23,11 @@ Usage::
     nice -n 10 python benchmarks/calibrate_apsf.py run --deadline 02:05   # UTC, background
     python benchmarks/calibrate_apsf.py fit
     python benchmarks/calibrate_apsf.py reference      # tests/data/mc_reference.json
+    python benchmarks/calibrate_apsf.py single         # the single-scattering shape table
+
+``single`` tabulates the exact single-scattering shape over the calibrated box (written to
+``src/veil/_resources/apsf_single_scattering.npz``; see ``veil.apsf._single``), about half a
+minute; run it after ``fit`` whenever the calibrated box changes.
 """
 
 from __future__ import annotations
@@ -219,6 +224,18 @@ def cmd_reference(_: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_single(_: argparse.Namespace) -> int:
+    """The single-scattering shape table over the calibrated box (``veil.apsf._single``)."""
+    from veil.apsf import _single
+
+    t0 = time.time()
+    (t_lo, t_hi), (q_lo, q_hi) = apsf.calibrated_range()
+    arrays = _single.build_table((t_lo, t_hi), (q_lo, q_hi))
+    np.savez_compressed(_single.SINGLE_FILE, **arrays)
+    print(f"wrote {_single.SINGLE_FILE} ({time.time() - t0:.0f}s)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -240,7 +257,10 @@ def main(argv: list[str] | None = None) -> int:
     ev = sub.add_parser("evaluate", help="L1 of the shipped table; tests/data/apsf_holdout.json")
     ev.add_argument("--runs", default=None)
     sub.add_parser("reference", help="write tests/data/mc_reference.json")
+    sub.add_parser("single", help="write the single-scattering shape table")
     ns = ap.parse_args(argv)
+    if ns.cmd == "single":
+        return cmd_single(ns)
     if ns.cmd == "run":
         return cmd_run(ns)
     if ns.cmd == "reference":

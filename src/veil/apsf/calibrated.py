@@ -30,10 +30,9 @@ import numpy as np
 
 from .._errors import VeilError
 from .._validate import check_scalar
+from . import _single
 from ._common import (
     CALIBRATION_FILE,
-    GL_W,
-    GL_X,
     GLOW_CONE,
     GGDParams,
     angles,
@@ -41,7 +40,6 @@ from ._common import (
     check_T,
     integrate_sphere,
 )
-from .models import single_scattering
 
 __all__ = [
     "GlowShape",
@@ -323,22 +321,10 @@ def _fraction_within(T: float, q: float, within: float) -> float:
     return float(PchipInterpolator(xs, ys)(within))
 
 
-# Angles at which the single-scattering part is tabulated for rendering: Gauss–Legendre nodes
-# on log-spaced panels up to the cone (the cusp ~1/θ needs the small angles).
-_TAB_EDGES = np.concatenate([[0.0], np.geomspace(GLOW_CONE * 1e-7, GLOW_CONE, 80)])
-_TAB_T = (0.5 * (_TAB_EDGES[1:, None] + _TAB_EDGES[:-1, None])
-          + 0.5 * (_TAB_EDGES[1:, None] - _TAB_EDGES[:-1, None]) * GL_X)
-
-
-@functools.lru_cache(maxsize=256)
 def _single_table(T: float, q: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """(log θ nodes, θ · L_ss at the nodes, E_ss = ∫_{θ<40°} L_ss dΩ) at a shape point."""
-    th = _TAB_T.ravel()
-    vals = single_scattering(th, T, q)
-    widths = 0.5 * (_TAB_EDGES[1:] - _TAB_EDGES[:-1])
-    energy = float(np.sum(widths * ((vals.reshape(_TAB_T.shape) * 2.0 * np.pi
-                                     * np.sin(_TAB_T)) @ GL_W)))
-    return np.log(th), th * vals, energy
+    """(log θ nodes, θ · L_ss at the nodes, E_ss = ∫_{θ<40°} L_ss dΩ) at a shape point: the
+    packaged table of the exact single-scattering shape (:mod:`veil.apsf._single`)."""
+    return _single.shape_at(T, q)
 
 
 def _single_profile(theta: np.ndarray, T: float, q: float) -> np.ndarray:

@@ -1,0 +1,113 @@
+"""The single-scattering shape of the calibrated glow, tabulated over ``(T, q)`` (private).
+
+The calibrated glow's thin-medium part is the exact once-scattered radiance
+(:func:`veil.apsf.models.single_scattering`), a one-dimensional integral per angle that costs
+tens of milliseconds per ``(T, q)`` at the angles a kernel needs. Its *shape* (scaled to unit
+energy within the 40° cone) is very smooth in ``(log T, log(1 − q))`` and in ``log θ``, so it
+is tabulated once (:data:`SINGLE_FILE`, written by ``benchmarks/calibrate_apsf.py single``)
+and interpolated: bicubic splines over the parameters, a cubic spline in ``log θ``. Every
+renderer and the two-image estimator take the shape from here, so they agree exactly.
+
+Accuracy (``tests/apsf/test_single_table.py``): L1 distance to the exact integral, both at
+unit energy within the cone, below 2e-4 anywhere in the calibrated box (about 5e-5 typical).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import VeilError
+from ._common import GL_W, GL_X, GLOW_CONE
+from .models import single_scattering
+
+#: The packaged table.
+SINGLE_FILE: Path = Path(__file__).parents[1] / "_resources" / "apsf_single_scattering.npz"
+#: Nodes of the table: 25 in ``log T`` and in ``log(1 − q)`` over the calibrated box, 97
+#: angles geometric over [1e-7, 1] of the cone (measured: L1 ≈ 5e-5 between nodes; 13 nodes
+#: per axis gave 5e-4, cubic in ``log θ`` with 97 angles 4e-6).
+N_PARAM = 25
+N_THETA = 97
+
+# Angles at which a renderer takes the shape: Gauss–Legendre nodes on log-spaced panels up to
+# the cone (the cusp ~1/θ needs the small angles); also the quadrature of the unit energy.
+TAB_EDGES = np.concatenate([[0.0], np.geomspace(GLOW_CONE * 1e-7, GLOW_CONE, 80)])
+TAB_THETA = (0.5 * (TAB_EDGES[1:, None] + TAB_EDGES[:-1, None])
+             + 0.5 * (TAB_EDGES[1:, None] - TAB_EDGES[:-1, None]) * GL_X)
+_HALF_WIDTHS = 0.5 * (TAB_EDGES[1:] - TAB_EDGES[:-1])
+
+
+def table_theta() -> np.ndarray:
+    """The table's angles (radians)."""
+    return np.geomspace(GLOW_CONE * 1e-7, GLOW_CONE, N_THETA)
+
+
+def cone_energy(values: np.ndarray) -> float:
+    """``∫_{θ<40°} L dΩ`` of a profile given at :data:`TAB_THETA` (its Gauss–Legendre rule)."""
+    return float(np.sum(_HALF_WIDTHS * ((values.reshape(TAB_THETA.shape) * 2.0 * np.pi
+                                         * np.sin(TAB_THETA)) @ GL_W)))
+
+
+def exact_log_shape(T: float, q: float, theta: np.ndarray | None = None) -> np.ndarray:
+    """``log(θ · L_ss(θ) / E)`` at the table's angles, from the exact integral; ``E`` its
+    energy within the cone (the function the table holds)."""
+    th = table_theta() if theta is None else theta
+    energy = cone_energy(single_scattering(TAB_THETA.ravel(), T, q))
+    return np.log(th * single_scattering(th, T, q) / energy)
+
+
+def build_table(t_range: tuple[float, float], q_range: tuple[float, float]
+                ) -> dict[str, np.ndarray]:
+    """The table's arrays over a ``(T, q)`` box (what ``calibrate_apsf.py single`` writes)."""
+    log_t = np.linspace(math.log(t_range[0]), math.log(t_range[1]), N_PARAM)
+    # increasing in log(1 − q): from the most forward-scattering q to the least
+    log_c = np.linspace(math.log(1.0 - q_range[1]), math.log(1.0 - q_range[0]), N_PARAM)
+    values = np.array([[exact_log_shape(math.exp(x), 1.0 - math.exp(y)) for y in log_c]
+                       for x in log_t])
+    return {"log_T": log_t, "log_1mq": log_c, "theta": table_theta(),
+            "log_shape": values.astype(np.float32)}
+
+
+@functools.lru_cache(maxsize=2)
+def _load(path: str) -> tuple[object, np.ndarray, tuple[float, float, float, float]]:
+    from scipy.interpolate import NdBSpline, make_interp_spline
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            log_t, log_c = np.asarray(data["log_T"]), np.asarray(data["log_1mq"])
+            theta = np.asarray(data["theta"])
+            values = np.asarray(data["log_shape"], dtype=np.float64)
+    except (OSError, KeyError, ValueError) as exc:
+        raise VeilError(f"cannot read the single-scattering table {path}: {exc}") from None
+    # The tensor-product interpolating cubic spline (not-a-knot) of the vector of log values.
+    first = make_interp_spline(log_t, values, k=3, axis=0)
+    second = make_interp_spline(log_c, first.c, k=3, axis=1)
+    # A BSpline keeps its interpolation axis first in .c: back to (T, q, θ) order.
+    spline = NdBSpline((first.t, second.t), np.moveaxis(second.c, 0, 1), 3)
+    box = (float(log_t[0]), float(log_t[-1]), float(min(log_c)), float(max(log_c)))
+    return spline, np.log(theta), box
+
+
+@functools.lru_cache(maxsize=1024)
+def shape_at(T: float, q: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(log θ, θ · L, E)`` of the single-scattering shape at a shape point, at
+    :data:`TAB_THETA` (``E = 1`` up to rounding: unit energy within the cone).
+
+    ``(T, q)`` must lie in the calibrated box (:func:`veil.apsf.glow_shape_point`).
+    """
+    from scipy.interpolate import CubicSpline
+
+    spline, log_theta, (x_lo, x_hi, y_lo, y_hi) = _load(str(SINGLE_FILE))
+    x, y = math.log(T), math.log1p(-q)
+    tol = 1e-9
+    if not (x_lo - tol <= x <= x_hi + tol and y_lo - tol <= y <= y_hi + tol):
+        raise VeilError(f"(T, q) = ({T:g}, {q:g}) lies outside the single-scattering table")
+    point = np.array([[min(max(x, x_lo), x_hi), min(max(y, y_lo), y_hi)]])
+    log_vals = np.asarray(spline(point))[0]  # type: ignore[operator]
+    th = TAB_THETA.ravel()
+    tl = np.exp(CubicSpline(log_theta, log_vals)(np.log(th)))
+    energy = cone_energy(tl / th)
+    return np.log(th), tl / energy, 1.0
