@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -72,8 +73,8 @@ def build_table(t_range: tuple[float, float], q_range: tuple[float, float]
 
 
 @functools.lru_cache(maxsize=2)
-def _load(path: str) -> tuple[object, np.ndarray, tuple[float, float, float, float]]:
-    from scipy.interpolate import NdBSpline, make_interp_spline
+def _load(path: str) -> tuple[Any, np.ndarray, tuple[float, float, float, float]]:
+    from scipy.interpolate import CubicSpline, NdBSpline, make_interp_spline
 
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -88,7 +89,10 @@ def _load(path: str) -> tuple[object, np.ndarray, tuple[float, float, float, flo
     # A BSpline keeps its interpolation axis first in .c: back to (T, q, θ) order.
     spline = NdBSpline((first.t, second.t), np.moveaxis(second.c, 0, 1), 3)
     box = (float(log_t[0]), float(log_t[-1]), float(min(log_c)), float(max(log_c)))
-    return spline, np.log(theta), box
+    # The cubic spline in log θ from the table's angles to TAB_THETA is linear in the values:
+    # one (n_tab, N_THETA) matrix instead of a spline per (T, q).
+    to_tab = CubicSpline(np.log(theta), np.eye(theta.size))(np.log(TAB_THETA.ravel()))
+    return spline, to_tab, box
 
 
 @functools.lru_cache(maxsize=1024)
@@ -98,16 +102,14 @@ def shape_at(T: float, q: float) -> tuple[np.ndarray, np.ndarray, float]:
 
     ``(T, q)`` must lie in the calibrated box (:func:`veil.apsf.glow_shape_point`).
     """
-    from scipy.interpolate import CubicSpline
-
-    spline, log_theta, (x_lo, x_hi, y_lo, y_hi) = _load(str(SINGLE_FILE))
+    spline, to_tab, (x_lo, x_hi, y_lo, y_hi) = _load(str(SINGLE_FILE))
     x, y = math.log(T), math.log1p(-q)
     tol = 1e-9
     if not (x_lo - tol <= x <= x_hi + tol and y_lo - tol <= y <= y_hi + tol):
         raise VeilError(f"(T, q) = ({T:g}, {q:g}) lies outside the single-scattering table")
     point = np.array([[min(max(x, x_lo), x_hi), min(max(y, y_lo), y_hi)]])
-    log_vals = np.asarray(spline(point))[0]  # type: ignore[operator]
+    log_vals = np.asarray(spline(point))[0]
     th = TAB_THETA.ravel()
-    tl = np.exp(CubicSpline(log_theta, log_vals)(np.log(th)))
+    tl = np.exp(to_tab @ log_vals)
     energy = cone_energy(tl / th)
     return np.log(th), tl / energy, 1.0

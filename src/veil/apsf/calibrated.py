@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy import special
 
 from .._errors import VeilError
 from .._validate import check_scalar
@@ -38,7 +39,6 @@ from ._common import (
     angles,
     check_q,
     check_T,
-    integrate_sphere,
 )
 
 __all__ = [
@@ -434,9 +434,20 @@ def calibrated_apsf(theta: Any, T: float, q: float) -> np.ndarray:
 
 
 def _cone_integral(p: float, A: float, cone: float) -> float:
-    """∫_{θ<cone} exp(−(θ/A)^p) 2π sin θ dθ by Gauss–Legendre in log-spaced panels."""
-    edges = np.concatenate([[0.0], np.geomspace(cone * 1e-7, cone, 200)])
-    return float(integrate_sphere(lambda t: np.exp(-((t / A) ** p)), edges)[-1])
+    """∫_{θ<cone} exp(−(θ/A)^p) 2π sin θ dθ in closed form.
+
+    With ``sin θ = Σ_k (−1)^k θ^{2k+1} / (2k+1)!`` each term is an incomplete gamma
+    integral, ``∫_0^c θ^{2k+1} e^{−(θ/A)^p} dθ = A^{2k+2} Γ(s) P(s, (c/A)^p) / p`` with
+    ``s = (2k+2)/p``; five terms reach double precision for cones up to 40° (the sixth is
+    below ``c^{12}/13! < 1e-11`` of the first) and well beyond.
+    """
+    k = np.arange(7)
+    s = (2.0 * k + 2.0) / p
+    log_terms = ((2.0 * k + 2.0) * math.log(A) + special.gammaln(s) - math.log(p)
+                 - special.gammaln(2.0 * k + 2.0))
+    x = (cone / A) ** p
+    terms = np.where(k % 2 == 0, 1.0, -1.0) * np.exp(log_terms) * special.gammainc(s, x)
+    return float(2.0 * math.pi * terms.sum())
 
 
 # --------------------------------------------------------------------------- energy rules

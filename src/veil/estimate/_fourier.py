@@ -20,6 +20,9 @@ from ._fitting import PARAMETER_SCALE, FitResult, uncertainty
 
 #: Fits from this many grid starts in distinct basins (see :func:`fit_fourier`).
 _STARTS = 3
+#: Termination tolerances of each least-squares round (ftol, xtol, gtol): the standard errors
+#: are ~1e-3 relative, so 1e-5 loses nothing and saves a quarter of the kernel evaluations.
+_TOL = 1e-5
 #: Largest spacing of the starting grid: a factor in T, a step in q.
 _GRID_T_STEP = 1.6
 _GRID_Q_STEP = 0.1
@@ -207,12 +210,22 @@ class _BandModel:
         self.cell_count = cells.count
         self.cell_p12 = np.bincount(cells.labels, weights=p12, minlength=cells.count.size)
         self.v_floor = v_floor
-        h, w = shape
-        rho = np.hypot(np.arange(h)[:, None] / h, np.arange(w)[None, :] / w).ravel()
-        low = np.flatnonzero((rho < 16.0 / max(h, w)) & (rho > 0))
-        rest = np.flatnonzero(rho >= 16.0 / max(h, w))
-        self.subset = np.concatenate([low, rest[:: max(1, rest.size // 6000)]])
-        self.subset_cells = cells.labels[self.subset]
+        # Per-cell sums of G1², G2², G1 G2 over their coefficients and channels (every
+        # coefficient of a cell shares its eigenvalue): the starting grid's ranking statistic
+        # is exact on them. Every low-frequency cell (below 16 DCT indices, where the glows
+        # differ most) and a stride of the rest, about 400 cells: ranking ~30k grid pairs
+        # costs a tenth of a second.
+        cell_nu = cells.nu
+        low = np.flatnonzero((cell_nu < 8.0 / max(shape)) & (cells.band > 0))
+        rest = np.flatnonzero(cell_nu >= 8.0 / max(shape))
+        self.score_cells = np.concatenate([low, rest[:: max(1, -(-rest.size // 300))]])
+        n_cells = cells.count.size
+        self.score_p11 = np.bincount(cells.labels, weights=p11,
+                                     minlength=n_cells)[self.score_cells]
+        self.score_p22 = np.bincount(cells.labels, weights=p22,
+                                     minlength=n_cells)[self.score_cells]
+        self.score_p12 = self.cell_p12[self.score_cells]
+        self.score_n = cells.count[self.score_cells] * nc
         self.fixed = None if noise is None else np.array(noise, dtype=np.float64)
 
     def hf_intercept(self, mii: np.ndarray) -> float:
@@ -355,7 +368,6 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
                 cells: Cells, lo: np.ndarray, hi: np.ndarray, sig1: float, sig2: float, *,
                 v_floor: float = 0.0, noise: tuple[float, float] | None = None,
                 progress: Callable[[int], None] | None = None,
-                start_transfer: Callable[[float, float], np.ndarray] | None = None,
                 model_error: float = 0.0) -> FitResult:
     """The weighted band fit of :func:`veil.estimate.from_pair` (``method="fourier"``).
 
@@ -364,7 +376,6 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     of ``(T1, q1, T2, q2)``; ``sig1``, ``sig2``: starting noise σ; ``v_floor``: smallest
     noise variance (quantization); ``noise``: fixed noise variances, or None to fit them;
     ``progress(n)``: called with the number of kernels evaluated so far;
-    ``start_transfer``: ``transfer`` for the starting grid (default: ``transfer``);
     ``model_error``: absolute accuracy of the eigenvalues ``transfer`` gives (enters the
     weights, so the standard errors cover it).
     """
@@ -377,12 +388,11 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     bm = _BandModel(g1, g2, shape, floor, noise, cells, model_error)
     evaluated = [0]
 
-    def eigen(t: float, q: float, start: bool = False) -> np.ndarray:
+    def eigen(t: float, q: float) -> np.ndarray:
         evaluated[0] += 1
         if progress is not None:
             progress(evaluated[0])
-        fn = start_transfer if start and start_transfer is not None else transfer
-        return np.maximum(fn(t, q), 1e-9)
+        return np.maximum(transfer(t, q), 1e-9)
 
     m = 2 * bm.nb
     fmemo: OrderedDict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = OrderedDict()
@@ -432,19 +442,18 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     n_q = int(np.clip(math.ceil((hi[1] - lo[1]) / _GRID_Q_STEP) + 1, 5, 11))
     grid = [(t, q) for t in np.geomspace(lo[0], hi[0], n_t)
             for q in np.linspace(lo[1], hi[1], n_q)]
-    # Rank the grid pairs by the profile chi² (λ2 G1 − λ1 G2)² / (λ2² v1 + λ1² v2) on a
-    # subset of coefficients (every low-frequency one, a stride of the rest): cheap, and
-    # exact per coefficient (band means of λ are too coarse at low frequency for ranking).
-    sub = bm.subset
-    gs1, gs2 = g1[:, sub], g2[:, sub]
-    subl: list[np.ndarray] = [eigen(t, q, start=True)[bm.subset_cells] for t, q in grid]
-    lams = np.array(subl)  # (grid, subset)
+    # Rank the grid pairs by the profile chi² Σ (λj G1 − λi G2)² / (λj² v1 + λi² v2) over
+    # the scoring cells (every low-frequency one, a stride of the rest): exact per
+    # coefficient from the cells' sums, and cheap (band means of λ are too coarse at low
+    # frequency for ranking).
+    lams = np.array([eigen(t, q)[bm.score_cells] for t, q in grid])  # (grid, C)
+    l_sq = lams * lams
     scored: list[tuple[float, int, int]] = []
-    for i, li in enumerate(subl):
-        # every j at once: (λj G1 − λi G2)² / (λj² v1 + λi² v2), summed over channels
-        num = ((lams[:, None, :] * gs1[None] - li[None, None, :] * gs2[None]) ** 2).sum(axis=1)
-        chi = (num / (lams * lams * v[0] + li * li * v[1])).sum(axis=1)
-        scored.extend((float(chi[j]), i, j) for j in range(len(subl)) if j != i)
+    for i, li in enumerate(lams):
+        # every j at once: Σ_cells (λj² P11 − 2 λj λi P12 + λi² P22) / (λj² v1 + λi² v2)
+        num = l_sq * bm.score_p11 - 2.0 * lams * (li * bm.score_p12) + (li * li) * bm.score_p22
+        chi = (num / (l_sq * v[0] + (li * li) * v[1])).sum(axis=1)
+        scored.extend((float(chi[j]), i, j) for j in range(len(lams)) if j != i)
     scored.sort()
 
     from scipy.optimize import least_squares
@@ -466,7 +475,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
                 return exact(x, wts)[0]
 
             res = least_squares(resid, x0, bounds=(blo, bhi), x_scale=xs, diff_step=1e-4,
-                                max_nfev=nfev, method="trf")
+                                max_nfev=nfev, method="trf", ftol=_TOL, xtol=_TOL, gtol=_TOL)
             _, vv_new = exact(res.x, wts)
             moved = np.max(np.abs(res.x - x0) / xs)
             x0, vv = res.x, vv_new

@@ -6,9 +6,11 @@ to the square that holds ``energy`` of it (and to the cone) and normalized to su
 eigenvalue at ``(k, l)`` is ``Σ h[m, n] cos(π k m / H) cos(π l n / W)``: up to the lattice
 (pixel integration, the square's corners), the two-dimensional Fourier transform of a radial
 function, i.e. its Hankel transform ``Λ(ν) = 2π ∫ g(r) J0(2π ν r) r dr`` at the radial frequency
-``ν = hypot(k / 2H, l / 2W)`` (cycles per pixel). One profile evaluation and two small
-matrix-vector products per (T, q) replace a 2-D render and its eigenvalues;
-``tests/estimate`` checks the result against the rendered kernels' exact eigenvalues.
+``ν = hypot(k / 2H, l / 2W)`` (cycles per pixel). One evaluation of the calibrated glow's
+radial profile (:func:`veil.apsf.calibrated.glow_profile`: single scattering plus two
+generalized Gaussians) and a few small matrix-vector products per (T, q) replace a 2-D render
+and its eigenvalues; ``tests/estimate`` checks the result against the rendered kernels' exact
+eigenvalues.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 from scipy import special
 
 from .. import apsf
-from .._errors import VeilError
+from ..apsf.calibrated import glow_profile
 
 #: The profile is split smoothly (raised-cosine ramps between these radii, pixels) into a
 #: near part (the cusp), transformed at every frequency, and smoother parts transformed only
@@ -28,16 +30,22 @@ from .._errors import VeilError
 #: over the last quarter of the band): (ramp start, ramp end, panel width px, nodes per panel,
 #: highest frequency in cycles per pixel) for each part beyond the first.
 _LEVELS = ((32.0, 64.0, 2.5, 4, 0.2),)
-#: Intervals per axis of the lazily evaluated tables of the scattered fraction and of the
-#: glow's shape (p, A) over the calibrated range (the calibration grid has 5): the tables
-#: follow the exact values within 2e-3 (S) and 1e-4 (p, A), relative.
-_SCATTERED_STEPS = 10
 #: Absolute accuracy assumed for the eigenvalues (measured: ~1e-4 at low frequencies, where
 #: the pair's information is, 4e-4 at most; tests/estimate checks it).
 _ACCURACY = 2e-4
 #: Highest frequency (cycles per pixel) of the square truncation's corner harmonics.
 _CORNER_BAND = 0.05
-_SHAPE_STEPS = 20
+#: The renderer's supersampled zone (veil.apsf.kernel: pixels with |m|, |n| < 6, 16 × 16
+#: samples each; the centre pixel 128 × 128) and the window (pixels) over which the radial
+#: transform hands the profile to it: the transform sees ``f (1 − window)``, smooth and zero
+#: at the cusp; the zone's pixels are added exactly as the renderer averages them.
+_ZONE = 6
+_ZONE_SUB = 16
+_CENTRE_SUB = 64
+_WINDOW = (2.0, 5.5)
+#: Log-spaced radii (pixels) at which ``r f(r)`` is sampled for the zone's pixel averages
+#: (linear in log r between them: the cusp ``f ~ 1/r`` is exact).
+_ZONE_RADII = np.geomspace(2e-3, 8.0, 320)
 
 
 def _panels(lo: float, hi: float, width: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -54,86 +62,83 @@ def _panels(lo: float, hi: float, width: float, nodes: int) -> tuple[np.ndarray,
     return (0.5 * (b + a) + 0.5 * (b - a) * x).ravel(), (0.5 * (b - a) * w).ravel()
 
 
-class NodeTable:
-    """A smooth function of ``(T, q)`` over the calibrated range, evaluated lazily at the
-    nodes of a regular grid in ``(log T, q)`` (``steps`` intervals per axis) and
-    interpolated between them by Catmull–Rom splines (C¹, so the fit's finite-difference
-    Jacobians stay smooth; exact for quadratics).
-
-    The calibrated APSF's scattered fraction and shape cost about a millisecond or more each
-    (bicubic splines, cone interpolation); a fit asks for hundreds of nearby values.
-    """
-
-    def __init__(self, fn: Callable[[float, float], np.ndarray], steps: int) -> None:
-        (t_lo, t_hi), (q_lo, q_hi) = apsf.calibrated_range()
-        self.fn = fn
-        self.x0, self.q0 = math.log(t_lo), q_lo
-        self.n = steps
-        self.dx = (math.log(t_hi) - self.x0) / steps
-        self.dq = (q_hi - q_lo) / steps
-        self.values: dict[tuple[int, int], np.ndarray] = {}
-
-    def _node(self, i: int, j: int) -> np.ndarray:
-        # Outside the grid: linear extrapolation from the two nodes inside.
-        n = self.n
-        if i < 0 or i > n:
-            edge = 0 if i < 0 else n
-            return 2.0 * self._node(edge, j) - self._node(edge + (1 if i < 0 else -1), j)
-        if j < 0 or j > n:
-            edge = 0 if j < 0 else n
-            return 2.0 * self._node(i, edge) - self._node(i, edge + (1 if j < 0 else -1))
-        hit = self.values.get((i, j))
-        if hit is None:
-            T = math.exp(self.x0 + i * self.dx)
-            hit = self.values[(i, j)] = np.asarray(self.fn(T, self.q0 + j * self.dq),
-                                                   dtype=np.float64)
-        return hit
-
-    def __call__(self, T: float, q: float) -> np.ndarray:
-        u = (math.log(T) - self.x0) / self.dx
-        v = (q - self.q0) / self.dq
-        i = min(max(math.floor(u), 0), self.n - 1)
-        j = min(max(math.floor(v), 0), self.n - 1)
-        nodes = np.array([[self._node(i - 1 + a, j - 1 + b) for b in range(4)]
-                          for a in range(4)])
-        return np.einsum("a,b,abk->k", _catmull_rom(u - i), _catmull_rom(v - j), nodes)
-
-
-def _log_scattered(T: float, q: float) -> np.ndarray:
-    return np.array([math.log(max(apsf.energy_weights(T, q)[1], 1e-300))])
-
-
-def _log_shape(T: float, q: float) -> np.ndarray:
-    prm = apsf.calibrated_params(T, q)
-    return np.array([math.log(prm.p), math.log(prm.A)])
-
-
 def _raised_cosine(x: np.ndarray) -> np.ndarray:
     """0 below x = 0, 1 above x = 1, a half cosine between."""
     return 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0.0, 1.0))
 
 
-def _catmull_rom(t: float) -> np.ndarray:
-    t2, t3 = t * t, t * t * t
-    return np.array([0.5 * (-t3 + 2 * t2 - t), 0.5 * (3 * t3 - 5 * t2 + 2),
-                     0.5 * (-3 * t3 + 4 * t2 + t), 0.5 * (t3 - t2)])
+def _window(r: np.ndarray) -> np.ndarray:
+    """1 inside the renderer's zone's core, 0 from _WINDOW[1] px on (a raised cosine)."""
+    return 1.0 - _raised_cosine((r - _WINDOW[0]) / (_WINDOW[1] - _WINDOW[0]))
 
 
-def profile_is_ggd(theta: np.ndarray | None = None) -> bool:
-    """Whether the calibrated glow's shape is one generalized Gaussian ``exp(−(θ/A)^p)``
-    with :func:`veil.apsf.calibrated_params` (the form :class:`RadialTransfer` tabulates),
-    checked against :func:`veil.apsf.calibrated_apsf` at the middle of the calibrated range."""
-    (t_lo, t_hi), (q_lo, q_hi) = apsf.calibrated_range()
-    T, q = math.sqrt(t_lo * t_hi), 0.5 * (q_lo + q_hi)
-    th = np.linspace(1e-4, apsf.GLOW_CONE, 64) if theta is None else np.asarray(theta)
-    try:
-        prm = apsf.calibrated_params(T, q)
-    except (VeilError, AttributeError):
-        return False
-    ref = np.asarray(apsf.calibrated_apsf(th, T, q), dtype=np.float64)
-    mine = np.where(th <= apsf.GLOW_CONE, np.exp(-((th / prm.A) ** prm.p)), 0.0)
-    return bool(ref[0] > 0 and np.allclose(mine * (ref[0] / mine[0]), ref, rtol=1e-6,
-                                           atol=1e-12 * ref[0]))
+class _Zone:
+    """The renderer's supersampled pixels near the centre, exactly, on the lattice.
+
+    Near the cusp the rendered kernel is the pixel average of the profile (by 16 × 16
+    samples; the centre pixel by 128 × 128), not the continuous transform's point values,
+    and a glow a few pixels wide aliases; the continuous transform is given the windowed
+    profile ``f (1 − window)`` and this adds, for each of the zone's 21 distinct quadrant
+    pixels ``(m, n)``, ``renderer's average − f (1 − window)`` at the centre times its
+    cosines ``c_m c_n cos(π k m / H) cos(π l n / W)`` averaged over every cell's
+    coefficients.
+    """
+
+    def __init__(self, labels: np.ndarray, shape: tuple[int, int], n_cells: int,
+                 pixel_angle: float) -> None:
+        h, w = shape
+        pairs = [(i, j) for i in range(_ZONE) for j in range(i, _ZONE)]
+        self.pairs = np.array(pairs)
+        self.reach = self.pairs.max(axis=1)  # the square half-side a pixel needs
+        counts = np.bincount(labels, minlength=n_cells).astype(np.float64)
+        ck = np.cos(np.pi * np.outer(np.arange(h), np.arange(_ZONE)) / h)
+        cl = np.cos(np.pi * np.outer(np.arange(w), np.arange(_ZONE)) / w)
+        mult = np.where(np.arange(_ZONE) == 0, 1.0, 2.0)
+        cos_cells = np.empty((n_cells, len(pairs)))
+        at_zero = np.empty(len(pairs))
+        for p, (i, j) in enumerate(pairs):
+            both = np.outer(ck[:, i], cl[:, j])
+            if i != j:
+                both = both + np.outer(ck[:, j], cl[:, i])
+            scale = mult[i] * mult[j]
+            cos_cells[:, p] = scale * np.bincount(labels, weights=both.ravel(),
+                                                  minlength=n_cells) / np.maximum(counts, 1)
+            at_zero[p] = scale * (1.0 if i == j else 2.0)
+        self.cos_cells = cos_cells
+        self.at_zero = at_zero
+        # Pixel averages as a linear map of r f(r) at _ZONE_RADII (linear in log r).
+        sub = (np.arange(_ZONE_SUB) + 0.5) / _ZONE_SUB - 0.5
+        centre = (np.arange(_CENTRE_SUB) + 0.5) / (2 * _CENTRE_SUB)
+        log_nodes = np.log(_ZONE_RADII)
+        average = np.zeros((len(pairs), _ZONE_RADII.size))
+        for p, (i, j) in enumerate(pairs):
+            if i == j == 0:
+                r = np.hypot(centre[:, None], centre[None, :]).ravel()
+            else:
+                r = np.hypot(i + sub[:, None], j + sub[None, :]).ravel()
+            x = np.clip(np.log(r), log_nodes[0], log_nodes[-1])
+            k = np.clip(np.searchsorted(log_nodes, x) - 1, 0, log_nodes.size - 2)
+            t = (x - log_nodes[k]) / (log_nodes[k + 1] - log_nodes[k])
+            np.add.at(average[p], k, (1.0 - t) / r)
+            np.add.at(average[p], k + 1, t / r)
+            average[p] /= r.size
+        self.average = average
+        self.solid = np.sinc(_ZONE_RADII * pixel_angle / np.pi)  # sin θ / θ, as rendered
+        self.centres = np.hypot(self.pairs[:, 0], self.pairs[:, 1]).astype(np.float64)
+        self.centre_solid = np.sinc(self.centres * pixel_angle / np.pi)
+        self.centre_keep = 1.0 - _window(self.centres)
+        self.pixel_angle = pixel_angle
+
+    def transfer(self, profile: Callable[[np.ndarray], np.ndarray], half: float
+                 ) -> tuple[np.ndarray, float]:
+        """The zone's correction at every cell and at frequency 0, for a kernel whose
+        truncation square has half-side ``half``."""
+        pa = self.pixel_angle
+        rendered = self.average @ (_ZONE_RADII * profile(_ZONE_RADII * pa) * self.solid)
+        point = profile(self.centres * pa) * self.centre_solid * self.centre_keep
+        point[0] = 0.0  # the window is 1 at the centre: the transform has nothing there
+        diff = np.where(self.reach <= half - 0.5, rendered - point, 0.0)
+        return self.cos_cells @ diff, float(self.at_zero @ diff)
 
 
 class RadialTransfer:
@@ -154,7 +159,8 @@ class RadialTransfer:
     """
 
     def __init__(self, nu: np.ndarray, pixel_angle: float, *, energy: float = 0.995,
-                 harmonics: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                 harmonics: tuple[np.ndarray, np.ndarray] | None = None,
+                 lattice: tuple[np.ndarray, tuple[int, int]] | None = None) -> None:
         self.nu = np.asarray(nu, dtype=np.float64)
         #: Absolute accuracy of the eigenvalues (the fit's model-error term).
         self.accuracy = _ACCURACY
@@ -163,8 +169,6 @@ class RadialTransfer:
         self.harmonics = harmonics
         self.pixel_angle = float(pixel_angle)
         self.energy = float(energy)
-        self.scattered = NodeTable(_log_scattered, _SCATTERED_STEPS)
-        self.shape = NodeTable(_log_shape, _SHAPE_STEPS)
         self.limit = apsf.GLOW_CONE / self.pixel_angle  # the cone's radius, pixels
         top = max(float(self.nu.max()) if self.nu.size else 0.0, 1e-3)
         positive = self.nu[self.nu > 0]
@@ -206,15 +210,16 @@ class RadialTransfer:
         self.order = np.argsort(self.r, kind="stable")
         self.sorted_r = self.r[self.order]
         # The renderer's energy quadrature (veil.apsf.kernel: 1500 geometric intervals, 8
-        # Gauss–Legendre nodes each), so the truncation square is the same integer size —
-        # a one-pixel difference moves the low-frequency eigenvalues by ~4e-4.
-        edges = np.concatenate([[0.0], np.geomspace(self.limit * 1e-7, self.limit, 1500)])
-        x8, w8 = np.polynomial.legendre.leggauss(8)
-        a8, b8 = edges[:-1, None], edges[1:, None]
-        self.energy_edges = edges
-        self.energy_r = 0.5 * (b8 + a8) + 0.5 * (b8 - a8) * x8
-        self.energy_w = (0.5 * (b8[:, 0] - a8[:, 0]))[:, None] * w8[None, :] \
-            * 2.0 * np.pi * self.energy_r * np.sinc(self.energy_r * self.pixel_angle / np.pi)
+        # Gauss–Legendre nodes each, then linear interpolation of the cumulative energy), so
+        # the truncation square is the same integer size — a one-pixel difference moves the
+        # low-frequency eigenvalues by ~4e-4. The total and the crossing interval come from
+        # every 5th interval with 4 nodes (the same integral to ~1e-10); only the crossing
+        # interval's fine intervals are evaluated, as the renderer does.
+        fine = np.concatenate([[0.0], np.geomspace(self.limit * 1e-7, self.limit, 1500)])
+        self.energy_edges = fine
+        self.coarse_index = np.unique(np.append(np.arange(0, fine.size, 5), fine.size - 1))
+        self.energy_r, self.energy_w = self._ring_nodes(fine[self.coarse_index], 4)
+        self.fine_r, self.fine_w = self._ring_nodes(fine, 8)
         # The square's corners (radii between its half-side and sqrt(2) times it): angular
         # harmonics 4 and 8 of the square's indicator, transformed with J4 and J8 at the
         # low frequencies where they matter (tapered to zero by _CORNER_BAND).
@@ -227,28 +232,35 @@ class RadialTransfer:
                               special.jv(8, arg).astype(np.float32))
         self.corner_taper = 1.0 - _raised_cosine((self.nu - 0.75 * corner_top)
                                                  / (0.25 * corner_top))
-        if not profile_is_ggd(self.r * self.pixel_angle):
-            raise VeilError("the calibrated APSF's profile is no longer a single "
-                            "exp(-(θ/A)^p); RadialTransfer does not apply (render the kernels)")
+        self.window_r = 1.0 - _window(self.r)
+        self.zone = None if lattice is None else _Zone(lattice[0], lattice[1], self.nu.size,
+                                                       self.pixel_angle)
 
-    def _profile(self, T: float, q: float, exact: bool = False,
-                 r: np.ndarray | None = None) -> np.ndarray:
-        # The calibrated glow in angle, exp(−(θ/A)^p) within the cone (calibrated_apsf's form).
-        log_p, log_a = _log_shape(T, q) if exact else self.shape(T, q)
-        theta = (self.r if r is None else r) * self.pixel_angle
-        return np.where(theta <= apsf.GLOW_CONE,
-                        np.exp(-((theta / math.exp(log_a)) ** math.exp(log_p))), 0.0)
+    def _ring_nodes(self, edges: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray]:
+        """Gauss–Legendre radii and weights (with 2πr and the solid angle's sin θ / θ) of
+        the rings between ``edges``, one row per ring."""
+        x, w = np.polynomial.legendre.leggauss(nodes)
+        a, b = edges[:-1, None], edges[1:, None]
+        r = 0.5 * (b + a) + 0.5 * (b - a) * x
+        return r, 0.5 * (b - a) * w * 2.0 * np.pi * r * np.sinc(r * self.pixel_angle / np.pi)
 
-    def glow(self, T: float, q: float, exact: bool = False) -> np.ndarray:
-        """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``); ``exact``: the
-        calibrated shape itself rather than its table."""
-        dens = self._profile(T, q, exact) * self.weight
+    def glow(self, T: float, q: float) -> np.ndarray:
+        """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``)."""
+        profile = glow_profile(T, q)
+        dens = profile(self.r * self.pixel_angle) * self.weight
+        if self.zone is not None:
+            dens = dens * self.window_r
         # Truncation of the rendered kernel: the smallest square (half-side R + 1/2) holding
         # `energy` of the profile's energy within the cone.
         sorted_dens = dens[self.order]
-        ring = (self._profile(T, q, exact, self.energy_r) * self.energy_w).sum(axis=1)
+        ring = (profile(self.energy_r * self.pixel_angle) * self.energy_w).sum(axis=1)
         cum = np.concatenate([[0.0], np.cumsum(ring)])
-        rho = float(np.interp(self.energy * cum[-1], cum, self.energy_edges))
+        target = self.energy * cum[-1]
+        i = int(np.clip(np.searchsorted(cum, target, side="right") - 1, 0, ring.size - 1))
+        lo, hi = self.coarse_index[i], self.coarse_index[i + 1]
+        sub = (profile(self.fine_r[lo:hi] * self.pixel_angle) * self.fine_w[lo:hi]).sum(axis=1)
+        rho = float(np.interp(target, cum[i] + np.concatenate([[0.0], np.cumsum(sub)]),
+                              self.energy_edges[lo:hi + 1]))
         half = max(0, math.ceil(min(rho, self.limit) - 0.5 - 1e-9)) + 0.5
         out = self.r > half
         corner = np.zeros_like(self.nu)
@@ -275,17 +287,14 @@ class RadialTransfer:
             part = bessel @ dens[self.bounds[k]:self.bounds[k + 1]].astype(np.float32)
             total += float(part[0])
             lam += taper * np.interp(self.nu, grid, part.astype(np.float64))
+        if self.zone is not None:
+            near, near_total = self.zone.transfer(profile, half)
+            lam = lam + near
+            total += near_total
         return lam / total
 
     def __call__(self, T: float, q: float) -> np.ndarray:
         """``λ(ν)`` of the energy-conserving kernel ``w δ + (1 − w) g``."""
-        direct, scattered = math.exp(-T), math.exp(float(self.scattered(T, q)[0]))
-        w = direct / (direct + scattered)
-        return w + (1.0 - w) * self.glow(T, q)
-
-    def exact(self, T: float, q: float) -> np.ndarray:
-        """The same from the calibrated APSF itself, without the tables (for isolated
-        evaluations such as the starting grid of a fit)."""
         direct, scattered = apsf.energy_weights(T, q)
         w = direct / (direct + scattered)
-        return w + (1.0 - w) * self.glow(T, q, exact=True)
+        return w + (1.0 - w) * self.glow(T, q)

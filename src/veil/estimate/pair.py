@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import functools
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -28,7 +27,7 @@ from ._fourier import (
     frequency_cells,
     kernel_transfer,
 )
-from ._transfer import RadialTransfer, profile_is_ggd
+from ._transfer import RadialTransfer
 
 #: Glow radii (pixels) up to which the Fourier fit renders the 2-D kernels.
 _RENDER_BELOW = 64.0
@@ -125,12 +124,6 @@ def _kernel_fn(model: Any, pixel_angle: float | None, pixel_scale: float | None,
                                        include_direct=True, max_size=max_size)
 
 
-@functools.lru_cache(maxsize=1)
-def _ggd_profile() -> bool:
-    # The fast transfer needs the calibrated glow to be one generalized Gaussian.
-    return profile_is_ggd()
-
-
 def _fourier_model(model: Any, pixel_angle: float | None, pixel_scale: float | None,
                    form: str, max_size: int | None, shape: tuple[int, int]
                    ) -> tuple[Callable[[float, float], np.ndarray], Cells]:
@@ -152,9 +145,10 @@ def _fourier_model(model: Any, pixel_angle: float | None, pixel_scale: float | N
             pa = DEFAULT_PIXEL_ANGLE  # not reached from from_pair (the default is filled in)
         if max_size is not None:
             _validate.check_int(max_size, "max_size", minimum=1)
-        if GLOW_CONE / pa > _RENDER_BELOW and _ggd_profile():
+        if GLOW_CONE / pa > _RENDER_BELOW:
             cells = frequency_cells(shape)
-            return RadialTransfer(cells.nu, pa, harmonics=(cells.cos4, cells.cos8)), cells
+            return RadialTransfer(cells.nu, pa, harmonics=(cells.cos4, cells.cos8),
+                                  lattice=(cells.labels, shape)), cells
     kfn = _kernel_fn(model, pixel_angle, pixel_scale, form, max_size)
     return kernel_transfer(kfn, shape), coefficient_cells(shape)
 
@@ -349,7 +343,6 @@ def from_pair(
                 transfer, RadialTransfer) else contextlib.nullcontext():
             fitted = fit_fourier(a, b, transfer, cells, lo, hi, sig1, sig2 * gain,
                                  v_floor=0.5 * vq, noise=fixed, progress=progress,
-                                 start_transfer=getattr(transfer, "exact", None),
                                  model_error=getattr(transfer, "accuracy", 0.0))
     else:
         fitted = _fit_mellin(a, b, kfn, lo, hi, sig1, sig2)
