@@ -23,6 +23,8 @@ _STARTS = 3
 #: Termination tolerances of each least-squares round (ftol, xtol, gtol): the standard errors
 #: are ~1e-3 relative, so 1e-5 loses nothing and saves a quarter of the kernel evaluations.
 _TOL = 1e-5
+#: The same for the fits from the starting grid when a final polish follows.
+_START_TOL = 1e-3
 #: Largest spacing of the starting grid: a factor in T, a step in q.
 _GRID_T_STEP = 1.6
 _GRID_Q_STEP = 0.1
@@ -345,8 +347,8 @@ def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
         x0[0] = t1
         x0[2] = float(np.clip(res.x[2] * f, lo[2], hi[2]))  # the valley moves both T
         probes.append(fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x)
-    f1, b1 = lamf(res.x[0], res.x[1])
-    f2, b2 = lamf(res.x[2], res.x[3])
+    f1, b1 = lamf(res.x[0], res.x[1], 0)
+    f2, b2 = lamf(res.x[2], res.x[3], 1)
     wts = bm.weights(b1, b2, v, (f1, f2))
     c0 = float(np.sum(exact(res.x, wts)[0] ** 2))
     out = se.copy()
@@ -368,7 +370,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
                 cells: Cells, lo: np.ndarray, hi: np.ndarray, sig1: float, sig2: float, *,
                 v_floor: float = 0.0, noise: tuple[float, float] | None = None,
                 progress: Callable[[int], None] | None = None,
-                model_error: float = 0.0) -> FitResult:
+                model_error: float = 0.0,
+                reference: Callable[[float, float], np.ndarray] | None = None) -> FitResult:
     """The weighted band fit of :func:`veil.estimate.from_pair` (``method="fourier"``).
 
     ``a``, ``b``: the pair (b's mean already equalized to a's); ``transfer(T, q)``: the
@@ -377,7 +380,9 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     noise variance (quantization); ``noise``: fixed noise variances, or None to fit them;
     ``progress(n)``: called with the number of kernels evaluated so far;
     ``model_error``: absolute accuracy of the eigenvalues ``transfer`` gives (enters the
-    weights, so the standard errors cover it).
+    weights, so the standard errors cover it); ``reference(T, q)``: the exact eigenvalue of
+    every coefficient (``(H, W)``), evaluated once per image at the solution to correct
+    ``transfer`` there before a final fit.
     """
     nc = 1 if a.ndim == 2 else a.shape[-1]
     g1 = dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
@@ -388,21 +393,28 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     bm = _BandModel(g1, g2, shape, floor, noise, cells, model_error)
     evaluated = [0]
 
-    def eigen(t: float, q: float) -> np.ndarray:
+    # Per-cell corrections of the transfer for image 1 and image 2 (zero until the polish).
+    delta = [np.zeros(cells.count.size), np.zeros(cells.count.size)]
+
+    def eigen(t: float, q: float, which: int = 0, fn: Any = transfer) -> np.ndarray:
         evaluated[0] += 1
         if progress is not None:
             progress(evaluated[0])
-        return np.maximum(transfer(t, q), 1e-9)
+        return np.maximum(fn(t, q) + delta[which], 1e-9)
+
+    # The starting grid is the same for every pair of a size: a transfer may keep it.
+    grid_transfer = getattr(transfer, "memoized", transfer)
 
     m = 2 * bm.nb
-    fmemo: OrderedDict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = OrderedDict()
+    fmemo: OrderedDict[tuple[float, float, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
-    def lamf(t: float, q: float) -> tuple[np.ndarray, np.ndarray]:
-        # (every coefficient's eigenvalue, band means); a few kept (finite differences)
-        key = (float(t), float(q))
+    def lamf(t: float, q: float, which: int) -> tuple[np.ndarray, np.ndarray]:
+        # (every cell's eigenvalue, band means) of image `which`'s kernel; a few kept
+        # (finite differences); the images share them until the polish corrects each.
+        key = (float(t), float(q), which if delta[which].any() else -1)
         hit = fmemo.get(key)
         if hit is None:
-            full = eigen(t, q)
+            full = eigen(t, q, which)
             hit = (full, np.maximum(bm.lam(full), 1e-9))
             fmemo[key] = hit
             while len(fmemo) > 8:
@@ -410,8 +422,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         return hit
 
     def exact(x: np.ndarray, wts: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
-        f1, b1 = lamf(x[0], x[1])
-        f2, b2 = lamf(x[2], x[3])
+        f1, b1 = lamf(x[0], x[1], 0)
+        f2, b2 = lamf(x[2], x[3], 1)
         return bm.resid(b1, b2, wts, (f1, f2))
 
     # Starting noise variances: the wavelet/spectral estimates (only the weights of the
@@ -446,7 +458,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     # the scoring cells (every low-frequency one, a stride of the rest): exact per
     # coefficient from the cells' sums, and cheap (band means of λ are too coarse at low
     # frequency for ranking).
-    lams = np.array([eigen(t, q)[bm.score_cells] for t, q in grid])  # (grid, C)
+    lams = np.array([eigen(t, q, fn=grid_transfer)[bm.score_cells] for t, q in grid])
     l_sq = lams * lams
     scored: list[tuple[float, int, int]] = []
     for i, li in enumerate(lams):
@@ -461,21 +473,22 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     xs = PARAMETER_SCALE
 
     def fit(x0: np.ndarray, v0: np.ndarray, rounds: int = 2, nfev: int = 40,
-            bounds: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Any, np.ndarray]:
+            bounds: tuple[np.ndarray, np.ndarray] | None = None,
+            tol: float = _TOL) -> tuple[Any, np.ndarray]:
         blo, bhi = (lo, hi) if bounds is None else bounds
         x0 = np.clip(x0, blo + 1e-6 * (bhi - blo), bhi - 1e-6 * (bhi - blo))
         vv = v0
         res: Any = None
         for _ in range(rounds):
-            f1, b1 = lamf(x0[0], x0[1])
-            f2, b2 = lamf(x0[2], x0[3])
+            f1, b1 = lamf(x0[0], x0[1], 0)
+            f2, b2 = lamf(x0[2], x0[3], 1)
             wts = bm.weights(b1, b2, vv, (f1, f2))
 
             def resid(x: np.ndarray, wts: tuple[np.ndarray, ...] = wts) -> np.ndarray:
                 return exact(x, wts)[0]
 
             res = least_squares(resid, x0, bounds=(blo, bhi), x_scale=xs, diff_step=1e-4,
-                                max_nfev=nfev, method="trf", ftol=_TOL, xtol=_TOL, gtol=_TOL)
+                                max_nfev=nfev, method="trf", ftol=tol, xtol=tol, gtol=tol)
             _, vv_new = exact(res.x, wts)
             moved = np.max(np.abs(res.x - x0) / xs)
             x0, vv = res.x, vv_new
@@ -494,11 +507,32 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             starts.append(x0)
         if len(starts) >= _STARTS:
             break
-    fits = [fit(x0, v) for x0 in starts]
+    # With the polish below the starts only need to find their basins (loose tolerance).
+    fits = [fit(x0, v, tol=_START_TOL if reference is not None else _TOL) for x0 in starts]
     fits.sort(key=lambda fv: fv[0].cost)
     res, vfit_main = fits[0]
-    rms = float(np.sqrt(2 * res.cost / m))
     other = fits[1][0] if len(fits) > 1 else None
+    other_cost = None if other is None else float(other.cost)
+    if reference is not None:
+        # Polish: the transfer's small, smooth error (~1e-4, coherent over the low bands)
+        # would bias the solution along the valley by several standard errors. Correct
+        # each image's transfer by its difference from the exact operator at the solution
+        # (one evaluation each), then refit from there.
+        for which, (t, q) in enumerate((res.x[:2], res.x[2:])):
+            ref = np.bincount(cells.labels, weights=np.asarray(reference(t, q),
+                                                               dtype=np.float64).ravel(),
+                              minlength=cells.count.size) / np.maximum(cells.count, 1)
+            delta[which] = ref - transfer(t, q)
+        fmemo.clear()
+        res, vfit_main = fit(res.x, vfit_main)
+        if other is not None:
+            f1, b1 = lamf(res.x[0], res.x[1], 0)
+            f2, b2 = lamf(res.x[2], res.x[3], 1)
+            wts_main = bm.weights(b1, b2, vfit_main, (f1, f2))
+            other_cost = 0.5 * float(np.sum(exact(other.x, wts_main)[0] ** 2))
+            res_cost = 0.5 * float(np.sum(exact(res.x, wts_main)[0] ** 2))
+            other_cost += float(res.cost) - res_cost  # on the scale of res.cost
+    rms = float(np.sqrt(2 * res.cost / m))
     se, ok, reason = uncertainty(res, m)
     # uncertainty() scales by the residual variance s²; keep s² ≥ 1 (never claim better than
     # the noise model allows) and inflate it when s > 1 (excess scatter: model error).
@@ -515,8 +549,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         bad = ", ".join(nm for nm, e in zip(names, edge) if e)
         ok, reason = False, (f"{bad} at the edge of the search range (T_range, q_range): "
                              "the optimum may lie outside, or the data cannot tell")
-    if ok and other is not None:
-        dchi = 2 * (other.cost - res.cost) / max(rms, 1.0) ** 2
+    if ok and other is not None and other_cost is not None:
+        dchi = 2 * (other_cost - res.cost) / max(rms, 1.0) ** 2
         far = np.abs(other.x - res.x) > 3 * se_lin + 1e-3 * (hi - lo)
         if dchi < 9.0 and np.any(far):
             alt_txt = ", ".join(f"{v:.3g}" for v in other.x)

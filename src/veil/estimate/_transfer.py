@@ -16,7 +16,6 @@ eigenvalues.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 from scipy import special
@@ -46,6 +45,8 @@ _WINDOW = (2.0, 5.5)
 #: Log-spaced radii (pixels) at which ``r f(r)`` is sampled for the zone's pixel averages
 #: (linear in log r between them: the cusp ``f ~ 1/r`` is exact).
 _ZONE_RADII = np.geomspace(2e-3, 8.0, 320)
+#: Most (T, q) values :meth:`RadialTransfer.memoized` keeps (the starting grid has 176).
+_MEMO_SIZE = 512
 
 
 def _panels(lo: float, hi: float, width: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -127,15 +128,19 @@ class _Zone:
         self.centres = np.hypot(self.pairs[:, 0], self.pairs[:, 1]).astype(np.float64)
         self.centre_solid = np.sinc(self.centres * pixel_angle / np.pi)
         self.centre_keep = 1.0 - _window(self.centres)
-        self.pixel_angle = pixel_angle
 
-    def transfer(self, profile: Callable[[np.ndarray], np.ndarray], half: float
-                 ) -> tuple[np.ndarray, float]:
+    def radii(self) -> np.ndarray:
+        """Where :meth:`transfer` needs the profile (pixels): its sample radii, then the
+        zone's pixel centres."""
+        return np.concatenate([_ZONE_RADII, self.centres])
+
+    def transfer(self, values: np.ndarray, half: float) -> tuple[np.ndarray, float]:
         """The zone's correction at every cell and at frequency 0, for a kernel whose
-        truncation square has half-side ``half``."""
-        pa = self.pixel_angle
-        rendered = self.average @ (_ZONE_RADII * profile(_ZONE_RADII * pa) * self.solid)
-        point = profile(self.centres * pa) * self.centre_solid * self.centre_keep
+        truncation square has half-side ``half``; ``values``: the profile at
+        :meth:`radii`."""
+        n = _ZONE_RADII.size
+        rendered = self.average @ (_ZONE_RADII * values[:n] * self.solid)
+        point = values[n:] * self.centre_solid * self.centre_keep
         point[0] = 0.0  # the window is 1 at the centre: the transform has nothing there
         diff = np.where(self.reach <= half - 0.5, rendered - point, 0.0)
         return self.cos_cells @ diff, float(self.at_zero @ diff)
@@ -235,6 +240,13 @@ class RadialTransfer:
         self.window_r = 1.0 - _window(self.r)
         self.zone = None if lattice is None else _Zone(lattice[0], lattice[1], self.nu.size,
                                                        self.pixel_angle)
+        # Every angle a trial kernel needs the profile at but the truncation's crossing
+        # interval, in one evaluation: the radial nodes, the energy rings, the zone.
+        pieces = [self.r, self.energy_r.ravel()] + ([] if self.zone is None
+                                                    else [self.zone.radii()])
+        self.split = np.cumsum([p.size for p in pieces])[:-1]
+        self.theta = np.concatenate(pieces) * self.pixel_angle
+        self._memo: dict[tuple[float, float], np.ndarray] = {}
 
     def _ring_nodes(self, edges: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray]:
         """Gauss–Legendre radii and weights (with 2πr and the solid angle's sin θ / θ) of
@@ -247,13 +259,14 @@ class RadialTransfer:
     def glow(self, T: float, q: float) -> np.ndarray:
         """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``)."""
         profile = glow_profile(T, q)
-        dens = profile(self.r * self.pixel_angle) * self.weight
+        values = np.split(profile(self.theta), self.split)
+        dens = values[0] * self.weight
         if self.zone is not None:
             dens = dens * self.window_r
         # Truncation of the rendered kernel: the smallest square (half-side R + 1/2) holding
         # `energy` of the profile's energy within the cone.
         sorted_dens = dens[self.order]
-        ring = (profile(self.energy_r * self.pixel_angle) * self.energy_w).sum(axis=1)
+        ring = (values[1].reshape(self.energy_r.shape) * self.energy_w).sum(axis=1)
         cum = np.concatenate([[0.0], np.cumsum(ring)])
         target = self.energy * cum[-1]
         i = int(np.clip(np.searchsorted(cum, target, side="right") - 1, 0, ring.size - 1))
@@ -288,10 +301,21 @@ class RadialTransfer:
             total += float(part[0])
             lam += taper * np.interp(self.nu, grid, part.astype(np.float64))
         if self.zone is not None:
-            near, near_total = self.zone.transfer(profile, half)
+            near, near_total = self.zone.transfer(values[2], half)
             lam = lam + near
             total += near_total
         return lam / total
+
+    def memoized(self, T: float, q: float) -> np.ndarray:
+        """:meth:`__call__`, kept (float32) for the next call at the same ``(T, q)``: the
+        fit's starting grid is the same for every pair of one size."""
+        key = (float(T), float(q))
+        hit = self._memo.get(key)
+        if hit is None:
+            if len(self._memo) >= _MEMO_SIZE:
+                self._memo.clear()
+            hit = self._memo[key] = self(T, q).astype(np.float32)
+        return hit.astype(np.float64)
 
     def __call__(self, T: float, q: float) -> np.ndarray:
         """``λ(ν)`` of the energy-conserving kernel ``w δ + (1 − w) g``."""

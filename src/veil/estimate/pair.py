@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -18,7 +19,7 @@ from ..apsf import DEFAULT_PIXEL_ANGLE, GLOW_CONE, calibration_table
 from ..media import default_pixel_angle
 from ..moments import mellin_transform
 from ..restore import estimate_noise
-from ..simulate import weather_kernel
+from ..simulate import weather_eigenvalues, weather_kernel
 from ._fitting import PARAMETER_SCALE, FitResult, uncertainty
 from ._fourier import (
     Cells,
@@ -124,6 +125,15 @@ def _kernel_fn(model: Any, pixel_angle: float | None, pixel_scale: float | None,
                                        include_direct=True, max_size=max_size)
 
 
+@functools.lru_cache(maxsize=2)
+def _radial_model(shape: tuple[int, int], pixel_angle: float) -> tuple[RadialTransfer, Cells]:
+    # Kept for the next pair of the same size (a video, a batch): building the transfer
+    # takes 0.15 s at 256², 0.8 s at 1024², and its start-grid values are memoized.
+    cells = frequency_cells(shape)
+    return RadialTransfer(cells.nu, pixel_angle, harmonics=(cells.cos4, cells.cos8),
+                          lattice=(cells.labels, shape)), cells
+
+
 def _fourier_model(model: Any, pixel_angle: float | None, pixel_scale: float | None,
                    form: str, max_size: int | None, shape: tuple[int, int]
                    ) -> tuple[Callable[[float, float], np.ndarray], Cells]:
@@ -146,9 +156,7 @@ def _fourier_model(model: Any, pixel_angle: float | None, pixel_scale: float | N
         if max_size is not None:
             _validate.check_int(max_size, "max_size", minimum=1)
         if GLOW_CONE / pa > _RENDER_BELOW:
-            cells = frequency_cells(shape)
-            return RadialTransfer(cells.nu, pa, harmonics=(cells.cos4, cells.cos8),
-                                  lattice=(cells.labels, shape)), cells
+            return _radial_model((int(shape[0]), int(shape[1])), float(pa))
     kfn = _kernel_fn(model, pixel_angle, pixel_scale, form, max_size)
     return kernel_transfer(kfn, shape), coefficient_cells(shape)
 
@@ -338,12 +346,22 @@ def from_pair(
         fixed = None if noise is None or fit_noise else (sig1**2, (sig2 * gain) ** 2)
         transfer, cells = _fourier_model(model, pixel_angle, pixel_scale, form, max_size,
                                          a.shape[:2])
+        fast = isinstance(transfer, RadialTransfer)
+        shape = (int(a.shape[0]), int(a.shape[1]))
+
+        def reference(T: float, q: float) -> np.ndarray:
+            # The operator simulate.weather applies (split kernels included), exactly.
+            return weather_eigenvalues(T, q, shape, model=model, pixel_angle=pixel_angle,
+                                       pixel_scale=pixel_scale, form=form,
+                                       max_size=max_size, precision="double")
+
         # Hundreds of small matrix-vector products: BLAS threads only contend for them.
-        with threadpool_limits(limits=1, user_api="blas") if isinstance(
-                transfer, RadialTransfer) else contextlib.nullcontext():
+        with threadpool_limits(limits=1, user_api="blas") if fast else \
+                contextlib.nullcontext():
             fitted = fit_fourier(a, b, transfer, cells, lo, hi, sig1, sig2 * gain,
                                  v_floor=0.5 * vq, noise=fixed, progress=progress,
-                                 model_error=getattr(transfer, "accuracy", 0.0))
+                                 model_error=getattr(transfer, "accuracy", 0.0),
+                                 reference=reference if fast else None)
     else:
         fitted = _fit_mellin(a, b, kfn, lo, hi, sig1, sig2)
     return _pair_estimate(fitted, method)
