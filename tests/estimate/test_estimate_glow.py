@@ -23,7 +23,7 @@ def test_recovers_simulated_glow_with_noise_and_found_lights(truth):
     img = _night()
     g = simulate.glow(img, *truth, precision="double")
     g = g + rng.normal(0, 2e-3, g.shape)
-    est = estimate.from_glow(g)
+    est = estimate.from_glow(g, borders="reflect")  # simulate.glow mirrors at the borders
     assert {tuple(p) for p in est.lights} == {(30, 40), (60, 95)}
     assert est.determined, est.reason
     assert abs(est.T / truth[0] - 1) <= 0.10
@@ -35,7 +35,7 @@ def test_recovers_simulated_glow_with_noise_and_found_lights(truth):
 def test_given_lights_colour_and_as_dict():
     img = np.repeat(_night(lights=((40, 60),))[..., None], 3, axis=-1)
     g = simulate.glow(img, 2.2, 0.85, lights=[(40, 60)], precision="double")
-    est = estimate.from_glow(g, lights=[(40, 60)], noise=1e-4)
+    est = estimate.from_glow(g, lights=[(40, 60)], noise=1e-4, borders="reflect")
     assert abs(est.T - 2.2) < 0.05 and abs(est.q - 0.85) < 0.005
     d = est.as_dict()
     assert d["lights"] == [[40, 60]] and set(d) >= {"T", "q", "T_se", "q_se", "determined"}

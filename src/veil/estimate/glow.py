@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -10,7 +11,7 @@ import numpy as np
 from .. import _validate
 from .._convolution import check_image
 from .._errors import VeilError
-from ..apsf import calibrated_range
+from ..apsf import GLOW_CONE, calibrated_range
 from ..media import default_pixel_angle
 from ..restore import estimate_noise
 from ..simulate import glow as render_glow
@@ -103,6 +104,7 @@ def from_glow(
     T_range: tuple[float, float] | None = None,
     q_range: tuple[float, float] | None = None,
     noise: float | None = None,
+    borders: str = "cut",
     channel_axis: int | None = -1,
 ) -> GlowEstimate:
     """Estimate the weather (T, q) from the glow around point lights in one night image.
@@ -111,10 +113,13 @@ def from_glow(
     keeps the unscattered fraction ``e^{−T}`` in its own pixel and spreads the scattered
     light as the glow ``S(T, q) h_{T,q}``; the ratio of the two fixes T and the glow's
     shape fixes q. The image is modelled, within ``radius`` pixels of every light, as
-    ``b + Σ_i I_i (h_{T,q} * δ_i)`` (b off the lights' own pixels) — exactly the operator
-    of :func:`veil.simulate.glow` (borders, coarse glow grid and all) — with the background
-    ``b`` and the intensities ``I_i`` solved linearly for every trial (T, q) and (T, q)
-    fitted by :func:`scipy.optimize.least_squares` from the best point of a coarse grid.
+    ``b + Σ_i I_i (h_{T,q} * δ_i)`` (b off the lights' own pixels) — the operator of
+    :func:`veil.simulate.glow` (coarse glow grid and all), with the glow cut off at the
+    frame as in a camera (``borders="cut"``) or mirrored at it as :func:`veil.simulate.glow`
+    renders it (``borders="reflect"``) — with the background ``b`` and the intensities
+    ``I_i`` solved linearly for every trial (T, q), and (T, q) fitted by
+    :func:`scipy.optimize.least_squares` from the three best points of a coarse grid
+    (geometric in T and in 1 − q).
 
     Parameters
     ----------
@@ -137,6 +142,11 @@ def from_glow(
         Search ranges; default the calibrated range of :mod:`veil.apsf`.
     noise : float, optional
         Noise σ (float units); ``None``: :func:`veil.restore.estimate_noise`.
+    borders : {"cut", "reflect"}
+        ``"cut"`` (default): the frame cuts the glow off, as in a camera image (the model's
+        glow is rendered on a padded canvas so that no mirrored glow reaches the fitted
+        pixels). ``"reflect"``: the glow is mirrored at the image's borders, as
+        :func:`veil.simulate.glow` renders it — for images made by veil.
     channel_axis : int or None
 
     Returns
@@ -165,7 +175,7 @@ def from_glow(
     >>> from veil import simulate
     >>> night = np.full((96, 96), 0.02); night[40, 50] = 1.0
     >>> foggy = simulate.glow(night, 2.5, 0.85, lights=[(40, 50)], precision="double")
-    >>> est = from_glow(foggy, lights=[(40, 50)], noise=1e-4)
+    >>> est = from_glow(foggy, lights=[(40, 50)], noise=1e-4, borders="reflect")
     >>> round(est.T, 2), round(est.q, 3)
     (2.5, 0.85)
     """
@@ -175,6 +185,7 @@ def from_glow(
     gray = arr if arr.ndim == 2 else arr.mean(axis=-1)
     h, w = gray.shape
     threshold = _validate.check_scalar(threshold, "threshold", low=0.0, high=1.0, low_open=True)
+    borders = _validate.check_choice(borders, "borders", ("cut", "reflect"))
     (dt_lo, dt_hi), (dq_lo, dq_hi) = calibrated_range()
     T_range = (dt_lo, dt_hi) if T_range is None else T_range
     q_range = (dq_lo, dq_hi) if q_range is None else q_range
@@ -214,7 +225,19 @@ def from_glow(
     for r, c in pts:
         near |= (rows - r) ** 2 + (cols - c) ** 2 <= rad * rad
     data = gray[near]
-    unit = np.zeros((h, w))
+
+    # A camera's frame cuts the glow off; simulate.glow reflects it at the borders. For
+    # borders="cut" the glow is rendered on the image padded so that every light is at least `margin` pixels from
+    # the canvas's edge: a mirrored light is then farther than the kernel's reach from every
+    # fitted pixel (each within `rad` of a light), so no mirrored glow enters the fit.
+    reach = int(math.ceil(GLOW_CONE / pa))
+    margin = (reach + rad) // 2 + 1 if borders == "cut" else 0
+    top = max(0, margin - int(pts[:, 0].min()))
+    left = max(0, margin - int(pts[:, 1].min()))
+    bottom = max(0, margin - (h - 1 - int(pts[:, 0].max())))
+    right = max(0, margin - (w - 1 - int(pts[:, 1].max())))
+    unit = np.zeros((h + top + bottom, w + left + right))
+    frame = (slice(top, top + h), slice(left, left + w))
 
     # The background term: constant, but not at the lights' own pixels (simulate.glow
     # replaces them by the light; a light's pixel is light, not scene).
@@ -225,11 +248,12 @@ def from_glow(
     def basis(T: float, q: float) -> np.ndarray:
         cols_ = [background]
         for r, c in pts:
-            unit[r, c] = 1.0
-            spread = render_glow(unit, T, q, lights=[(int(r), int(c))], model=model,
-                                 pixel_angle=pa, precision="double")
-            unit[r, c] = 0.0
-            cols_.append(spread[near])
+            at = (int(r) + top, int(c) + left)
+            unit[at] = 1.0
+            spread = render_glow(unit, T, q, lights=[at], model=model, pixel_angle=pa,
+                                 precision="double")
+            unit[at] = 0.0
+            cols_.append(spread[frame][near])
         return np.stack(cols_, axis=1)
 
     def solve(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -238,12 +262,18 @@ def from_glow(
         return (A @ coef - data) / sigma, coef
 
     lo, hi = np.array([t_lo, q_lo]), np.array([t_hi, q_hi])
-    grid = [(t, q) for t in np.geomspace(t_lo, t_hi, 5) for q in np.linspace(q_lo, q_hi, 4)]
+    # The start grid is geometric in T and in 1 − q (the glow's shape changes fastest as
+    # q → 1); the fit starts from the three best grid points and keeps the best optimum, so
+    # a grid point in a neighbouring basin does not decide the result.
+    grid = [(t, q) for t in np.geomspace(t_lo, t_hi, 7)
+            for q in 1.0 - np.geomspace(1.0 - q_lo, 1.0 - q_hi, 6)]
     costs = [float(np.sum(solve(np.array(g))[0] ** 2)) for g in grid]
-    x0 = np.clip(np.array(grid[int(np.argmin(costs))]), lo + 1e-6 * (hi - lo),
-                 hi - 1e-6 * (hi - lo))
-    res = least_squares(lambda x: solve(x)[0], x0, bounds=(lo, hi),
-                        x_scale=np.array([1.0, 0.05]), diff_step=1e-4, max_nfev=60)
+    fits = []
+    for start in np.argsort(costs, kind="stable")[:3]:
+        x0 = np.clip(np.array(grid[int(start)]), lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
+        fits.append(least_squares(lambda x: solve(x)[0], x0, bounds=(lo, hi),
+                                  x_scale=np.array([1.0, 0.05]), diff_step=1e-4, max_nfev=60))
+    res = min(fits, key=lambda fit: float(fit.cost))
     resid, coef = solve(res.x)
     m = resid.size
     s = float(np.sqrt(np.sum(resid**2) / max(m - 2 - coef.size, 1)))

@@ -1,0 +1,266 @@
+"""Validate :func:`veil.estimate.from_glow` on glow that veil did not render itself.
+
+Two independent sources of night glow:
+
+1. **Monte Carlo.** The photon oracle :func:`veil.apsf.monte_carlo` (backward and forward
+   estimators, combined bin by bin by inverse variance) gives the multiply scattered radiance
+   around an isotropic point source in angle bins; the once-scattered light is the exact
+   :func:`veil.apsf.single_scattering` (``skip_single=True`` in the oracle, so it is not counted
+   twice). The profile is rendered on a pixel grid of the pixel angle ``from_glow`` assumes by
+   default (:func:`veil.media.default_pixel_angle` of the width, equidistant projection, solid
+   angle ``sin θ / θ``), integrated over each pixel's area by supersampling, plus the
+   unscattered ``exp(−T)`` in the light's pixel, a constant background and Gaussian noise.
+   The light is cut off at the frame (no mirrored glow), as in a camera.
+2. **Rendered.** ``benchmarks/references/night_lamps.npz``: a Mitsuba 3 render (72 × 96, 40°
+   lens) of five spherical lamps (radius 0.2 m) at 10–42 m in a homogeneous HG medium over a
+   textured ground, lit by a dim sky. The true optical thickness of each lamp is
+   ``sigma_t × distance(camera, lamp centre)`` and ``q`` is the medium's HG ``g``.
+
+``from_glow`` runs with its default settings (lights found automatically, default pixel angle,
+radius, noise estimate); for the render also with the known lamp positions (one lamp per fit,
+each lamp has its own T) and with the render's true pixel angle. A case meets the target of
+the issue when ``|ΔT|/T ≤ 10 %`` and ``|Δq| ≤ 0.03``.
+
+Usage::
+
+    python benchmarks/glow_validation.py [--quick] [--photons 40000] [--seed 0]
+
+prints a markdown table (the one in ``docs/weather.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from veil import apsf, estimate
+from veil.media import default_pixel_angle
+
+ROOT = Path(__file__).resolve().parents[1]
+NIGHT = ROOT / "benchmarks" / "references" / "night_lamps.npz"
+
+#: Oracle bins (degrees): fine near the cusp (the default pixel is 0.375° at 160 px).
+MC_BINS_DEG = (0, 0.25, 0.5, 0.75, 1, 1.5, 2, 3, 4, 5, 6.5, 8, 10, 12.5, 15, 18, 22, 26, 30,
+               35, 40, 60, 90, 180)
+SHAPE = (120, 160)
+FLUX = 500.0        # the light's total flux, in units of the image (background 0.03)
+BACKGROUND = 0.03
+NOISE = 2e-3
+T_TARGET, Q_TARGET = 0.10, 0.03
+
+FULL_CASES = [(T, q) for T in (0.5, 1.0, 2.0, 4.0, 8.0) for q in (0.6, 0.8, 0.9, 0.97)]
+QUICK_CASES = [(0.5, 0.9), (2.0, 0.8), (4.0, 0.97), (8.0, 0.6)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Monte Carlo glow
+
+def multiple_scattering(T: float, q: float, photons: int, seed: int
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Edges (rad), multiply scattered radiance per bin and its standard error.
+
+    The backward oracle (next-event estimation, diffusion tail) and the forward one
+    (track-length tally, diffusion tail) are independent estimators of the same profile;
+    they are combined bin by bin with inverse-variance weights.
+    """
+    edges = np.radians(np.asarray(MC_BINS_DEG, dtype=float))
+    runs = [apsf.monte_carlo(T, q, photons=photons, seed=seed, bins=edges, skip_single=True,
+                             method="backward"),
+            apsf.monte_carlo(T, q, photons=photons, seed=seed + 1, bins=edges,
+                             skip_single=True, method="forward", forward_tail=True)]
+    rad = np.stack([r.radiance for r in runs])
+    err = np.stack([r.radiance_error for r in runs])
+    floor = 1e-6 * np.maximum(np.abs(rad).max(axis=0), 1e-300)
+    wt = 1.0 / np.maximum(err, floor) ** 2
+    mean = np.sum(wt * rad, axis=0) / np.sum(wt, axis=0)
+    return edges, mean, 1.0 / np.sqrt(np.sum(wt, axis=0))
+
+
+def radial_profile(T: float, q: float, edges: np.ndarray, ms: np.ndarray) -> Any:
+    """``L(θ)`` per steradian: exact single scattering plus the binned multiple scattering.
+
+    The multiple scattering is spread inside its bins by a monotone (PCHIP) interpolation of
+    its cumulative energy, so each bin keeps exactly its Monte Carlo energy.
+    """
+    omega = 2.0 * np.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
+    cum = np.concatenate([[0.0], np.cumsum(np.maximum(ms, 0.0) * omega)])
+    dcum = PchipInterpolator(edges, cum).derivative()
+    th = np.geomspace(1e-6, edges[-2], 800)
+    ss = apsf.single_scattering(th, T, q)
+    total = ss + np.maximum(dcum(th), 0.0) / (2.0 * np.pi * np.sin(th))
+    log_th, weighted = np.log(th), th * total          # θ·L is bounded at the 1/θ cusp
+
+    def profile(theta: np.ndarray) -> np.ndarray:
+        t = np.clip(theta, th[0], th[-1])
+        return np.interp(np.log(t), log_th, weighted) / t
+
+    return profile
+
+
+def render_light(profile: Any, T: float, shape: tuple[int, int], pixel_angle: float,
+                 centre: tuple[float, float], flux: float) -> np.ndarray:
+    """A point light's image: its glow integrated over each pixel, ``flux e^{−T}`` in its pixel.
+
+    ``centre`` is (row, col) in pixel units (integers are pixel centres); the frame cuts the
+    glow off (no borders are mirrored).
+    """
+    h, w = shape
+    rows, cols = np.mgrid[0:h, 0:w].astype(float)
+    out = np.zeros(shape)
+    core = (rows - centre[0]) ** 2 + (cols - centre[1]) ** 2 <= 4.5 ** 2
+    for mask, n_sub in ((~core, 8), (core, 64)):
+        sub = (np.arange(n_sub) + 0.5) / n_sub - 0.5
+        dy = rows[mask][:, None, None] + sub[None, :, None] - centre[0]
+        dx = cols[mask][:, None, None] + sub[None, None, :] - centre[1]
+        theta = pixel_angle * np.sqrt(dy * dy + dx * dx)
+        vals = profile(theta) * np.sinc(theta / np.pi)   # sin θ / θ: equidistant solid angle
+        out[mask] = vals.mean(axis=(1, 2)) * pixel_angle ** 2
+    out *= flux
+    out[int(np.floor(centre[0] + 0.5)), int(np.floor(centre[1] + 0.5))] += flux * math.exp(-T)
+    return out
+
+
+def monte_carlo_night(T: float, q: float, photons: int, seed: int,
+                      centre: tuple[float, float] | None = None) -> tuple[np.ndarray, float]:
+    """A noisy night image of one light seen through (T, q); also the oracle's time."""
+    t0 = time.perf_counter()
+    edges, ms, _ = multiple_scattering(T, q, photons, seed)
+    seconds = time.perf_counter() - t0
+    profile = radial_profile(T, q, edges, ms)
+    h, w = SHAPE
+    pa = default_pixel_angle(w)
+    c = (h // 2, w // 2) if centre is None else centre
+    img = BACKGROUND + render_light(profile, T, SHAPE, pa, c, FLUX)
+    rng = np.random.default_rng(seed + 7)
+    return img + rng.normal(0.0, NOISE, img.shape), seconds
+
+
+# ---------------------------------------------------------------------------------------------
+# the reference render
+
+def night_reference() -> tuple[np.ndarray, dict[str, Any], list[tuple[float, float, float]]]:
+    """Grey hazy image, scene description, and (row, col, T) of each lamp."""
+    data = np.load(NIGHT)
+    scene = json.loads(str(data["scene"]))
+    gray = data["hazy"].astype(np.float64).mean(axis=-1)
+    fx, fy, cx, cy = scene["camera"]
+    pitch = math.radians(scene["camera_pitch_deg"])
+    origin = np.array([0.0, scene["camera_height"], 0.0])
+    forward = np.array([0.0, -math.sin(pitch), math.cos(pitch)])
+    up = np.array([0.0, math.cos(pitch), math.sin(pitch)])
+    right = np.cross(up, forward)
+    sigma = float(np.mean(scene["sigma_t"]))
+    lamps = []
+    for pos in scene["lamps"]:
+        v = np.asarray(pos, dtype=float) - origin
+        z = float(v @ forward)
+        # Mitsuba's film x runs against the camera's right vector (checked on the lamps).
+        col = cx - fx * float(v @ right) / z - 0.5
+        row = cy - fy * float(v @ up) / z - 0.5
+        lamps.append((row, col, sigma * float(np.linalg.norm(v))))
+    return gray, scene, lamps
+
+
+# ---------------------------------------------------------------------------------------------
+# the table
+
+def _row(case: str, T: float, q: float, est: Any, seconds: float) -> dict[str, Any]:
+    dT, dq = abs(est.T - T) / T, abs(est.q - q)
+    inside = abs(est.T - T) <= 2 * est.T_se and abs(est.q - q) <= 2 * est.q_se
+    return dict(case=case, T=T, q=q, T_est=est.T, T_se=est.T_se, q_est=est.q, q_se=est.q_se,
+                dT=dT, dq=dq, within=inside, meets=dT <= T_TARGET and dq <= Q_TARGET,
+                determined=est.determined, reason=est.reason, seconds=seconds)
+
+
+def _fmt(v: float, digits: int) -> str:
+    return "inf" if not math.isfinite(v) else f"{v:.{digits}f}"
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    lines = ["| case | truth T | truth q | T ± se | q ± se | abs(ΔT)/T | abs(Δq) | within 2 SE "
+             "| target | determined |",
+             "|---|---:|---:|---:|---:|---:|---:|:---:|:---:|:---:|"]
+    for r in rows:
+        lines.append(
+            f"| {r['case']} | {r['T']:.3g} | {r['q']:.3g} | {_fmt(r['T_est'], 3)} ± "
+            f"{_fmt(r['T_se'], 3)} | {_fmt(r['q_est'], 3)} ± {_fmt(r['q_se'], 3)} | "
+            f"{100 * r['dT']:.1f} % | {r['dq']:.3f} | {'yes' if r['within'] else 'no'} | "
+            f"{'meets' if r['meets'] else 'fails'} | "
+            f"{'yes' if r['determined'] else 'no'} |")
+    return "\n".join(lines)
+
+
+def run(quick: bool, photons: int, seed: int) -> list[dict[str, Any]]:
+    rows = []
+    cases = QUICK_CASES if quick else FULL_CASES
+    h, w = SHAPE
+    extra = [] if quick else [("MC, light off pixel centre (+0.3, −0.4 px)", 2.0, 0.9,
+                               (h // 2 + 0.3, w // 2 - 0.4)),
+                              ("MC, light 8 px below the top edge", 2.0, 0.9, (8.0, w // 2))]
+    todo = [(f"MC T={T:g} q={q:g}", T, q, None) for T, q in cases] + extra
+    for k, (name, T, q, centre) in enumerate(todo):
+        img, mc_s = monte_carlo_night(T, q, photons, seed + 10 * k, centre)
+        t0 = time.perf_counter()
+        est = estimate.from_glow(img)
+        rows.append(_row(name, T, q, est, time.perf_counter() - t0))
+        print(f"  {name}: oracle {mc_s:.1f} s, from_glow {rows[-1]['seconds']:.1f} s",
+              file=sys.stderr)
+    gray, scene, lamps = night_reference()
+    g, pa_true = float(scene["g"]), float(scene["pixel_angle"])
+    t0 = time.perf_counter()
+    est = estimate.from_glow(gray)
+    found = ", ".join(f"({r}, {c})" for r, c in est.lights.tolist())
+    # Auto-detection finds the brightest (nearest) lamp: compare with its T.
+    rows.append(_row(f"render, defaults (lights found: {found}) vs lamp 1", lamps[0][2], g,
+                     est, time.perf_counter() - t0))
+    for k, (r, c, T) in enumerate(lamps):
+        for label, pa in (("default pixel angle", None), ("true pixel angle", pa_true)):
+            if quick and pa is None:
+                continue
+            t0 = time.perf_counter()
+            est = estimate.from_glow(gray, lights=[(round(r), round(c))], pixel_angle=pa)
+            rows.append(_row(f"render, lamp {k + 1} at ({r:.1f}, {c:.1f}), given, {label}",
+                             T, g, est, time.perf_counter() - t0))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true",
+                    help="4 Monte Carlo cases with fewer photons, render with the true pixel "
+                         "angle only")
+    ap.add_argument("--photons", type=int, default=None,
+                    help="photons per oracle run (default 40000, 12000 with --quick)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    photons = args.photons or (12_000 if args.quick else 40_000)
+    t0 = time.perf_counter()
+    rows = run(args.quick, photons, args.seed)
+    h, w = SHAPE
+    print(f"Monte Carlo: {h} × {w} image, pixel angle {default_pixel_angle(w):.5f} rad "
+          f"(from_glow's default), flux {FLUX:g}, background {BACKGROUND:g}, noise σ "
+          f"{NOISE:g}, {photons} photons per oracle run (backward + forward), seed "
+          f"{args.seed}. from_glow with default settings unless stated.\n")
+    print(markdown(rows))
+    n_mc = sum(r["case"].startswith("MC") for r in rows)
+    ok = [r["case"] for r in rows if r["meets"]]
+    print(f"\n{len(ok)} of {len(rows)} cases meet the target ({sum(r['meets'] for r in rows[:n_mc])}"
+          f" of {n_mc} Monte Carlo); truth within 2 SE in "
+          f"{sum(r['within'] for r in rows)} of {len(rows)}. "
+          f"Total {time.perf_counter() - t0:.0f} s.")
+    for r in rows:
+        if not r["determined"]:
+            print(f"- {r['case']}: determined=False ({r['reason']})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
