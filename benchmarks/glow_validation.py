@@ -211,10 +211,18 @@ def run(quick: bool, photons: int, seed: int) -> list[dict[str, Any]]:
         t0 = time.perf_counter()
         est = estimate.from_glow(img)
         rows.append(_row(name, T, q, est, time.perf_counter() - t0))
+        if centre is not None and centre[0] < 10:
+            # The same image with the glow mirrored at the frame (the model before 'cut').
+            t0 = time.perf_counter()
+            est = estimate.from_glow(img, borders="reflect")
+            rows.append(_row(name + ', borders="reflect"', T, q, est,
+                             time.perf_counter() - t0))
         print(f"  {name}: oracle {mc_s:.1f} s, from_glow {rows[-1]['seconds']:.1f} s",
               file=sys.stderr)
     gray, scene, lamps = night_reference()
     g, pa_true = float(scene["g"]), float(scene["pixel_angle"])
+    sigma = float(np.mean(scene["sigma_t"]))
+    radius_px = [scene["lamp_radius"] * sigma / T / pa_true for _, _, T in lamps]
     t0 = time.perf_counter()
     est = estimate.from_glow(gray)
     found = ", ".join(f"({r}, {c})" for r, c in est.lights.tolist())
@@ -222,12 +230,18 @@ def run(quick: bool, photons: int, seed: int) -> list[dict[str, Any]]:
     rows.append(_row(f"render, defaults (lights found: {found}) vs lamp 1", lamps[0][2], g,
                      est, time.perf_counter() - t0))
     for k, (r, c, T) in enumerate(lamps):
+        # The lamp's pixel: the brightest within one pixel of its projected centre.
+        r0, c0 = round(r), round(c)
+        win = gray[r0 - 1:r0 + 2, c0 - 1:c0 + 2]
+        dr, dc = np.unravel_index(int(np.argmax(win)), win.shape)
+        at = (r0 - 1 + int(dr), c0 - 1 + int(dc))
         for label, pa in (("default pixel angle", None), ("true pixel angle", pa_true)):
             if quick and pa is None:
                 continue
             t0 = time.perf_counter()
-            est = estimate.from_glow(gray, lights=[(round(r), round(c))], pixel_angle=pa)
-            rows.append(_row(f"render, lamp {k + 1} at ({r:.1f}, {c:.1f}), given, {label}",
+            est = estimate.from_glow(gray, lights=[at], pixel_angle=pa)
+            rows.append(_row(f"render, lamp {k + 1} (pixel {at}, {radius_px[k]:.1f} px radius),"
+                             f" given, {label}",
                              T, g, est, time.perf_counter() - t0))
     return rows
 
@@ -251,8 +265,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.seed}. from_glow with default settings unless stated.\n")
     print(markdown(rows))
     n_mc = sum(r["case"].startswith("MC") for r in rows)
-    ok = [r["case"] for r in rows if r["meets"]]
-    print(f"\n{len(ok)} of {len(rows)} cases meet the target ({sum(r['meets'] for r in rows[:n_mc])}"
+    n_ok, n_ok_mc = sum(r["meets"] for r in rows), sum(r["meets"] for r in rows[:n_mc])
+    print(f"\n{n_ok} of {len(rows)} cases meet the target ({n_ok_mc}"
           f" of {n_mc} Monte Carlo); truth within 2 SE in "
           f"{sum(r['within'] for r in rows)} of {len(rows)}. "
           f"Total {time.perf_counter() - t0:.0f} s.")

@@ -227,10 +227,11 @@ def from_glow(
     data = gray[near]
 
     # A camera's frame cuts the glow off; simulate.glow reflects it at the borders. For
-    # borders="cut" the glow is rendered on the image padded so that every light is at least `margin` pixels from
-    # the canvas's edge: a mirrored light is then farther than the kernel's reach from every
-    # fitted pixel (each within `rad` of a light), so no mirrored glow enters the fit.
-    reach = int(math.ceil(GLOW_CONE / pa))
+    # borders="cut" the glow is rendered on the image padded so that every light is at least
+    # `margin` pixels from the canvas's edge: a mirrored light is then farther than the
+    # kernel's reach from every fitted pixel (each within `rad` of a light), so no mirrored
+    # glow enters the fit.
+    reach = math.ceil(GLOW_CONE / pa)
     margin = (reach + rad) // 2 + 1 if borders == "cut" else 0
     top = max(0, margin - int(pts[:, 0].min()))
     left = max(0, margin - int(pts[:, 1].min()))
