@@ -4,8 +4,10 @@ settings (model "calibrated", method "fourier", pixel angle ``None``: 60° over 
 Pairs: bundled images resized to ``size``², each weathered twice by
 ``veil.simulate.weather`` (default settings, float64) at random (T, q) in [1.2, 6] ×
 [0.7, 0.95] (|T1 − T2| ≥ 0.5), white noise at 40 dB added (σ = std / 100) and clipped at 0.
-Reports wall and CPU seconds per pair (median), median |ΔT|/T, median |Δq|, the fraction
-of parameters within 2 standard errors of the truth, and the fraction determined.
+Reports wall and CPU seconds per pair (median; and the first pair of each size alone: it
+builds the size's transfer and start grid, which later pairs of that size reuse), median
+|ΔT|/T, median |Δq|, the fraction of parameters within 2 standard errors of the truth, and
+the fraction determined.
 
     python benchmarks/bench_estimate.py [--sizes 256,1024] [--pairs 4] [--seed 0]
 """
@@ -47,9 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
-    print("| size | pairs | wall s (median) | CPU s (median) | median abs(dT)/T | "
-          "median abs(dq) | within 2 SE | determined |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("| size | pairs | wall s (median) | CPU s (median) | first pair wall s | "
+          "median abs(dT)/T | median abs(dq) | within 2 SE | determined |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for size in (int(s) for s in args.sizes.split(",")):
         walls, cpus, dts, dqs, within, det = [], [], [], [], [], []
         for name, truth, g1, g2 in pairs(size, args.pairs, args.seed):
@@ -63,10 +65,12 @@ def main(argv: list[str] | None = None) -> int:
             dqs += list(np.abs(est[1::2] - truth[1::2]))
             within += list(np.abs(est - truth) <= 2 * se)
             det.append(e.determined)
+            z = (est - truth) / se
             print(f"  {size} {name}: truth {np.round(truth, 3)} estimate {np.round(est, 3)} "
-                  f"SE {np.round(se, 4)} {walls[-1]:.2f} s {e.reason[:50]}", flush=True)
+                  f"SE {np.array2string(se, precision=2, floatmode='maxprec')} "
+                  f"z {np.round(z, 1)} {walls[-1]:.2f} s {e.reason[:50]}", flush=True)
         print(f"| {size}² | {len(walls)} | {np.median(walls):.2f} | {np.median(cpus):.2f} | "
-              f"{np.median(dts):.2%} | {np.median(dqs):.4f} | {np.mean(within):.0%} | "
+              f"{walls[0]:.2f} | {np.median(dts):.2%} | {np.median(dqs):.4f} | {np.mean(within):.0%} | "
               f"{np.mean(det):.0%} |", flush=True)
     return 0
 

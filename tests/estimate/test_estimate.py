@@ -67,9 +67,10 @@ def scene128():
 
 @pytest.mark.parametrize("kind", ["uint8", "40dB"])
 def test_regression_uint8_and_40db_noise_estimated(scene128, kind):
-    # The lead's failing cases, at 128 px. Before the band-statistics fit (noise variances
-    # as intercepts): 40 dB biased T by ~10 %, uint8 ran T1 to the range edge (1.27 for 2.0).
-    # Measured after: uint8 T 1.965 / 3.962, q 0.847 / 0.848; 40 dB T 2.06 / 4.06.
+    # Two cases that failed at 128 px before the band-statistics fit (noise variances as
+    # intercepts): 40 dB biased T by ~10 %, uint8 ran T1 to the range edge (1.27 for 2.0).
+    # Now (rendered kernels at this pixel angle): uint8 T 1.998 / 3.99, q 0.848 / 0.849;
+    # 40 dB T 2.047 / 4.043.
     rng = np.random.default_rng(0)
     g1 = simulate.weather(scene128, 2.0, 0.85, pixel_angle=PA, precision="double")
     g2 = simulate.weather(scene128, 4.0, 0.85, pixel_angle=PA, precision="double")

@@ -25,6 +25,8 @@ _STARTS = 3
 _TOL = 1e-5
 #: The same for the fits from the starting grid when a final polish follows.
 _START_TOL = 1e-3
+#: Most corrections of the transfer against the exact operator (see fit_fourier).
+_POLISH_PASSES = 2
 #: Largest spacing of the starting grid: a factor in T, a step in q.
 _GRID_T_STEP = 1.6
 _GRID_Q_STEP = 0.1
@@ -518,13 +520,17 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         # would bias the solution along the valley by several standard errors. Correct
         # each image's transfer by its difference from the exact operator at the solution
         # (one evaluation each), then refit from there.
-        for which, (t, q) in enumerate((res.x[:2], res.x[2:])):
-            ref = np.bincount(cells.labels, weights=np.asarray(reference(t, q),
-                                                               dtype=np.float64).ravel(),
-                              minlength=cells.count.size) / np.maximum(cells.count, 1)
-            delta[which] = ref - transfer(t, q)
-        fmemo.clear()
-        res, vfit_main = fit(res.x, vfit_main)
+        # A second pass when the first moved the solution (the correction is local).
+        for _ in range(_POLISH_PASSES):
+            start = res.x.copy()
+            for which, (t, q) in enumerate((res.x[:2], res.x[2:])):
+                ref = np.bincount(cells.labels, weights=np.asarray(
+                    reference(t, q), dtype=np.float64).ravel(), minlength=cells.count.size)
+                delta[which] = ref / np.maximum(cells.count, 1) - transfer(t, q)
+            fmemo.clear()
+            res, vfit_main = fit(res.x, vfit_main)
+            if np.max(np.abs(res.x - start) / xs) < 0.01:
+                break
         if other is not None:
             f1, b1 = lamf(res.x[0], res.x[1], 0)
             f2, b2 = lamf(res.x[2], res.x[3], 1)
