@@ -10,7 +10,8 @@ Cases (each at three densities unless a render):
 - veil's own model (:func:`veil.simulate.medium`) on the motorcycle;
 - the Mitsuba 3 references in benchmarks/references/*.npz (clear + hazy + distance).
 
-Rows: the degraded input, the dark channel prior (``restore.dark_channel``), veil blind
+Rows: the degraded input, the dark channel prior (``restore.dark_channel``), the color
+attenuation prior (``restore.color_attenuation``), veil blind
 (``restore.medium(img)``) and veil informed (``restore.medium(img, medium, depth)`` with the
 medium as a user would describe it: the preset for the visibility / water, the true ambient).
 Metrics: PSNR, PSNR after the best per-channel gain, SSIM, CIEDE2000, and the error of the
@@ -120,6 +121,7 @@ def run(scale: int) -> tuple[list[dict], float]:
         d_err = float(np.median(np.abs(est.depth[ok] - z[ok]) / z[ok])) if ok.any() else np.nan
         outs = {"degraded input": hazy,
                 "dark channel prior": restore.dark_channel(hazy),
+                "color attenuation prior": restore.color_attenuation(hazy),
                 "veil blind": restore.medium(hazy).image,
                 "veil informed": restore.medium(hazy, informed, z).image}
         low = float(np.mean(t_true < 0.05))
@@ -136,18 +138,20 @@ def table(rows: list[dict]) -> str:
             lines.append(f"| {r['case']} | {k} | {m['psnr']:.2f} | {m['gain']:.2f} | "
                          f"{m['ssim']:.3f} | {m['de']:.2f} |")
     lines += ["", "| case | blind t MAE | blind depth-from-haze median rel. error | "
-              "fraction t < 0.05 | blind − max(input, DCP) PSNR / gain / SSIM | "
-              "informed − DCP PSNR |", "|---|---:|---:|---:|---|---:|"]
+              "fraction t < 0.05 | blind − max(input, DCP, CAP) PSNR / gain / SSIM | "
+              "informed − max(DCP, CAP) PSNR |", "|---|---:|---:|---:|---|---:|"]
+    baselines = ("dark channel prior", "color attenuation prior")
     for r in rows:
         res = r["results"]
-        ref = {k: max(res["degraded input"][k], res["dark channel prior"][k])
+        ref = {k: max(res[m][k] for m in ("degraded input", *baselines))
                for k in ("psnr", "gain", "ssim")}
+        best = max(res[m]["psnr"] for m in baselines)
         b = res["veil blind"]
         lines.append(
             f"| {r['case']} | {r['t_err']:.3f} | {r['depth_err']:.2f} | {r['low_t']:.2f} | "
             f"{b['psnr'] - ref['psnr']:+.2f} / {b['gain'] - ref['gain']:+.2f} / "
             f"{b['ssim'] - ref['ssim']:+.3f} | "
-            f"{res['veil informed']['psnr'] - res['dark channel prior']['psnr']:+.2f} |")
+            f"{res['veil informed']['psnr'] - best:+.2f} |")
     return "\n".join(lines)
 
 
@@ -168,7 +172,8 @@ def bench(runs: int = 3) -> str:
     calls = {"restore.medium(img) (blind)": lambda: restore.medium(hazy),
              "restore.medium(img, fog, depth) (informed)": lambda: restore.medium(hazy, fog, z),
              "restore.estimate_medium(img)": lambda: restore.estimate_medium(hazy),
-             "restore.dark_channel(img)": lambda: restore.dark_channel(hazy)}
+             "restore.dark_channel(img)": lambda: restore.dark_channel(hazy),
+             "restore.color_attenuation(img)": lambda: restore.color_attenuation(hazy)}
     for name, fn in calls.items():
         t0 = time.perf_counter()
         fn()

@@ -369,6 +369,13 @@ add("restore", "dark_channel", {"image": RGB, "radius": 4, "patch": 3}, images={
              "t0": [NAN, 0.0, 1.5, "x"], "radius": [0, -1, "x"], "eps": POSITIVE,
              "fraction": [NAN, 0.0, 1.5, "x"], "ambient": [NAN, "x", (NAN, 1.0, 1.0)],
              "subsample": [0, -1, "bogus"], "channel_axis": [5]})
+add("restore", "color_attenuation", {"image": RGB, "radius": 4, "patch": 3},
+    images={"image": RGB},
+    scalars={"beta": [NAN, 0.0, -1.0, "x"], "patch": [0, -1, 2.5, "x"],
+             "t_range": [(0.0, 0.9), (0.5, 0.2), (NAN, 0.9), "x"], "radius": [0, -1, "x"],
+             "eps": POSITIVE, "fraction": [NAN, 0.0, 1.5, "x"],
+             "ambient": [NAN, "x", (NAN, 1.0, 1.0)], "subsample": [0, -1, "bogus"],
+             "channel_axis": [5]})
 add("restore", "medium", {"image": RGB, "medium": _MED, "depth": DEPTH},
     images={"image": RGB, "depth": DEPTH},
     scalars={"medium": ["bogus", 3], "layers": POS_INT, "iterations": [-1, 2.5, "1"],
@@ -527,6 +534,8 @@ add("degrade", "anisotropic_scale", {"image": IMG, "r": 1.2, "t": 0.8},
     scalars={"preserve_mass": _FLAG})
 add("degrade", "add_noise", {"image": IMG, "sigma": 0.1}, scalars={"clip": _FLAG})
 add("restore", "dark_channel", {"image": RGB, "radius": 4, "patch": 3},
+    scalars={"refine": _FLAG, "return_estimates": _FLAG})
+add("restore", "color_attenuation", {"image": RGB, "radius": 4, "patch": 3},
     scalars={"refine": _FLAG, "return_estimates": _FLAG})
 add("restore", "medium", {"image": RGB, "medium": _MED, "depth": DEPTH},
     scalars={"deconvolve": _FLAG})

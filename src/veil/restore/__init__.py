@@ -6,7 +6,8 @@
   participating medium (:mod:`veil.restore.medium_restoration`).
 - :func:`estimate_medium`, :class:`MediumEstimate` — blind estimation of the medium
   (:mod:`veil.restore.blind`).
-- :func:`dark_channel` — the dark channel prior (:mod:`veil.restore.priors`).
+- :func:`dark_channel`, :func:`color_attenuation` — the dark channel and color attenuation
+  priors (:mod:`veil.restore.priors`).
 """
 
 from __future__ import annotations
@@ -14,12 +15,13 @@ from __future__ import annotations
 from .blind import MediumEstimate, estimate_medium
 from .deconvolution import DECONVOLVE_METHODS, deconvolve, estimate_noise, unweather
 from .medium_restoration import MediumRestoration, medium
-from .priors import dark_channel
+from .priors import color_attenuation, dark_channel
 
 __all__ = [
     "DECONVOLVE_METHODS",
     "MediumEstimate",
     "MediumRestoration",
+    "color_attenuation",
     "dark_channel",
     "deconvolve",
     "estimate_medium",

@@ -49,7 +49,8 @@ class MediumRestoration:
         The dark channel of the input, when the prior was used.
     method : str
         ``"depth"`` (depth and medium), ``"constant"`` (a thin layer of known thickness),
-        ``"dark_channel"`` (transmission from the prior), ``"blind"`` (no medium, no depth:
+        ``"dark_channel"`` / ``"color_attenuation"`` (transmission from the prior; for the
+        latter ``dark`` holds its relative depth), ``"blind"`` (no medium, no depth:
         :func:`veil.restore.estimate_medium` and a data-driven strength).
     """
 
