@@ -70,8 +70,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"SE {np.array2string(se, precision=2, floatmode='maxprec')} "
                   f"z {np.round(z, 1)} {walls[-1]:.2f} s {e.reason[:50]}", flush=True)
         print(f"| {size}² | {len(walls)} | {np.median(walls):.2f} | {np.median(cpus):.2f} | "
-              f"{walls[0]:.2f} | {np.median(dts):.2%} | {np.median(dqs):.4f} | {np.mean(within):.0%} | "
-              f"{np.mean(det):.0%} |", flush=True)
+              f"{walls[0]:.2f} | {np.median(dts):.2%} | {np.median(dqs):.4f} | "
+              f"{np.mean(within):.0%} | {np.mean(det):.0%} |", flush=True)
     return 0
 
 
