@@ -29,8 +29,8 @@ from ..apsf.calibrated import glow_profile
 #: over the last quarter of the band): (ramp start, ramp end, panel width px, nodes per panel,
 #: highest frequency in cycles per pixel) for each part beyond the first.
 _LEVELS = ((32.0, 64.0, 2.5, 4, 0.2),)
-#: Absolute accuracy assumed for the eigenvalues (measured: ~1e-4 at low frequencies, where
-#: the pair's information is, 4e-4 at most; tests/estimate checks it).
+#: Absolute accuracy assumed for the eigenvalues (measured: rms ~1e-4, at most 2.6e-4, below
+#: 0.02 cycles/px, where the pair's information is; tests/estimate checks it).
 _ACCURACY = 2e-4
 #: Highest frequency (cycles per pixel) of the square truncation's corner harmonics.
 _CORNER_BAND = 0.05
@@ -149,9 +149,11 @@ class _Zone:
 class RadialTransfer:
     """``λ(ν)`` of the calibrated image-formation kernel at fixed radial frequencies.
 
-    Against the rendered kernels' exact eigenvalues (1–4 mrad per pixel, the calibrated
-    range): about 1e-4 at low frequencies, at most 4e-4 (the pixel lattice); :attr:`accuracy`
-    is what the fit assumes.
+    Against the rendered kernels' exact eigenvalues (2.5–4 mrad per pixel, T 0.05–15,
+    q 0.4–0.95): rms ≤ 3e-4 over all coefficients and ≤ 2.6e-4 below 0.02 cycles/px; at most
+    2.3e-3 at high frequencies for glows a few pixels wide (q ≥ 0.95); :attr:`accuracy` is
+    what the fit assumes. ``from_pair`` corrects the remaining error at its solution against
+    the exact operator.
 
     Parameters
     ----------
@@ -161,6 +163,12 @@ class RadialTransfer:
         Radians per pixel.
     energy : float
         Energy fraction the rendered kernel keeps (its truncation square).
+    harmonics : (cos4, cos8), optional
+        Mean ``cos 4ψ``, ``cos 8ψ`` of the frequency angle at each frequency (the square's
+        corners); None: radial only.
+    lattice : (labels, shape), optional
+        The cell of every DCT coefficient and the image shape: the renderer's supersampled
+        pixels near the cusp are then added exactly on the lattice (see :class:`_Zone`).
     """
 
     def __init__(self, nu: np.ndarray, pixel_angle: float, *, energy: float = 0.995,
