@@ -6,8 +6,8 @@
   participating medium (:mod:`veil.restore.medium_restoration`).
 - :func:`estimate_medium`, :class:`MediumEstimate` — blind estimation of the medium
   (:mod:`veil.restore.blind`).
-- :func:`dark_channel`, :func:`color_attenuation` — the dark channel and color attenuation
-  priors (:mod:`veil.restore.priors`).
+- :func:`dark_channel`, :func:`color_attenuation`, :func:`haze_lines` — the dark channel,
+  color attenuation and haze-lines priors (:mod:`veil.restore.priors`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from __future__ import annotations
 from .blind import MediumEstimate, estimate_medium
 from .deconvolution import DECONVOLVE_METHODS, deconvolve, estimate_noise, unweather
 from .medium_restoration import MediumRestoration, medium
-from .priors import color_attenuation, dark_channel
+from .priors import color_attenuation, dark_channel, haze_lines
 
 __all__ = [
     "DECONVOLVE_METHODS",
@@ -26,6 +26,7 @@ __all__ = [
     "deconvolve",
     "estimate_medium",
     "estimate_noise",
+    "haze_lines",
     "medium",
     "unweather",
 ]

@@ -1,14 +1,15 @@
 """Single-image priors for dehazing, the baselines veil's restoration is compared with: the
-dark channel prior (He, Sun & Tang; SPEC §5.1) and the color attenuation prior (Zhu, Mai &
-Shao)."""
+dark channel prior (He, Sun & Tang; SPEC §5.1), the color attenuation prior (Zhu, Mai &
+Shao) and haze-lines (Berman, Treibitz & Avidan)."""
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
 
-from .. import _validate
+from .. import _grid, _validate
 from .._convolution import check_image
 from .._dark import airlight
 from .._dark import dark_channel as dark_channel_map
@@ -258,3 +259,261 @@ def color_attenuation(
                              transmission=np.repeat(t[..., None], f.shape[-1], axis=-1),
                              medium=None, distance=None, dark=depth,
                              method="color_attenuation")
+
+
+#: Haze-lines with fewer pixels than this get a proportionally lower data weight: too few
+#: pixels to contain a haze-free one (the authors' released code; 50 there).
+HAZE_LINE_MIN_PIXELS = 50
+
+#: Largest number of pixels the weighted least squares of :func:`haze_lines` is solved on
+#: exactly (a sparse direct solve); larger images are solved on a coarser grid first.
+HAZE_LINES_DIRECT_PIXELS = 2 ** 16
+
+#: Conjugate-gradient iterations (Jacobi preconditioner) at full resolution after the coarse
+#: solve (twice as many on each coarser level): the coarse solution fixes the smooth part,
+#: these restore the edges.
+HAZE_LINES_CG_ITERATIONS = 20
+
+#: Added to ``||I(x) − I(y)||²`` in the smoothness weight (intensities in [0, 1]), against
+#: division by zero on flat regions (1e-5 in the authors' code).
+_WLS_EPS = 1e-5
+
+
+@functools.lru_cache(maxsize=8)
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    """``n`` nearly uniform unit vectors (the Fibonacci lattice), shape (n, 3), read-only."""
+    k = np.arange(n) + 0.5
+    polar = np.arccos(1.0 - 2.0 * k / n)
+    azimuth = np.pi * (1.0 + 5.0 ** 0.5) * k
+    pts = np.stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar),
+                    np.cos(polar)], axis=-1)
+    pts.setflags(write=False)
+    return pts
+
+
+def _squared_norm(x: np.ndarray) -> np.ndarray:
+    """``Σ_c x_c²`` over the last axis (faster than a reduction over a short axis)."""
+    return np.einsum("...c,...c->...", x, x)
+
+
+def _wls_matrix(guide: np.ndarray, weight: np.ndarray, lam: float,
+                dtype: type = np.float64) -> Any:
+    """The matrix of the haze-lines weighted least squares (Berman et al. eq. 15), CSR.
+
+    ``diag(w) + λ L`` with L the 4-neighbour Laplacian whose edge (x, y) has the weight
+    ``1 / (||I(x) − I(y)||² + ε)``; the right-hand side is ``w · t̃``.
+    """
+    from scipy import sparse
+
+    h, w = weight.shape
+    across = np.zeros((h, w))           # edge between (i, j) and (i, j + 1)
+    across[:, :-1] = lam / (_squared_norm(np.diff(guide, axis=1)) + _WLS_EPS)
+    down = (lam / (_squared_norm(np.diff(guide, axis=0)) + _WLS_EPS)).ravel()
+    across = across.ravel()[:-1]        # edge between k and k + 1 (zero across rows)
+    diag = weight.ravel().astype(np.float64)
+    diag[:-1] += across
+    diag[1:] += across
+    diag[:-w] += down
+    diag[w:] += down
+    return sparse.diags([diag, -across, -across, -down, -down], [0, 1, -1, w, -w],
+                        format="csr", dtype=dtype)
+
+
+def _pcg(a: Any, b: np.ndarray, x: np.ndarray, iterations: int) -> np.ndarray:
+    """``iterations`` steps of conjugate gradients on the SPD ``a``, Jacobi-preconditioned,
+    from ``x`` (updated in place)."""
+    inv_diag = 1.0 / a.diagonal()
+    r = b - a @ x
+    z = inv_diag * r
+    p = z.copy()
+    rz = float(r @ z)
+    for _ in range(iterations):
+        if rz <= 1e-30:
+            break
+        q = a @ p
+        alpha = rz / float(p @ q)
+        x += alpha * p
+        r -= alpha * q
+        np.multiply(inv_diag, r, out=z)
+        rz, rz_old = float(r @ z), rz
+        p *= rz / rz_old
+        p += z
+    return x
+
+
+def _wls_solve(guide: np.ndarray, t_est: np.ndarray, weight: np.ndarray, lam: float,
+               iterations: int) -> np.ndarray:
+    """Minimize eq. (15): exactly (sparse LU) up to :data:`HAZE_LINES_DIRECT_PIXELS`, else
+    coarse to fine: solve on a grid twice coarser (block means; the data term of a block is
+    the sum of its pixels'), interpolate back and refine by ``iterations`` conjugate-gradient
+    steps (twice as many on each coarser level, where they are four times cheaper)."""
+    from scipy.sparse import linalg
+
+    h, w = t_est.shape
+    if h * w <= HAZE_LINES_DIRECT_PIXELS or min(h, w) < 4:
+        a = _wls_matrix(guide, weight, lam).tocsc()
+        return np.asarray(linalg.spsolve(a, (weight * t_est).ravel())).reshape(h, w)
+    stack = _grid.downsample(np.stack([weight, weight * t_est], axis=-1), 2)
+    coarse_w = stack[..., 0]
+    coarse_t = stack[..., 1] / np.maximum(coarse_w, 1e-12)
+    coarse = _wls_solve(_grid.downsample(guide, 2), coarse_t, coarse_w, lam, 2 * iterations)
+    # float32 on the iterative levels: half the memory traffic, ample for a t in [0, 1]
+    start = _grid.upsample(coarse[..., None], (h, w), 2)[..., 0].astype(np.float32)
+    a = _wls_matrix(guide, weight, lam, np.float32)
+    b = (weight * t_est).ravel().astype(np.float32)
+    return _pcg(a, b, start.ravel(), iterations).reshape(h, w).astype(np.float64)
+
+
+def haze_lines(
+    image: Any,
+    *,
+    ambient: Any = None,
+    n_lines: int = 1000,
+    t_min: float = 0.1,
+    lam: float = 0.1,
+    patch: int = 15,
+    fraction: float = 0.001,
+    return_estimates: bool = False,
+    channel_axis: int | None = -1,
+) -> Any:
+    """Dehaze with haze-lines, the non-local prior (Berman, Treibitz & Avidan 2016, 2020).
+
+    The colours of a haze-free image form a few hundred tight clusters; haze moves each
+    cluster's pixels along a line through the airlight A, a *haze-line*, to a distance from
+    A proportional to their transmission. With ``I_A = I − A`` (eq. 3) and the radius
+    ``r = ||I_A||`` (eq. 5), the pixels are
+    grouped by the direction of ``I_A`` (nearest of ``n_lines`` directions spread uniformly
+    on the sphere, a Fibonacci lattice); in each haze-line the largest radius
+    ``r_max = max r`` is taken as the haze-free one (eq. 11) and the transmission is
+    ``t̃ = r / r_max`` (eq. 12), kept within ``[t_min, 1]`` and above the lower bound
+    ``t_LB = 1 − min_c(I_c / A_c)`` (eqs. 13–14). It is regularized by the weighted least
+    squares (eq. 15)
+
+    ``Σ_x w(x) (t(x) − t̃(x))² + λ Σ_x Σ_{y ∈ N4(x)} (t(x) − t(y))² / ||I(x) − I(y)||²``
+
+    and ``J = (I − (1 − t) A) / t`` with ``t`` clipped to ``[t_min, 1]`` (eq. 16).
+
+    Parameters
+    ----------
+    image : (H, W, 3) array_like
+        Hazy RGB image; uint8 / uint16 / float (dtype kept). Gray images are refused: the
+        prior is about colour clusters.
+    ambient : float or sequence, optional
+        The airlight A, if known. Otherwise it is estimated as :func:`dark_channel` does
+        (the brightest pixel among the brightest ``fraction`` of the dark channel); the
+        authors' own haze-lines airlight estimator (Berman et al., ICCP 2017) is not
+        implemented.
+    n_lines : int, default 1000
+        Number of haze-line directions (1 to 10⁶; 1000 in the paper).
+    t_min : float, default 0.1
+        Lower bound of t in (0, 1], against noise amplification (0.1 in the authors' code).
+    lam : float, default 0.1
+        λ ≥ 0, the weight of the smoothness term (0.1 in the authors' code; 0: no
+        regularization, t = t̃).
+    patch, fraction
+        Dark-channel window (≥ 1) and brightest fraction in (0, 1] of the airlight
+        estimate, as in :func:`dark_channel` (unused when ``ambient`` is given).
+    return_estimates : bool, default False
+        Return a :class:`MediumRestoration` (image, ambient, transmission; ``dark`` holds the
+        unregularized transmission ``max(t̃, t_LB)``) instead of the image.
+    channel_axis : int or None, default -1
+
+    Returns
+    -------
+    ndarray or MediumRestoration
+
+    Raises
+    ------
+    VeilError
+        Bad image (gray or not 3 channels) or parameters.
+
+    Notes
+    -----
+    The data weight ``w`` follows the authors' released code rather than the ``1 / σ²`` of
+    eq. (15): it grows with the spread ``σ`` of t̃ in the haze-line (a line whose pixels
+    span many distances is likely to reach a haze-free one), ``min(1, 3 max(0.001,
+    σ / max σ − 0.1))``, times ``min(1, n / 50)`` for a line of n pixels
+    (:data:`HAZE_LINE_MIN_PIXELS`). The smoothness weight uses the colour difference (the
+    code uses gray). Not implemented from the code: its boundary condition on the top row,
+    its ``leave_haze`` factor 1.06 and gamma correction. Up to
+    :data:`HAZE_LINES_DIRECT_PIXELS` pixels the least squares is solved exactly (sparse LU);
+    larger images are solved on an ``s`` times coarser grid (block means, ``s`` the smallest
+    integer that fits), interpolated back and refined by
+    :data:`HAZE_LINES_CG_ITERATIONS` Jacobi-preconditioned conjugate-gradient iterations at
+    full resolution: close to, not equal to, the exact solution.
+
+    Weak points: the airlight must be right (every haze-line passes through it), and the
+    dark-channel estimate used here fails on bright scenes; a haze-line with no haze-free
+    pixel (a colour seen only far away, e.g. the sky) gets t ≈ 1 there, left for the
+    regularization to correct; colours close to A have an ill-defined direction; noise in
+    dense haze scatters the lines; single scattering only (the glow of dense fog stays).
+
+    References
+    ----------
+    D. Berman, T. Treibitz, S. Avidan, "Non-local image dehazing", CVPR 2016, 1674–1682.
+    D. Berman, T. Treibitz, S. Avidan, "Single image dehazing using haze-lines", IEEE TPAMI
+    42(3), 720–734, 2020. D. Berman, T. Treibitz, S. Avidan, "Air-light estimation using
+    haze-lines", ICCP 2017.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> clear = rng.random((64, 64, 3)) * 0.5
+    >>> t = np.linspace(0.3, 0.9, 64)[:, None, None]
+    >>> hazy = clear * t + 0.8 * (1 - t)
+    >>> out = haze_lines(hazy, ambient=0.8)
+    >>> bool(np.abs(out - clear).mean() < np.abs(hazy - clear).mean())
+    True
+    """
+    from scipy.spatial import cKDTree
+
+    arr = check_image(image, channel_axis)
+    if arr.ndim != 3 or arr.shape[-1] != 3:
+        raise VeilError(f"haze_lines needs an RGB image (H, W, 3), got shape {arr.shape}: "
+                        "haze-lines are lines in colour space, gray images are refused")
+    return_estimates = _validate.check_bool(return_estimates, "return_estimates")
+    n_lines = _validate.check_int(n_lines, "n_lines", minimum=1, maximum=10 ** 6)
+    t_min = _validate.check_scalar(t_min, "t_min", low=0.0, high=1.0, low_open=True)
+    lam = _validate.check_scalar(lam, "lam", low=0.0)
+    patch = _validate.check_int(patch, "patch", minimum=1)
+    fraction = _validate.check_scalar(fraction, "fraction", low=0.0, high=1.0, low_open=True)
+    f = arr
+    if ambient is None:
+        amb = airlight(f, dark_channel_map(f, patch), fraction).astype(np.float64)
+    else:
+        amb = check_ambient(ambient, 3)
+    scale = max(1.0, float(f.max()))
+    h, w = f.shape[:2]
+    dist = (f - amb).reshape(-1, 3)
+    radius = np.sqrt(_squared_norm(dist))
+    direction = dist / np.maximum(radius, 1e-12)[:, None]
+    _, line = cKDTree(_fibonacci_sphere(n_lines)).query(direction)
+    count = np.bincount(line, minlength=n_lines)
+    r_max = np.zeros(n_lines)
+    np.maximum.at(r_max, line, radius)
+    t_tilde = radius / np.maximum(r_max[line], 1e-12)
+    mean = np.bincount(line, t_tilde, n_lines) / np.maximum(count, 1)
+    spread = np.sqrt(np.maximum(
+        np.bincount(line, t_tilde ** 2, n_lines) / np.maximum(count, 1) - mean ** 2, 0.0))
+    spread /= max(float(spread.max()), 1e-12)
+    reliability = (np.minimum(1.0, 3.0 * np.maximum(0.001, spread - 0.1))
+                   * np.minimum(1.0, count / HAZE_LINE_MIN_PIXELS))
+    weight = reliability[line] / max(float(reliability.max()), 1e-12)
+    ratio = f / np.maximum(amb, 1e-6)
+    t_lb = 1.0 - np.minimum(np.minimum(ratio[..., 0], ratio[..., 1]), ratio[..., 2])
+    t_est = np.maximum(np.clip(t_tilde.reshape(h, w), t_min, 1.0), t_lb)
+    if lam > 0.0:
+        guide = (f / scale).astype(np.float32)   # only its differences are used
+        t = _wls_solve(guide, t_est, weight.reshape(h, w).astype(np.float32), lam,
+                       HAZE_LINES_CG_ITERATIONS)
+    else:
+        t = t_est
+    t = np.clip(t, t_min, 1.0)
+    out = np.clip((f - (1.0 - t[..., None]) * amb) / t[..., None], 0.0, scale)
+    res = restore_output(out, image, channel_axis)
+    if not return_estimates:
+        return res
+    return MediumRestoration(image=res, ambient=amb,
+                             transmission=np.repeat(t[..., None], 3, axis=-1),
+                             medium=None, distance=None, dark=t_est, method="haze_lines")
