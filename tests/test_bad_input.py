@@ -376,6 +376,13 @@ add("restore", "color_attenuation", {"image": RGB, "radius": 4, "patch": 3},
              "eps": POSITIVE, "fraction": [NAN, 0.0, 1.5, "x"],
              "ambient": [NAN, "x", (NAN, 1.0, 1.0)], "subsample": [0, -1, "bogus"],
              "channel_axis": [5]})
+add("restore", "haze_lines", {"image": RGB, "patch": 3},
+    images={"image": RGB},
+    scalars={"n_lines": [0, -1, 2.5, "x"], "t_min": [NAN, 0.0, 1.5, "x"],
+             "lam": [NAN, -1.0, INF, "x"], "patch": [0, -1, 2.5, "x"],
+             "fraction": [NAN, 0.0, 1.5, "x"], "ambient": [NAN, "x", (NAN, 1.0, 1.0)],
+             "channel_axis": [5]},
+    extra={"image=gray": {"image": IMG}})
 add("restore", "medium", {"image": RGB, "medium": _MED, "depth": DEPTH},
     images={"image": RGB, "depth": DEPTH},
     scalars={"medium": ["bogus", 3], "layers": POS_INT, "iterations": [-1, 2.5, "1"],
@@ -537,6 +544,7 @@ add("restore", "dark_channel", {"image": RGB, "radius": 4, "patch": 3},
     scalars={"refine": _FLAG, "return_estimates": _FLAG})
 add("restore", "color_attenuation", {"image": RGB, "radius": 4, "patch": 3},
     scalars={"refine": _FLAG, "return_estimates": _FLAG})
+add("restore", "haze_lines", {"image": RGB, "patch": 3}, scalars={"return_estimates": _FLAG})
 add("restore", "medium", {"image": RGB, "medium": _MED, "depth": DEPTH},
     scalars={"deconvolve": _FLAG})
 add("simulate", "single_scattering", {"image": RGB, "depth": DEPTH, "beta": 0.05,
