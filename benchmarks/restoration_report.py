@@ -11,7 +11,7 @@ Cases (each at three densities unless a render):
 - the Mitsuba 3 references in benchmarks/references/*.npz (clear + hazy + distance).
 
 Rows: the degraded input, the dark channel prior (``restore.dark_channel``), the color
-attenuation prior (``restore.color_attenuation``), veil blind
+attenuation prior (``restore.color_attenuation``), haze-lines (``restore.haze_lines``), veil blind
 (``restore.medium(img)``) and veil informed (``restore.medium(img, medium, depth)`` with the
 medium as a user would describe it: the preset for the visibility / water, the true ambient).
 Metrics: PSNR, PSNR after the best per-channel gain, SSIM, CIEDE2000, and the error of the
@@ -122,6 +122,7 @@ def run(scale: int) -> tuple[list[dict], float]:
         outs = {"degraded input": hazy,
                 "dark channel prior": restore.dark_channel(hazy),
                 "color attenuation prior": restore.color_attenuation(hazy),
+                "haze-lines": restore.haze_lines(hazy),
                 "veil blind": restore.medium(hazy).image,
                 "veil informed": restore.medium(hazy, informed, z).image}
         low = float(np.mean(t_true < 0.05))
@@ -138,9 +139,9 @@ def table(rows: list[dict]) -> str:
             lines.append(f"| {r['case']} | {k} | {m['psnr']:.2f} | {m['gain']:.2f} | "
                          f"{m['ssim']:.3f} | {m['de']:.2f} |")
     lines += ["", "| case | blind t MAE | blind depth-from-haze median rel. error | "
-              "fraction t < 0.05 | blind − max(input, DCP, CAP) PSNR / gain / SSIM | "
-              "informed − max(DCP, CAP) PSNR |", "|---|---:|---:|---:|---|---:|"]
-    baselines = ("dark channel prior", "color attenuation prior")
+              "fraction t < 0.05 | blind − max(input, DCP, CAP, HL) PSNR / gain / SSIM | "
+              "informed − max(DCP, CAP, HL) PSNR |", "|---|---:|---:|---:|---|---:|"]
+    baselines = ("dark channel prior", "color attenuation prior", "haze-lines")
     for r in rows:
         res = r["results"]
         ref = {k: max(res[m][k] for m in ("degraded input", *baselines))
@@ -173,7 +174,8 @@ def bench(runs: int = 3) -> str:
              "restore.medium(img, fog, depth) (informed)": lambda: restore.medium(hazy, fog, z),
              "restore.estimate_medium(img)": lambda: restore.estimate_medium(hazy),
              "restore.dark_channel(img)": lambda: restore.dark_channel(hazy),
-             "restore.color_attenuation(img)": lambda: restore.color_attenuation(hazy)}
+             "restore.color_attenuation(img)": lambda: restore.color_attenuation(hazy),
+             "restore.haze_lines(img)": lambda: restore.haze_lines(hazy)}
     for name, fn in calls.items():
         t0 = time.perf_counter()
         fn()
