@@ -437,10 +437,11 @@ def haze_lines(
     code uses gray). Not implemented from the code: its boundary condition on the top row,
     its ``leave_haze`` factor 1.06 and gamma correction. Up to
     :data:`HAZE_LINES_DIRECT_PIXELS` pixels the least squares is solved exactly (sparse LU);
-    larger images are solved on an ``s`` times coarser grid (block means, ``s`` the smallest
-    integer that fits), interpolated back and refined by
-    :data:`HAZE_LINES_CG_ITERATIONS` Jacobi-preconditioned conjugate-gradient iterations at
-    full resolution: close to, not equal to, the exact solution.
+    larger images coarse to fine: the problem is halved in each direction until it fits,
+    solved exactly there, and each finer level starts from the interpolated coarser solution
+    and takes :data:`HAZE_LINES_CG_ITERATIONS` Jacobi-preconditioned conjugate-gradient steps
+    (twice as many per coarser level): close to, not equal to, the exact solution (the
+    difference is largest at edges and in haze-lines of low weight).
 
     Weak points: the airlight must be right (every haze-line passes through it), and the
     dark-channel estimate used here fails on bright scenes; a haze-line with no haze-free
