@@ -64,7 +64,15 @@ def downsample(x: np.ndarray, s: int) -> np.ndarray:
     hp, wp = -(-h // s) * s, -(-w // s) * s
     if (hp, wp) != (h, w):
         x = np.pad(x, ((0, hp - h), (0, wp - w), (0, 0)), mode="edge")
-    return x.reshape(hp // s, s, wp // s, s, x.shape[-1]).mean(axis=(1, 3))
+    # Sums of strided slices: ~10x faster than .mean over two axes of a 5-D reshape.
+    rows = x[0::s].copy()
+    for i in range(1, s):
+        rows += x[i::s]
+    out = rows[:, 0::s].copy()
+    for j in range(1, s):
+        out += rows[:, j::s]
+    out *= 1.0 / (s * s)
+    return out
 
 
 @functools.lru_cache(maxsize=32)
@@ -88,12 +96,20 @@ def upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
     if s == 1:
         return x
     x = x.astype(np.float32, copy=False)
+    # a + frac · (b − a) along each axis, in place on the gathered neighbours.
     lo, hi, fr = interp_taps(shape[0], x.shape[0], s)
-    a = x[lo]
-    x = a + fr[:, None, None] * (x[hi] - a)
-    lo, hi, fr = interp_taps(shape[1], x.shape[1], s)
-    a = x[:, lo]
-    return a + fr[None, :, None] * (x[:, hi] - a)
+    a = np.take(x, lo, axis=0)
+    b = np.take(x, hi, axis=0)
+    b -= a
+    b *= fr[:, None, None]
+    a += b
+    lo, hi, fr = interp_taps(shape[1], a.shape[1], s)
+    out = np.take(a, lo, axis=1)
+    d = np.take(a, hi, axis=1)
+    d -= out
+    d *= fr[None, :, None]
+    out += d
+    return out
 
 
 def upsample_add(x: np.ndarray, out: np.ndarray, s: int, rows: int = 128) -> None:
@@ -110,7 +126,14 @@ def upsample_add(x: np.ndarray, out: np.ndarray, s: int, rows: int = 128) -> Non
     lo_c, hi_c, fr_c = interp_taps(w, x.shape[1], s)
     for r0 in range(0, h, rows):
         r1 = min(h, r0 + rows)
-        a = x[lo_r[r0:r1]]
-        band = a + fr_r[r0:r1, None, None] * (x[hi_r[r0:r1]] - a)
-        b = band[:, lo_c]
-        out[r0:r1] += b + fr_c[None, :, None] * (band[:, hi_c] - b)
+        band = np.take(x, lo_r[r0:r1], axis=0)
+        d = np.take(x, hi_r[r0:r1], axis=0)
+        d -= band
+        d *= fr_r[r0:r1, None, None]
+        band += d
+        b = np.take(band, lo_c, axis=1)
+        e = np.take(band, hi_c, axis=1)
+        e -= b
+        e *= fr_c[None, :, None]
+        b += e
+        out[r0:r1] += b

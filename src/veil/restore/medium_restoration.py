@@ -19,7 +19,7 @@ from .._dark import airlight
 from .._dark import dark_channel as dark_channel_map
 from .._depth import check_depth
 from .._errors import VeilError
-from .._grid import check_glow_scale, downsample, upsample
+from .._grid import check_glow_scale, downsample, upsample_add
 from ..apsf import glow_weights
 from ..media import WEATHER_DEFAULTS, Medium, as_medium, layer_nodes, ray_length
 from ..simulate.layers import LayeredGlow
@@ -117,7 +117,8 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
                     scale, glow_limit)
     wbar = G.layer_stack(np.ones((h, w), np.float32))  # coarse layer weights (K, Hc, Wc)
     # G applied to the constant ambient: its layer stacks are L_c · wbar (no full-size pass)
-    y = (y + G.apply_stacks([np.float32(a) * wbar for a in amb])) / ill
+    G.add_stacks(y, [np.float32(a) * wbar for a in amb])
+    y /= ill
     tk = np.maximum(np.exp(-nodes[:, None] * beta[None, :]), t0)[:, :, None, None]  # (K,C,1,1)
     E = G.eig  # (K, C, Hc, Wc) = S λ
     mu = -E / (tk * np.maximum(tk + E, 0.5 * tk))
@@ -130,11 +131,16 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
             layers_c = sfft.idctn(mu[:, c] * spec[None, ..., c], type=2, axes=(1, 2),
                                   norm="ortho", workers=-1)
             corr[..., c] = np.einsum("kij,kij->ij", layers_c, wbar)
-        return r / tp + upsample(corr, (h, w), scale)
+        out = r / tp
+        upsample_add(corr, out, scale)
+        return out
 
     f = precondition(y)
     for _ in range(iterations):
-        f = f + precondition(y - t * f - G.apply(f))
+        r = y - t * f
+        # − G f added in place (the glow is linear in its sources): no full-size glow image
+        G.add_stacks(r, [-G.layer_stack(f[..., c]) for c in range(nch)])
+        f = f + precondition(r)
     f[sky] = I[sky]
     return f, t
 
