@@ -103,11 +103,17 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     sky = ~np.isfinite(ell)
     ell0 = np.where(sky, 0.0, ell).astype(work)[..., None]
     t = np.exp(ell0 * (-beta).astype(work))
-    t_b = t.copy() if np.array_equal(beta, beta_b) else np.exp(ell0 * (-beta_b).astype(work))
     t[sky] = 0.0
-    t_b[sky] = 0.0
+    if np.array_equal(beta, beta_b):
+        t_b = t  # read only below
+    else:
+        t_b = np.exp(ell0 * (-beta_b).astype(work))
+        t_b[sky] = 0.0
     tp = np.maximum(t, work(t0))
-    y = I - (amb * (1.0 - t_b)).astype(work, copy=False)
+    # y = I − L (1 − t_B), in the working precision without full-size temporaries
+    y = 1.0 - t_b
+    y *= np.asarray(amb, dtype=work)
+    np.subtract(I, y, out=y)
     if not glow or not np.any(beta > 0) or np.all(sky):
         f = y / (ill * tp)
         f[sky] = I[sky]
@@ -123,7 +129,7 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     E = G.eig  # (K, C, Hc, Wc) = S λ
     mu = -E / (tk * np.maximum(tk + E, 0.5 * tk))
 
-    def precondition(r: np.ndarray) -> np.ndarray:
+    def precondition(r: np.ndarray, inplace: bool = False) -> np.ndarray:
         corr = np.empty((*G.coarse, nch), np.float32)
         spec = sfft.dctn(downsample(r, scale).astype(np.float32), type=2, axes=(0, 1),
                          norm="ortho", workers=-1)
@@ -131,16 +137,17 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
             layers_c = sfft.idctn(mu[:, c] * spec[None, ..., c], type=2, axes=(1, 2),
                                   norm="ortho", workers=-1)
             corr[..., c] = np.einsum("kij,kij->ij", layers_c, wbar)
-        out = r / tp
+        out = np.divide(r, tp, out=r if inplace else None)
         upsample_add(corr, out, scale)
         return out
 
     f = precondition(y)
     for _ in range(iterations):
-        r = y - t * f
+        r = t * f
+        np.subtract(y, r, out=r)
         # − G f added in place (the glow is linear in its sources): no full-size glow image
         G.add_stacks(r, [-G.layer_stack(f[..., c]) for c in range(nch)])
-        f = f + precondition(r)
+        f += precondition(r, inplace=True)
     f[sky] = I[sky]
     return f, t
 
