@@ -177,12 +177,13 @@ def test_matching_describe(image: np.ndarray) -> None:
     _check(lambda: matching.describe(image))
 
 
-@pytest.mark.xfail(strict=True, reason="hu_invariants of an image with a negative total "
-                   "returns NaN (m00 ** 1.5 of a negative m00): found by test_invariants")
 def test_invariants_of_negative_images() -> None:
+    # found by test_invariants: a negative total made Hu's normalization NaN
     from veil import invariants
 
     _check(lambda: invariants.hu_invariants(np.array([[-1.0, 0.0], [0.0, -2.0]])))
+    with pytest.raises(VeilError, match="negative total"):
+        invariants.hu_invariants(np.array([[-1.0, 0.0], [0.0, -2.0]]))
 
 
 def test_ragged_lists() -> None:
@@ -193,9 +194,6 @@ def test_ragged_lists() -> None:
             fn([[1, 2], [3]])
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason="simulate._work_dtype and "
-                   "restore.unweather call np.asarray(image) before validating it: a ragged "
-                   "list raises NumPy's ValueError, not VeilError")
 @pytest.mark.parametrize("module", ["simulate", "restore"])
 def test_ragged_list_simulate_restore(module: str) -> None:
     from veil import restore, simulate

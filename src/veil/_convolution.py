@@ -446,7 +446,8 @@ def finish_output(out: np.ndarray, image: Any, channel_axis: int | None, *,
 def work_dtype(image: Any, precision: str) -> type:
     """Arithmetic of ``precision=`` ("auto": float32 unless the input is float64)."""
     _validate.check_choice(precision, "precision", ("auto", "single", "double"))
-    if precision == "double" or (precision == "auto" and np.asarray(image).dtype == np.float64):
+    if precision == "double" or (precision == "auto"
+                                 and _validate.as_array(image).dtype == np.float64):
         return np.float64
     return np.float32
 

@@ -47,6 +47,18 @@ def check_finite(arr: np.ndarray, name: str) -> None:
                         "only finite values are accepted")
 
 
+def as_array(image: Any, name: str = "image") -> np.ndarray:
+    """``np.asarray(image)``, or :class:`VeilError` for what NumPy cannot read as an array
+    (None, strings, ragged nested lists); no other check."""
+    if isinstance(image, (str, bytes)) or image is None:
+        raise VeilError(f"{name} must be a numeric array, got {_describe(image)}")
+    try:
+        return np.asarray(image)
+    except (ValueError, TypeError) as exc:    # ragged nested lists, objects NumPy refuses
+        raise VeilError(f"{name} must be a rectangular numeric array, got "
+                        f"{_describe(image)} ({exc})") from None
+
+
 def as_float_image(
     image: Any,
     name: str = "image",
@@ -67,13 +79,7 @@ def as_float_image(
         Not numeric, fewer than ``min_ndim`` or more than ``max_ndim`` axes, an empty axis,
         non-finite values, or (when ``allow_constant`` is false) a constant image.
     """
-    if isinstance(image, (str, bytes)) or image is None:
-        raise VeilError(f"{name} must be a numeric array, got {_describe(image)}")
-    try:
-        arr = np.asarray(image)
-    except (ValueError, TypeError) as exc:    # ragged nested lists, objects NumPy refuses
-        raise VeilError(f"{name} must be a rectangular numeric array, got "
-                        f"{_describe(image)} ({exc})") from None
+    arr = as_array(image, name)
     if arr.dtype == object or arr.dtype.kind not in "biuf":
         raise VeilError(f"{name} must be a real numeric array (bool, integer or float), "
                         f"got dtype {arr.dtype}")

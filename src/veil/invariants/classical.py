@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from .._errors import VeilError
 from .._moment_engine import prepare_stack, rescale_intensity, to_pixel_units
 from .._validate import check_choice
 from ._kernels import (
@@ -53,7 +54,7 @@ def hu_invariants(image: Any, *, channel_axis: int | None = None) -> np.ndarray:
     Raises
     ------
     VeilError
-        Bad image or an image with no mass.
+        Bad image, an image with no mass or a negative total.
 
     Warnings
     --------
@@ -75,7 +76,13 @@ def hu_invariants(image: Any, *, channel_axis: int | None = None) -> np.ndarray:
     """
     F, lead = prepare_stack(image, channel_axis, defer_finite=True)
     pk = pack_moments(F, 3)
-    hu = hu_from_central(to_pixel_units(pk.mu, pk.L))
+    mu = to_pixel_units(pk.mu, pk.L)
+    if np.any(mu[:, 0, 0] < 0):
+        # η_pq = μ_pq / μ00^{1 + (p+q)/2} has no real value for a negative total at odd p + q
+        raise VeilError("hu_invariants needs a non-negative total intensity (the image sums "
+                        "to a negative value); Hu's normalization μ00^(1+(p+q)/2) is not "
+                        "real for it — pass intensities, e.g. shift or take the magnitude")
+    hu = hu_from_central(mu)
     return as_features(rescale_intensity(hu, pk.exponent, HU_INTENSITY_DEGREE), lead)
 
 

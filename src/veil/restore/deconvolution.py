@@ -24,6 +24,7 @@ from .._convolution import (
     finish_output,
     from_channels,
     is_symmetric,
+    work_dtype,
 )
 from .._errors import VeilError
 from .._noise import haar_mad, noise_floor
@@ -268,9 +269,7 @@ def deconvolve(
     >>> bool(np.abs(r - f).mean() < np.abs(g - f).mean())
     True
     """
-    _validate.check_choice(precision, "precision", ("auto", "single", "double"))
-    dtype = np.dtype(np.float64 if precision == "double" or (
-        precision == "auto" and np.asarray(image).dtype == np.float64) else np.float32)
+    dtype = np.dtype(work_dtype(image, precision))
     arr = check_image(image, channel_axis, dtype=dtype.type)
     k = check_kernel(kernel)
     return _deconvolve(image, arr, ("kernel", k), dtype, method=method, balance=balance,
@@ -428,9 +427,7 @@ def unweather(
     >>> bool(np.abs(r - f).mean() < 0.2 * np.abs(g - f).mean())
     True
     """
-    _validate.check_choice(precision, "precision", ("auto", "single", "double"))
-    dtype = np.dtype(np.float64 if precision == "double" or (
-        precision == "auto" and np.asarray(image).dtype == np.float64) else np.float32)
+    dtype = np.dtype(work_dtype(image, precision))
     arr = check_image(image, channel_axis, dtype=dtype.type)
     lam = weather_eigenvalues(T, q, arr.shape[:2], model=model, pixel_angle=pixel_angle,
                               pixel_scale=pixel_scale, form=form, energy=energy,
