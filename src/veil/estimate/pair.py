@@ -206,7 +206,11 @@ def from_pair(
     binning bias. Residuals are weighted by their noise variance
     ``(σ1² + R_b² σ2²) / Σ_b G2²`` (bands with power below 4× the noise are dropped) and
     :func:`scipy.optimize.least_squares` fits ``(T1, q1, T2, q2)`` within the ranges from a
-    few starts.
+    few starts. With the default calibrated radial kernel the eigenvalues come from the
+    glow's radial profile (no 2-D renders while searching) and the solution is polished
+    against the exact operator of :func:`veil.simulate.weather`
+    (:func:`veil.simulate.weather_eigenvalues`); the transfer is kept for the next pair of
+    the same size. ``docs/weather.md`` has the accuracy, coverage and timings.
 
     ``method="mellin"``: the thesis's variant, which assumes ``M(f * h) = M(f) M(h)``
     (thesis eq. 1.3) and fits ``M(g1)(s, v) / M(g2)(s, v) = M(h1)(s, v) / M(h2)(s, v)``
