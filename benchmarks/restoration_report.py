@@ -11,7 +11,8 @@ Cases (each at three densities unless a render):
 - the Mitsuba 3 references in benchmarks/references/*.npz (clear + hazy + distance).
 
 Rows: the degraded input, the dark channel prior (``restore.dark_channel``), the color
-attenuation prior (``restore.color_attenuation``), haze-lines (``restore.haze_lines``), veil blind
+attenuation prior (``restore.color_attenuation``), haze-lines (``restore.haze_lines``), Sea-thru
+with the depth map (``restore.sea_thru``, every case has one), veil blind
 (``restore.medium(img)``) and veil informed (``restore.medium(img, medium, depth)`` with the
 medium as a user would describe it: the preset for the visibility / water, the true ambient).
 Metrics: PSNR, PSNR after the best per-channel gain, SSIM, CIEDE2000, and the error of the
@@ -123,6 +124,7 @@ def run(scale: int) -> tuple[list[dict], float]:
                 "dark channel prior": restore.dark_channel(hazy),
                 "color attenuation prior": restore.color_attenuation(hazy),
                 "haze-lines": restore.haze_lines(hazy),
+                "Sea-thru": restore.sea_thru(hazy, z),
                 "veil blind": restore.medium(hazy).image,
                 "veil informed": restore.medium(hazy, informed, z).image}
         low = float(np.mean(t_true < 0.05))
@@ -139,9 +141,9 @@ def table(rows: list[dict]) -> str:
             lines.append(f"| {r['case']} | {k} | {m['psnr']:.2f} | {m['gain']:.2f} | "
                          f"{m['ssim']:.3f} | {m['de']:.2f} |")
     lines += ["", "| case | blind t MAE | blind depth-from-haze median rel. error | "
-              "fraction t < 0.05 | blind − max(input, DCP, CAP, HL) PSNR / gain / SSIM | "
-              "informed − max(DCP, CAP, HL) PSNR |", "|---|---:|---:|---:|---|---:|"]
-    baselines = ("dark channel prior", "color attenuation prior", "haze-lines")
+              "fraction t < 0.05 | blind − max(input, DCP, CAP, HL, ST) PSNR / gain / SSIM | "
+              "informed − max(DCP, CAP, HL, ST) PSNR |", "|---|---:|---:|---:|---|---:|"]
+    baselines = ("dark channel prior", "color attenuation prior", "haze-lines", "Sea-thru")
     for r in rows:
         res = r["results"]
         ref = {k: max(res[m][k] for m in ("degraded input", *baselines))
@@ -175,7 +177,8 @@ def bench(runs: int = 3) -> str:
              "restore.estimate_medium(img)": lambda: restore.estimate_medium(hazy),
              "restore.dark_channel(img)": lambda: restore.dark_channel(hazy),
              "restore.color_attenuation(img)": lambda: restore.color_attenuation(hazy),
-             "restore.haze_lines(img)": lambda: restore.haze_lines(hazy)}
+             "restore.haze_lines(img)": lambda: restore.haze_lines(hazy),
+             "restore.sea_thru(img, depth)": lambda: restore.sea_thru(hazy, z)}
     for name, fn in calls.items():
         t0 = time.perf_counter()
         fn()

@@ -46,6 +46,7 @@ IMG = RNG.random((16, 16))
 IMG2 = RNG.random((16, 16))
 RGB = RNG.random((16, 16, 3))
 DEPTH = np.full((16, 16), 10.0)
+_RAMP = np.linspace(1.0, 10.0, 16)[:, None] * np.ones((1, 16))   # a spread of depths
 K3 = np.full((3, 3), 1.0 / 9.0)
 PA = 0.05            # large pixel angle: kernels of a few pixels
 NAN, INF = float("nan"), float("inf")
@@ -383,6 +384,13 @@ add("restore", "haze_lines", {"image": RGB, "patch": 3},
              "fraction": [NAN, 0.0, 1.5, "x"], "ambient": [NAN, "x", (NAN, 1.0, 1.0)],
              "channel_axis": [5]},
     extra={"image=gray": {"image": IMG}})
+add("restore", "sea_thru", {"image": RGB, "depth": _RAMP},
+    images={"image": RGB, "depth": _RAMP},
+    scalars={"bins": [0, 1, -1, 2.5, "x"], "fraction": [NAN, 0.0, 1.5, "x"],
+             "channel_axis": [5]},
+    extra={"image=gray": {"image": IMG}, "depth=negative": {"depth": -_RAMP},
+           "depth=wrong_shape": {"depth": np.ones((4, 4))}, "depth=scalar": {"depth": 10.0}},
+    skip=_SKY)
 add("restore", "medium", {"image": RGB, "medium": _MED, "depth": DEPTH},
     images={"image": RGB, "depth": DEPTH},
     scalars={"medium": ["bogus", 3], "layers": POS_INT, "iterations": [-1, 2.5, "1"],
@@ -545,6 +553,8 @@ add("restore", "dark_channel", {"image": RGB, "radius": 4, "patch": 3},
 add("restore", "color_attenuation", {"image": RGB, "radius": 4, "patch": 3},
     scalars={"refine": _FLAG, "return_estimates": _FLAG})
 add("restore", "haze_lines", {"image": RGB, "patch": 3}, scalars={"return_estimates": _FLAG})
+add("restore", "sea_thru", {"image": RGB, "depth": _RAMP},
+    scalars={"white_balance": _FLAG, "return_estimates": _FLAG})
 add("restore", "medium", {"image": RGB, "medium": _MED, "depth": DEPTH},
     scalars={"deconvolve": _FLAG})
 add("simulate", "single_scattering", {"image": RGB, "depth": DEPTH, "beta": 0.05,

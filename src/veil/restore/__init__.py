@@ -8,6 +8,8 @@
   (:mod:`veil.restore.blind`).
 - :func:`dark_channel`, :func:`color_attenuation`, :func:`haze_lines` — the dark channel,
   color attenuation and haze-lines priors (:mod:`veil.restore.priors`).
+- :func:`sea_thru` — the Sea-thru underwater baseline (Akkaynak & Treibitz 2019), with a
+  depth map (:mod:`veil.restore.priors`).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from __future__ import annotations
 from .blind import MediumEstimate, estimate_medium
 from .deconvolution import DECONVOLVE_METHODS, deconvolve, estimate_noise, unweather
 from .medium_restoration import MediumRestoration, medium
-from .priors import color_attenuation, dark_channel, haze_lines
+from .priors import color_attenuation, dark_channel, haze_lines, sea_thru
 
 __all__ = [
     "DECONVOLVE_METHODS",
@@ -28,5 +30,6 @@ __all__ = [
     "estimate_noise",
     "haze_lines",
     "medium",
+    "sea_thru",
     "unweather",
 ]

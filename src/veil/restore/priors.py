@@ -1,6 +1,7 @@
 """Single-image priors for dehazing, the baselines veil's restoration is compared with: the
 dark channel prior (He, Sun & Tang; SPEC §5.1), the color attenuation prior (Zhu, Mai &
-Shao) and haze-lines (Berman, Treibitz & Avidan)."""
+Shao) and haze-lines (Berman, Treibitz & Avidan); for water, with a depth map, Sea-thru
+(Akkaynak & Treibitz)."""
 
 from __future__ import annotations
 
@@ -13,9 +14,11 @@ from .. import _grid, _validate
 from .._convolution import check_image
 from .._dark import airlight
 from .._dark import dark_channel as dark_channel_map
+from .._depth import check_depth
 from .._errors import VeilError
 from .._guided import guided_filter
 from .._opencv import minimum_filter
+from ..media import Medium
 from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
 from .medium_restoration import MediumRestoration
 
@@ -518,3 +521,237 @@ def haze_lines(
     return MediumRestoration(image=res, ambient=amb,
                              transmission=np.repeat(t[..., None], 3, axis=-1),
                              medium=None, distance=None, dark=t_est, method="haze_lines")
+
+
+#: Sea-thru backscatter bounds (Akkaynak & Treibitz 2019, §4.2): B∞ and J' in [0, 1]
+#: (intensities scaled to [0, 1]), the coefficients β^B, β^D' in [0, 5] 1/m.
+SEA_THRU_BOUNDS = ((0.0, 0.0, 0.0, 0.0), (1.0, 5.0, 1.0, 5.0))
+
+#: Percentile of the direct signal in each depth bin that :func:`sea_thru` follows with depth
+#: to estimate β^D (the scene's bright end taken as constant across depth).
+SEA_THRU_PERCENTILE = 90.0
+
+#: Most backscatter pixels the fit of eq. (10) is run on (an even subset beyond).
+SEA_THRU_FIT_POINTS = 4096
+
+
+def _backscatter_model(z: np.ndarray, b_inf: float, beta_b: float, j_prime: float,
+                       beta_d: float) -> np.ndarray:
+    # Sea-thru eq. (10): the veiling light plus the residual direct signal of the darkest
+    # pixels, which are never exactly black.
+    return b_inf * (1.0 - np.exp(-beta_b * z)) + j_prime * np.exp(-beta_d * z)
+
+
+def _veiling_model(z: np.ndarray, b_inf: float, beta_b: float) -> np.ndarray:
+    return b_inf * (1.0 - np.exp(-beta_b * z))
+
+
+def _fit_backscatter(z: np.ndarray, values: np.ndarray) -> tuple[float, float, float, float]:
+    """``(B∞, β^B, J', β^D')`` of eq. (10) fitted to the darkest pixels of one channel.
+
+    Falls back to ``B∞ (1 − exp(−β^B z))`` (J' = 0) when there are too few points for the
+    four parameters or the bounded fit does not converge; to no backscatter at all when even
+    that fails.
+    """
+    import warnings
+
+    from scipy.optimize import OptimizeWarning, curve_fit
+
+    lo, hi = SEA_THRU_BOUNDS
+    top = float(np.clip(values.max(), 0.0, 1.0))
+    if z.size >= 4 and np.ptp(z) > 0:
+        best: tuple[float, tuple[float, float, float, float]] | None = None
+        # A few starts (the paper restarts from random points): the model is not convex.
+        for beta_start in (0.1, 1.0):
+            start = (top, beta_start, float(np.clip(values.min(), 0.0, 1.0)), beta_start)
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", OptimizeWarning)
+                    p, _ = curve_fit(_backscatter_model, z, values, p0=start, bounds=(lo, hi),
+                                     maxfev=2000)
+            except (RuntimeError, ValueError):
+                continue
+            err = float(np.sum((_backscatter_model(z, *p) - values) ** 2))
+            if np.all(np.isfinite(p)) and (best is None or err < best[0]):
+                best = (err, (float(p[0]), float(p[1]), float(p[2]), float(p[3])))
+        if best is not None:
+            return best[1]
+    if z.size >= 2 and np.ptp(z) > 0:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", OptimizeWarning)
+                p, _ = curve_fit(_veiling_model, z, values, p0=(top, 0.5),
+                                 bounds=(lo[:2], hi[:2]), maxfev=2000)
+            if np.all(np.isfinite(p)):
+                return float(p[0]), float(p[1]), 0.0, 0.0
+        except (RuntimeError, ValueError):
+            pass
+    return 0.0, 0.0, 0.0, 0.0
+
+
+def sea_thru(
+    image: Any,
+    depth: Any,
+    *,
+    bins: int = 10,
+    fraction: float = 0.01,
+    white_balance: bool = True,
+    return_estimates: bool = False,
+    channel_axis: int | None = -1,
+) -> Any:
+    """Remove water with a simplified Sea-thru (Akkaynak & Treibitz 2019) and a depth map.
+
+    The revised underwater model ``I_c = J_c e^{−β^D_c z} + B∞_c (1 − e^{−β^B_c z})``
+    (Akkaynak & Treibitz 2018; Sea-thru eq. 2) with distinct coefficients for the direct
+    signal and the backscatter, inverted in three steps:
+
+    1. Backscatter (§4.2): the depth range is split into ``bins`` equal bins; in each, the
+       darkest ``fraction`` of pixels (by the sum over channels) are taken as the
+       backscatter plus a small residual direct signal, and per channel
+       ``B_c(z) = B∞_c (1 − e^{−β^B_c z}) + J'_c e^{−β^{D'}_c z}`` (eq. 10) is fitted to
+       them with bounds (B∞, J' in [0, 1] of the intensity range; β^B, β^{D'} in [0, 5]
+       1/m); too few points or a failed fit fall back to ``B∞ (1 − e^{−β^B z})``.
+    2. Direct signal ``D_c = max(I_c − B_c(z), 0)``.
+    3. Attenuation: the wideband ``β^D_c`` is the slope of ``log E_c(z) = log E0_c −
+       β^D_c z`` fitted (weighted by the pixel counts) to the 90th percentile of ``D_c`` in
+       each depth bin (:data:`SEA_THRU_PERCENTILE`), kept in [0, 5] 1/m;
+       ``J_c = D_c e^{β^D_c z}``, then optionally a gray-world white balance.
+
+    Parameters
+    ----------
+    image : (H, W, 3) array_like
+        Underwater RGB image; uint8 / uint16 / float (dtype kept). Gray images are refused:
+        the method separates the channels' attenuation.
+    depth : (H, W) array_like
+        Range to the scene, metres (≥ 0; NaN or inf: open water or sky, returned as the
+        input). A map: the fits need a spread of depths.
+    bins : int, default 10
+        Number of equal depth bins (2 to 1000; 10 in the paper).
+    fraction : float, default 0.01
+        Darkest fraction of each bin taken as backscatter, in (0, 1] (the paper's bottom
+        1 %).
+    white_balance : bool, default True
+        Scale the channels to a common gray-world mean after the attenuation is removed (the
+        paper white-balances the result; False: the raw ``J``).
+    return_estimates : bool, default False
+        Return a :class:`MediumRestoration`: ``ambient`` holds B∞ (input units),
+        ``transmission`` ``e^{−β^D_c z}`` (0 on the sky), ``medium`` a ``kind="water"``
+        :class:`veil.media.Medium` with ``beta`` = β^D and ``beta_backscatter`` = β^B,
+        ``distance`` the depth and ``dark`` the backscatter-pixel mask.
+    channel_axis : int or None, default -1
+
+    Returns
+    -------
+    ndarray or MediumRestoration
+        The restored image (dtype of the input), or the full result.
+
+    Raises
+    ------
+    VeilError
+        Bad image, depth or parameters; a gray image; a depth with no finite value.
+
+    Notes
+    -----
+    Simplified from the paper: β^D is one constant per channel, from the assumption that the
+    scene's bright end (the 90th percentile of its reflectance) does not change with depth,
+    instead of the paper's depth-dependent ``β^D_c(z)`` (a sum of two exponentials) from
+    the local space-average colour (§4.3) and its refinement with the known range; two
+    starting points for the backscatter fit instead of random restarts; the white balance
+    is the gray-world mean. The forward-scattering ``q`` of the returned medium is not
+    estimated (the default), and no glow is modelled (single scattering).
+
+    Weak points: a scene whose brightness or colour changes with depth (a dark seabed near,
+    a bright wall far) biases β^D; without truly dark pixels in a bin, the backscatter is
+    over-estimated there; an error in the depth map is amplified by ``e^{β^D z}`` in the far
+    field (the output is clipped); a narrow depth range makes B∞ and β^B hard to separate.
+
+    References
+    ----------
+    D. Akkaynak, T. Treibitz, "Sea-thru: A method for removing water from underwater
+    images", CVPR 2019, 1682–1691. D. Akkaynak, T. Treibitz, "A revised underwater image
+    formation model", CVPR 2018, 6723–6732.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> clear = rng.random((64, 64, 3)) * 0.8
+    >>> z = np.linspace(1.0, 10.0, 64)[:, None] * np.ones((1, 64))
+    >>> td = np.exp(-np.array([0.33, 0.20, 0.29]) * z[..., None])
+    >>> tb = np.exp(-np.array([0.25, 0.18, 0.22]) * z[..., None])
+    >>> water = clear * td + np.array([0.10, 0.35, 0.40]) * (1 - tb)
+    >>> out = sea_thru(water, z, white_balance=False)
+    >>> bool(np.abs(out - clear).mean() < np.abs(water - clear).mean())
+    True
+    """
+    arr = check_image(image, channel_axis)
+    if arr.ndim != 3 or arr.shape[-1] != 3:
+        raise VeilError(f"sea_thru needs an RGB image (H, W, 3), got shape {arr.shape}: the "
+                        "water's attenuation differs per channel, gray images are refused")
+    bins = _validate.check_int(bins, "bins", minimum=2, maximum=1000)
+    fraction = _validate.check_scalar(fraction, "fraction", low=0.0, high=1.0, low_open=True)
+    white_balance = _validate.check_bool(white_balance, "white_balance")
+    return_estimates = _validate.check_bool(return_estimates, "return_estimates")
+    z = check_depth(depth, arr.shape[:2])
+    if not isinstance(z, np.ndarray):
+        raise VeilError(f"sea_thru needs a depth map of shape {arr.shape[:2]}, got the scalar "
+                        f"{depth!r}: the fits need a spread of depths")
+    finite = np.isfinite(z)
+    if not finite.any():
+        raise VeilError("depth is infinite (or NaN) everywhere: sea_thru needs scene depths")
+    f = arr
+    scale = max(1.0, float(f.max()))   # the bounds are for intensities in [0, 1]
+    z_fin = z[finite]
+    pix = f[finite] / scale
+    edges = np.linspace(float(z_fin.min()), float(z_fin.max()), bins + 1)
+    which = np.clip(np.searchsorted(edges, z_fin, side="right") - 1, 0, bins - 1)
+    brightness = pix.sum(axis=-1)
+    chosen = []
+    for bin_index in range(bins):
+        members = np.flatnonzero(which == bin_index)
+        if members.size == 0:
+            continue
+        n = max(1, round(fraction * members.size))
+        chosen.append(members[np.argpartition(brightness[members], n - 1)[:n]])
+    dark_idx = np.concatenate(chosen)
+    # An even subset (every bin keeps its share) when there are many points: the fit's cost
+    # grows with them, its result hardly does.
+    fit_idx = dark_idx[np.unique(np.linspace(0, dark_idx.size - 1,
+                                             min(dark_idx.size, SEA_THRU_FIT_POINTS)).astype(int))]
+    params = np.array([_fit_backscatter(z_fin[fit_idx], pix[fit_idx, c]) for c in range(3)])
+    b_inf, beta_b = params[:, 0], params[:, 1]
+    z_safe = np.where(finite, z, 0.0)
+    backscatter = _backscatter_model(z_safe[..., None], *params.T)
+    direct = np.maximum(f / scale - backscatter, 0.0)
+    # Wideband attenuation from a high percentile of the direct signal in each depth bin
+    # (log-linear in z): the bright end of a bin depends less on what the bin shows than
+    # its mean does.
+    counts = np.bincount(which, minlength=bins).astype(np.float64)
+    z_mean = np.bincount(which, z_fin, bins) / np.maximum(counts, 1.0)
+    d_fin = direct[finite]
+    level = np.zeros((bins, 3))
+    for occupied in np.flatnonzero(counts):
+        level[occupied] = np.percentile(d_fin[which == occupied], SEA_THRU_PERCENTILE, axis=0)
+    beta_d = np.zeros(3)
+    for c in range(3):
+        ok = (counts > 0) & (level[:, c] > 0)
+        if np.count_nonzero(ok) >= 2 and np.ptp(z_mean[ok]) > 0:
+            slope = np.polyfit(z_mean[ok], np.log(level[ok, c]), 1, w=np.sqrt(counts[ok]))[0]
+            beta_d[c] = float(np.clip(-slope, 0.0, 5.0))
+    t = np.where(finite[..., None], np.exp(-beta_d * z_safe[..., None]), 0.0)
+    out = direct * np.exp(beta_d * z_safe[..., None])
+    if white_balance:
+        means = out[finite].mean(axis=0)
+        out = out * (means.mean() / np.maximum(means, 1e-12))
+    out = np.clip(out * scale, 0.0, scale)
+    out[~finite] = f[~finite]
+    res = restore_output(out, image, channel_axis)
+    if not return_estimates:
+        return res
+    water = Medium(beta=tuple(float(v) for v in beta_d),
+                   beta_backscatter=tuple(float(v) for v in beta_b),
+                   ambient=tuple(float(v) for v in b_inf * scale), kind="water")
+    mask = np.zeros(f.shape[:2], dtype=bool)
+    mask.reshape(-1)[np.flatnonzero(finite)[dark_idx]] = True
+    return MediumRestoration(image=res, ambient=b_inf * scale, transmission=t, medium=water,
+                             distance=z, dark=mask, method="sea_thru")
