@@ -49,9 +49,10 @@ class MediumRestoration:
         The dark channel of the input, when the prior was used.
     method : str
         ``"depth"`` (depth and medium), ``"constant"`` (a thin layer of known thickness),
-        ``"dark_channel"`` / ``"color_attenuation"`` / ``"haze_lines"`` (transmission from
-        the prior; ``dark`` holds the color attenuation prior's relative depth, or the
-        haze-lines' unregularized transmission), ``"blind"`` (no medium, no depth:
+        ``"dark_channel"`` / ``"color_attenuation"`` / ``"haze_lines"`` / ``"sea_thru"``
+        (transmission from the prior; ``dark`` holds the color attenuation prior's relative
+        depth, the haze-lines' unregularized transmission, or the pixels of Sea-thru's
+        backscatter fit), ``"blind"`` (no medium, no depth:
         :func:`veil.restore.estimate_medium` and a data-driven strength).
     """
 
