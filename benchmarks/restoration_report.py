@@ -141,12 +141,15 @@ def table(rows: list[dict]) -> str:
             lines.append(f"| {r['case']} | {k} | {m['psnr']:.2f} | {m['gain']:.2f} | "
                          f"{m['ssim']:.3f} | {m['de']:.2f} |")
     lines += ["", "| case | blind t MAE | blind depth-from-haze median rel. error | "
-              "fraction t < 0.05 | blind − max(input, DCP, CAP, HL, ST) PSNR / gain / SSIM | "
-              "informed − max(DCP, CAP, HL, ST) PSNR |", "|---|---:|---:|---:|---|---:|"]
-    baselines = ("dark channel prior", "color attenuation prior", "haze-lines", "Sea-thru")
+              "fraction t < 0.05 | blind − max(input, DCP, CAP, HL) PSNR / gain / SSIM | "
+              "informed − max(DCP, CAP, HL, Sea-thru) PSNR |", "|---|---:|---:|---:|---|---:|"]
+    # Blind veil is compared with the single-image priors; informed veil (given the depth)
+    # with all baselines, Sea-thru (which needs the depth) included.
+    blind_baselines = ("dark channel prior", "color attenuation prior", "haze-lines")
+    baselines = (*blind_baselines, "Sea-thru")
     for r in rows:
         res = r["results"]
-        ref = {k: max(res[m][k] for m in ("degraded input", *baselines))
+        ref = {k: max(res[m][k] for m in ("degraded input", *blind_baselines))
                for k in ("psnr", "gain", "ssim")}
         best = max(res[m]["psnr"] for m in baselines)
         b = res["veil blind"]
