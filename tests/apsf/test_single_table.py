@@ -43,9 +43,8 @@ def test_interpolated_shape_between_nodes() -> None:
     for _ in range(12):
         T = math.exp(rng.uniform(math.log(t_lo), math.log(t_hi)))
         q = 1.0 - math.exp(rng.uniform(math.log(1 - q_hi), math.log(1 - q_lo)))
-        log_theta, theta_l, energy = _single.shape_at(T, q)
+        log_theta, theta_l = _single.shape_at(T, q)
         theta = np.exp(log_theta)
-        assert energy == 1.0
         assert math.isclose(_single.cone_energy(theta_l / theta), 1.0, rel_tol=1e-12)
         l1 = _single.cone_energy(np.abs(theta_l / theta - _exact_shape(theta, T, q)))
         worst = max(worst, l1)

@@ -8,8 +8,9 @@ is tabulated once (:data:`SINGLE_FILE`, written by ``benchmarks/calibrate_apsf.p
 and interpolated: bicubic splines over the parameters, a cubic spline in ``log θ``. Every
 renderer and the two-image estimator take the shape from here, so they agree exactly.
 
-Accuracy (``tests/apsf/test_single_table.py``): L1 distance to the exact integral, both at
-unit energy within the cone, below 2e-4 anywhere in the calibrated box (about 5e-5 typical).
+Accuracy against the exact integral, both at unit energy within the cone: L1 at most 5.6e-5
+at 40 random points of the calibrated box (``tests/apsf/test_single_table.py`` bounds it by
+2e-4 at 12 others).
 """
 
 from __future__ import annotations
@@ -96,9 +97,9 @@ def _load(path: str) -> tuple[Any, np.ndarray, tuple[float, float, float, float]
 
 
 @functools.lru_cache(maxsize=1024)
-def shape_at(T: float, q: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """``(log θ, θ · L, E)`` of the single-scattering shape at a shape point, at
-    :data:`TAB_THETA` (``E = 1`` up to rounding: unit energy within the cone).
+def shape_at(T: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(log θ, θ · L)`` of the single-scattering shape at a shape point, at
+    :data:`TAB_THETA`, scaled to unit energy within the cone by that quadrature.
 
     ``(T, q)`` must lie in the calibrated box (:func:`veil.apsf.glow_shape_point`).
     """
@@ -111,5 +112,4 @@ def shape_at(T: float, q: float) -> tuple[np.ndarray, np.ndarray, float]:
     log_vals = np.asarray(spline(point))[0]
     th = TAB_THETA.ravel()
     tl = np.exp(to_tab @ log_vals)
-    energy = cone_energy(tl / th)
-    return np.log(th), tl / energy, 1.0
+    return np.log(th), tl / cone_energy(tl / th)

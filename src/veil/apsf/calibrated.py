@@ -321,15 +321,10 @@ def _fraction_within(T: float, q: float, within: float) -> float:
     return float(PchipInterpolator(xs, ys)(within))
 
 
-def _single_table(T: float, q: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """(log θ nodes, θ · L_ss at the nodes, E_ss = ∫_{θ<40°} L_ss dΩ) at a shape point: the
-    packaged table of the exact single-scattering shape (:mod:`veil.apsf._single`)."""
-    return _single.shape_at(T, q)
-
-
 def _single_profile(theta: np.ndarray, T: float, q: float) -> np.ndarray:
-    """Single scattering at a shape point, interpolated (smooth θ·L_ss in log θ), θ ≤ 40°."""
-    log_t, tl, _ = _single_table(T, q)
+    """Single scattering at a shape point at unit energy within the cone, interpolated
+    (smooth θ·L_ss in log θ) from the packaged table (:mod:`veil.apsf._single`), θ ≤ 40°."""
+    log_t, tl = _single.shape_at(T, q)
     th = np.maximum(np.abs(theta), 1e-300)
     return np.interp(np.log(th), log_t, tl) / th
 
@@ -350,11 +345,10 @@ def glow_parts(T: float, q: float) -> tuple[GlowShape, Any]:
     T = check_T(T)
     q = check_q(q)
     Ts, qs = glow_shape_point(T, q)
-    e_ss = _single_table(Ts, qs)[2]
 
     def single(theta: Any) -> np.ndarray:
         th = np.abs(np.asarray(theta, dtype=float))
-        return np.where(th <= GLOW_CONE, _single_profile(th, Ts, qs) / e_ss, 0.0)
+        return np.where(th <= GLOW_CONE, _single_profile(th, Ts, qs), 0.0)
 
     return _shape(T, q), single
 

@@ -247,10 +247,8 @@ def color_attenuation(
         guide = f / scale if f.shape[-1] == 3 else f.mean(axis=-1) / scale
         depth = guided_filter(guide, depth, radius, eps, subsample=sub)
     if ambient is None:
-        n = max(1, round(fraction * depth.size))
-        idx = np.argpartition(depth.reshape(-1), depth.size - n)[-n:]
-        flat = f.reshape(-1, f.shape[-1])[idx]
-        amb = flat[np.argmax(flat.sum(axis=-1))].astype(np.float64)
+        # the dark channel prior's rule, on the depth map: the brightest of the deepest pixels
+        amb = airlight(f, depth, fraction).astype(np.float64)
     else:
         amb = check_ambient(ambient, f.shape[-1])
     t = np.clip(np.exp(-beta * depth), t_lo, t_hi)
@@ -322,34 +320,13 @@ def _wls_matrix(guide: np.ndarray, weight: np.ndarray, lam: float,
                         format="csr", dtype=dtype)
 
 
-def _pcg(a: Any, b: np.ndarray, x: np.ndarray, iterations: int) -> np.ndarray:
-    """``iterations`` steps of conjugate gradients on the SPD ``a``, Jacobi-preconditioned,
-    from ``x`` (updated in place)."""
-    inv_diag = 1.0 / a.diagonal()
-    r = b - a @ x
-    z = inv_diag * r
-    p = z.copy()
-    rz = float(r @ z)
-    for _ in range(iterations):
-        if rz <= 1e-30:
-            break
-        q = a @ p
-        alpha = rz / float(p @ q)
-        x += alpha * p
-        r -= alpha * q
-        np.multiply(inv_diag, r, out=z)
-        rz, rz_old = float(r @ z), rz
-        p *= rz / rz_old
-        p += z
-    return x
-
-
 def _wls_solve(guide: np.ndarray, t_est: np.ndarray, weight: np.ndarray, lam: float,
                iterations: int) -> np.ndarray:
     """Minimize eq. (15): exactly (sparse LU) up to :data:`HAZE_LINES_DIRECT_PIXELS`, else
     coarse to fine: solve on a grid twice coarser (block means; the data term of a block is
     the sum of its pixels'), interpolate back and refine by ``iterations`` conjugate-gradient
     steps (twice as many on each coarser level, where they are four times cheaper)."""
+    from scipy import sparse
     from scipy.sparse import linalg
 
     h, w = t_est.shape
@@ -364,7 +341,10 @@ def _wls_solve(guide: np.ndarray, t_est: np.ndarray, weight: np.ndarray, lam: fl
     start = _grid.upsample(coarse[..., None], (h, w), 2)[..., 0].astype(np.float32)
     a = _wls_matrix(guide, weight, lam, np.float32)
     b = (weight * t_est).ravel().astype(np.float32)
-    return _pcg(a, b, start.ravel(), iterations).reshape(h, w).astype(np.float64)
+    # A fixed number of Jacobi-preconditioned conjugate-gradient steps (no tolerance stop)
+    jacobi = sparse.diags(1.0 / a.diagonal())
+    x, _ = linalg.cg(a, b, x0=start.ravel(), M=jacobi, rtol=0.0, atol=0.0, maxiter=iterations)
+    return np.asarray(x).reshape(h, w).astype(np.float64)
 
 
 def haze_lines(
