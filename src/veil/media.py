@@ -179,14 +179,19 @@ class Medium:
         Distance (m) used by :func:`veil.simulate.medium` when no depth is given.
     glare : float, default 0
         Veiling-glare fraction in [0, 1) of a lens (``kind="lens"`` only).
-    glow_limit : float, default 1.4
-        Cap on the weight of the multiple-scattered object light (the glow), as a multiple of
-        the direct transmission: ``S_eff = min(S(T, q), glow_limit · e^{−T})``. The APSF's
-        scattered fraction ``S`` is that of a point source within 40° (it reaches 0.6–1.1
-        of the clear-air light for T = 1–8); for extended scenes physically based renders
-        show the object light at 1.2–2.4× its direct transmission (SPEC §5), i.e. S/t of
-        0.2–1.4 — the default caps at that measured upper end, so dense media tend to the
-        ambient colour. ``inf`` uses the point-source weights as they are.
+    glow_limit : float, default inf
+        Optional cap on the weight of the multiple-scattered object light (the glow), as a
+        multiple of the direct transmission: ``S_eff = min(S, glow_limit · e^{−T})``. The
+        default leaves the weights of :func:`surface_weights` as they are: they already
+        stay below the light a surface can send through the medium. (Before 0.2 the
+        default was 1.4, set from Mitsuba "object" renders that turned out to be biased
+        low: Mitsuba samples a textured area emitter only where its uv lie in [0, 1]².)
+    albedo : tuple of float, default (1, 1, 1)
+        Single-scattering albedo per channel in (0, 1]: the share of the extinction ``beta``
+        that scatters (the rest is absorbed). It lowers the object's scattered light (the
+        glow) and lengthens the reach of the surface's shadow (:func:`surface_weights`);
+        the direct transmission stays ``exp(−beta ℓ)`` and the veil's colour stays
+        ``ambient`` (the horizon radiance, which already holds the absorption).
     kind : str, default "custom"
         One of :data:`KINDS`; ``"lens"`` switches to the energy-conserving lens model.
     name : str, default "custom"
@@ -218,7 +223,8 @@ class Medium:
     thickness: tuple[float, ...] | None = None
     distance: float | None = None
     glare: float = 0.0
-    glow_limit: float = 1.4
+    glow_limit: float = math.inf
+    albedo: tuple[float, ...] = (1.0, 1.0, 1.0)
     kind: str = "custom"
     name: str = "custom"
 
@@ -258,13 +264,17 @@ class Medium:
             raise VeilError(f"glow_limit must be a number >= 0 (inf allowed), got "
                             f"{self.glow_limit!r}")
         s(self, "glow_limit", float(self.glow_limit))
-        lengths = {len(beta), len(bb), len(self.illumination)}
+        albedo = _channels(self.albedo, "albedo", low=0.0, low_open=True, high=1.0)
+        if len(albedo) != len(beta) and len(set(albedo)) == 1:
+            albedo = albedo[:1] * len(beta)  # one value for every channel
+        s(self, "albedo", albedo)
+        lengths = {len(beta), len(bb), len(self.illumination), len(albedo)}
         if self.ambient is not None:
             lengths.add(len(self.ambient))
         if self.thickness is not None:
             lengths.add(len(self.thickness))
         if len(lengths) != 1:
-            raise VeilError("beta, beta_backscatter, ambient, illumination and thickness "
+            raise VeilError("beta, beta_backscatter, ambient, illumination, albedo and thickness "
                             f"must have the same number of channels, got lengths {lengths}")
 
     @property
@@ -287,7 +297,7 @@ class Medium:
         """The per-channel fields broadcast to an image of ``n`` channels (gray: the mean).
 
         Returns a dict of float arrays of length ``n`` (or None where the field is None):
-        ``beta``, ``beta_b`` (backscatter), ``ambient``, ``illum``, ``thickness``.
+        ``beta``, ``beta_b`` (backscatter), ``ambient``, ``illum``, ``albedo``, ``thickness``.
 
         Raises
         ------
@@ -310,6 +320,7 @@ class Medium:
                 "beta_b": per(self.beta_backscatter, "beta_backscatter"),
                 "ambient": per(self.ambient, "ambient"),
                 "illum": per(self.illumination, "illumination"),
+                "albedo": per(self.albedo, "albedo"),
                 "thickness": per(self.thickness, "thickness")}
 
     def replace(self, **changes: Any) -> Medium:

@@ -200,15 +200,50 @@ def medium(
         ell = _media.ray_length(depth, (h, w), camera, magnification=med.magnification)
         work = np.float64 if (precision == "double" or (
             precision == "auto" and h * w <= 2 ** 20)) else np.float32
-        out = _medium_depth(f.astype(work, copy=False), med, p, ell, layers, scale, work)
+        mu = incidence_map(ell, (h, w), scale, med.pixel_angle, camera, med.magnification)
+        out = _medium_depth(f.astype(work, copy=False), med, p, ell, layers, scale, work, mu)
     np.maximum(out, 0.0, out=out)
     if gray:
         out = out[..., 0]
     return finish_output(out, image, channel_axis, owned=True)
 
 
+def incidence_map(ell: np.ndarray | float, shape: tuple[int, int], scale: int,
+                  pixel_angle: float | None, camera: Any = None,
+                  magnification: float = 1.0) -> np.ndarray:
+    """Incidence cosine ``|n · v|`` of the surfaces on the glow's grid (``scale`` coarser).
+
+    From the distances along the ray, back-projected through ``camera`` (fx, fy, cx, cy) or,
+    without one, a pinhole of focal length ``1 / pixel_angle`` centred on the image
+    (:func:`veil._surface.incidence_cosine`); a scalar distance is a sphere about the
+    camera, seen head-on (1).
+    """
+    from .. import _surface
+
+    h, w = shape
+    hc, wc = -(-h // scale), -(-w // scale)
+    if np.ndim(ell) == 0:
+        return np.ones((hc, wc))
+    e = np.asarray(ell, np.float64)
+    finite = np.isfinite(e)
+    if scale > 1:
+        num = _grid.downsample(np.where(finite, e, 0.0)[..., None], scale)[..., 0]
+        den = _grid.downsample(finite.astype(np.float64)[..., None], scale)[..., 0]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            e = np.where(den > 0, num / den, np.inf)
+    if camera is not None:
+        fx, fy, cx, cy = check_camera(camera)
+        fx, fy = fx * magnification, fy * magnification
+    else:
+        pa = pixel_angle if pixel_angle is not None else _media.default_pixel_angle(w)
+        fx = fy = 1.0 / pa
+        cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    return _surface.incidence_cosine(e, (fx, fy), (cx, cy), step=scale)
+
+
 def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | float,
-                  layers: int, scale: int, work: type = np.float64) -> np.ndarray:
+                  layers: int, scale: int, work: type = np.float64,
+                  mu: np.ndarray | None = None) -> np.ndarray:
     # Memory: besides the output, only one channel's transmission and product at a time,
     # the glow operator's per-pixel index and weight, and the coarse layer stacks.
     h, w, nch = f.shape
@@ -220,8 +255,11 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
     if np.any(beta > 0) and not np.all(sky):
         e = ell_map if np.ndim(ell) else float(ell)
         nodes = _media.layer_nodes(e, layers)
+        if mu is None:
+            mu = incidence_map(e, (h, w), scale, med.pixel_angle)
         glow_op = LayeredGlow(e, (h, w), nodes[:, None] * beta[None, :], nodes, med.q,
-                              med.model, med.pixel_angle, scale, med.glow_limit)
+                              med.model, med.pixel_angle, scale, med.glow_limit,
+                              surface=(mu, p["albedo"]))
         del e
     ell_safe: np.ndarray = (np.where(sky, 0.0, ell_map) if any_sky else ell_map).astype(
         work, copy=False)
@@ -241,12 +279,12 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
         del direct, t_b
         if glow_op is not None and spectra is not None:
             # the glow of the contrast with the ambient; the sky emits none (weights 0)
-            spectra[..., c] = glow_op.channel_spectrum(glow_op.layer_stack(fc, ill[c], amb[c]),
-                                                       c)
+            src = glow_op.source(glow_op.layer_stack(fc), c, ill[c], amb[c])
+            spectra[..., c] = glow_op.channel_spectrum(src, c)
     if any_sky:
         out[sky] = amb  # infinitely far: only the ambient light
     if glow_op is not None and spectra is not None:
-        glow_op.add_spectra(out, spectra)
+        glow_op.add_spectra(out, spectra, amb)
     return out
 
 

@@ -50,8 +50,9 @@ class LayeredGlow:
 
     def __init__(self, ell: np.ndarray | float, shape: tuple[int, int], T_nodes: np.ndarray,
                  nodes: np.ndarray, q: float, model: str, pixel_angle: float | None,
-                 scale: int, glow_limit: float = math.inf):
-        from .. import apsf
+                 scale: int, glow_limit: float = math.inf,
+                 surface: tuple[np.ndarray, np.ndarray] | None = None):
+        from .. import _surface, apsf
 
         h, w = shape
         self.shape, self.nodes, self.scale = shape, nodes, scale
@@ -76,6 +77,19 @@ class LayeredGlow:
                 tk, qk = apsf.glow_shape_point(t, float(q))
                 self._lam[k][c] = glow_eigenvalues(round(tk, 12), qk, str(model),
                                                    float(pa * scale), self.coarse)
+        # Surface weights (veil._surface): S_o on the object light and S_d on the ambient,
+        # per layer, channel and coarse pixel, from the incidence cosine `surface[0]` (Hc, Wc)
+        # and the albedo `surface[1]` (C,). The scalar S of each layer is then their mean,
+        # for the preconditioners that need one number per layer (restoration).
+        self.So: np.ndarray | None = None
+        self.Sd: np.ndarray | None = None
+        if surface is not None:
+            self.So, self.Sd = _surface.weight_maps(T_nodes, float(q), surface[0],
+                                                    np.asarray(surface[1], np.float64),
+                                                    glow_limit)
+            self.S = self.So.mean(axis=(2, 3)).astype(np.float64)
+        self._wbar: np.ndarray | None = None
+        self._gain: tuple[np.ndarray, np.ndarray] | None = None
         # Layer index k0 and fraction a of every pixel (ℓ between nodes k0 and k0 + 1);
         # the sky goes to a dummy layer K that is dropped.
         ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), shape)
@@ -105,14 +119,75 @@ class LayeredGlow:
         self._inv_count = 1.0 / np.maximum(counts, 1.0)
         self.finite = finite
 
-    def channel_eig(self, c: int) -> np.ndarray:
-        """``S_kc λ_kc`` of channel ``c``: (K, Hc, Wc) float32 (built on demand)."""
+    def channel_eig(self, c: int, unit: bool = False) -> np.ndarray:
+        """``S_kc λ_kc`` of channel ``c``: (K, Hc, Wc) float32 (built on demand).
+
+        ``unit``: the kernels' eigenvalues ``λ_kc`` alone (surface weights apply in space).
+        """
         out = np.zeros((len(self._lam), *self.coarse), np.float32)
         for k, row in enumerate(self._lam):
             lam = row[c]
             if lam is not None:
-                out[k] = self.S[k, c] * lam
+                out[k] = lam if unit else self.S[k, c] * lam
         return out
+
+    @property
+    def wbar(self) -> np.ndarray:
+        """Block means of the layer weights ``W_k``: (K, Hc, Wc) float32 (cached)."""
+        if self._wbar is None:
+            self._wbar = self.layer_stack(np.ones(self.shape, np.float32))
+        return self._wbar
+
+    def _surface_gain(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(S_d(x), S_d(x) / Σ_y h_y S_d(y))`` on the coarse grid, (Hc, Wc, C) each.
+
+        The scattered light reaching a pixel is normalized to the weight of its *own*
+        surface (gather): the weights already integrate over the surface around it, so
+        spreading them again from every source would count the spread twice. A scene as
+        bright as the horizon then stays the horizon exactly.
+        """
+        if self._gain is None:
+            from scipy import fft as sfft
+
+            assert self.Sd is not None
+            C = self.T.shape[1]
+            local = np.einsum("kcij,kij->ijc", self.Sd, self.wbar).astype(np.float32)
+            spread = np.empty_like(local)
+            for c in range(C):
+                spec = sfft.dctn(self.Sd[:, c] * self.wbar, type=2, axes=(1, 2),
+                                 norm="ortho", workers=-1)
+                spread[..., c] = np.einsum("kij,kij->ij", spec, self.channel_eig(c, True))
+            spread = sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
+            tiny = np.float32(1e-7)
+            gain = np.where(spread > tiny, local / np.maximum(spread, tiny), 0.0)
+            self._gain = (local, gain.astype(np.float32))
+        return self._gain
+
+    def source(self, stack: np.ndarray, c: int, gain: float = 1.0, offset: float = 0.0
+               ) -> np.ndarray:
+        """The glow's source stack of channel ``c`` from ``stack = layer_stack(f)``.
+
+        Without surface weights, ``gain · W f − offset · W`` (the weight S is in the
+        eigenvalues); with them, the object's light ``gain · S_o · W f`` alone (the veil the
+        surface withholds, ``offset · S_d``, is local: :meth:`add_spectra`).
+        """
+        if self.So is not None:
+            return np.float32(gain) * self.So[:, c] * stack
+        if gain == 1.0 and offset == 0.0:
+            return stack
+        out = gain * stack
+        if offset != 0.0:
+            out -= np.float32(offset) * self.wbar
+        return out
+
+    def add_ambient(self, out: np.ndarray, ambient: np.ndarray) -> None:
+        """``out += G_d L``: the glow of the constant ``ambient`` (C,) (what it withholds)."""
+        amb = np.asarray(ambient, np.float32)
+        if self.So is not None:
+            local, _ = self._surface_gain()
+            _grid.upsample_add(local * amb, out, self.scale)
+            return
+        self.add_stacks(out, [a * self.wbar for a in amb])
 
     @property
     def eig(self) -> np.ndarray:
@@ -175,13 +250,23 @@ class LayeredGlow:
         from scipy import fft as sfft
 
         spec = sfft.dctn(stack, type=2, axes=(1, 2), norm="ortho", workers=-1)
-        return np.einsum("kij,kij->ij", spec, self.channel_eig(c))
+        return np.einsum("kij,kij->ij", spec, self.channel_eig(c, unit=self.So is not None))
 
-    def add_spectra(self, out: np.ndarray, spectra: np.ndarray) -> None:
-        """``out += upsample(IDCT(spectra))`` for coarse spectra (Hc, Wc, C) (in place)."""
+    def add_spectra(self, out: np.ndarray, spectra: np.ndarray,
+                    ambient: np.ndarray | None = None) -> None:
+        """``out += upsample(IDCT(spectra))`` for coarse spectra (Hc, Wc, C) (in place).
+
+        With surface weights the glow is normalized per pixel (:meth:`_surface_gain`) and
+        the veil the surfaces withhold, ``ambient · S_d``, is subtracted.
+        """
         from scipy import fft as sfft
 
         coarse = sfft.idctn(spectra, type=2, axes=(0, 1), norm="ortho", workers=-1)
+        if self.So is not None:
+            local, gain = self._surface_gain()
+            coarse *= gain
+            if ambient is not None:
+                coarse -= local * np.asarray(ambient, np.float32)
         _grid.upsample_add(coarse, out, self.scale)
 
     def _coarse_glow(self, stacks: list[np.ndarray]) -> np.ndarray:
@@ -189,5 +274,8 @@ class LayeredGlow:
 
         acc = np.empty((*self.coarse, len(stacks)), np.float32)
         for c, stack in enumerate(stacks):
-            acc[..., c] = self.channel_spectrum(stack, c)
-        return sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1)
+            acc[..., c] = self.channel_spectrum(self.source(stack, c), c)
+        coarse = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1)
+        if self.So is not None:
+            coarse *= self._surface_gain()[1]
+        return coarse
