@@ -38,7 +38,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MU_NODES", "incidence_cosine", "surface_weights", "weight_maps"]
+__all__ = ["MU_NODES", "CoarseWeights", "incidence_cosine", "interpolate", "mu_position",
+           "surface_weights", "weight_tables"]
 
 #: Incidence cosines at which the weights are tabulated per depth layer (the renderers
 #: interpolate linearly in μ between them).
@@ -46,28 +47,51 @@ MU_NODES: np.ndarray = np.linspace(0.0, 1.0, 11)
 _N_THETA, _N_PHI = 24, 36
 
 
-@functools.lru_cache(maxsize=256)
-def _direction_weights(q: float, mu: float) -> tuple[np.ndarray, np.ndarray]:
-    """Quadrature of the hit hemisphere: (weights ∫ p* dφ d cosθ', cos θ') per θ' node."""
-    g = q / (1.0 + q)
+@functools.lru_cache(maxsize=64)
+def _hemisphere(mu: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nodes of the hit hemisphere: cos θ' (J,), their weights (J,) and cos γ (J, Φ)."""
     c, wc = np.polynomial.legendre.leggauss(_N_THETA)
     c, wc = 0.5 * (c + 1.0), 0.5 * wc  # cos θ' on (0, 1)
     phi = (np.arange(_N_PHI) + 0.5) * (np.pi / _N_PHI)  # (0, π), symmetric in φ
     s = np.sqrt(1.0 - c * c)
     cos_gamma = (s[:, None] * np.cos(phi)[None, :] * np.sqrt(max(1.0 - mu * mu, 0.0))
                  + c[:, None] * mu)
-    p = (1.0 - g * g) / (4.0 * np.pi * (1.0 + g * g - 2.0 * g * cos_gamma) ** 1.5)
-    w = p.sum(1) * (2.0 * np.pi / _N_PHI) * wc
-    return w, c
+    return c, wc * (2.0 * np.pi / _N_PHI), cos_gamma
 
 
-def _q_integral(Ts: Any, q: float, mu: float, xp: Any) -> Any:
+def _phase_weights(q: Any, mu: float, xp: Any) -> Any:
+    # the δ-scaled HG phase p*(cos γ), g* = q / (1 + q), summed over φ: (..., J)
+    _, wc, cos_gamma = _hemisphere(mu)
+    g = q / (1.0 + q)
+    if xp is np:
+        g = np.asarray(g, np.float64)[..., None, None]
+        cg, wcj = cos_gamma, wc
+    else:
+        g = g[..., None, None]
+        cg = xp.as_tensor(cos_gamma, dtype=g.dtype, device=g.device)
+        wcj = xp.as_tensor(wc, dtype=g.dtype, device=g.device)
+    p = (1.0 - g * g) / (4.0 * np.pi * (1.0 + g * g - 2.0 * g * cg) ** 1.5)
+    return p.sum(-1) * wcj
+
+
+@functools.lru_cache(maxsize=256)
+def _direction_weights(q: float, mu: float) -> np.ndarray:
+    """``∫ p* dφ d cos θ'`` per θ' node (J,), for a float q (cached)."""
+    return _phase_weights(np.float64(q), mu, np)
+
+
+def _q_integral(Ts: Any, q: Any, mu: float, xp: Any) -> Any:
     # Q(T*) = Σ_j w_j (e^{−a_j T*} − e^{−T*}) / (1 − a_j), a_j = μ / cos θ'_j
-    w, c = _direction_weights(round(float(q), 9), round(float(mu), 9))
-    a = mu / c
+    mu = round(float(mu), 9)
+    c = _hemisphere(mu)[0]
+    if isinstance(q, float):
+        w = _direction_weights(round(q, 9), mu)
+    else:
+        w = _phase_weights(q, mu, xp)  # (..., J), broadcasting with Ts
     out = xp.zeros_like(Ts)
     e = xp.exp(-Ts)
-    for wj, aj in zip(w.tolist(), a.tolist()):
+    for j, aj in enumerate((mu / c).tolist()):
+        wj = w[..., j]
         if abs(1.0 - aj) < 1e-6:
             out = out + wj * Ts * e
         else:
@@ -75,14 +99,16 @@ def _q_integral(Ts: Any, q: float, mu: float, xp: Any) -> Any:
     return out
 
 
-def surface_weights(T: Any, q: float, mu: float, albedo: Any = 1.0, xp: Any = np
+def surface_weights(T: Any, q: Any, mu: float, albedo: Any = 1.0, xp: Any = np
                     ) -> tuple[Any, Any]:
     """``(S_o, S_d)``: the object's scattered light and the veil it withholds (module doc).
 
-    ``T`` an array (or tensor, with ``xp=torch``) of optical thicknesses ≥ 0, ``q`` and
-    ``mu`` floats, ``albedo`` a float or an array broadcasting with ``T``. Both weights are
-    0 at ``T = 0`` and tend to 0 as ``T → ∞``.
+    ``T`` an array (or tensor, with ``xp=torch``) of optical thicknesses ≥ 0, ``mu`` a
+    float, ``q`` and ``albedo`` floats or arrays / tensors broadcasting with ``T``. Both weights
+    are 0 at ``T = 0`` and tend to 0 as ``T → ∞``.
     """
+    if isinstance(q, (int, np.floating)):
+        q = float(q)
     f = q * q
     Ts = (1.0 - albedo * f) * T
     w_star = albedo * (1.0 - f) / (1.0 - albedo * f)
@@ -91,34 +117,104 @@ def surface_weights(T: Any, q: float, mu: float, albedo: Any = 1.0, xp: Any = np
     return base + w_star * Q, base + Q
 
 
-def weight_maps(T_nodes: np.ndarray, q: float, mu: np.ndarray, albedo: np.ndarray,
-                limit: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
-    """``(S_o, S_d)`` per layer, channel and grid pixel: (K, C, H, W) float32.
+def weight_tables(T_nodes: np.ndarray, q: float, albedo: np.ndarray,
+                  limit: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """``(S_o, S_d)`` at :data:`MU_NODES` for every layer and channel: (M, K, C) float32.
 
-    ``T_nodes`` (K, C) the layers' optical thicknesses, ``mu`` (H, W) the incidence cosine
-    of each grid pixel, ``albedo`` (C,). Tabulated at :data:`MU_NODES` and interpolated
-    linearly in μ; ``limit`` caps both weights at ``limit · e^{−T}`` (Medium.glow_limit).
+    ``T_nodes`` (K, C) the layers' optical thicknesses, ``albedo`` (C,); ``limit`` caps both
+    weights at ``limit · e^{−T}`` (Medium.glow_limit). 0 where ``T ≤ 1e-9``.
     """
-    K, C = T_nodes.shape
     T = np.where(np.isfinite(T_nodes), np.maximum(T_nodes, 0.0), 0.0)
-    tab_o = np.empty((len(MU_NODES), K, C))
+    tab_o = np.empty((len(MU_NODES), *T.shape))
     tab_d = np.empty_like(tab_o)
+    alb = np.asarray(albedo, np.float64)[None, :]
     for m, mu_m in enumerate(MU_NODES.tolist()):
-        tab_o[m], tab_d[m] = surface_weights(T, q, mu_m, np.asarray(albedo)[None, :])
+        tab_o[m], tab_d[m] = surface_weights(T, q, mu_m, alb)
     if np.isfinite(limit):
         cap = limit * np.exp(-T)
         tab_o, tab_d = np.minimum(tab_o, cap), np.minimum(tab_d, cap)
     tab_o[:, T <= 1e-9] = 0.0
     tab_d[:, T <= 1e-9] = 0.0
+    return tab_o.astype(np.float32), tab_d.astype(np.float32)
+
+
+def mu_position(mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index ``i0`` and fraction ``a`` (float32) of each μ between :data:`MU_NODES`."""
     pos = np.clip(np.asarray(mu, np.float64), 0.0, 1.0) * (len(MU_NODES) - 1)
     i0 = np.minimum(pos.astype(np.int64), len(MU_NODES) - 2)
-    a = (pos - i0).astype(np.float32)[None, None]
-    out = []
-    for tab in (tab_o.astype(np.float32), tab_d.astype(np.float32)):
-        lo = np.moveaxis(tab[i0], (0, 1), (-2, -1))  # (K, C, H, W)
-        hi = np.moveaxis(tab[i0 + 1], (0, 1), (-2, -1))
-        out.append(lo + a * (hi - lo))
-    return out[0], out[1]
+    return i0.astype(np.uint8), (pos - i0).astype(np.float32)
+
+
+def interpolate(tab: np.ndarray, i0: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(K, H, W) float32 map of one channel's table ``tab`` (M, K) at positions (i0, a)."""
+    lo = tab[i0].transpose(2, 0, 1)  # (K, H, W)
+    hi = tab[i0 + 1].transpose(2, 0, 1)
+    hi -= lo
+    hi *= a
+    hi += lo
+    return hi
+
+
+class CoarseWeights:
+    """The surface weights of a layered glow on its coarse grid (one home for every renderer).
+
+    ``wbar`` (K, H, W) the block means of the layer weights, ``nodes`` (K,) their distances,
+    ``T_nodes`` (K, C) their optical thicknesses; the incidence comes from the coarse
+    distance ``Σ_k ℓ_k W̄_k / Σ_k W̄_k`` (the hat weights reproduce ℓ) through the pinhole
+    ``focal`` / ``centre`` (image pixels, ``step`` per grid pixel); ``flat=True`` (a scalar
+    distance: a sphere about the camera) is seen head-on.
+    """
+
+    def __init__(self, wbar: np.ndarray, nodes: np.ndarray, T_nodes: np.ndarray, q: float,
+                 albedo: np.ndarray, limit: float, focal: tuple[float, float],
+                 centre: tuple[float, float], step: int, flat: bool = False) -> None:
+        self.wbar = wbar
+        if flat:
+            mu = np.ones(wbar.shape[1:])
+        else:
+            wb = wbar.astype(np.float64)
+            tot = wb.sum(0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ell = np.where(tot > 1e-6, np.einsum("k,kij->ij", np.asarray(nodes, float), wb)
+                               / tot, np.inf)
+            mu = incidence_cosine(ell, focal, centre, step=step)
+        self._tabs = weight_tables(np.asarray(T_nodes, np.float64), float(q),
+                                   np.asarray(albedo, np.float64), limit)
+        self._pos = mu_position(mu)
+
+    def weights(self, c: int, which: int) -> np.ndarray:
+        """Channel ``c``: ``which`` 0 → S_o, 1 → S_d; (K, H, W) float32 (a new array)."""
+        return interpolate(self._tabs[which][:, :, c], *self._pos)
+
+    def layer_means(self) -> np.ndarray:
+        """Mean S_o per layer and channel: (K, C)."""
+        C = self._tabs[0].shape[2]
+        return np.stack([self.weights(c, 0).mean(axis=(1, 2)) for c in range(C)], axis=1)
+
+    def gain(self, eig: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(S_d(x), S_d(x) / Σ_y h_y S_d(y))``, (H, W, C) float32 each.
+
+        ``eig(c)`` gives the kernels' unit DCT eigenvalues (K, H, W) of channel c. The
+        scattered light reaching a pixel is normalized to the weight of its *own* surface
+        (gather): the weights already integrate over the surface around it, so spreading
+        them again from every source would count the spread twice; a scene as bright as the
+        horizon then stays the horizon exactly.
+        """
+        from scipy import fft as sfft
+
+        C = self._tabs[0].shape[2]
+        local = np.empty((*self.wbar.shape[1:], C), np.float32)
+        spread = np.empty_like(local)
+        for c in range(C):
+            sd = self.weights(c, 1)
+            sd *= self.wbar
+            local[..., c] = sd.sum(0)
+            spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)
+            spread[..., c] = np.einsum("kij,kij->ij", spec, eig(c))
+        spread = sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
+        tiny = np.float32(1e-7)
+        g = np.where(spread > tiny, local / np.maximum(spread, tiny), 0.0)
+        return local, g.astype(np.float32)
 
 
 def incidence_cosine(ell: np.ndarray, focal: tuple[float, float],
@@ -132,37 +228,48 @@ def incidence_cosine(ell: np.ndarray, focal: tuple[float, float],
     """
     ell = np.asarray(ell, np.float64)
     h, w = ell.shape
-    fx, fy = focal
-    cx, cy = centre
-    u = (np.arange(w) * step + (step - 1) / 2.0 - cx) / fx
-    v = (np.arange(h) * step + (step - 1) / 2.0 - cy) / fy
-    d = np.stack(np.broadcast_arrays(u[None, :], v[:, None], np.ones((h, w))), -1)
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
     finite = np.isfinite(ell)
     if h < 2 or w < 2 or not finite.any():
         return np.ones((h, w))
-    P = np.where(finite[..., None], ell[..., None], np.nan) * d
+    fx, fy = focal
+    cx, cy = centre
+    u = ((np.arange(w) * step + (step - 1) / 2.0 - cx) / fx).astype(np.float32)
+    v = ((np.arange(h) * step + (step - 1) / 2.0 - cy) / fy).astype(np.float32)
+    inv = 1.0 / np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2)
+    d = np.stack(np.broadcast_arrays(u[None, :] * inv, v[:, None] * inv, inv), -1)
+    le = np.where(finite, ell, np.nan).astype(np.float32)
+    P = le[..., None] * d  # back-projected points (NaN: sky)
 
     def tangent(axis: int) -> np.ndarray:
-        fwd = np.diff(P, axis=axis)
-        pad = [(0, 0)] * 3
-        pad[axis] = (0, 1)
-        f_ = np.pad(fwd, pad, constant_values=np.nan)
-        pad[axis] = (1, 0)
-        b_ = np.pad(fwd, pad, constant_values=np.nan)
-        le = np.where(finite, ell, np.nan)
-        dl_f = np.abs(np.diff(le, axis=axis))
-        pad2 = [(0, 0)] * 2
-        pad2[axis] = (0, 1)
-        df = np.pad(dl_f, pad2, constant_values=np.inf)
-        pad2[axis] = (1, 0)
-        db = np.pad(dl_f, pad2, constant_values=np.inf)
-        df = np.where(np.isnan(df), np.inf, df)
-        db = np.where(np.isnan(db), np.inf, db)
-        return np.where((df <= db)[..., None], f_, b_)
+        # the central difference; at a depth edge (one side's jump over twice the other's)
+        # the one-sided difference towards the closer neighbour
+        n = P.shape[axis]
+
+        def sl(start: int, stop: int, nd: int = 3) -> tuple[slice, ...]:
+            idx = [slice(None)] * nd
+            idx[axis] = slice(start, stop)
+            return tuple(idx)
+
+        diff = P[sl(1, n)] - P[sl(0, n - 1)]  # (n-1) differences along the axis
+        jump = np.abs(np.diff(le, axis=axis))
+        jump[np.isnan(jump)] = np.inf
+        fwd = np.empty_like(P)
+        bwd = np.empty_like(P)
+        fwd[sl(0, n - 1)] = diff
+        fwd[sl(n - 1, n)] = diff[sl(n - 2, n - 1)]
+        bwd[sl(1, n)] = diff
+        bwd[sl(0, 1)] = diff[sl(0, 1)]
+        jf = np.full(le.shape, np.inf, np.float32)
+        jb = np.full(le.shape, np.inf, np.float32)
+        jf[sl(0, n - 1, 2)] = jump
+        jb[sl(1, n, 2)] = jump
+        t = 0.5 * (fwd + bwd)
+        np.copyto(t, fwd, where=(jf * 2.0 < jb)[..., None])
+        np.copyto(t, bwd, where=(jb * 2.0 < jf)[..., None])
+        return t
 
     n = np.cross(tangent(1), tangent(0))
     norm = np.linalg.norm(n, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        mu = np.abs(np.sum(n * d, axis=-1)) / norm
+        mu = np.abs(np.einsum("ijk,ijk->ij", n, d)) / norm
     return np.where(np.isfinite(mu), np.clip(mu, 0.0, 1.0), 1.0)

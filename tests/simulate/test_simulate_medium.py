@@ -79,17 +79,30 @@ def test_open_ocean_water_loses_red_first():
 
 
 def _reference(img, z, med):
-    """Per-pixel scatter reference: every distinct distance spreads with its own kernel."""
+    """Per-pixel reference: every distinct distance spreads with its own kernel, and every
+    pixel has its own surface weights (exact T and incidence, veil._surface), the glow
+    normalized to the receiving pixel's weight as in simulate.medium."""
+    from veil import _surface
+
     ill, amb, beta = (np.asarray(v) for v in (med.illumination, med.ambient, med.beta))
-    c = ill * img - amb
-    glow = np.zeros_like(img)
+    h, w = z.shape
+    mu = _surface.incidence_cosine(z, (1 / med.pixel_angle,) * 2, ((w - 1) / 2, (h - 1) / 2))
+    T = z * beta[0]  # grey medium: one kernel per distance
+    so = np.empty_like(z)
+    sd = np.empty_like(z)
+    for i in np.ndindex(z.shape):
+        o, d = _surface.surface_weights(np.array(T[i]), med.q, float(mu[i]))
+        so[i], sd[i] = o, d
+    num = np.zeros_like(img)
+    den = np.zeros_like(z)
     for v in np.unique(z):
-        T = float(beta[0] * v)  # grey medium: one kernel per distance
-        S = min(apsf.glow_weights(T, med.q)[1], med.glow_limit * np.exp(-T))
-        Tk, qk = apsf.glow_shape_point(T, med.q)
+        Tk, qk = apsf.glow_shape_point(float(beta[0] * v), med.q)
         k = apsf.kernel(Tk, qk, pixel_angle=med.pixel_angle)
-        glow += S * simulate.convolve(np.where((z == v)[..., None], c, 0.0), k,
-                                      method="fft", precision="double")
+        m = (z == v)
+        num += simulate.convolve(np.where(m[..., None], so[..., None] * ill * img, 0.0), k,
+                                 method="fft", precision="double")
+        den += simulate.convolve(np.where(m, sd, 0.0), k, method="fft", precision="double")
+    glow = sd[..., None] * (num / den[..., None] - amb)
     t = np.exp(-z[..., None] * beta)
     return ill * t * img + amb * (1 - t) + glow
 
@@ -104,8 +117,8 @@ def test_layers_against_per_pixel_reference():
     maxerr = {n: float(e.max()) for n, e in err.items()}
     assert maxerr[2] > maxerr[4] > maxerr[8] > maxerr[16]
     # measured (images in [0, 1]; the numbers move with the APSF calibration): max / mean
-    # error 0.07 / 0.02 (2 layers), 0.045 / 0.010 (4), 0.005-0.009 / 0.0013 (8),
-    # 0.004 / 0.0006 (16); docs/media.md has the current table
+    # error 0.088 / 0.037 (2 layers), 0.025 / 0.0048 (4), 0.0053 / 0.0009 (8),
+    # 0.0011 / 0.0002 (16); docs/media.md has the current table
     assert maxerr[8] < 0.02 and float(err[8].mean()) < 0.003
     assert maxerr[16] < 0.01 and float(err[16].mean()) < float(err[8].mean())
     # a single depth: one layer is the exact reference

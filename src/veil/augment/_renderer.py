@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import _depth, _grid, _validate
+from .. import _depth, _grid, _surface, _validate
 from .._errors import VeilError
 
 
@@ -308,7 +308,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
     # is clipped there when converting back
     from scipy import fft as sfft
 
-    from .. import apsf, media
+    from .. import media
 
     if not isinstance(medium, media.Medium):
         raise VeilError(f"medium must be a veil.media.Medium, got {type(medium).__name__}")
@@ -379,42 +379,57 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
         rows_n, cols_n = _counts(H, scale), _counts(W, scale)
         inv = 1.0 / (rows_n[:, None, None] * cols_n[None, :, None])
         row_const = ell.shape[1] == 1
-        # block means of W_k (ι f − L) = ι M(W_k f) − L M(W_k)
+        # block means M(W_k f) and M(W_k); the glow's sources are ι S_o M(W_k f) and the
+        # veil the surfaces withhold L S_d (veil._surface, as simulate.medium)
         stack = np.empty((K, hc, wc, C), np.float32)
+        wbar = np.empty((K, hc, wc), np.float32)
         if row_const:
             cols = _block_sum_cols(f, scale)               # (H, wc, C), one pass over f
             for k in range(K):
                 wk = wts[k][..., None]                      # (H, 1, 1)
-                mf = _block_sum_rows(wk * cols, scale) * inv
-                mw = _block_sum_rows(wk, scale) / rows_n[:, None, None]   # (hc, 1, 1)
-                stack[k] = ill * mf - amb * mw
+                stack[k] = _block_sum_rows(wk * cols, scale) * inv
+                wbar[k] = (_block_sum_rows(wk, scale) / rows_n[:, None, None])[..., 0]
         else:
             for k in range(K):
                 wk = wts[k]
-                mf = _block_mean(np.multiply(f, wk[..., None], dtype=np.float32), scale, inv)
-                mw = _block_mean(wk[..., None], scale, inv)
-                stack[k] = ill * mf - amb * mw
+                stack[k] = _block_mean(np.multiply(f, wk[..., None], dtype=np.float32), scale,
+                                       inv)
+                wbar[k] = _block_mean(wk[..., None], scale, inv)[..., 0]
         pa = (media.default_pixel_angle(W) if medium.pixel_angle is None
               else medium.pixel_angle)
         q = float(medium.q)
         limit = float(getattr(medium, "glow_limit", math.inf))
-        spec = sfft.dctn(stack, type=2, axes=(1, 2), norm="ortho", workers=-1,
-                         overwrite_x=True)
-        acc = np.zeros((hc, wc, C), np.float32)
-        done: dict[float, np.ndarray] = {}
-        for c in range(C):
+        albedo = np.asarray(prm["albedo"], np.float64)
+        T_nodes = np.asarray(nodes, np.float64)[:, None] * beta.astype(np.float64)[None, :]
+        eigs: dict[float, np.ndarray] = {}
+
+        def unit_eig(c: int) -> np.ndarray:
             b = float(beta[c])
-            if b not in done:   # grey media: every channel has the same kernels
+            if b not in eigs:   # grey media: every channel has the same kernels
                 eig = np.zeros((K, hc, wc), np.float32)
                 for k in range(K):
                     T = float(nodes[k]) * b
                     if T > 1e-9:
-                        # the glow weight capped at glow_limit · e^{-T} (Medium.glow_limit)
-                        S = min(apsf.glow_weights(T, q)[1], limit * math.exp(-T))
-                        eig[k] = S * _glow_eig(T, q, float(pa * scale), (hc, wc))
-                done[b] = eig
-            acc[..., c] = np.einsum("kij,kij->ij", spec[..., c], done[b])
+                        eig[k] = _glow_eig(T, q, float(pa * scale), (hc, wc))
+                eigs[b] = eig
+            return eigs[b]
+
+        weights = _surface.CoarseWeights(wbar, np.asarray(nodes, np.float64), T_nodes, q,
+                                         albedo, limit, (1.0 / pa, 1.0 / pa),
+                                         ((W - 1) / 2.0, (H - 1) / 2.0), scale,
+                                         flat=z.ndim == 0)
+        local, norm = weights.gain(unit_eig)
+        acc = np.zeros((hc, wc, C), np.float32)
+        for c in range(C):
+            src = weights.weights(c, 0)
+            src *= stack[..., c]
+            src *= ill[c]
+            spec = sfft.dctn(src, type=2, axes=(1, 2), norm="ortho", workers=-1,
+                             overwrite_x=True)
+            acc[..., c] = np.einsum("kij,kij->ij", spec, unit_eig(c))
         glow = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1, overwrite_x=True)
+        glow *= norm
+        glow -= local * amb
         out += _upsample(glow.astype(np.float32, copy=False), (H, W), scale)
     if not trusted:   # transforms clip when they convert back
         np.maximum(out, 0.0, out=out)

@@ -22,6 +22,7 @@ from .._errors import VeilError
 from .._grid import check_glow_scale, downsample, upsample_add
 from ..apsf import glow_weights
 from ..media import WEATHER_DEFAULTS, Medium, as_medium, layer_nodes, ray_length
+from ..simulate.depth_media import pinhole
 from ..simulate.layers import LayeredGlow
 from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
 from .blind import restore_blind
@@ -66,12 +67,19 @@ class MediumRestoration:
 
 
 
+#: Glow cap of the dark-channel path (no depth): its transmission τ cannot tell the glow
+#: from the veil, and with the surface weights (where most of a surface's light arrives as
+#: glow) the inversion for T is flat and unstable, so that path keeps the point-source glow
+#: capped at 1.4 e^{−T} that it was tuned with.
+DARK_CHANNEL_GLOW_LIMIT: float = 1.4
+
+
 def _tau_to_T(tau: np.ndarray, q: float, glow_limit: float) -> np.ndarray:
     """Invert the object-light transmission ``τ(T) = e^{−T} + S_eff(T, q)`` for T.
 
-    ``S_eff = min(S, glow_limit · e^{−T})`` as in :func:`veil.simulate.medium`; τ is made
-    monotone (non-increasing) before the inversion, so a flat stretch (where the glow
-    replaces the veil) maps to its smallest T.
+    ``S_eff = min(S, glow_limit · e^{−T})`` with the point-source S of
+    :func:`veil.apsf.glow_weights`; τ is made monotone (non-increasing) before the
+    inversion, so a flat stretch (where the glow replaces the veil) maps to its smallest T.
     """
     grid = np.geomspace(1e-3, 30.0, 160)
     vals = np.array([math.exp(-T) + min(glow_weights(float(T), q)[1],
@@ -86,7 +94,8 @@ def _tau_to_T(tau: np.ndarray, q: float, glow_limit: float) -> np.ndarray:
 def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.ndarray,
                    amb: np.ndarray, ill: np.ndarray, q: float, model: str,
                    pixel_angle: float | None, layers: int, scale: int, t0: float,
-                   iterations: int, glow: bool, glow_limit: float
+                   iterations: int, glow: bool, glow_limit: float,
+                   geometry: Any = None, albedo: Any = None
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Solve ``I = ι (t f + G f) + L (1 − t_B) − G L`` for f (the model of simulate.medium).
 
@@ -120,11 +129,15 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
         f[sky] = I[sky]
         return f, t
     nodes = layer_nodes(ell, layers)
+    # the surface weights of simulate.medium: the pinhole `geometry` of a depth map, or
+    # (None) surfaces seen head-on, for a pseudo-distance from the dark channel
+    surface = None if albedo is None else (
+        *(geometry if geometry is not None else ((1.0, 1.0), (0.0, 0.0))), albedo)
     G = LayeredGlow(ell, (h, w), nodes[:, None] * beta[None, :], nodes, q, model, pixel_angle,
-                    scale, glow_limit)
-    wbar = G.layer_stack(np.ones((h, w), np.float32))  # coarse layer weights (K, Hc, Wc)
-    # G applied to the constant ambient: its layer stacks are L_c · wbar (no full-size pass)
-    G.add_stacks(y, [np.float32(a) * wbar for a in amb])
+                    scale, glow_limit, surface=surface, flat=geometry is None)
+    wbar = G.wbar  # coarse layer weights (K, Hc, Wc)
+    # G_d applied to the constant ambient (no full-size pass)
+    G.add_ambient(y, amb)
     y /= ill
     tk = np.maximum(np.exp(-nodes[:, None] * beta[None, :]), t0)[:, :, None, None]  # (K,C,1,1)
     E = G.eig  # (K, C, Hc, Wc) = S λ
@@ -329,7 +342,9 @@ def medium(
         T = p["thickness"]
         ell = np.ones((h, w))
         beta, beta_b, method = T, T, "constant"
+        geometry = None
     elif z is not None:
+        geometry = pinhole((h, w), med.pixel_angle, camera)
         ell = np.broadcast_to(np.asarray(ray_length(z, (h, w), camera), float), (h, w))
         beta, beta_b, method = p["beta"], p["beta_b"], "depth"
     else:
@@ -340,15 +355,19 @@ def medium(
         tau = np.clip(tau, 1e-3, 1.0)
         bmean = float(np.mean(p["beta"])) if np.any(p["beta"] > 0) else 1.0
         ratio = p["beta"] / bmean if np.any(p["beta"] > 0) else np.ones(nch)
-        Tref = _tau_to_T(tau, med.q, med.glow_limit) if deconvolve else -np.log(tau)
+        limit = min(med.glow_limit, DARK_CHANNEL_GLOW_LIMIT)
+        Tref = _tau_to_T(tau, med.q, limit) if deconvolve else -np.log(tau)
         ell = Tref  # pseudo-distance: optical thickness per unit of mean extinction
         beta = ratio
         beta_b = p["beta_b"] / bmean if np.any(p["beta"] > 0) else ratio
         method = "dark_channel"
+        geometry = None
+    glow_limit = limit if method == "dark_channel" else med.glow_limit
     out, t = _invert_medium(f, np.asarray(ell, dtype=np.float64), np.asarray(beta, float),
                             np.asarray(beta_b, float), amb, p["illum"], med.q, med.model,
                             med.pixel_angle, layers, scale, t0, iterations, deconvolve,
-                            med.glow_limit)
+                            glow_limit, geometry,
+                            p["albedo"] if method == "depth" else None)
     out = np.clip(out, 0.0, max(1.0, float(f.max())))
     res = out[..., 0] if gray else out
     res = restore_output(res, image, channel_axis)

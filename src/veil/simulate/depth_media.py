@@ -20,7 +20,7 @@ __all__ = ["MEMORY_FACTOR", "medium"]
 
 #: Planned working memory of :func:`medium` beyond its input, in units of the image as
 #: float64 (the guard of veil._memory; the measured peak is in docs/media.md).
-MEMORY_FACTOR: float = 3.0
+MEMORY_FACTOR: float = 3.2
 
 
 def _zoom_about(arr: np.ndarray, m: float, centre: tuple[float, float],
@@ -157,7 +157,7 @@ def medium(
     True
     """
     med = _media.as_medium(medium)
-    # Working memory, measured (benchmarks/bench_memory.py): about 2.7x the float64 image
+    # Working memory, measured (benchmarks/bench_memory.py): about 3.0x the float64 image
     # besides the input, plus the float64 copy of a non-float64 input; checked before any
     # allocation.
     img64, is64 = image_bytes(image)
@@ -200,50 +200,31 @@ def medium(
         ell = _media.ray_length(depth, (h, w), camera, magnification=med.magnification)
         work = np.float64 if (precision == "double" or (
             precision == "auto" and h * w <= 2 ** 20)) else np.float32
-        mu = incidence_map(ell, (h, w), scale, med.pixel_angle, camera, med.magnification)
-        out = _medium_depth(f.astype(work, copy=False), med, p, ell, layers, scale, work, mu)
+        geometry = pinhole((h, w), med.pixel_angle, camera, med.magnification)
+        out = _medium_depth(f.astype(work, copy=False), med, p, ell, layers, scale, work,
+                            geometry)
     np.maximum(out, 0.0, out=out)
     if gray:
         out = out[..., 0]
     return finish_output(out, image, channel_axis, owned=True)
 
 
-def incidence_map(ell: np.ndarray | float, shape: tuple[int, int], scale: int,
-                  pixel_angle: float | None, camera: Any = None,
-                  magnification: float = 1.0) -> np.ndarray:
-    """Incidence cosine ``|n · v|`` of the surfaces on the glow's grid (``scale`` coarser).
-
-    From the distances along the ray, back-projected through ``camera`` (fx, fy, cx, cy) or,
-    without one, a pinhole of focal length ``1 / pixel_angle`` centred on the image
-    (:func:`veil._surface.incidence_cosine`); a scalar distance is a sphere about the
-    camera, seen head-on (1).
-    """
-    from .. import _surface
-
+def pinhole(shape: tuple[int, int], pixel_angle: float | None, camera: Any = None,
+            magnification: float = 1.0) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``((fx, fy), (cx, cy))`` in pixels: the camera's, or a pinhole of focal length
+    ``1 / pixel_angle`` centred on the image (the geometry of the surface weights)."""
     h, w = shape
-    hc, wc = -(-h // scale), -(-w // scale)
-    if np.ndim(ell) == 0:
-        return np.ones((hc, wc))
-    e = np.asarray(ell, np.float64)
-    finite = np.isfinite(e)
-    if scale > 1:
-        num = _grid.downsample(np.where(finite, e, 0.0)[..., None], scale)[..., 0]
-        den = _grid.downsample(finite.astype(np.float64)[..., None], scale)[..., 0]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            e = np.where(den > 0, num / den, np.inf)
     if camera is not None:
         fx, fy, cx, cy = check_camera(camera)
-        fx, fy = fx * magnification, fy * magnification
-    else:
-        pa = pixel_angle if pixel_angle is not None else _media.default_pixel_angle(w)
-        fx = fy = 1.0 / pa
-        cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
-    return _surface.incidence_cosine(e, (fx, fy), (cx, cy), step=scale)
+        return (fx * magnification, fy * magnification), (cx, cy)
+    pa = pixel_angle if pixel_angle is not None else _media.default_pixel_angle(w)
+    return (1.0 / pa, 1.0 / pa), ((w - 1) / 2.0, (h - 1) / 2.0)
 
 
 def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | float,
                   layers: int, scale: int, work: type = np.float64,
-                  mu: np.ndarray | None = None) -> np.ndarray:
+                  geometry: tuple[tuple[float, float], tuple[float, float]] | None = None
+                  ) -> np.ndarray:
     # Memory: besides the output, only one channel's transmission and product at a time,
     # the glow operator's per-pixel index and weight, and the coarse layer stacks.
     h, w, nch = f.shape
@@ -255,11 +236,11 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
     if np.any(beta > 0) and not np.all(sky):
         e = ell_map if np.ndim(ell) else float(ell)
         nodes = _media.layer_nodes(e, layers)
-        if mu is None:
-            mu = incidence_map(e, (h, w), scale, med.pixel_angle)
+        if geometry is None:
+            geometry = pinhole((h, w), med.pixel_angle)
         glow_op = LayeredGlow(e, (h, w), nodes[:, None] * beta[None, :], nodes, med.q,
                               med.model, med.pixel_angle, scale, med.glow_limit,
-                              surface=(mu, p["albedo"]))
+                              surface=(*geometry, p["albedo"]))
         del e
     ell_safe: np.ndarray = (np.where(sky, 0.0, ell_map) if any_sky else ell_map).astype(
         work, copy=False)

@@ -51,8 +51,9 @@ class LayeredGlow:
     def __init__(self, ell: np.ndarray | float, shape: tuple[int, int], T_nodes: np.ndarray,
                  nodes: np.ndarray, q: float, model: str, pixel_angle: float | None,
                  scale: int, glow_limit: float = math.inf,
-                 surface: tuple[np.ndarray, np.ndarray] | None = None):
-        from .. import _surface, apsf
+                 surface: tuple[tuple[float, float], tuple[float, float], np.ndarray]
+                 | None = None, flat: bool = False):
+        from .. import apsf
 
         h, w = shape
         self.shape, self.nodes, self.scale = shape, nodes, scale
@@ -77,17 +78,7 @@ class LayeredGlow:
                 tk, qk = apsf.glow_shape_point(t, float(q))
                 self._lam[k][c] = glow_eigenvalues(round(tk, 12), qk, str(model),
                                                    float(pa * scale), self.coarse)
-        # Surface weights (veil._surface): S_o on the object light and S_d on the ambient,
-        # per layer, channel and coarse pixel, from the incidence cosine `surface[0]` (Hc, Wc)
-        # and the albedo `surface[1]` (C,). The scalar S of each layer is then their mean,
-        # for the preconditioners that need one number per layer (restoration).
-        self.So: np.ndarray | None = None
-        self.Sd: np.ndarray | None = None
-        if surface is not None:
-            self.So, self.Sd = _surface.weight_maps(T_nodes, float(q), surface[0],
-                                                    np.asarray(surface[1], np.float64),
-                                                    glow_limit)
-            self.S = self.So.mean(axis=(2, 3)).astype(np.float64)
+        self.surface = False
         self._wbar: np.ndarray | None = None
         self._gain: tuple[np.ndarray, np.ndarray] | None = None
         # Layer index k0 and fraction a of every pixel (ℓ between nodes k0 and k0 + 1);
@@ -118,6 +109,32 @@ class LayeredGlow:
         counts = np.bincount(block, minlength=nb).astype(np.float32)
         self._inv_count = 1.0 / np.maximum(counts, 1.0)
         self.finite = finite
+        if surface is not None:
+            # the full-size temporaries go first: the surface set-up runs on the coarse grid
+            del ell_map, finite, k0, a, rows, cols, block, counts
+            if K > 1:
+                del pos
+            self._set_surface(ell, q, glow_limit, *surface, flat=flat)
+
+    def _set_surface(self, ell: np.ndarray | float, q: float, glow_limit: float,
+                     focal: tuple[float, float], centre: tuple[float, float],
+                     albedo: np.ndarray, flat: bool = False) -> None:
+        # Surface weights (veil._surface): S_o on the object light and S_d on the veil it
+        # withholds, per layer, channel and coarse pixel, from the incidence cosine of the
+        # surfaces. The scalar S of each layer becomes the mean of S_o, for the
+        # preconditioners that want one number per layer (restoration).
+        from .. import _surface
+
+        self._cw = _surface.CoarseWeights(self.wbar, self.nodes, self.T, float(q),
+                                          np.asarray(albedo, np.float64), glow_limit, focal,
+                                          centre, self.scale, flat=flat or np.ndim(ell) == 0)
+        self.surface = True
+        self.S = self._cw.layer_means().astype(np.float64)
+        self._surface_gain()  # now, while the caller holds little memory
+
+    def weights(self, c: int, which: int) -> np.ndarray:
+        """Surface weights of channel ``c``: ``which`` 0 → S_o, 1 → S_d; (K, Hc, Wc) float32."""
+        return self._cw.weights(c, which)
 
     def channel_eig(self, c: int, unit: bool = False) -> np.ndarray:
         """``S_kc λ_kc`` of channel ``c``: (K, Hc, Wc) float32 (built on demand).
@@ -135,32 +152,13 @@ class LayeredGlow:
     def wbar(self) -> np.ndarray:
         """Block means of the layer weights ``W_k``: (K, Hc, Wc) float32 (cached)."""
         if self._wbar is None:
-            self._wbar = self.layer_stack(np.ones(self.shape, np.float32))
+            self._wbar = self.layer_stack(None)
         return self._wbar
 
     def _surface_gain(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(S_d(x), S_d(x) / Σ_y h_y S_d(y))`` on the coarse grid, (Hc, Wc, C) each.
-
-        The scattered light reaching a pixel is normalized to the weight of its *own*
-        surface (gather): the weights already integrate over the surface around it, so
-        spreading them again from every source would count the spread twice. A scene as
-        bright as the horizon then stays the horizon exactly.
-        """
+        """``(S_d(x), S_d(x) / Σ_y h_y S_d(y))`` on the coarse grid (CoarseWeights.gain)."""
         if self._gain is None:
-            from scipy import fft as sfft
-
-            assert self.Sd is not None
-            C = self.T.shape[1]
-            local = np.einsum("kcij,kij->ijc", self.Sd, self.wbar).astype(np.float32)
-            spread = np.empty_like(local)
-            for c in range(C):
-                spec = sfft.dctn(self.Sd[:, c] * self.wbar, type=2, axes=(1, 2),
-                                 norm="ortho", workers=-1)
-                spread[..., c] = np.einsum("kij,kij->ij", spec, self.channel_eig(c, True))
-            spread = sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
-            tiny = np.float32(1e-7)
-            gain = np.where(spread > tiny, local / np.maximum(spread, tiny), 0.0)
-            self._gain = (local, gain.astype(np.float32))
+            self._gain = self._cw.gain(lambda c: self.channel_eig(c, True))
         return self._gain
 
     def source(self, stack: np.ndarray, c: int, gain: float = 1.0, offset: float = 0.0
@@ -171,8 +169,12 @@ class LayeredGlow:
         eigenvalues); with them, the object's light ``gain · S_o · W f`` alone (the veil the
         surface withholds, ``offset · S_d``, is local: :meth:`add_spectra`).
         """
-        if self.So is not None:
-            return np.float32(gain) * self.So[:, c] * stack
+        if self.surface:
+            out = self.weights(c, 0)
+            out *= stack
+            if gain != 1.0:
+                out *= np.float32(gain)
+            return out
         if gain == 1.0 and offset == 0.0:
             return stack
         out = gain * stack
@@ -183,7 +185,7 @@ class LayeredGlow:
     def add_ambient(self, out: np.ndarray, ambient: np.ndarray) -> None:
         """``out += G_d L``: the glow of the constant ``ambient`` (C,) (what it withholds)."""
         amb = np.asarray(ambient, np.float32)
-        if self.So is not None:
+        if self.surface:
             local, _ = self._surface_gain()
             _grid.upsample_add(local * amb, out, self.scale)
             return
@@ -194,9 +196,11 @@ class LayeredGlow:
         """``S λ`` of every layer and channel: (K, C, Hc, Wc) float32 (built on demand)."""
         return np.stack([self.channel_eig(c) for c in range(self.T.shape[1])], axis=1)
 
-    def layer_stack(self, xc: np.ndarray, gain: float = 1.0, offset: float = 0.0
+    def layer_stack(self, xc: np.ndarray | None, gain: float = 1.0, offset: float = 0.0
                     ) -> np.ndarray:
         """Block means of ``W_k · (gain · x − offset)`` for one channel ``x`` (H, W).
+
+        ``xc=None`` stands for an image of ones (the layer weights themselves).
 
         Returns (K, Hc, Wc) float32. Computed in slices of :data:`STACK_SLICE` pixels, so
         the memory beyond the operator's own arrays stays small.
@@ -205,7 +209,7 @@ class LayeredGlow:
         h, w = self.shape
         hc, wc = self.coarse
         nb = hc * wc
-        flat = xc.reshape(-1)
+        flat = None if xc is None else xc.reshape(-1)
         stack = np.empty((nb, K), np.float32)  # block-major; each band fills its own blocks
         band = max(self.scale, STACK_SLICE // w // self.scale * self.scale)  # rows per slice
         for r0 in range(0, h, band):
@@ -213,7 +217,7 @@ class LayeredGlow:
             part = slice(r0 * w, r1 * w)
             b0, b1 = (r0 // self.scale) * wc, -(-r1 // self.scale) * wc
             lo, n = b0 * (K + 1), (b1 - b0) * (K + 1)
-            x = flat[part]
+            x = np.ones(part.stop - part.start, np.float32) if flat is None else flat[part]
             if gain != 1.0 or offset != 0.0:
                 x = gain * x - offset
             x = x.astype(np.float32)
@@ -250,7 +254,7 @@ class LayeredGlow:
         from scipy import fft as sfft
 
         spec = sfft.dctn(stack, type=2, axes=(1, 2), norm="ortho", workers=-1)
-        return np.einsum("kij,kij->ij", spec, self.channel_eig(c, unit=self.So is not None))
+        return np.einsum("kij,kij->ij", spec, self.channel_eig(c, unit=self.surface))
 
     def add_spectra(self, out: np.ndarray, spectra: np.ndarray,
                     ambient: np.ndarray | None = None) -> None:
@@ -262,7 +266,7 @@ class LayeredGlow:
         from scipy import fft as sfft
 
         coarse = sfft.idctn(spectra, type=2, axes=(0, 1), norm="ortho", workers=-1)
-        if self.So is not None:
+        if self.surface:
             local, gain = self._surface_gain()
             coarse *= gain
             if ambient is not None:
@@ -276,6 +280,6 @@ class LayeredGlow:
         for c, stack in enumerate(stacks):
             acc[..., c] = self.channel_spectrum(self.source(stack, c), c)
         coarse = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1)
-        if self.So is not None:
+        if self.surface:
             coarse *= self._surface_gain()[1]
         return coarse

@@ -238,7 +238,7 @@ class _LayeredGlow:
 
     def __init__(self, ell: torch.Tensor, T_nodes: torch.Tensor, nodes: torch.Tensor,
                  q: torch.Tensor, pa: float, scale: int, shape: tuple[int, int],
-                 glow_limit: torch.Tensor | None = None) -> None:
+                 glow_limit: torch.Tensor | None = None, surface: Any = None) -> None:
         # ell (B, 1, H, W) with inf for sky; T_nodes (B, K, C); nodes (B, K); q (B, 1)
         self.shape, self.scale = shape, scale
         B, K, C = T_nodes.shape
@@ -265,6 +265,92 @@ class _LayeredGlow:
             capped = torch.minimum(S, torch.nan_to_num(lim, posinf=0.0) * torch.exp(-T_nodes))
             S = torch.where(torch.isinf(lim), S, capped)
         self.S = torch.where(active, S, torch.zeros_like(S))       # (B, K, C)
+        self.surface: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+        if surface is not None:
+            self._set_surface(T_nodes, nodes, q, glow_limit, *surface)
+
+    def _set_surface(self, T_nodes: torch.Tensor, nodes: torch.Tensor, q: torch.Tensor,
+                     glow_limit: torch.Tensor | None, focal: tuple[float, float],
+                     centre: tuple[float, float], albedo: torch.Tensor) -> None:
+        """The surface weights of veil._surface (the rule of simulate.medium), in torch.
+
+        The tables in (T, q, albedo) keep their gradients; the incidence cosine comes from
+        the coarse distance through NumPy (geometry, not differentiated).
+        """
+        from .. import _surface
+
+        B, K, C = T_nodes.shape
+        wbar = _block_mean(self.weights, self.scale)                     # (B, K, hc, wc)
+        wb = wbar.detach().double().cpu().numpy()
+        nd = nodes.detach().double().cpu().numpy()
+        qb = q.reshape(B, 1, 1)
+        alb = albedo.reshape(B, 1, C)
+        Tpos = torch.clamp(T_nodes, min=0.0)
+        tabs_o, tabs_d = [], []
+        for mu_m in _surface.MU_NODES.tolist():
+            o, d = _surface.surface_weights(Tpos, qb, mu_m, alb, xp=torch)
+            tabs_o.append(o)
+            tabs_d.append(d)
+        tab_o, tab_d = torch.stack(tabs_o), torch.stack(tabs_d)         # (M, B, K, C)
+        if glow_limit is not None:
+            lim = torch.nan_to_num(glow_limit.reshape(1, B, 1, 1), posinf=0.0)
+            cap = lim * torch.exp(-Tpos)[None]
+            finite = ~torch.isinf(glow_limit.reshape(1, B, 1, 1))
+            tab_o = torch.where(finite, torch.minimum(tab_o, cap), tab_o)
+            tab_d = torch.where(finite, torch.minimum(tab_d, cap), tab_d)
+        on = (T_nodes.detach() > 1e-9)[None]
+        tab_o = torch.where(on, tab_o, torch.zeros_like(tab_o))
+        tab_d = torch.where(on, tab_d, torch.zeros_like(tab_d))
+        So, Sd = [], []
+        for b in range(B):
+            tot = wb[b].sum(0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ell_c = np.where(tot > 1e-6, np.einsum("k,kij->ij", nd[b], wb[b]) / tot,
+                                 np.inf)
+            mu = _surface.incidence_cosine(ell_c, focal, centre, step=self.scale)
+            i0, a = _surface.mu_position(mu)
+            i0t = torch.as_tensor(i0.astype(np.int64), device=wbar.device)
+            at = torch.as_tensor(a, dtype=wbar.dtype, device=wbar.device)
+            maps = []
+            for tab in (tab_o[:, b], tab_d[:, b]):                       # (M, K, C)
+                lo = tab[i0t].permute(2, 3, 0, 1)                        # (K, C, hc, wc)
+                hi = tab[i0t + 1].permute(2, 3, 0, 1)
+                maps.append(lo + at * (hi - lo))
+            So.append(maps[0])
+            Sd.append(maps[1])
+        so, sd = torch.stack(So), torch.stack(Sd)                        # (B, K, C, hc, wc)
+        src = sd * wbar[:, :, None]
+        local = src.sum(1)                                               # (B, C, hc, wc)
+        spread = self._spread(src)
+        tiny = 1e-7
+        gain = torch.where(spread > tiny, local / torch.clamp(spread, min=tiny),
+                           torch.zeros_like(spread))
+        self.surface = (so, local, gain)
+
+    def _spread(self, src: torch.Tensor) -> torch.Tensor:
+        """``Σ_k h_k * src_k`` for coarse sources ``src`` (B, K, C, hc, wc), unit kernels."""
+        K = src.shape[1]
+        kh = self.kernels.shape[-1]
+        acc = None
+        spec = None
+        for k in range(K):
+            sp = Spectrum(src[:, k], kh // 2, kh // 2, "reflect")
+            term = sp.spectrum * sp.kernel_spectrum(self.kernels[:, k])
+            acc = term if acc is None else acc + term
+            spec = sp
+        assert spec is not None and acc is not None
+        out = torch.fft.irfft2(acc, s=spec.shape)
+        return out[..., spec.rh:spec.rh + spec.H, spec.rw:spec.rw + spec.W]
+
+    def apply_surface(self, x: torch.Tensor, ambient: torch.Tensor) -> torch.Tensor:
+        """The glow with surface weights: ``gain · Σ_k h_k * (S_o M(W_k x)) − L S_d`` (B, C, H, W)."""
+        assert self.surface is not None
+        so, local, gain = self.surface
+        K = self.weights.shape[1]
+        src = torch.stack([so[:, k] * _block_mean(self.weights[:, k:k + 1] * x, self.scale)
+                           for k in range(K)], dim=1)
+        coarse = gain * self._spread(src) - ambient * local
+        return _upsample(coarse, self.shape, self.scale)
 
     def apply(self, x: torch.Tensor) -> torch.Tensor:
         """x: (B, C, H, W) -> glow (B, C, H, W)."""
@@ -309,8 +395,9 @@ def _glow_limit(value: Any, images: torch.Tensor) -> torch.Tensor | None:
 def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any = 0.875,
            ambient: Any = 0.8, beta_backscatter: Any = None, illumination: Any = 1.0,
            thickness: Any = None, lens: bool = False, glare: Any = 0.0,
-           glow_limit: Any = 1.4, layers: int = 8, camera: Any = None,
-           glow_scale: int | str = "auto", pixel_angle: float | None = None) -> torch.Tensor:
+           glow_limit: Any = math.inf, layers: int = 8, camera: Any = None,
+           glow_scale: int | str = "auto", pixel_angle: float | None = None,
+           albedo: Any = 1.0) -> torch.Tensor:
     r"""A participating medium with depth on a batch of clear images (SPEC §5), in torch.
 
     The model, layers, coarse glow grid and borders of :func:`veil.simulate.medium`, with
@@ -437,8 +524,17 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
         nodes = _layer_nodes(ell.detach(), sky, layers)
         node_t = torch.as_tensor(nodes, dtype=images.dtype, device=images.device)   # (B, K)
         T_nodes = node_t[:, :, None] * bt[:, None, :]                                # (B, K, C)
-        glow = _LayeredGlow(ell, T_nodes, node_t, qt, pa, scale, (H, W), gl)
-        out = out + glow.apply(ill4 * images - amb)
+        if camera is not None:
+            from .._depth import check_camera
+
+            fx, fy, cx, cy = check_camera(camera)
+            geometry = ((fx, fy), (cx, cy))
+        else:
+            geometry = ((1.0 / pa, 1.0 / pa), ((W - 1) / 2.0, (H - 1) / 2.0))
+        alb = param(albedo, "albedo", images, low=0.0, high=1.0, low_open=True)
+        glow = _LayeredGlow(ell, T_nodes, node_t, qt, pa, scale, (H, W), gl,
+                            surface=(*geometry, alb))
+        out = out + glow.apply_surface(ill4 * images, amb)
     return out.clamp_min(0.0)
 
 
@@ -525,6 +621,7 @@ def from_media(media: Any, like: torch.Tensor | None = None) -> dict[str, Any]:
     else:
         out["beta"] = stack("beta")
         out["beta_backscatter"] = stack("beta_b")
+        out["albedo"] = stack("albedo")
     return out
 
 
