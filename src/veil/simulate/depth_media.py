@@ -53,29 +53,33 @@ def medium(
 
     Per colour channel c, with ℓ the distance along the ray (metres), the direct optical
     thickness ``T_c = β_c ℓ``, ``t_c = exp(−T_c)``, the backscatter transmission
-    ``t^B_c = exp(−β^B_c ℓ)``, the scattered fraction ``S_c = scattered_fraction(T_c, q)``
-    (capped: ``min(S, glow_limit · t_c)``, see :class:`veil.media.Medium`) and glow kernel
-    ``h_{T_c, q}`` of :mod:`veil.apsf`, illumination ``ι_c`` and ambient ``L_c``:
+    ``t^B_c = exp(−β^B_c ℓ)``, the glow kernel ``h_{T_c, q}`` of :mod:`veil.apsf` (unit
+    energy), illumination ``ι_c``, ambient ``L_c`` (the horizon radiance) and the *surface
+    weights* ``S^o_c, S^d_c`` of each pixel's surface (below):
 
     .. math::
 
-        I_c = ι_c t_c f_c + L_c (1 − t^B_c) + \sum_y S_c(y)\, h_{T_c(y)}(x − y)\,
-              (ι_c f_c(y) − L_c)
+        I_c(x) = ι_c t_c f_c + L_c (1 − t^B_c)
+                 + S^d_c(x) \left[ \frac{\sum_y h_{T_c(y)}(x − y)\, S^o_c(y)\, ι_c f_c(y)}
+                 {\sum_y h_{T_c(y)}(x − y)\, S^d_c(y)} − L_c \right]
 
     - ``ι_c t_c f_c`` — the direct signal: fine detail attenuated by ``exp(−β ℓ)``, the
       scene lit through the medium (``ι``, relative to clear air: 1 in every preset, so
-      depth 0 returns the input; the physical loss, 0.5–0.8 for haze / fog, SPEC §5, is a
-      parameter);
-    - ``L_c (1 − t^B_c)`` — the veiling light (airlight; Akkaynak & Treibitz's backscatter
-      term under water);
-    - the last term is the multiple-scattered light, a wide low-frequency glow of weight
-      ``S`` (``apsf.energy_weights``). It is the glow of the object's *contrast* with the
-      ambient: linearizing about a uniform environment of radiance ``L`` — in which the
-      image is ``L`` everywhere — the scattered object light ``S · ι f * h`` replaces the
-      share ``S · L`` of the veil that forward scattering would have drawn from that
-      direction. So a scene of radiance ``L`` stays ``L``, the veil in front of a large
-      dark surface stays below ``L (1 − t)`` (both observed in physically based renders,
-      SPEC §5), and the object light is ``(t + S)/t`` = 1.2–2.4× its direct transmission.
+      depth 0 returns the input; the physical loss, 0.7–0.85 for haze / fog in the Mitsuba
+      references, is a parameter);
+    - ``L_c (1 − t^B_c)`` — Koschmieder's veiling light (airlight; Akkaynak & Treibitz's
+      backscatter term under water);
+    - the bracket — the multiple-scattered light. A surface sends its light through the
+      medium as a wide glow of weight ``S^o``, and it *shadows* the medium in front of it:
+      the veil before it is only ``L (1 − t − S^d)``, not Koschmieder's ``L (1 − t)``
+      (the black-ground path radiance of the Mitsuba references is 5–30 % of it). The
+      weights come from :mod:`veil._surface`: δ-Eddington similarity (Joseph, Wiscombe &
+      Weinman 1976) and single scattering of the surface's deficit over the hemisphere it
+      fills, for the surface's incidence cosine ``|n · v|`` taken from the depth map (the
+      camera's intrinsics, or a pinhole of focal ``1 / pixel_angle`` at the image centre)
+      and the medium's single-scattering ``albedo`` (``S^o = S^d`` for albedo 1). The glow
+      reaching a pixel is normalized to its own surface's weight (the weights already hold
+      the spread over the surface around it), so a scene of radiance ``L`` stays ``L``.
 
     The lens (``medium.kind == "lens"``) conserves energy instead:
     ``I = (1 − g) · (w f + (1 − w) h * f) + g L`` with ``w = t / (t + S)`` and glare ``g``.
@@ -133,15 +137,20 @@ def medium(
     to it — as scattered light in the medium in front of it does — and a distant one spreads
     its wider glow over the near object. The masks are not renormalized (no dark or bright
     seams from normalization); the occlusion of scattered background light by a near object
-    is not modelled. Weak points: a single scattering albedo of 1 for the kernel; ι and L
-    are constant over the image; the flat-port magnification zooms about the principal point
-    without modelling refraction's distortion.
+    is not modelled. Weak points: the kernel's *shape* ignores the albedo (only its weight
+    follows it); the surfaces are taken as planes (finite objects, whose medium is lit
+    round their edges, get too dark a veil: the far wall of the Mitsuba "objects" scene);
+    the sky shows ``L`` exactly (a sky seen through fog over a dark ground is darker than
+    the medium alone: 0.56 of it in that scene); ι and L are constant over the image; the
+    flat-port magnification zooms about the principal point without modelling refraction's
+    distortion. Measured against Mitsuba 3 in ``docs/fidelity.md``.
 
     References
     ----------
     The thesis, chapter 3; S. G. Narasimhan and S. K. Nayar, "Vision and the atmosphere",
     IJCV 48(3), 2002; D. Akkaynak and T. Treibitz, "A revised underwater image formation
-    model", CVPR 2018.
+    model", CVPR 2018; J. H. Joseph, W. J. Wiscombe and J. A. Weinman, "The delta-Eddington
+    approximation for radiative flux transfer", J. Atmos. Sci. 33, 1976.
 
     Examples
     --------

@@ -279,7 +279,7 @@ class _LayeredGlow:
         """
         from .. import _surface
 
-        B, K, C = T_nodes.shape
+        B, _, C = T_nodes.shape
         wbar = _block_mean(self.weights, self.scale)                     # (B, K, hc, wc)
         wb = wbar.detach().double().cpu().numpy()
         nd = nodes.detach().double().cpu().numpy()
@@ -343,7 +343,7 @@ class _LayeredGlow:
         return out[..., spec.rh:spec.rh + spec.H, spec.rw:spec.rw + spec.W]
 
     def apply_surface(self, x: torch.Tensor, ambient: torch.Tensor) -> torch.Tensor:
-        """The glow with surface weights: ``gain · Σ_k h_k * (S_o M(W_k x)) − L S_d`` (B, C, H, W)."""
+        """The glow with surface weights, ``gain · Σ_k h_k * (S_o M(W_k x)) − L S_d``."""
         assert self.surface is not None
         so, local, gain = self.surface
         K = self.weights.shape[1]
