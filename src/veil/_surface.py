@@ -192,13 +192,17 @@ class CoarseWeights:
         return np.stack([self.weights(c, 0).mean(axis=(1, 2)) for c in range(C)], axis=1)
 
     def gain(self, eig: Any) -> tuple[np.ndarray, np.ndarray]:
-        """``(S_d(x), S_d(x) / Σ_y h_y S_d(y))``, (H, W, C) float32 each.
+        """``(B, A)``, (H, W, C) float32 each: the coarse glow is ``A · N − L · B``.
 
-        ``eig(c)`` gives the kernels' unit DCT eigenvalues (K, H, W) of channel c. The
-        scattered light reaching a pixel is normalized to the weight of its *own* surface
-        (gather): the weights already integrate over the surface around it, so spreading
-        them again from every source would count the spread twice; a scene as bright as the
-        horizon then stays the horizon exactly.
+        ``N = Σ_y h_y S_o(y) ι f(y)`` (``eig(c)`` gives the kernels' unit DCT eigenvalues
+        (K, H, W) of channel c). Where the grid pixel shows a surface (coverage ``w``), the
+        glow reaching it is normalized to the weight of its *own* surface (gather):
+        ``A = S_d(x) / D(x)``, ``D = Σ_y h_y S_d(y)``, and ``B = S_d(x)`` — the weights
+        already integrate over the surface around it, so spreading them again from every
+        source would count the spread twice. Where it shows sky (``1 − w``), the medium
+        along the ray gets the scattered contrast of its neighbours as it is (``A = 1``,
+        ``B = D``): a lamp glows over the sky, a dark ground darkens the sky above it. A
+        scene as bright as the horizon stays the horizon in both.
         """
         from scipy import fft as sfft
 
@@ -212,9 +216,11 @@ class CoarseWeights:
             spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)
             spread[..., c] = np.einsum("kij,kij->ij", spec, eig(c))
         spread = sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
+        open_ = np.clip(1.0 - self.wbar.sum(0), 0.0, 1.0)[..., None].astype(np.float32)
         tiny = np.float32(1e-7)
-        g = np.where(spread > tiny, local / np.maximum(spread, tiny), 0.0)
-        return local, g.astype(np.float32)
+        a = np.where(spread > tiny, local / np.maximum(spread, tiny), 0.0) + open_
+        b = local + open_ * spread
+        return b.astype(np.float32), a.astype(np.float32)
 
 
 def incidence_cosine(ell: np.ndarray, focal: tuple[float, float],

@@ -191,8 +191,11 @@ def test_fog_sky_rows_take_the_ambient_colour_and_depth_is_used():
     t = va.Fog(p=1.0, seed=0, ambient=0.8, illumination=0.7)
     out = t(image=IMG)["image"].astype(float) / 255
     sky = np.isinf(va.synthetic_depth(IMG.shape))[:, 0]
-    # the sky is L plus the glow that spreads onto it from the scene below
-    assert np.abs(out[sky] - 0.8).max() < 0.05 and np.abs(out[sky].mean() - 0.8) < 0.02
+    # the sky is L plus the scattered contrast of the scene below: this scene is darker
+    # than the horizon (ι f ≈ 0.35 < L), so it shadows the sky nearest to it
+    rows = out[sky].mean(axis=(1, 2))
+    assert np.abs(out[sky] - 0.8).max() < 0.05 and np.abs(rows.mean() - 0.8) < 0.04
+    assert rows.max() <= 0.8 + 1 / 255 and abs(rows[0] - 0.8) < abs(rows[-1] - 0.8)
     near = t(image=IMG, depth=np.full(IMG.shape[:2], 1.0))["image"]
     far = t(image=IMG, depth=np.full(IMG.shape[:2], 400.0))["image"]
     # the far scene loses its contrast to the veil, the near one keeps it

@@ -323,9 +323,12 @@ class _LayeredGlow:
         local = src.sum(1)                                               # (B, C, hc, wc)
         spread = self._spread(src)
         tiny = 1e-7
+        # surfaces: normalized to their own weight; sky: the scattered contrast as it is
+        # (veil._surface.CoarseWeights.gain)
+        open_ = torch.clamp(1.0 - wbar.sum(1, keepdim=True), 0.0, 1.0)    # (B, 1, hc, wc)
         gain = torch.where(spread > tiny, local / torch.clamp(spread, min=tiny),
-                           torch.zeros_like(spread))
-        self.surface = (so, local, gain)
+                           torch.zeros_like(spread)) + open_
+        self.surface = (so, local + open_ * spread, gain)
 
     def _spread(self, src: torch.Tensor) -> torch.Tensor:
         """``Σ_k h_k * src_k`` for coarse sources ``src`` (B, K, C, hc, wc), unit kernels."""
