@@ -199,8 +199,21 @@ def physics(ref: dict[str, Any]) -> dict[str, float]:
     rest = (ref["hazy"] - path)[m].ravel()
     o = obj[m].ravel()
     ill = float(np.sum(o * rest) / max(np.sum(o * o), 1e-30))
+    # veil's veil in front of the same black scene with L = L∞ (the model's shadowing of the
+    # medium by the scene), against the render's path radiance
+    med = media.Medium(ambient=tuple(L_inf), **_medium_kwargs(desc))
+    veil_path = np.asarray(simulate.medium(np.zeros_like(ref["clear"]), med, ell), np.float64)
+    veil_airlight = float(veil_path[m].mean() / max((L_inf * (1 - t))[m].mean(), 1e-12))
+    err = np.maximum(ref["path_stderr"], STDERR_FLOOR)
+    path_rho = float(np.sqrt(np.mean((veil_path - path)[m] ** 2) / np.mean(err[m] ** 2)))
+    # and its object light (sky off: ambient 0) against the object render
+    dark = media.Medium(ambient=(0.0,) * len(L_inf), **_medium_kwargs(desc))
+    veil_obj = np.asarray(simulate.medium(obj_clear, dark, ell), np.float64)
+    veil_gain = float(veil_obj[m].mean() / max((obj_clear * t)[m].mean(), 1e-12))
     return {"L_inf": float(L_inf.mean()), "airlight_ratio": airlight, "glow_gain": glow_gain,
-            "illumination": ill, "t_mean": float(t[m].mean())}
+            "illumination": ill, "t_mean": float(t[m].mean()),
+            "veil_airlight_ratio": veil_airlight, "path_rho": path_rho,
+            "veil_glow_gain": veil_gain}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -412,19 +425,36 @@ def write(rows: list[dict[str, Any]]) -> str:
         "- *airlight ratio* = mean(path) / mean(L∞ (1 − t)): the medium's own light in front of",
         "  the (black) objects against the classical airlight with the horizon radiance; below 1",
         "  where the scene shadows the medium;",
+        "- *veil's ratio* = the same for veil's model (`simulate.medium` of a black scene with",
+        "  L = L∞, the physics given: its shadowing of the medium by the scene, nothing fitted),",
+        "  and *path ρ* its RMS error over the path render's noise;",
         "- *glow gain* = mean(object) / mean(t · object_clear): the objects' light that reaches",
-        "  the camera, direct and scattered, against its direct transmission;",
+        "  the camera, direct and scattered, against its direct transmission, and *veil's gain*",
+        "  the same for `simulate.medium` of `object_clear` with ambient 0 (the physics given);",
         "- *illumination* = the least-squares ι in hazy ≈ path + ι · object: the scene lit",
         "  through the medium (and the light it exchanges with the medium) against clear air.",
         "",
-        "| scene | mean t | L∞ (mean) | airlight ratio | glow gain | illumination |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "The `object` parts before 2026-12-18 were **biased low**: the emitting ground was one",
+        "textured area emitter over many texture tiles, and Mitsuba 3 samples a textured",
+        "emitter only at uv in [0, 1]², so next-event estimation missed most of the ground",
+        "while MIS still down-weighted the paths that hit it (a uniform emitter of radiance 1",
+        "under dense fog gave 0.20–0.92 where a constant one gives 1 − path, 0.72–0.98). The",
+        "emitting ground is now a baked square with uv in [0, 1]² over the visible area above",
+        "a disc of the texture's mean radiance (`render_references.py`, `EMIT_VERSION = 2`;",
+        "with a uniform texture and the sky on, `object + path` is 1.00 ± 0.01 everywhere, as",
+        "it must be in a conservative medium). The glow gains of the old renders (1.04–1.49),",
+        "which had set veil's former cap `glow_limit = 1.4`, were too low.",
+        "",
+        "| scene | mean t | L∞ (mean) | airlight ratio | veil's ratio | path ρ | glow gain "
+        "| veil's gain | illumination |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
         p = r["physics"]
         lines.append(f"| {r['name']} | {p['t_mean']:.2f} | {p['L_inf']:.3f} | "
-                     f"{p['airlight_ratio']:.2f} | {p['glow_gain']:.2f} | "
-                     f"{p['illumination']:.2f} |")
+                     f"{p['airlight_ratio']:.2f} | {p['veil_airlight_ratio']:.2f} | "
+                     f"{p['path_rho']:.1f} | {p['glow_gain']:.2f} | "
+                     f"{p['veil_glow_gain']:.2f} | {p['illumination']:.2f} |")
     lines += ["", "## Residual maps", "",
               "(model − render) / σ, the channel mean scaled to unit variance for pure noise",
               "(colour range ±10): clear render, hazy render, veil (a), veil (b), Koschmieder",

@@ -101,6 +101,8 @@ PART_SPP = {"clear": 4.0, "hazy": 1.0, "path": 1.0, "object": 0.5, "object_clear
 LAMPS = [(-3.0, 2.4, 10.0), (3.5, 2.8, 17.0), (-4.0, 3.0, 25.0), (4.0, 3.2, 33.0),
          (-1.0, 3.5, 42.0)]  # night: (x, y, z) of lamp centres, metres
 LAMP_RADIUS = 0.2
+# 2: the emitting ground is a baked square with uv in [0, 1]² (see Builder._objects)
+EMIT_VERSION = 2
 LAMP_RADIANCE = (40.0, 30.0, 18.0)
 
 
@@ -233,11 +235,28 @@ class Builder:
         if s["layout"] == "night":
             g_alb, g_emit = self._bitmap(self.night_albedo, "clamp"), self._bitmap(
                 self.night_emit, "clamp")
+        elif mode == "emit":
+            # Mitsuba's textured area emitter samples its radiance only at uv in [0, 1]²
+            # (next-event estimation misses the rest; the result is biased low): the emitting
+            # ground is a baked square with uv in [0, 1]² over the visible area, above a
+            # disc of the texture's mean radiance for the scattered light from farther away.
+            self._bake_emit_square()
+            shapes["ground"] = self._surface(
+                {"type": "obj", "filename": str(self.square_obj), "face_normals": True},
+                self._bitmap(self.square_emit, "clamp"), self._bitmap(self.square_emit, "clamp"),
+                mode, fog)
+            mean = [float(v) for v in self.tex["ground"].reshape(-1, 3).mean(0) * self.sky]
+            disc = {"type": "obj", "filename": str(self.ground_obj), "face_normals": True,
+                    "to_world": T().translate([0.0, -1e-3, 0.0])}
+            shapes["ground_far"] = self._surface(disc, {"type": "rgb", "value": [0, 0, 0]},
+                                                 {"type": "rgb", "value": mean}, mode, fog)
+            g_alb = g_emit = None
         else:
             g_alb = self._bitmap(self.tex["ground"])
             g_emit = self._bitmap(self.tex["ground"] * self.sky)
-        shapes["ground"] = self._surface({"type": "obj", "filename": str(self.ground_obj),
-                                          "face_normals": True}, g_alb, g_emit, mode, fog)
+        if g_alb is not None and g_emit is not None:
+            shapes["ground"] = self._surface({"type": "obj", "filename": str(self.ground_obj),
+                                              "face_normals": True}, g_alb, g_emit, mode, fog)
         if s["layout"] == "objects":
             far = s["far"]
             wall = {"type": "rectangle",
@@ -271,6 +290,46 @@ class Builder:
                     lamp["exterior"] = {"type": "ref", "id": "fog"}
                 shapes[f"lamp{k}"] = lamp
         return shapes
+
+    def _bake_emit_square(self) -> None:
+        """The ground's clear radiance baked over a square with uv in [0, 1]² (emit mode)."""
+        if getattr(self, "square_emit", None) is not None:
+            return
+        spec, tile = self.spec, self.tile
+        half = 0.55 * spec["far"] + 2.0
+        cx, cz = self.centre
+        n = int(min(2048, round(2 * half / tile * 128)))
+        u = (np.arange(n) + 0.5) / n
+        X, Z = np.meshgrid(cx - half + 2 * half * u, cz + half - 2 * half * u)  # row 0: v = 1
+        self.square_emit = (self._sample_ground(X, Z) * self.sky).astype(np.float32)
+        self.square_obj = self.tmp / f"{self.name}_square.obj"
+        corners = [(cx - half, cz - half), (cx + half, cz - half), (cx + half, cz + half),
+                   (cx - half, cz + half)]
+        lines = []
+        for x, z in corners:
+            lines += [f"v {x:.6f} 0 {z:.6f}",
+                      f"vt {(x - cx + half) / (2 * half):.6f} {(z - cz + half) / (2 * half):.6f}"]
+        lines += ["f 1/1 3/3 2/2", "f 1/1 4/4 3/3"]  # counter-clockwise seen from +y
+        self.square_obj.write_text("\n".join(lines) + "\n")
+
+    def _sample_ground(self, X: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """The mirror-tiled ground albedo at ground points (X, Z), bilinear (Mitsuba's rule)."""
+        tile = self.tile
+        ground = self.tex["ground"]
+        th, tw = ground.shape[:2]
+
+        def mirror(c: np.ndarray, size: int) -> np.ndarray:
+            period = np.mod(c, 2.0)
+            return np.where(period < 1.0, period, 2.0 - period) * size - 0.5
+
+        # row 0 of a bitmap is at v = 1: the texel row follows 1 − v (checked against `clear`)
+        fu = np.clip(mirror(X / tile, tw), 0, tw - 1)
+        fv = np.clip(mirror(1.0 - Z / tile, th), 0, th - 1)
+        i0, j0 = np.floor(fv).astype(int), np.floor(fu).astype(int)
+        i1, j1 = np.minimum(i0 + 1, th - 1), np.minimum(j0 + 1, tw - 1)
+        a, b = (fv - i0)[..., None], (fu - j0)[..., None]
+        return ((1 - a) * (1 - b) * ground[i0, j0] + (1 - a) * b * ground[i0, j1]
+                + a * (1 - b) * ground[i1, j0] + a * b * ground[i1, j1]).astype(np.float32)
 
     def _bake_night(self) -> None:
         """Ground texture over the night scene's visible area: albedo and its clear radiance.
@@ -379,8 +438,9 @@ def render_part(builder: Builder, part: str, spp_total: int, passes: int,
     mi = builder.mi
     spp = max(1, round(spp_total / passes))
     # The cache key holds the scene's settings, so a changed scene never reuses old passes.
-    key = hashlib.sha1(json.dumps([builder.spec, SHAPE, FOV_X, builder.integrator, MAX_DEPTH],
-                                  sort_keys=True).encode()).hexdigest()[:10]
+    extra = [EMIT_VERSION] if part == "object" else []
+    key = hashlib.sha1(json.dumps([builder.spec, SHAPE, FOV_X, builder.integrator, MAX_DEPTH,
+                                   *extra], sort_keys=True).encode()).hexdigest()[:10]
     scene = None
     frames = []
     seconds = 0.0

@@ -102,10 +102,12 @@ def mitsuba_cases():
         horizon = tuple(float(v) for v in
                         np.clip(np.asarray(d["horizon"], float).reshape(-1, 3).mean(0) / peak,
                                 1e-3, None))
+        # the medium as its physics says: σ_t, g, the albedo, the horizon radiance
         informed = media.atmosphere(
             "fog", visibility=3.912 / float(sig.mean()), ambient=horizon,
-            pixel_angle=scene["pixel_angle"]).replace(beta=tuple(sig),
-                                                      beta_backscatter=tuple(sig))
+            pixel_angle=scene["pixel_angle"]).replace(
+                beta=tuple(sig), beta_backscatter=tuple(sig), q=float(scene["g"]),
+                albedo=tuple(float(a) for a in scene["albedo"]))
         t_true = np.exp(-np.where(np.isfinite(dist), dist, np.inf)[..., None] * sig).mean(-1)
         label = "/".join(f"{v:g}" for v in sig) if np.ptp(sig) > 0 else f"{sig[0]:g}"
         yield (f"Mitsuba {scene['name']} (σ_t = {label} m⁻¹)", clear, hazy, dist, t_true,

@@ -112,6 +112,45 @@ def upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
     return out
 
 
+def upsample_rows(x: np.ndarray, shape: tuple[int, int], s: int, r0: int, r1: int
+                  ) -> np.ndarray:
+    """Rows ``r0:r1`` of :func:`upsample` (float32), without the other rows.
+
+    With OpenCV, where the grid divides the image and the band starts on a coarse row,
+    ``cv2.resize`` (INTER_LINEAR: the same half-pixel alignment and edge clamping) of the
+    coarse rows around the band, an order of magnitude faster.
+    """
+    x = x.astype(np.float32, copy=False)
+    if s == 1:
+        return x[r0:r1]
+    h, w = shape
+    if (x.shape[0] * s == h and x.shape[1] * s == w and r0 % s == 0 and r1 % s == 0
+            and 0 < x.shape[-1] <= 4):
+        from ._opencv import opencv
+
+        cv2 = opencv()
+        if cv2 is not None:
+            c0, c1 = r0 // s, r1 // s
+            lo, hi = max(c0 - 1, 0), min(c1 + 1, x.shape[0])
+            slab = np.ascontiguousarray(x[lo:hi])
+            up = cv2.resize(slab, (w, (hi - lo) * s), interpolation=cv2.INTER_LINEAR)
+            up = up.reshape((hi - lo) * s, w, -1)
+            return up[(c0 - lo) * s:(c1 - lo) * s]
+    lo_r, hi_r, fr_r = interp_taps(h, x.shape[0], s)
+    lo_c, hi_c, fr_c = interp_taps(w, x.shape[1], s)
+    band = np.take(x, lo_r[r0:r1], axis=0)
+    d = np.take(x, hi_r[r0:r1], axis=0)
+    d -= band
+    d *= fr_r[r0:r1, None, None]
+    band += d
+    b = np.take(band, lo_c, axis=1)
+    e = np.take(band, hi_c, axis=1)
+    e -= b
+    e *= fr_c[None, :, None]
+    b += e
+    return b
+
+
 def upsample_add(x: np.ndarray, out: np.ndarray, s: int, rows: int = 128) -> None:
     """``out += upsample(x, out.shape[:2], s)`` in blocks of ``rows`` rows.
 
@@ -121,19 +160,6 @@ def upsample_add(x: np.ndarray, out: np.ndarray, s: int, rows: int = 128) -> Non
         out += x
         return
     h, w = out.shape[:2]
-    x = x.astype(np.float32, copy=False)
-    lo_r, hi_r, fr_r = interp_taps(h, x.shape[0], s)
-    lo_c, hi_c, fr_c = interp_taps(w, x.shape[1], s)
     for r0 in range(0, h, rows):
         r1 = min(h, r0 + rows)
-        band = np.take(x, lo_r[r0:r1], axis=0)
-        d = np.take(x, hi_r[r0:r1], axis=0)
-        d -= band
-        d *= fr_r[r0:r1, None, None]
-        band += d
-        b = np.take(band, lo_c, axis=1)
-        e = np.take(band, hi_c, axis=1)
-        e -= b
-        e *= fr_c[None, :, None]
-        b += e
-        out[r0:r1] += b
+        out[r0:r1] += upsample_rows(x, (h, w), s, r0, r1)

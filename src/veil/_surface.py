@@ -191,6 +191,22 @@ class CoarseWeights:
         C = self._tabs[0].shape[2]
         return np.stack([self.weights(c, 0).mean(axis=(1, 2)) for c in range(C)], axis=1)
 
+    def spread(self, eig: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(S_d W̄, D)``, (H, W, C) float32: the block's own veil weight and its spread
+        ``D = Σ_y h_y S_d(y)`` (``eig(c)`` the kernels' unit DCT eigenvalues (K, H, W))."""
+        from scipy import fft as sfft
+
+        C = self._tabs[0].shape[2]
+        local = np.empty((*self.wbar.shape[1:], C), np.float32)
+        spread = np.empty_like(local)
+        for c in range(C):
+            sd = self.weights(c, 1)
+            sd *= self.wbar
+            local[..., c] = sd.sum(0)
+            spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)
+            spread[..., c] = np.einsum("kij,kij->ij", spec, eig(c))
+        return local, sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
+
     def gain(self, eig: Any) -> tuple[np.ndarray, np.ndarray]:
         """``(B, A)``, (H, W, C) float32 each: the coarse glow is ``A · N − L · B``.
 

@@ -418,7 +418,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
                                          albedo, limit, (1.0 / pa, 1.0 / pa),
                                          ((W - 1) / 2.0, (H - 1) / 2.0), scale,
                                          flat=z.ndim == 0)
-        local, norm = weights.gain(unit_eig)
+        _, D = weights.spread(unit_eig)
         acc = np.zeros((hc, wc, C), np.float32)
         for c in range(C):
             src = weights.weights(c, 0)
@@ -427,10 +427,25 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
             spec = sfft.dctn(src, type=2, axes=(1, 2), norm="ortho", workers=-1,
                              overwrite_x=True)
             acc[..., c] = np.einsum("kij,kij->ij", spec, unit_eig(c))
-        glow = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1, overwrite_x=True)
-        glow *= norm
-        glow -= local * amb
-        out += _upsample(glow.astype(np.float32, copy=False), (H, W), scale)
+        N = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1, overwrite_x=True)
+        # a surface pixel gets S_d(x) (N / D − L) with its own S_d, a sky pixel N − L D (the
+        # rule of simulate.medium, veil.simulate.layers.LayeredGlow._assemble)
+        R = np.zeros_like(N)
+        np.divide(N, D, out=R, where=D > np.float32(1e-7))
+        R -= amb
+        up = _upsample(R.astype(np.float32, copy=False), (H, W), scale)
+        rows = np.arange(H) // scale
+        cols = np.arange(W) // scale
+        for c in range(C):
+            sd_k = weights.weights(c, 1)                    # (K, hc, wc)
+            sd = np.zeros((H, W), np.float32)
+            for k in range(K):
+                sd += wts[k] * sd_k[k][rows][:, cols]       # hat weight × its block's S_d
+            out[..., c] += up[..., c] * sd
+        if sky.any():
+            up_sky = _upsample((N - amb * D).astype(np.float32), (H, W), scale)
+            skyf = np.broadcast_to(sky, (H, W))
+            out[skyf] += up_sky[skyf]
     if not trusted:   # transforms clip when they convert back
         np.maximum(out, 0.0, out=out)
     return out[..., 0] if gray else out

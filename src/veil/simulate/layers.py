@@ -156,10 +156,72 @@ class LayeredGlow:
         return self._wbar
 
     def _surface_gain(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(S_d(x), S_d(x) / Σ_y h_y S_d(y))`` on the coarse grid (CoarseWeights.gain)."""
+        """``(S_d W̄, D = Σ_y h_y S_d(y))`` on the coarse grid (CoarseWeights.spread)."""
         if self._gain is None:
-            self._gain = self._cw.gain(lambda c: self.channel_eig(c, True))
+            self._gain = self._cw.spread(lambda c: self.channel_eig(c, True))
         return self._gain
+
+    def _assemble(self, out: np.ndarray, N: np.ndarray | None,
+                  ambient: np.ndarray | None) -> None:
+        """``out +=`` the surface-weighted glow, at full resolution (in place).
+
+        ``N`` (Hc, Wc, C) the coarse glow ``Σ_y h_y S_o(y) x(y)`` of the sources (None: 0),
+        ``ambient`` (C,) the L whose withheld veil is subtracted (None: 0). A pixel with a
+        surface gets ``S_d(x) · (N / D − L)`` with its own ``S_d(x)`` (the layers' weights at
+        its distance, the incidence of its block), a sky pixel ``N − L D``
+        (CoarseWeights.spread); the coarse maps are interpolated bilinearly, band by band.
+        """
+        from .. import _grid
+
+        h, w = self.shape
+        C = out.shape[-1]
+        _, D = self._surface_gain()
+        tiny = np.float32(1e-7)
+        K = self.T.shape[0]
+        nb = self.coarse[0] * self.coarse[1]
+        R = np.zeros((*self.coarse, C), np.float32)
+        Sk = np.zeros_like(R)
+        if N is not None:
+            np.divide(N, D, out=R, where=D > tiny)
+            Sk += N
+        if ambient is not None:
+            amb = np.asarray(ambient, np.float32)
+            R -= amb
+            Sk -= amb * D
+        any_sky = not bool(self.finite.all())
+        tabs: list[np.ndarray] = []
+        same: list[int] = []  # channels with the same veil weights share them (grey media)
+        for c in range(C):
+            tab = np.zeros((nb, K + 1), np.float32)
+            tab[:, :K] = self.weights(c, 1).reshape(K, nb).T
+            flat = np.append(tab.reshape(-1), np.float32(0.0))
+            j = next((j for j, t in enumerate(tabs) if np.array_equal(t, flat)), len(tabs))
+            if j == len(tabs):
+                tabs.append(flat)
+            same.append(j)
+        rows = max(1, 2 ** 16 // max(w, 1))
+        rows = max(self.scale, rows // self.scale * self.scale)  # bands on coarse rows
+        for r0 in range(0, h, rows):
+            r1 = min(h, r0 + rows)
+            part = slice(r0 * w, r1 * w)
+            idx = self._index[part]
+            a = self._a[part]
+            up = _grid.upsample_rows(R, self.shape, self.scale, r0, r1)
+            sky = ~self.finite[r0:r1]
+            up_sky = _grid.upsample_rows(Sk, self.shape, self.scale, r0, r1) if (
+                any_sky and sky.any()) else None
+            b = 1.0 - a
+            sds = []
+            for tab in tabs:
+                sd = np.take(tab, idx)
+                sd *= b
+                sd += np.take(tab, idx + 1) * a
+                sds.append(sd.reshape(r1 - r0, w))
+            for c in range(C):
+                g = up[..., c] * sds[same[c]]
+                if up_sky is not None:
+                    g = np.where(sky, up_sky[..., c], g)
+                out[r0:r1, :, c] += g
 
     def source(self, stack: np.ndarray, c: int, gain: float = 1.0, offset: float = 0.0
                ) -> np.ndarray:
@@ -186,8 +248,7 @@ class LayeredGlow:
         """``out += G_d L``: the glow of the constant ``ambient`` (C,) (what it withholds)."""
         amb = np.asarray(ambient, np.float32)
         if self.surface:
-            local, _ = self._surface_gain()
-            _grid.upsample_add(local * amb, out, self.scale)
+            self._assemble(out, None, -amb)
             return
         self.add_stacks(out, [a * self.wbar for a in amb])
 
@@ -239,10 +300,17 @@ class LayeredGlow:
 
     def apply_stacks(self, stacks: list[np.ndarray]) -> np.ndarray:
         """The glow from per-channel coarse layer stacks (K, Hc, Wc) (see layer_stack)."""
+        if self.surface:
+            out = np.zeros((*self.shape, len(stacks)), np.float32)
+            self._assemble(out, self._coarse_glow(stacks), None)
+            return out
         return _grid.upsample(self._coarse_glow(stacks), self.shape, self.scale)
 
     def add_stacks(self, out: np.ndarray, stacks: list[np.ndarray]) -> None:
         """``out += apply_stacks(stacks)`` for ``out`` (H, W, C), without a full-size glow."""
+        if self.surface:
+            self._assemble(out, self._coarse_glow(stacks), None)
+            return
         _grid.upsample_add(self._coarse_glow(stacks), out, self.scale)
 
     def channel_spectrum(self, stack: np.ndarray, c: int) -> np.ndarray:
@@ -260,17 +328,15 @@ class LayeredGlow:
                     ambient: np.ndarray | None = None) -> None:
         """``out += upsample(IDCT(spectra))`` for coarse spectra (Hc, Wc, C) (in place).
 
-        With surface weights the glow is normalized per pixel (:meth:`_surface_gain`) and
-        the veil the surfaces withhold, ``ambient · S_d``, is subtracted.
+        With surface weights the glow is normalized to each pixel's own weight and the veil
+        the surfaces withhold, ``ambient · S_d``, is subtracted (:meth:`_assemble`).
         """
         from scipy import fft as sfft
 
         coarse = sfft.idctn(spectra, type=2, axes=(0, 1), norm="ortho", workers=-1)
         if self.surface:
-            local, gain = self._surface_gain()
-            coarse *= gain
-            if ambient is not None:
-                coarse -= local * np.asarray(ambient, np.float32)
+            self._assemble(out, coarse, ambient)
+            return
         _grid.upsample_add(coarse, out, self.scale)
 
     def _coarse_glow(self, stacks: list[np.ndarray]) -> np.ndarray:
@@ -279,7 +345,4 @@ class LayeredGlow:
         acc = np.empty((*self.coarse, len(stacks)), np.float32)
         for c, stack in enumerate(stacks):
             acc[..., c] = self.channel_spectrum(self.source(stack, c), c)
-        coarse = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1)
-        if self.surface:
-            coarse *= self._surface_gain()[1]
-        return coarse
+        return sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1)

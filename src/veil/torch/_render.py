@@ -243,6 +243,7 @@ class _LayeredGlow:
         self.shape, self.scale = shape, scale
         B, K, C = T_nodes.shape
         finite = torch.isfinite(ell)
+        self.finite = finite
         if K == 1:
             w = finite.to(ell.dtype).expand(B, 1, *ell.shape[-2:])
         else:
@@ -319,16 +320,7 @@ class _LayeredGlow:
             So.append(maps[0])
             Sd.append(maps[1])
         so, sd = torch.stack(So), torch.stack(Sd)                        # (B, K, C, hc, wc)
-        src = sd * wbar[:, :, None]
-        local = src.sum(1)                                               # (B, C, hc, wc)
-        spread = self._spread(src)
-        tiny = 1e-7
-        # surfaces: normalized to their own weight; sky: the scattered contrast as it is
-        # (veil._surface.CoarseWeights.gain)
-        open_ = torch.clamp(1.0 - wbar.sum(1, keepdim=True), 0.0, 1.0)    # (B, 1, hc, wc)
-        gain = torch.where(spread > tiny, local / torch.clamp(spread, min=tiny),
-                           torch.zeros_like(spread)) + open_
-        self.surface = (so, local + open_ * spread, gain)
+        self.surface = (so, sd, self._spread(sd * wbar[:, :, None]))   # D: (B, C, hc, wc)
 
     def _spread(self, src: torch.Tensor) -> torch.Tensor:
         """``Σ_k h_k * src_k`` for coarse sources ``src`` (B, K, C, hc, wc), unit kernels."""
@@ -346,14 +338,35 @@ class _LayeredGlow:
         return out[..., spec.rh:spec.rh + spec.H, spec.rw:spec.rw + spec.W]
 
     def apply_surface(self, x: torch.Tensor, ambient: torch.Tensor) -> torch.Tensor:
-        """The glow with surface weights, ``gain · Σ_k h_k * (S_o M(W_k x)) − L S_d``."""
+        """The glow with surface weights (veil.simulate.layers.LayeredGlow._assemble).
+
+        ``N = Σ_k h_k * (S_o M(W_k x))``; a surface pixel gets ``S_d(x) (N / D − L)`` with
+        its own ``S_d(x) = Σ_k W_k(x) S_d,k`` (its block's incidence), a sky pixel
+        ``N − L D``.
+        """
         assert self.surface is not None
-        so, local, gain = self.surface
+        so, sd, D = self.surface
         K = self.weights.shape[1]
-        src = torch.stack([so[:, k] * _block_mean(self.weights[:, k:k + 1] * x, self.scale)
+        H, W = self.shape
+        s = self.scale
+        src = torch.stack([so[:, k] * _block_mean(self.weights[:, k:k + 1] * x, s)
                            for k in range(K)], dim=1)
-        coarse = gain * self._spread(src) - ambient * local
-        return _upsample(coarse, self.shape, self.scale)
+        N = self._spread(src)
+        tiny = 1e-7
+        R = torch.where(D > tiny, N / torch.clamp(D, min=tiny), torch.zeros_like(N)) - ambient
+        sd_px = None
+        for k in range(K):
+            m = sd[:, k]
+            if s > 1:
+                m = m.repeat_interleave(s, dim=-2).repeat_interleave(s, dim=-1)[..., :H, :W]
+            term = self.weights[:, k:k + 1] * m
+            sd_px = term if sd_px is None else sd_px + term
+        assert sd_px is not None
+        out = sd_px * _upsample(R, self.shape, s)
+        if not bool(self.finite.all()):
+            sky = _upsample(N - ambient * D, self.shape, s)
+            out = torch.where(self.finite, out, sky)
+        return out
 
     def apply(self, x: torch.Tensor) -> torch.Tensor:
         """x: (B, C, H, W) -> glow (B, C, H, W)."""
