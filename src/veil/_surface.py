@@ -181,10 +181,22 @@ class CoarseWeights:
         self._tabs = weight_tables(np.asarray(T_nodes, np.float64), float(q),
                                    np.asarray(albedo, np.float64), limit)
         self._pos = mu_position(mu)
+        # channels with the same tables (grey media) share one map, built once
+        C = self._tabs[0].shape[2]
+        self._same = [next(j for j in range(C) if np.array_equal(self._tabs[0][:, :, j],
+                                                                 self._tabs[0][:, :, c])
+                           and np.array_equal(self._tabs[1][:, :, j], self._tabs[1][:, :, c]))
+                      for c in range(C)]
+        self._maps: dict[tuple[int, int], np.ndarray] = {}
 
     def weights(self, c: int, which: int) -> np.ndarray:
-        """Channel ``c``: ``which`` 0 → S_o, 1 → S_d; (K, H, W) float32 (a new array)."""
-        return interpolate(self._tabs[which][:, :, c], *self._pos)
+        """Channel ``c``: ``which`` 0 → S_o, 1 → S_d; (K, H, W) float32, read-only (cached)."""
+        key = (self._same[c], which)
+        if key not in self._maps:
+            m = interpolate(self._tabs[which][:, :, key[0]], *self._pos)
+            m.setflags(write=False)
+            self._maps[key] = m
+        return self._maps[key]
 
     def layer_means(self) -> np.ndarray:
         """Mean S_o per layer and channel: (K, C)."""
@@ -200,8 +212,7 @@ class CoarseWeights:
         local = np.empty((*self.wbar.shape[1:], C), np.float32)
         spread = np.empty_like(local)
         for c in range(C):
-            sd = self.weights(c, 1)
-            sd *= self.wbar
+            sd = self.weights(c, 1) * self.wbar
             local[..., c] = sd.sum(0)
             spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)
             spread[..., c] = np.einsum("kij,kij->ij", spec, eig(c))
@@ -226,8 +237,7 @@ class CoarseWeights:
         local = np.empty((*self.wbar.shape[1:], C), np.float32)
         spread = np.empty_like(local)
         for c in range(C):
-            sd = self.weights(c, 1)
-            sd *= self.wbar
+            sd = self.weights(c, 1) * self.wbar
             local[..., c] = sd.sum(0)
             spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)
             spread[..., c] = np.einsum("kij,kij->ij", spec, eig(c))

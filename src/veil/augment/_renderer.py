@@ -421,8 +421,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
         _, D = weights.spread(unit_eig)
         acc = np.zeros((hc, wc, C), np.float32)
         for c in range(C):
-            src = weights.weights(c, 0)
-            src *= stack[..., c]
+            src = weights.weights(c, 0) * stack[..., c]
             src *= ill[c]
             spec = sfft.dctn(src, type=2, axes=(1, 2), norm="ortho", workers=-1,
                              overwrite_x=True)

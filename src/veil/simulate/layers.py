@@ -80,7 +80,7 @@ class LayeredGlow:
                                                    float(pa * scale), self.coarse)
         self.surface = False
         self._wbar: np.ndarray | None = None
-        self._gain: tuple[np.ndarray, np.ndarray] | None = None
+        self._spread: np.ndarray | None = None
         # Layer index k0 and fraction a of every pixel (ℓ between nodes k0 and k0 + 1);
         # the sky goes to a dummy layer K that is dropped.
         ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), shape)
@@ -130,10 +130,11 @@ class LayeredGlow:
                                           centre, self.scale, flat=flat or np.ndim(ell) == 0)
         self.surface = True
         self.S = self._cw.layer_means().astype(np.float64)
-        self._surface_gain()  # now, while the caller holds little memory
+        self._surface_spread()  # now, while the caller holds little memory
 
     def weights(self, c: int, which: int) -> np.ndarray:
-        """Surface weights of channel ``c``: ``which`` 0 → S_o, 1 → S_d; (K, Hc, Wc) float32."""
+        """Surface weights of channel ``c``: ``which`` 0 → S_o, 1 → S_d; (K, Hc, Wc) float32,
+        read-only."""
         return self._cw.weights(c, which)
 
     def channel_eig(self, c: int, unit: bool = False) -> np.ndarray:
@@ -155,11 +156,11 @@ class LayeredGlow:
             self._wbar = self.layer_stack(None)
         return self._wbar
 
-    def _surface_gain(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(S_d W̄, D = Σ_y h_y S_d(y))`` on the coarse grid (CoarseWeights.spread)."""
-        if self._gain is None:
-            self._gain = self._cw.spread(lambda c: self.channel_eig(c, True))
-        return self._gain
+    def _surface_spread(self) -> np.ndarray:
+        """``D = Σ_y h_y S_d(y)`` on the coarse grid, (Hc, Wc, C) (CoarseWeights.spread)."""
+        if self._spread is None:
+            self._spread = self._cw.spread(lambda c: self.channel_eig(c, True))[1]
+        return self._spread
 
     def _assemble(self, out: np.ndarray, N: np.ndarray | None,
                   ambient: np.ndarray | None) -> None:
@@ -175,7 +176,7 @@ class LayeredGlow:
 
         h, w = self.shape
         C = out.shape[-1]
-        _, D = self._surface_gain()
+        D = self._surface_spread()
         tiny = np.float32(1e-7)
         K = self.T.shape[0]
         nb = self.coarse[0] * self.coarse[1]
@@ -232,8 +233,7 @@ class LayeredGlow:
         surface withholds, ``offset · S_d``, is local: :meth:`add_spectra`).
         """
         if self.surface:
-            out = self.weights(c, 0)
-            out *= stack
+            out = self.weights(c, 0) * stack
             if gain != 1.0:
                 out *= np.float32(gain)
             return out
