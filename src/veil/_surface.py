@@ -203,15 +203,26 @@ class CoarseWeights:
         C = self._tabs[0].shape[2]
         return np.stack([self.weights(c, 0).mean(axis=(1, 2)) for c in range(C)], axis=1)
 
-    def spread(self, eig: Any) -> tuple[np.ndarray, np.ndarray]:
+    def spread(self, eig: Any, keys: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """``(S_d W̄, D)``, (H, W, C) float32: the block's own veil weight and its spread
-        ``D = Σ_y h_y S_d(y)`` (``eig(c)`` the kernels' unit DCT eigenvalues (K, H, W))."""
+        ``D = Σ_y h_y S_d(y)`` (``eig(c)`` the kernels' unit DCT eigenvalues (K, H, W)).
+
+        ``keys[c]``: channels with equal keys have the same kernels (grey media), computed
+        once.
+        """
         from scipy import fft as sfft
 
         C = self._tabs[0].shape[2]
         local = np.empty((*self.wbar.shape[1:], C), np.float32)
         spread = np.empty_like(local)
+        done: dict[Any, int] = {}
         for c in range(C):
+            key = (self._same[c], None if keys is None else keys[c])
+            if keys is not None and key in done:
+                local[..., c] = local[..., done[key]]
+                spread[..., c] = spread[..., done[key]]
+                continue
+            done[key] = c
             sd = self.weights(c, 1) * self.wbar
             local[..., c] = sd.sum(0)
             spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)

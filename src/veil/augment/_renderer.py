@@ -418,7 +418,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
                                          albedo, limit, (1.0 / pa, 1.0 / pa),
                                          ((W - 1) / 2.0, (H - 1) / 2.0), scale,
                                          flat=z.ndim == 0)
-        _, D = weights.spread(unit_eig)
+        _, D = weights.spread(unit_eig, [float(b) for b in beta])
         acc = np.zeros((hc, wc, C), np.float32)
         for c in range(C):
             src = weights.weights(c, 0) * stack[..., c]
@@ -435,16 +435,44 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
         up = _upsample(R.astype(np.float32, copy=False), (H, W), scale)
         rows = np.arange(H) // scale
         cols = np.arange(W) // scale
+        nb = hc * wc
+        sds: dict[int, np.ndarray] = {}
         for c in range(C):
-            sd_k = weights.weights(c, 1)                    # (K, hc, wc)
-            sd = np.zeros((H, W), np.float32)
-            for k in range(K):
-                sd += wts[k] * sd_k[k][rows][:, cols]       # hat weight × its block's S_d
-            out[..., c] += up[..., c] * sd
+            sd_k = weights.weights(c, 1)                    # (K, hc, wc), shared when grey
+            if id(sd_k) in sds:
+                continue
+            if ell.shape[1] == 1:
+                # rows of constant distance: the hat weights per row, the blocks per column
+                acc_r = np.zeros((H, wc), np.float32)
+                for k in range(K):
+                    acc_r += wts[k] * sd_k[k][rows]
+                sd = np.repeat(acc_r, scale, axis=1)[:, :W]
+            elif K == 1:
+                sd = sd_k[0][rows][:, cols] * wts[0]
+            else:
+                # the pixel's two layers (hat weights) in its block: two gathers
+                tab = np.append(sd_k.reshape(K, nb).T.reshape(-1), np.float32(0.0))
+                k0 = np.minimum(np.floor(pos).astype(np.int64), K - 2)
+                frac = (pos - k0).astype(np.float32)
+                idx = (rows[:, None] * wc + cols[None, :]) * K + k0
+                sd = np.take(tab, idx) * (1.0 - frac) + np.take(tab, idx + 1) * frac
+                sd[sky] = 0.0
+            sds[id(sd_k)] = sd
+        if len(sds) == 1:   # grey: one weight map for every channel, one contiguous pass
+            up *= next(iter(sds.values()))[..., None]
+        else:
+            for c in range(C):
+                up[..., c] *= sds[id(weights.weights(c, 1))]
         if sky.any():
-            up_sky = _upsample((N - amb * D).astype(np.float32), (H, W), scale)
-            skyf = np.broadcast_to(sky, (H, W))
-            out[skyf] += up_sky[skyf]
+            sky_src = (N - amb * D).astype(np.float32)
+            if ell.shape[1] == 1:   # sky rows: interpolate just the band that holds them
+                r = np.flatnonzero(sky[:, 0])
+                r0, r1 = int(r[0]) // scale * scale, min(H, -(-(int(r[-1]) + 1) // scale) * scale)
+                band = _grid.upsample_rows(sky_src, (H, W), scale, r0, r1)
+                up[r] = band[r - r0]
+            else:
+                np.copyto(up, _upsample(sky_src, (H, W), scale), where=sky[..., None])
+        out += up
     if not trusted:   # transforms clip when they convert back
         np.maximum(out, 0.0, out=out)
     return out[..., 0] if gray else out

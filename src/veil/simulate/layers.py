@@ -159,7 +159,8 @@ class LayeredGlow:
     def _surface_spread(self) -> np.ndarray:
         """``D = Σ_y h_y S_d(y)`` on the coarse grid, (Hc, Wc, C) (CoarseWeights.spread)."""
         if self._spread is None:
-            self._spread = self._cw.spread(lambda c: self.channel_eig(c, True))[1]
+            keys = [tuple(self.T[:, c].tolist()) for c in range(self.T.shape[1])]
+            self._spread = self._cw.spread(lambda c: self.channel_eig(c, True), keys)[1]
         return self._spread
 
     def _assemble(self, out: np.ndarray, N: np.ndarray | None,
