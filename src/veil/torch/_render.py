@@ -423,14 +423,18 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
 
     .. math::
 
-        I_c = ι_c t_c f_c + L_c (1 − t^B_c) + \sum_k S_{kc}\, h_{kc} * (W_k (ι_c f_c − L_c))
+        I_c = ι_c t_c f_c + L_c (1 − t^B_c)
+              + S^d_c(x) \Big[\frac{\sum_k h_{kc} * (S^o_{kc} W_k ι_c f_c)}
+                                 {\sum_k h_{kc} * (S^d_{kc} W_k)} − L_c\Big]
 
     with ``t_c = exp(−β_c ℓ)``, ``t^B_c = exp(−β^B_c ℓ)``, layers at distances uniform
     between the nearest and farthest finite ℓ of each sample, ``W_k`` the hat (linear)
     weights of the layers — soft, so the result is continuous and differentiable in depth —
-    and ``S_kc``, ``h_kc`` the scattered fraction and glow kernel of :mod:`veil.apsf` at
-    ``T = β_c · node_k`` on the coarse grid. Sky (``inf`` / NaN depth) shows ``L`` and emits
-    no glow. With ``thickness`` (misty glass) the optical thickness is constant;
+    ``h_kc`` the unit glow kernel of :mod:`veil.apsf` at ``T = β_c · node_k`` on the coarse
+    grid, and ``S^o``, ``S^d`` the surface weights of :func:`veil.simulate.medium` (the
+    shadow a surface casts on the medium in front of it; differentiable in β, q and the
+    albedo, the incidence from the depth map is not). Sky (``inf`` / NaN depth) shows ``L``
+    plus its neighbours' scattered contrast and emits no glow. With ``thickness`` (misty glass) the optical thickness is constant;
     with ``lens=True``: ``I = (1 − g)(w f + (1 − w) h * f) + g L``, ``w = t / (t + S)``.
 
     Parameters
@@ -445,8 +449,12 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
         ``(B, C)``. ``beta_backscatter=None``: equal to ``beta``. ``ambient=None`` with
         ``lens=True``: the image mean.
     glow_limit : float or tensor
-        Cap of the glow weight, ``S_eff = min(S, glow_limit · e^{−T})`` (``Medium.glow_limit``,
-        default 1.4; ``inf``: no cap); a scalar or ``(B,)``. Not applied to the lens.
+        Optional cap of the glow weights, ``min(S, glow_limit · e^{−T})``
+        (``Medium.glow_limit``; default ``inf``: no cap); a scalar or ``(B,)``. Not applied
+        to the lens.
+    albedo : float or torch.Tensor
+        Single-scattering albedo in (0, 1] (``Medium.albedo``): a scalar, ``(B,)`` or
+        ``(B, C)``; default 1.
     q : float or torch.Tensor
         Scalar or ``(B,)`` (one HG parameter per sample, as a Medium has).
     lens : bool
