@@ -117,9 +117,9 @@ AMBIENT: Mapping[str, tuple[float, float, float]] = MappingProxyType({
 #: Default illumination factor per weather: 1 for every preset. The illumination is
 #: *relative* (SPEC §5): the scene's own radiance as the camera would see it in clear air is
 #: the reference, so depth 0 returns the input exactly and a thin medium brightens the image
-#: towards its veil. The physical light loss of a scene lit through the medium (0.5–0.8 of
-#: the clear-air radiance for haze and fog in physically based renders) stays available as
-#: the ``illumination`` parameter.
+#: towards its veil. The physical light loss of a scene lit through the medium (0.7–0.85 of
+#: the clear-air radiance for haze and fog over a ground in the Mitsuba references) stays
+#: available as the ``illumination`` parameter.
 ILLUMINATION: Mapping[str, float] = MappingProxyType({
     "clear": 1.0, "air": 1.0, "aerosol": 1.0, "haze": 1.0, "mist": 1.0, "fog": 1.0,
     "rain": 1.0,
@@ -164,7 +164,7 @@ class Medium:
     illumination : tuple of float, default (1, 1, 1)
         Factor in (0, 2] on the scene radiance, relative to clear air: 1 (every preset)
         leaves the scene as bright as the input; below 1 the scene is lit through the medium
-        (SPEC §5; 0.5–0.8 measured for haze / fog).
+        (SPEC §5; 0.7–0.85 in the Mitsuba references for haze / fog over a ground).
     model : str, default "calibrated"
         Kernel model passed to :func:`veil.apsf.kernel`.
     pixel_angle : float or None
@@ -371,7 +371,8 @@ def atmosphere(weather: str = "fog", visibility: float | None = None,
     illumination : float or sequence, optional
         Relative scene illumination in (0, 2]; default :data:`ILLUMINATION` [weather] = 1
         (depth 0 returns the image). Give the physical light loss of a scene lit through the
-        medium here when it is known (0.5–0.8 measured for haze and fog, SPEC §5).
+        medium here when it is known (0.7–0.85 in the Mitsuba references for haze and fog
+        over a ground, docs/fidelity.md).
     model, pixel_angle
         Glow-kernel model and pixel angle (see :class:`Medium`).
 

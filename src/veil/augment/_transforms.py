@@ -349,8 +349,8 @@ class _Fog(_Atmosphere):
         Brightness of the airlight (the brightest channel of the weather's sky colour,
         :data:`veil.media.AMBIENT`), image units.
     illumination : float or (float, float)
-        Factor on the scene radiance: the scene is lit through the fog (0.5–0.8 measured,
-        SPEC §5).
+        Factor on the scene radiance: the scene is lit through the fog (SPEC §5; 0.7–0.85
+        in the Mitsuba references for fog over a ground, lower in denser media).
     layers : int
         Depth layers of the glow (accuracy / speed; default 4 for augmentation, against 8
         in :func:`veil.simulate.medium`; see ``docs/augment.md`` for the measured error).
