@@ -435,7 +435,8 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
     shadow a surface casts on the medium in front of it; differentiable in β, q and the
     albedo, the incidence from the depth map is not). Sky (``inf`` / NaN depth) shows ``L``
     plus its neighbours' scattered contrast and emits no glow. With ``thickness`` (misty
-    glass) the optical thickness is constant; with ``lens=True``: ``I = (1 − g)(w f + (1 − w) h * f) + g L``, ``w = t / (t + S)``.
+    glass) the optical thickness is constant; with ``lens=True``:
+    ``I = (1 − g)(w f + (1 − w) h * f) + g L``, ``w = t / (t + S)``.
 
     Parameters
     ----------
