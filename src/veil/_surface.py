@@ -42,8 +42,10 @@ __all__ = ["MU_NODES", "CoarseWeights", "incidence_cosine", "interpolate", "mu_p
            "surface_weights", "weight_tables"]
 
 #: Incidence cosines at which the weights are tabulated per depth layer (the renderers
-#: interpolate linearly in μ between them).
-MU_NODES: np.ndarray = np.linspace(0.0, 1.0, 11)
+#: interpolate linearly between them): uniform in √μ, finer near grazing incidence, where
+#: the weights change fastest (at μ = 0 the ray runs in the surface's plane and the shadow
+#: never fades).
+MU_NODES: np.ndarray = np.linspace(0.0, 1.0, 11) ** 2
 _N_THETA, _N_PHI = 24, 36
 
 
@@ -140,9 +142,10 @@ def weight_tables(T_nodes: np.ndarray, q: float, albedo: np.ndarray,
 
 def mu_position(mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Index ``i0`` and fraction ``a`` (float32) of each μ between :data:`MU_NODES`."""
-    pos = np.clip(np.asarray(mu, np.float64), 0.0, 1.0) * (len(MU_NODES) - 1)
-    i0 = np.minimum(pos.astype(np.int64), len(MU_NODES) - 2)
-    return i0.astype(np.uint8), (pos - i0).astype(np.float32)
+    m = np.clip(np.asarray(mu, np.float64), 0.0, 1.0)
+    i0 = np.minimum((np.sqrt(m) * (len(MU_NODES) - 1)).astype(np.int64), len(MU_NODES) - 2)
+    lo, hi = MU_NODES[i0], MU_NODES[i0 + 1]
+    return i0.astype(np.uint8), ((m - lo) / (hi - lo)).astype(np.float32)
 
 
 def interpolate(tab: np.ndarray, i0: np.ndarray, a: np.ndarray) -> np.ndarray:
