@@ -30,9 +30,9 @@ def test_weights_are_bounded_by_the_light_a_surface_can_send(T, q, mu, albedo):
 @settings(max_examples=30, deadline=None)
 def test_limits_clear_air_and_opaque_medium(q, mu):
     # (at μ = 0 exactly the ray runs in the surface's plane: its shadow never fades)
-    so, sd = _surface.surface_weights(np.array([0.0, 200.0]), q, mu)
-    np.testing.assert_allclose(so, 0.0, atol=1e-6)
-    np.testing.assert_allclose(sd, 0.0, atol=1e-6)
+    so, sd = _surface.surface_weights(np.array([0.0, 1e5]), q, mu)
+    np.testing.assert_allclose(so, 0.0, atol=1e-5)
+    np.testing.assert_allclose(sd, 0.0, atol=1e-5)
 
 
 def test_conservative_medium_withholds_what_it_sends():

@@ -287,8 +287,8 @@ def incidence_cosine(ell: np.ndarray, focal: tuple[float, float],
     P = le[..., None] * d  # back-projected points (NaN: sky)
 
     def tangent(axis: int) -> np.ndarray:
-        # the central difference; at a depth edge (one side's jump over twice the other's)
-        # the one-sided difference towards the closer neighbour
+        # the central difference; at a depth edge the one-sided difference towards the
+        # closer neighbour
         n = P.shape[axis]
 
         def sl(start: int, stop: int, nd: int = 3) -> tuple[slice, ...]:
@@ -309,9 +309,16 @@ def incidence_cosine(ell: np.ndarray, focal: tuple[float, float],
         jb = np.full(le.shape, np.inf, np.float32)
         jf[sl(0, n - 1, 2)] = jump
         jb[sl(1, n, 2)] = jump
-        t = 0.5 * (fwd + bwd)
-        np.copyto(t, fwd, where=(jf * 2.0 < jb)[..., None])
-        np.copyto(t, bwd, where=(jb * 2.0 < jf)[..., None])
+        # blend continuously (no switch that a rounding could flip): central where the two
+        # jumps are alike, one-sided from a jump twice the other's on
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.log2(np.maximum(jb, 1e-30) / np.maximum(jf, 1e-30))
+        ratio = np.nan_to_num(ratio, nan=0.0, posinf=1.0, neginf=-1.0)
+        w_f = np.clip(ratio, 0.0, 1.0)[..., None]  # forward jump smaller: lean forward
+        w_b = np.clip(-ratio, 0.0, 1.0)[..., None]
+        fwd = np.nan_to_num(fwd)  # a sky neighbour (NaN) gets weight 0: no 0 · NaN
+        bwd = np.nan_to_num(bwd)
+        t = 0.5 * (fwd + bwd) * (1.0 - w_f - w_b) + fwd * w_f + bwd * w_b
         return t
 
     n = np.cross(tangent(1), tangent(0))
