@@ -143,7 +143,13 @@ def medium(
     the sky shows ``L`` exactly (a sky seen through fog over a dark ground is darker than
     the medium alone: 0.56 of it in that scene); ι and L are constant over the image; the
     flat-port magnification zooms about the principal point without modelling refraction's
-    distortion. Measured against Mitsuba 3 in ``docs/fidelity.md``.
+    distortion.
+
+    Measured against nine Mitsuba 3 references (``docs/fidelity.md``; ρ = residual RMS over
+    the render's noise, 1 is perfect): with ι and L fitted per channel ρ = 1.1–1.4 on haze,
+    fog, dense fog, smog and two waters (Koschmieder 1.2–2.8), 2.7 on objects before a far
+    wall with open sky, 4.5 on the night lamps; with L set to the horizon radiance and only
+    ι fitted, 1.1–2.7 on the first six (Koschmieder 8.1–26.7), 7.7 and 4.5 on the others.
 
     References
     ----------
