@@ -77,7 +77,7 @@ def single_scattering(
     fades but never blurs, and the scene is not dimmed by the fog's illumination; a single
     L; ``t`` after guided filtering can leave halos where depth and image edges disagree.
     Against the Mitsuba 3 references (``docs/fidelity.md``) its residual is 1.4–4.1× the
-    render noise with ι and L fitted, 8.3–26.6× with L the horizon radiance (veil's medium:
+    render noise with ι and L fitted, 4.0–26.6× with L the horizon radiance (veil's medium:
     1.1–4.5 and 1.1–7.7).
 
     References
