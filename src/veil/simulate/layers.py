@@ -89,7 +89,11 @@ class LayeredGlow:
             k0 = np.zeros(shape, np.int64)
             a = np.zeros(shape, np.float32)
         else:
-            pos = np.interp(np.where(finite, ell_map, nodes[0]), nodes, np.arange(K))
+            # the nodes are uniform in ℓ (media.layer_nodes): the position is affine in ℓ
+            pos = np.where(finite, ell_map, nodes[0])
+            pos = pos - nodes[0]
+            pos *= (K - 1) / (nodes[-1] - nodes[0])
+            np.clip(pos, 0.0, K - 1, out=pos)
             k0 = np.minimum(np.floor(pos).astype(np.int64), K - 2)
             a = (pos - k0).astype(np.float32)
         k0 = np.where(finite, k0, K)
