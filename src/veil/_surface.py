@@ -1,8 +1,8 @@
 """How much of the medium's light a scene surface shadows (SPEC §5): the weights of the glow.
 
-A private leaf (NumPy only; the arithmetic also runs on torch tensors through ``xp``). The
-public face is :func:`veil.media.surface_weights`; :func:`veil.simulate.medium`, the augment
-and torch renderers and the informed restoration all take their glow weights from here.
+A private leaf (NumPy and SciPy only; the arithmetic also runs on torch tensors through
+``xp``): :func:`veil.simulate.medium`, the augment and torch renderers and the informed
+restoration all take their glow weights from here (docs/media.md describes the model).
 
 The model, for a camera ray that ends on a surface at optical thickness ``T = β ℓ`` seen at
 incidence cosine ``μ`` (``|n · v|``), Henyey–Greenstein ``q`` and single-scattering albedo
@@ -26,9 +26,13 @@ the veil the surface withholds ``S_d = e^{−T*} − t + Q``: for ``ω = 1`` bot
 so a scene as bright as the horizon stays the horizon (a dark surface shadows the medium in
 front of it: the veil before it is ``L∞ (1 − e^{−T*} − Q)``, below Koschmieder's ``L∞ (1 − t)``).
 
-Measured (``docs/fidelity.md``) against the black-ground path radiance of the Mitsuba 3
-references: within 0.8–1.9× of the render's veil ratio over μ = 0.05–0.55 and T = 0.06–3.7
-(too high at steep incidence, where multiple scattering of the shadow is ignored).
+Measured against the Mitsuba 3 references (``docs/fidelity.md``, nothing fitted): the veil
+before the black ground is 0.13–0.21 of Koschmieder's where the renders give 0.13–0.17
+(conservative media; row by row 0.8–1.9× the render's, too high at steep incidence, where
+multiple scattering of the shadow is ignored; 0.30–0.43 against 0.18–0.26 in absorbing
+media); the object light reaching the camera is within 2 % of the renders' on every scene
+but lamps (points, not surfaces). Weak: surfaces are planes (a finite object's medium is lit
+round its edges), and at μ = 0 exactly the shadow never fades.
 """
 
 from __future__ import annotations
@@ -231,36 +235,6 @@ class CoarseWeights:
             spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)
             spread[..., c] = np.einsum("kij,kij->ij", spec, eig(c))
         return local, sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
-
-    def gain(self, eig: Any) -> tuple[np.ndarray, np.ndarray]:
-        """``(B, A)``, (H, W, C) float32 each: the coarse glow is ``A · N − L · B``.
-
-        ``N = Σ_y h_y S_o(y) ι f(y)`` (``eig(c)`` gives the kernels' unit DCT eigenvalues
-        (K, H, W) of channel c). Where the grid pixel shows a surface (coverage ``w``), the
-        glow reaching it is normalized to the weight of its *own* surface (gather):
-        ``A = S_d(x) / D(x)``, ``D = Σ_y h_y S_d(y)``, and ``B = S_d(x)`` — the weights
-        already integrate over the surface around it, so spreading them again from every
-        source would count the spread twice. Where it shows sky (``1 − w``), the medium
-        along the ray gets the scattered contrast of its neighbours as it is (``A = 1``,
-        ``B = D``): a lamp glows over the sky, a dark ground darkens the sky above it. A
-        scene as bright as the horizon stays the horizon in both.
-        """
-        from scipy import fft as sfft
-
-        C = self._tabs[0].shape[2]
-        local = np.empty((*self.wbar.shape[1:], C), np.float32)
-        spread = np.empty_like(local)
-        for c in range(C):
-            sd = self.weights(c, 1) * self.wbar
-            local[..., c] = sd.sum(0)
-            spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)
-            spread[..., c] = np.einsum("kij,kij->ij", spec, eig(c))
-        spread = sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
-        open_ = np.clip(1.0 - self.wbar.sum(0), 0.0, 1.0)[..., None].astype(np.float32)
-        tiny = np.float32(1e-7)
-        a = np.where(spread > tiny, local / np.maximum(spread, tiny), 0.0) + open_
-        b = local + open_ * spread
-        return b.astype(np.float32), a.astype(np.float32)
 
 
 def incidence_cosine(ell: np.ndarray, focal: tuple[float, float],
