@@ -46,6 +46,13 @@ class LayeredGlow:
     the coarse grid in one pass (``np.bincount``), transformed together by one DCT-II per
     channel, weighted by the kernels' DCT eigenvalues, summed over layers and transformed
     back once.
+
+    With ``surface=((fx, fy), (cx, cy), albedo)`` (depth media) the weights are those of
+    :mod:`veil._surface` instead: per layer, channel and coarse pixel (the incidence of its
+    surface), ``S_o`` on the sources and, per receiving pixel, ``S_d(x) · (N / D − L)`` with
+    ``N`` the spread of the weighted sources and ``D`` that of ``S_d`` (sky pixels:
+    ``N − L D``); ``flat=True`` takes every surface head-on (a pseudo-distance). ``S_k``
+    is then the layer mean of ``S_o``, for the preconditioners that want one number.
     """
 
     def __init__(self, ell: np.ndarray | float, shape: tuple[int, int], T_nodes: np.ndarray,
