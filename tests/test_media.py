@@ -159,3 +159,24 @@ def test_medium_validation_and_frozen():
         m.replace(colour=1)
     np.testing.assert_allclose(media.Medium(beta=(0.1, 0.2, 0.3)).optical_thickness(10.0),
                                (1.0, 2.0, 3.0))
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, 1.5, float("nan"), (0.9, 0.8)])
+def test_albedo_out_of_range_or_of_another_channel_count_is_rejected(bad):
+    with pytest.raises(VeilError, match="albedo|channels"):
+        media.Medium(beta=(0.1, 0.1, 0.1), albedo=bad)
+
+
+def test_albedo_is_per_channel_and_lowers_the_glow_of_a_bright_scene():
+    m = media.Medium(beta=(0.1, 0.1, 0.1), albedo=0.8)
+    assert m.albedo == (0.8, 0.8, 0.8)
+    assert media.Medium(beta=0.1, albedo=0.7).albedo == (0.7, 0.7, 0.7)
+    from veil import simulate
+
+    img = np.ones((24, 24, 3))
+    dark = media.Medium(beta=(0.1, 0.1, 0.1), ambient=(0.0, 0.0, 0.0), pixel_angle=0.02)
+    full = simulate.medium(img, dark, 20.0)
+    absorbing = simulate.medium(img, dark.replace(albedo=(0.5, 0.7, 0.9)), 20.0)
+    # the direct light is the same; the scattered light falls with the albedo
+    r, g, b = absorbing.mean(axis=(0, 1))
+    assert r < g < b < full.mean()

@@ -219,6 +219,25 @@ def test_gradcheck_medium_in_image_and_medium_parameters():
                                     atol=1e-6, rtol=1e-4)
 
 
+def test_gradcheck_medium_in_the_albedo():
+    # the surface weights' tables are differentiable in the single-scattering albedo too
+    x = torch.rand(1, 3, 4, 5, dtype=torch.float64, generator=torch.Generator().manual_seed(2))
+    depth = torch.linspace(5.0, 40.0, 4, dtype=torch.float64)[:, None].expand(4, 5)
+    alb = torch.tensor([[0.6, 0.8, 0.95]], dtype=torch.float64, requires_grad=True)
+
+    def f(alb):
+        return vt.medium(x, depth, beta=0.06, q=0.87, ambient=0.7, layers=2, pixel_angle=0.1,
+                         albedo=alb).sum()
+
+    assert torch.autograd.gradcheck(f, (alb,), atol=1e-6, rtol=1e-4)
+    # and absorption lowers the glow of a bright scene
+    bright = vt.medium(torch.ones(1, 3, 4, 5, dtype=torch.float64), depth, beta=0.06, q=0.87,
+                       ambient=0.0, layers=2, pixel_angle=0.1, albedo=0.5)
+    clear = vt.medium(torch.ones(1, 3, 4, 5, dtype=torch.float64), depth, beta=0.06, q=0.87,
+                      ambient=0.0, layers=2, pixel_angle=0.1)
+    assert bool((bright < clear).all())
+
+
 def test_gradients_reach_depth_and_thickness():
     x = torch.rand(2, 3, 10, 12, dtype=torch.float64)
     depth = (5.0 + 30.0 * torch.rand(2, 10, 12, dtype=torch.float64)).requires_grad_()
