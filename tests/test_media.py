@@ -163,7 +163,7 @@ def test_medium_validation_and_frozen():
 
 @pytest.mark.parametrize("bad", [0.0, -0.1, 1.5, float("nan"), (0.9, 0.8)])
 def test_albedo_out_of_range_or_of_another_channel_count_is_rejected(bad):
-    with pytest.raises(VeilError, match="albedo|channels"):
+    with pytest.raises(VeilError, match=r"albedo|channels"):
         media.Medium(beta=(0.1, 0.1, 0.1), albedo=bad)
 
 
