@@ -301,7 +301,9 @@ class Builder:
         n = int(min(2048, round(2 * half / tile * 128)))
         u = (np.arange(n) + 0.5) / n
         X, Z = np.meshgrid(cx - half + 2 * half * u, cz + half - 2 * half * u)  # row 0: v = 1
-        self.square_emit = (self._sample_ground(X, Z) * self.sky).astype(np.float32)
+        # row 0 of a bitmap is at v = 1: the texel row follows 1 − v (checked against `clear`)
+        alb = self._sample_ground(X / tile, 1.0 - Z / tile)
+        self.square_emit = (alb * self.sky).astype(np.float32)
         self.square_obj = self.tmp / f"{self.name}_square.obj"
         corners = [(cx - half, cz - half), (cx + half, cz - half), (cx + half, cz + half),
                    (cx - half, cz + half)]
@@ -312,9 +314,8 @@ class Builder:
         lines += ["f 1/1 3/3 2/2", "f 1/1 4/4 3/3"]  # counter-clockwise seen from +y
         self.square_obj.write_text("\n".join(lines) + "\n")
 
-    def _sample_ground(self, X: np.ndarray, Z: np.ndarray) -> np.ndarray:
-        """The mirror-tiled ground albedo at ground points (X, Z), bilinear (Mitsuba's rule)."""
-        tile = self.tile
+    def _sample_ground(self, U: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """The ground albedo at texture coordinates (U, V) in tiles: mirror wrap, bilinear."""
         ground = self.tex["ground"]
         th, tw = ground.shape[:2]
 
@@ -322,9 +323,8 @@ class Builder:
             period = np.mod(c, 2.0)
             return np.where(period < 1.0, period, 2.0 - period) * size - 0.5
 
-        # row 0 of a bitmap is at v = 1: the texel row follows 1 − v (checked against `clear`)
-        fu = np.clip(mirror(X / tile, tw), 0, tw - 1)
-        fv = np.clip(mirror(1.0 - Z / tile, th), 0, th - 1)
+        fu = np.clip(mirror(U, tw), 0, tw - 1)
+        fv = np.clip(mirror(V, th), 0, th - 1)
         i0, j0 = np.floor(fv).astype(int), np.floor(fu).astype(int)
         i1, j1 = np.minimum(i0 + 1, th - 1), np.minimum(j0 + 1, tw - 1)
         a, b = (fv - i0)[..., None], (fu - j0)[..., None]
@@ -349,21 +349,7 @@ class Builder:
         xs = cx - half + 2 * half * u
         zs = cz - half + 2 * half * u
         X, Z = np.meshgrid(xs, zs)  # row = z (texture v), column = x (texture u)
-        tile = self.tile
-        ground = self.tex["ground"]
-        th, tw = ground.shape[:2]
-
-        def mirror(c: np.ndarray, size: int) -> np.ndarray:
-            period = np.mod(c, 2.0)
-            return np.where(period < 1.0, period, 2.0 - period) * size - 0.5
-
-        fu = np.clip(mirror(X / tile, tw), 0, tw - 1)
-        fv = np.clip(mirror(Z / tile, th), 0, th - 1)
-        i0, j0 = np.floor(fv).astype(int), np.floor(fu).astype(int)
-        i1, j1 = np.minimum(i0 + 1, th - 1), np.minimum(j0 + 1, tw - 1)
-        a, b = (fv - i0)[..., None], (fu - j0)[..., None]
-        alb = ((1 - a) * (1 - b) * ground[i0, j0] + (1 - a) * b * ground[i0, j1]
-               + a * (1 - b) * ground[i1, j0] + a * b * ground[i1, j1]).astype(np.float32)
+        alb = self._sample_ground(X / self.tile, Z / self.tile)
         irr = np.full((*X.shape, 3), self.sky)
         for lx, ly, lz in LAMPS:
             d2 = (X - lx) ** 2 + ly ** 2 + (Z - lz) ** 2

@@ -95,21 +95,25 @@ def upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
     """Bilinear interpolation of a coarse ``(h, w, C)`` array back to ``shape`` (float32)."""
     if s == 1:
         return x
-    x = x.astype(np.float32, copy=False)
-    # a + frac · (b − a) along each axis, in place on the gathered neighbours.
-    lo, hi, fr = interp_taps(shape[0], x.shape[0], s)
-    a = np.take(x, lo, axis=0)
-    b = np.take(x, hi, axis=0)
-    b -= a
-    b *= fr[:, None, None]
-    a += b
-    lo, hi, fr = interp_taps(shape[1], a.shape[1], s)
-    out = np.take(a, lo, axis=1)
-    d = np.take(a, hi, axis=1)
-    d -= out
-    d *= fr[None, :, None]
-    out += d
-    return out
+    return _interp_rows(x.astype(np.float32, copy=False), shape, s, 0, shape[0])
+
+
+def _interp_rows(x: np.ndarray, shape: tuple[int, int], s: int, r0: int, r1: int
+                 ) -> np.ndarray:
+    # a + frac · (b − a) along each axis, in place on the gathered neighbours
+    lo_r, hi_r, fr_r = interp_taps(shape[0], x.shape[0], s)
+    lo_c, hi_c, fr_c = interp_taps(shape[1], x.shape[1], s)
+    band = np.take(x, lo_r[r0:r1], axis=0)
+    d = np.take(x, hi_r[r0:r1], axis=0)
+    d -= band
+    d *= fr_r[r0:r1, None, None]
+    band += d
+    b = np.take(band, lo_c, axis=1)
+    e = np.take(band, hi_c, axis=1)
+    e -= b
+    e *= fr_c[None, :, None]
+    b += e
+    return b
 
 
 def upsample_rows(x: np.ndarray, shape: tuple[int, int], s: int, r0: int, r1: int
@@ -136,19 +140,7 @@ def upsample_rows(x: np.ndarray, shape: tuple[int, int], s: int, r0: int, r1: in
             up = cv2.resize(slab, (w, (hi - lo) * s), interpolation=cv2.INTER_LINEAR)
             up = up.reshape((hi - lo) * s, w, -1)
             return up[(c0 - lo) * s:(c1 - lo) * s]
-    lo_r, hi_r, fr_r = interp_taps(h, x.shape[0], s)
-    lo_c, hi_c, fr_c = interp_taps(w, x.shape[1], s)
-    band = np.take(x, lo_r[r0:r1], axis=0)
-    d = np.take(x, hi_r[r0:r1], axis=0)
-    d -= band
-    d *= fr_r[r0:r1, None, None]
-    band += d
-    b = np.take(band, lo_c, axis=1)
-    e = np.take(band, hi_c, axis=1)
-    e -= b
-    e *= fr_c[None, :, None]
-    b += e
-    return b
+    return _interp_rows(x, shape, s, r0, r1)
 
 
 def upsample_add(x: np.ndarray, out: np.ndarray, s: int, rows: int = 128) -> None:

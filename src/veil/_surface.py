@@ -42,8 +42,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MU_NODES", "CoarseWeights", "incidence_cosine", "interpolate", "mu_position",
-           "surface_weights", "weight_tables"]
+__all__ = ["MU_NODES", "CoarseWeights", "coarse_incidence", "glow_terms", "incidence_cosine",
+           "interpolate", "mu_position", "surface_weights", "weight_tables"]
 
 #: Incidence cosines at which the weights are tabulated per depth layer (the renderers
 #: interpolate linearly between them): uniform in √μ, finer near grazing incidence, where
@@ -176,15 +176,7 @@ class CoarseWeights:
                  albedo: np.ndarray, limit: float, focal: tuple[float, float],
                  centre: tuple[float, float], step: int, flat: bool = False) -> None:
         self.wbar = wbar
-        if flat:
-            mu = np.ones(wbar.shape[1:])
-        else:
-            wb = wbar.astype(np.float64)
-            tot = wb.sum(0)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ell = np.where(tot > 1e-6, np.einsum("k,kij->ij", np.asarray(nodes, float), wb)
-                               / tot, np.inf)
-            mu = incidence_cosine(ell, focal, centre, step=step)
+        mu = coarse_incidence(wbar, nodes, focal, centre, step, flat)
         self._tabs = weight_tables(np.asarray(T_nodes, np.float64), float(q),
                                    np.asarray(albedo, np.float64), limit)
         self._pos = mu_position(mu)
@@ -235,6 +227,40 @@ class CoarseWeights:
             spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)
             spread[..., c] = np.einsum("kij,kij->ij", spec, eig(c))
         return local, sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
+
+
+def glow_terms(N: np.ndarray | None, D: np.ndarray, ambient: Any = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """``(N / D − L, N − L D)`` on the coarse grid, float32: the glow a surface pixel gets per
+    unit of its own ``S_d`` and the one a sky pixel gets (``N`` None: 0, ``ambient`` None: 0).
+    """
+    R = np.zeros(D.shape, np.float32)
+    sky = np.zeros_like(R)
+    if N is not None:
+        np.divide(N, D, out=R, where=D > np.float32(1e-7))
+        sky += N
+    if ambient is not None:
+        amb = np.asarray(ambient, np.float32)
+        R -= amb
+        sky -= amb * D
+    return R, sky
+
+
+def coarse_incidence(wbar: np.ndarray, nodes: np.ndarray, focal: tuple[float, float],
+                     centre: tuple[float, float], step: int, flat: bool = False) -> np.ndarray:
+    """Incidence cosine per grid pixel from the layers' block weights ``wbar`` (K, H, W).
+
+    The coarse distance is ``Σ_k ℓ_k W̄_k / Σ_k W̄_k`` (the hat weights reproduce ℓ; no
+    weight: sky), then :func:`incidence_cosine`; ``flat``: every surface head-on (1).
+    """
+    if flat:
+        return np.ones(wbar.shape[1:])
+    wb = np.asarray(wbar, np.float64)
+    tot = wb.sum(0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ell = np.where(tot > 1e-6, np.einsum("k,kij->ij", np.asarray(nodes, np.float64), wb)
+                       / tot, np.inf)
+    return incidence_cosine(ell, focal, centre, step=step)
 
 
 def incidence_cosine(ell: np.ndarray, focal: tuple[float, float],

@@ -429,10 +429,8 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
         N = sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1, overwrite_x=True)
         # a surface pixel gets S_d(x) (N / D − L) with its own S_d, a sky pixel N − L D (the
         # rule of simulate.medium, veil.simulate.layers.LayeredGlow._assemble)
-        R = np.zeros_like(N)
-        np.divide(N, D, out=R, where=D > np.float32(1e-7))
-        R -= amb
-        up = _upsample(R.astype(np.float32, copy=False), (H, W), scale)
+        R, sky_src = _surface.glow_terms(N, D, amb)
+        up = _upsample(R, (H, W), scale)
         rows = np.arange(H) // scale
         cols = np.arange(W) // scale
         nb = hc * wc
@@ -464,7 +462,6 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
             for c in range(C):
                 up[..., c] *= sds[id(weights.weights(c, 1))]
         if sky.any():
-            sky_src = (N - amb * D).astype(np.float32)
             if ell.shape[1] == 1:   # sky rows: interpolate just the band that holds them
                 r = np.flatnonzero(sky[:, 0])
                 r0, r1 = int(r[0]) // scale * scale, min(H, -(-(int(r[-1]) + 1) // scale) * scale)

@@ -349,7 +349,7 @@ class _Fog(_Atmosphere):
         Brightness of the airlight (the brightest channel of the weather's sky colour,
         :data:`veil.media.AMBIENT`), image units.
     illumination : float or (float, float)
-        Factor on the scene radiance: the scene is lit through the fog (SPEC §5; 0.7–0.85
+        Factor on the scene radiance: the scene is lit through the fog (SPEC §5; 0.72–0.83
         in the Mitsuba references for fog over a ground, lower in denser media).
     layers : int
         Depth layers of the glow (accuracy / speed; default 4 for augmentation, against 8

@@ -65,14 +65,14 @@ def medium(
 
     - ``ι_c t_c f_c`` — the direct signal: fine detail attenuated by ``exp(−β ℓ)``, the
       scene lit through the medium (``ι``, relative to clear air: 1 in every preset, so
-      depth 0 returns the input; the physical loss, 0.7–0.85 for haze / fog in the Mitsuba
+      depth 0 returns the input; the physical loss, 0.72–0.83 for haze / fog in the Mitsuba
       references, is a parameter);
     - ``L_c (1 − t^B_c)`` — Koschmieder's veiling light (airlight; Akkaynak & Treibitz's
       backscatter term under water);
     - the bracket — the multiple-scattered light. A surface sends its light through the
       medium as a wide glow of weight ``S^o``, and it *shadows* the medium in front of it:
       the veil before it is only ``L (1 − t − S^d)``, not Koschmieder's ``L (1 − t)``
-      (the black-ground path radiance of the Mitsuba references is 5–30 % of it). The
+      (the black-ground path radiance of the Mitsuba references is 13–26 % of it). The
       weights come from :mod:`veil._surface`: δ-Eddington similarity (Joseph, Wiscombe &
       Weinman 1976) and single scattering of the surface's deficit over the hemisphere it
       fills, for the surface's incidence cosine ``|n · v|`` taken from the depth map (the
@@ -172,9 +172,9 @@ def medium(
     True
     """
     med = _media.as_medium(medium)
-    # Working memory, measured (benchmarks/bench_memory.py): about 3.0x the float64 image
-    # besides the input, plus the float64 copy of a non-float64 input; checked before any
-    # allocation.
+    # Working memory, measured (tests/simulate/test_simulate_memory.py, 600x800): 3.17x the
+    # float64 image besides the input, plus the float64 copy of a non-float64 input; checked
+    # before any allocation.
     img64, is64 = image_bytes(image)
     check_memory(img64 * (MEMORY_FACTOR + (0.0 if is64 else 1.0)), "simulate.medium")
     arr = check_image(image, channel_axis)

@@ -184,23 +184,13 @@ class LayeredGlow:
         its distance, the incidence of its block), a sky pixel ``N − L D``
         (CoarseWeights.spread); the coarse maps are interpolated bilinearly, band by band.
         """
-        from .. import _grid
+        from .. import _grid, _surface
 
         h, w = self.shape
         C = out.shape[-1]
-        D = self._surface_spread()
-        tiny = np.float32(1e-7)
         K = self.T.shape[0]
         nb = self.coarse[0] * self.coarse[1]
-        R = np.zeros((*self.coarse, C), np.float32)
-        Sk = np.zeros_like(R)
-        if N is not None:
-            np.divide(N, D, out=R, where=D > tiny)
-            Sk += N
-        if ambient is not None:
-            amb = np.asarray(ambient, np.float32)
-            R -= amb
-            Sk -= amb * D
+        R, Sk = _surface.glow_terms(N, self._surface_spread(), ambient)
         any_sky = not bool(self.finite.all())
         tabs: list[np.ndarray] = []
         same: list[int] = []  # channels with the same veil weights share them (grey media)

@@ -304,11 +304,7 @@ class _LayeredGlow:
         tab_d = torch.where(on, tab_d, torch.zeros_like(tab_d))
         So, Sd = [], []
         for b in range(B):
-            tot = wb[b].sum(0)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ell_c = np.where(tot > 1e-6, np.einsum("k,kij->ij", nd[b], wb[b]) / tot,
-                                 np.inf)
-            mu = _surface.incidence_cosine(ell_c, focal, centre, step=self.scale)
+            mu = _surface.coarse_incidence(wb[b], nd[b], focal, centre, self.scale)
             i0, a = _surface.mu_position(mu)
             i0t = torch.as_tensor(i0.astype(np.int64), device=wbar.device)
             at = torch.as_tensor(a, dtype=wbar.dtype, device=wbar.device)
