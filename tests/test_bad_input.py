@@ -395,7 +395,7 @@ add("restore", "medium", {"image": RGB, "medium": _MED, "depth": DEPTH},
     images={"image": RGB, "depth": DEPTH},
     scalars={"medium": ["bogus", 3], "layers": POS_INT, "iterations": [-1, 2.5, "1"],
              "t0": [NAN, 0.0, 1.5, "x"], "ambient": [NAN, "x"], "channel_axis": [5],
-             "glow_scale": [0, "bogus"]},
+             "glow_scale": [0, "bogus"], "multiple_scattering": [NAN, -0.5, 3.0, "bogus"]},
     extra={"depth=negative": {"depth": -DEPTH}, "depth=wrong_shape": {"depth": np.ones((4, 4))}},
     skip=(*_SKY, "depth=none"))          # None: depth estimated from the image
 

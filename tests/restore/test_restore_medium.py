@@ -152,6 +152,78 @@ def test_restore_water_with_backscatter_and_sky():
     np.testing.assert_allclose(res.image[~ok], hazy[~ok])
 
 
+@pytest.fixture(scope="module")
+def motorcycle_quarter():
+    img, z = data.motorcycle(as_float=True, fill_invalid=True)
+    return img[::4, ::4].copy(), z[::4, ::4].copy()
+
+
+@pytest.mark.parametrize("V", [30.0, 7.5])
+def test_multiple_scattering_auto_finds_single_scattering_fog(motorcycle_quarter, V):
+    # Koschmieder's fog on real depth: the data carry no glow and no withheld veil, the fit
+    # says so (κ = 0) and the restoration is then the exact single-scattering inverse.
+    img, z = motorcycle_quarter
+    sky = np.array([0.85, 0.88, 0.92])
+    t = np.exp(-3.912 / V * z)[..., None]
+    hazy = img * t + sky * (1 - t)
+    fog = media.atmosphere("fog", visibility=V, ambient=tuple(sky), pixel_angle=0.008)
+    auto = restore.medium(hazy, fog, z)
+    assert auto.multiple_scattering == 0.0
+    assert _psnr(auto.image, img) > 60.0
+    model = restore.medium(hazy, fog, z, multiple_scattering=1.0)
+    assert model.multiple_scattering == 1.0
+    assert _psnr(model.image, img) < 25.0
+    # κ = 0 is the closed form (I − L (1 − t)) / t, t floored at t0
+    single = restore.medium(hazy, fog, z, multiple_scattering=0.0)
+    t_used = single.transmission
+    np.testing.assert_allclose(t_used, np.broadcast_to(t, t_used.shape), atol=1e-5)
+    np.testing.assert_allclose(
+        single.image, np.clip((hazy - sky * (1 - t_used)) / np.maximum(t_used, 0.05), 0, 1),
+        atol=1e-12)
+
+
+def test_multiple_scattering_auto_keeps_veils_model_and_bears_noise(motorcycle_quarter):
+    img, z = motorcycle_quarter
+    fog = media.atmosphere("fog", visibility=15.0, pixel_angle=0.008)
+    hazy = simulate.medium(img, fog, z)
+    auto = restore.medium(hazy, fog, z)
+    assert auto.multiple_scattering == 1.0 and _psnr(auto.image, img) > 50.0
+    noisy = np.clip(hazy + np.random.default_rng(0).normal(0, 0.01, hazy.shape), 0, 1)
+    assert restore.medium(noisy, fog, z).multiple_scattering == 1.0
+    # single-scattering fog with the same noise still reads as single scattering
+    t = np.exp(-fog.beta[1] * z)[..., None]
+    amb = np.asarray(fog.ambient)
+    koschmieder = img * t + amb * (1 - t)
+    koschmieder += np.random.default_rng(1).normal(0, 0.01, koschmieder.shape)
+    assert restore.medium(np.clip(koschmieder, 0, 1), fog, z).multiple_scattering < 0.2
+
+
+def test_multiple_scattering_auto_akkaynak_treibitz_water(motorcycle_quarter):
+    img, z = motorcycle_quarter
+    bd, bb, b_inf = np.array([0.33, 0.2, 0.29]), np.array([0.25, 0.18, 0.22]), \
+        np.array([0.1, 0.35, 0.4])
+    hazy = img * np.exp(-bd * z[..., None]) + b_inf * (1 - np.exp(-bb * z[..., None]))
+    water = media.Medium(beta=tuple(bd), beta_backscatter=tuple(bb), q=0.9,
+                         ambient=tuple(b_inf), pixel_angle=0.008, kind="water")
+    res = restore.medium(hazy, water, z)
+    assert res.multiple_scattering == 0.0 and _psnr(res.image, img) > 60.0
+
+
+def test_multiple_scattering_small_images_and_no_depth_keep_the_model():
+    rng = np.random.default_rng(3)
+    img = rng.random((40, 40, 3))
+    z = data.ramp_depth((40, 40), 2.0, 20.0)
+    hazy = simulate.medium(img, FOG, z)
+    assert restore.medium(hazy, FOG, z).multiple_scattering == 1.0  # too few pixels
+    assert restore.medium(hazy, FOG).multiple_scattering == 1.0     # the prior's path
+    assert restore.medium(hazy, FOG, z, deconvolve=False).multiple_scattering == 0.0
+    half = restore.medium(hazy, FOG, z, multiple_scattering=0.5)
+    assert half.multiple_scattering == 0.5
+    for bad in (-0.1, 2.5, np.nan, "fit"):
+        with pytest.raises(VeilError, match="multiple_scattering"):
+            restore.medium(hazy, FOG, z, multiple_scattering=bad)
+
+
 def test_restore_misty_glass_constant_thickness():
     rng = np.random.default_rng(5)
     img = rng.random((40, 40, 3))

@@ -19,13 +19,21 @@ from .._dark import airlight
 from .._dark import dark_channel as dark_channel_map
 from .._depth import check_depth
 from .._errors import VeilError
-from .._grid import check_glow_scale, downsample, upsample_add
+from .._grid import check_glow_scale, downsample, glow_scale, upsample_add
 from ..apsf import glow_weights
-from ..media import WEATHER_DEFAULTS, Medium, as_medium, layer_nodes, ray_length
+from ..media import (
+    WEATHER_DEFAULTS,
+    Medium,
+    as_medium,
+    default_pixel_angle,
+    layer_nodes,
+    ray_length,
+)
 from ..simulate.depth_media import pinhole
 from ..simulate.layers import LayeredGlow
 from ._common import check_ambient, dcp_transmission, guided_subsample, restore_output
 from .blind import restore_blind
+from .deconvolution import estimate_noise
 
 
 @dataclass(frozen=True)
@@ -55,6 +63,10 @@ class MediumRestoration:
         depth, the haze-lines' unregularized transmission, or the pixels of Sea-thru's
         backscatter fit), ``"blind"`` (no medium, no depth:
         :func:`veil.restore.estimate_medium` and a data-driven strength).
+    multiple_scattering : float
+        Weight κ of the multiple-scattering terms that were inverted (1: veil's model, 0:
+        single scattering; see :func:`medium`), fitted to the image when ``medium`` was
+        given ``multiple_scattering="auto"`` (the default) and a depth map.
     """
 
     image: np.ndarray
@@ -64,6 +76,7 @@ class MediumRestoration:
     distance: np.ndarray | None = None
     dark: np.ndarray | None = None
     method: str = "depth"
+    multiple_scattering: float = 1.0
 
 
 
@@ -95,9 +108,10 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
                    amb: np.ndarray, ill: np.ndarray, q: float, model: str,
                    pixel_angle: float | None, layers: int, scale: int, t0: float,
                    iterations: int, glow: bool, glow_limit: float,
-                   geometry: Any = None, albedo: Any = None
+                   geometry: Any = None, albedo: Any = None, gain: float = 1.0
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Solve ``I = ι (t f + G f) + L (1 − t_B) − G L`` for f (the model of simulate.medium).
+    """Solve ``I = ι (t f + κ G f) + L (1 − t_B) − κ G L`` for f (κ = ``gain``; 1: the
+    model of simulate.medium, 0: single scattering, solved in closed form).
 
     Preconditioned Richardson iteration ``f ← f + P (y − t f − G f)``: ``P`` divides by the
     per-pixel ``t`` (floored at ``t0``) and subtracts, per depth layer, the exact inverse of
@@ -124,7 +138,7 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     y = 1.0 - t_b
     y *= np.asarray(amb, dtype=work)
     np.subtract(I, y, out=y)
-    if not glow or not np.any(beta > 0) or np.all(sky):
+    if not glow or gain == 0.0 or not np.any(beta > 0) or np.all(sky):
         f = y / (ill * tp)
         f[sky] = I[sky]
         return f, t
@@ -137,10 +151,16 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
                     scale, glow_limit, surface=surface, flat=geometry is None)
     wbar = G.wbar  # coarse layer weights (K, Hc, Wc)
     # G_d applied to the constant ambient (no full-size pass)
+    if gain != 1.0:
+        y /= gain  # y + gain · G_d L in place
     G.add_ambient(y, amb)
+    if gain != 1.0:
+        y *= gain
     y /= ill
     tk = np.maximum(np.exp(-nodes[:, None] * beta[None, :]), t0)[:, :, None, None]  # (K,C,1,1)
     E = G.eig  # (K, C, Hc, Wc) = S λ
+    if gain != 1.0:
+        E *= np.float32(gain)
     mu = -E / (tk * np.maximum(tk + E, 0.5 * tk))
 
     def precondition(r: np.ndarray, inplace: bool = False) -> np.ndarray:
@@ -160,10 +180,123 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
         r = t * f
         np.subtract(y, r, out=r)
         # − G f added in place (the glow is linear in its sources): no full-size glow image
-        G.add_stacks(r, [-G.layer_stack(f[..., c]) for c in range(nch)])
+        G.add_stacks(r, [G.layer_stack(f[..., c]) * np.float32(-gain) for c in range(nch)])
         f += precondition(r, inplace=True)
     f[sky] = I[sky]
     return f, t
+
+
+#: Most pixels of the reduced image on which :func:`_fit_multiple_scattering` works.
+_FIT_PIXELS = 2 ** 17
+#: Depth bins (equal pixel counts) and the percentile of each bin's dark channel it compares.
+_FIT_BINS = 16
+#: Fewest pixels (with t > 0.05) per bin: a smaller image keeps the model (κ = 1).
+_FIT_BIN_PIXELS = 400
+_FIT_MIN_BINS = 8
+_FIT_PERCENTILE = 1.0
+#: Weight of "the dark floor is zero" against "the dark floor is the same at every depth".
+_FIT_ZERO_WEIGHT = 0.1
+#: Range searched for κ (beyond it the data contradict both models).
+_FIT_RANGE = (0.0, 2.0)
+#: Box (pixels of the reduced image) averaged before the dark floor is taken, by the noise
+#: of the restored image relative to the image range (σ / median t): (box, below this).
+_FIT_SMOOTH = ((1, 0.05), (3, 0.1), (5, math.inf))
+
+
+def _fit_multiple_scattering(I: np.ndarray, ell: np.ndarray, beta: np.ndarray,
+                             beta_b: np.ndarray, amb: np.ndarray, ill: np.ndarray, q: float,
+                             model: str, pixel_angle: float | None, layers: int, t0: float,
+                             iterations: int, glow_limit: float,
+                             geometry: tuple[tuple[float, float], tuple[float, float]],
+                             albedo: Any) -> float:
+    """Weight κ of the multiple-scattering terms that the image itself supports.
+
+    The data decide between veil's model (κ = 1: the scene's glow and the veil its surfaces
+    withhold) and single scattering (κ = 0: Koschmieder's ``I = J t + L (1 − t)``, or
+    Akkaynak–Treibitz under water), or a mixture: a wrong κ leaves (or removes too much)
+    veil, ``(κ − κ_true) · (glow − withheld veil) / t``, which grows with distance. So κ is
+    the value at which the restored image's dark floor (the 1 % point of its dark
+    channel, per depth bin of equal pixel count) is the same at every depth (as Sea-thru's
+    backscatter fit and the dark channel prior assume: dark pixels at every distance), with
+    a small pull towards a floor of zero (He et al.) where the depths are too alike to tell.
+    The restoration is nearly linear in κ, so ``f_κ = f_0 + κ (f_1 − f_0)`` from the two
+    inversions on a reduced image (block means, at most :data:`_FIT_PIXELS` pixels) stands in
+    for every trial κ. Returns 1 where there is too little to go on (fewer than
+    :data:`_FIT_MIN_BINS` bins of :data:`_FIT_BIN_PIXELS` pixels with ``t > 0.05``, or a single depth).
+    """
+    from scipy import ndimage
+    from scipy.optimize import minimize_scalar
+
+    h, w, _ = I.shape
+    s = max(1, math.ceil(math.sqrt(h * w / _FIT_PIXELS)))
+    sky = ~np.isfinite(ell)
+    if s > 1:
+        small = downsample(I, s)
+        sky_s = downsample(sky[..., None].astype(np.float64), s)[..., 0] > 0
+        ell_s = downsample(np.where(sky, 0.0, ell)[..., None], s)[..., 0]
+        ell_s[sky_s] = np.inf
+        (fx, fy), (cx, cy) = geometry
+        geometry = ((fx / s, fy / s), ((cx + 0.5) / s - 0.5, (cy + 0.5) / s - 0.5))
+        pixel_angle = (default_pixel_angle(w) if pixel_angle is None else pixel_angle) * s
+    else:
+        small, sky_s, ell_s = I, sky, ell
+    hs, ws = small.shape[:2]
+    args = (ell_s, beta, beta_b, amb, ill, q, model, pixel_angle, layers,
+            glow_scale((hs, ws)), t0, iterations, True, glow_limit, geometry, albedo)
+    f1, t = _invert_medium(small, *args, gain=1.0)
+    f0, _ = _invert_medium(small, *args, gain=0.0)
+    ok = ~sky_s & (t.mean(axis=-1) > 0.05)
+    n_bins = min(_FIT_BINS, int(ok.sum()) // _FIT_BIN_PIXELS)
+    if n_bins < _FIT_MIN_BINS:
+        return 1.0
+    e = ell_s[ok]
+    edges = np.quantile(e, np.linspace(0.0, 1.0, n_bins + 1))
+    if edges[-1] - edges[0] <= 1e-6 * max(edges[-1], 1e-12):
+        return 1.0
+    which = np.clip(np.searchsorted(edges, e, side="right") - 1, 0, n_bins - 1)
+    order = np.argsort(which, kind="stable")
+    groups = np.split(order, np.cumsum(np.bincount(which, minlength=n_bins))[:-1])
+    groups = [g for g in groups if g.size >= _FIT_BIN_PIXELS // 2]
+    if len(groups) < _FIT_MIN_BINS:
+        return 1.0
+    # Noise, amplified by 1 / t, reads as a dark floor that falls with distance: local means
+    # over a box as wide as the noise needs (wider boxes raise the floor of far, finely
+    # textured surfaces, a bias of their own).
+    ratio = float(estimate_noise(small, channel_axis=-1)) / float(np.median(
+        t.mean(axis=-1)[ok]))
+    box = next((k for k, top in _FIT_SMOOTH if ratio < top), _FIT_SMOOTH[-1][0])
+    if box > 1:
+        f0 = ndimage.uniform_filter(f0, (box, box, 1), mode="nearest")
+        f1 = ndimage.uniform_filter(f1, (box, box, 1), mode="nearest")
+    base, step = f0[ok], f1[ok] - f0[ok]
+
+    def floors(kappa: float) -> np.ndarray:
+        dark = (base + kappa * step).min(axis=-1)
+        return np.array([np.percentile(dark[g], _FIT_PERCENTILE) for g in groups])
+
+    def objective(kappa: float) -> float:
+        floor = floors(kappa)
+        return float(np.var(floor) + _FIT_ZERO_WEIGHT * np.mean(floor) ** 2)
+
+    grid = np.linspace(*_FIT_RANGE, 41)
+    values = [objective(float(k)) for k in grid]
+    i = int(np.argmin(values))
+    lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+    best = minimize_scalar(objective, bounds=(lo, hi), method="bounded",
+                           options={"xatol": 1e-4})
+    kappa = float(best.x) if best.fun <= values[i] else float(grid[i])
+    # Its standard error, taking the floors' scatter about the fit as noise (a regression
+    # of the floors on their slope in κ): a value within 2 of them of a model (1, then
+    # single scattering, 0) is that model, which the data do not contradict.
+    slope = (floors(kappa + 0.05) - floors(kappa - 0.05)) / 0.1
+    spread = float(np.sum((slope - slope.mean()) ** 2))
+    scatter = floors(kappa)
+    se = math.sqrt(float(np.sum((scatter - scatter.mean()) ** 2)) / max(len(groups) - 2, 1)
+                   / max(spread, 1e-300))
+    for model_kappa in (1.0, 0.0):
+        if abs(kappa - model_kappa) <= 2.0 * se:
+            return model_kappa
+    return kappa
 
 
 def medium(
@@ -182,6 +315,7 @@ def medium(
     radius: int = 60,
     eps: float = 1e-3,
     glow_scale: int | str = "auto",
+    multiple_scattering: float | str = "auto",
     channel_axis: int | None = -1,
 ) -> MediumRestoration:
     """Restore a clear image through a participating medium (SPEC §5 applications).
@@ -293,6 +427,12 @@ def medium(
     radius = _validate.check_int(radius, "radius", minimum=1)
     eps = _validate.check_scalar(eps, "eps", low=0.0, low_open=True)
     scale = check_glow_scale(glow_scale, (h, w))
+    if isinstance(multiple_scattering, str):
+        _validate.check_choice(multiple_scattering, "multiple_scattering", ["auto"])
+        kappa: float | None = None
+    else:
+        kappa = _validate.check_scalar(multiple_scattering, "multiple_scattering", low=0.0,
+                                       high=_FIT_RANGE[1])
     if medium is None:
         if depth is not None:
             raise VeilError("depth needs a medium (its extinction β turns depth into "
@@ -363,16 +503,27 @@ def medium(
         method = "dark_channel"
         geometry = None
     glow_limit = limit if method == "dark_channel" else med.glow_limit
-    out, t = _invert_medium(f, np.asarray(ell, dtype=np.float64), np.asarray(beta, float),
-                            np.asarray(beta_b, float), amb, p["illum"], med.q, med.model,
+    ell = np.asarray(ell, dtype=np.float64)
+    beta, beta_b = np.asarray(beta, float), np.asarray(beta_b, float)
+    albedo = p["albedo"] if method == "depth" else None
+    if kappa is None:
+        # "auto": fitted where a depth map gives the distances to compare; the model (1)
+        # elsewhere (the prior's transmission was derived with it).
+        kappa = 1.0
+        if method == "depth" and deconvolve and np.any(beta > 0) and geometry is not None:
+            kappa = _fit_multiple_scattering(
+                f.astype(np.float64), np.broadcast_to(ell, (h, w)), beta, beta_b, amb,
+                p["illum"], med.q, med.model, med.pixel_angle, layers, t0, iterations,
+                glow_limit, geometry, albedo)
+    out, t = _invert_medium(f, ell, beta, beta_b, amb, p["illum"], med.q, med.model,
                             med.pixel_angle, layers, scale, t0, iterations, deconvolve,
-                            glow_limit, geometry,
-                            p["albedo"] if method == "depth" else None)
+                            glow_limit, geometry, albedo, gain=kappa)
     out = np.clip(out, 0.0, max(1.0, float(f.max())))
     res = out[..., 0] if gray else out
     res = restore_output(res, image, channel_axis)
     return MediumRestoration(image=res, ambient=np.asarray(amb, dtype=np.float64),
                              transmission=t, medium=med,
                              distance=None if method == "constant" else np.asarray(ell),
-                             dark=dark, method=method)
+                             dark=dark, method=method,
+                             multiple_scattering=kappa if deconvolve else 0.0)
 
