@@ -7,6 +7,7 @@ covariance (:class:`_BandModel`) and started from a grid of kernel pairs.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections import OrderedDict
 from collections.abc import Callable
@@ -30,6 +31,8 @@ _POLISH_PASSES = 2
 #: Largest spacing of the starting grid: a factor in T, a step in q.
 _GRID_T_STEP = 1.6
 _GRID_Q_STEP = 0.1
+#: Kernels the fit keeps (a trial point's two and its finite differences' four).
+_MEMO_KERNELS = 12
 
 _BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, int]] = {}
 
@@ -398,30 +401,67 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     # Per-cell corrections of the transfer for image 1 and image 2 (zero until the polish).
     delta = [np.zeros(cells.count.size), np.zeros(cells.count.size)]
 
-    def eigen(t: float, q: float, which: int = 0, fn: Any = transfer) -> np.ndarray:
+    def eigen(t: float, q: float, which: int = 0) -> np.ndarray:
         evaluated[0] += 1
         if progress is not None:
             progress(evaluated[0])
-        return np.maximum(fn(t, q) + delta[which], 1e-9)
+        return np.maximum(transfer(t, q) + delta[which], 1e-9)
 
-    # The starting grid is the same for every pair of a size: a transfer may keep it.
-    grid_transfer = getattr(transfer, "memoized", transfer)
+    def grid_eigen(points: list[tuple[float, float]]) -> np.ndarray:
+        # The starting grid is the same for every pair of a size: a transfer may keep it
+        # (and evaluate many kernels at once).
+        memoized = getattr(transfer, "memoized", None)
+        if memoized is None:
+            return np.array([eigen(t, q) for t, q in points])
+        out = memoized(points)
+        for _ in points:
+            evaluated[0] += 1
+            if progress is not None:
+                progress(evaluated[0])
+        return np.maximum(out + delta[0], 1e-9)
 
     m = 2 * bm.nb
     fmemo: OrderedDict[tuple[float, float, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
+    def memo_key(t: float, q: float, which: int) -> tuple[float, float, int]:
+        # the images share kernels until the polish corrects each
+        return float(t), float(q), which if delta[which].any() else -1
+
+    def keep(key: tuple[float, float, int], full: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        hit = fmemo[key] = (full, np.maximum(bm.lam(full), 1e-9))
+        while len(fmemo) > _MEMO_KERNELS:
+            fmemo.popitem(last=False)
+        return hit
+
     def lamf(t: float, q: float, which: int) -> tuple[np.ndarray, np.ndarray]:
         # (every cell's eigenvalue, band means) of image `which`'s kernel; a few kept
-        # (finite differences); the images share them until the polish corrects each.
-        key = (float(t), float(q), which if delta[which].any() else -1)
+        # (finite differences).
+        key = memo_key(t, q, which)
         hit = fmemo.get(key)
         if hit is None:
-            full = eigen(t, q, which)
-            hit = (full, np.maximum(bm.lam(full), 1e-9))
-            fmemo[key] = hit
-            while len(fmemo) > 8:
-                fmemo.popitem(last=False)
+            hit = keep(key, eigen(t, q, which))
         return hit
+
+    many = getattr(transfer, "many", None)
+
+    def batched(fun: Callable[[np.ndarray], Any], points: Any) -> list[Any]:
+        # least_squares' finite differences (its `workers` map): the kernels of all the
+        # displaced points in one batch, then the residuals as usual (the same numbers).
+        xs = list(points)
+        need: dict[tuple[float, float, int], tuple[float, float, int]] = {}
+        for x in xs:
+            for which, (t, q) in ((0, x[:2]), (1, x[2:])):
+                key = memo_key(t, q, which)
+                if key not in fmemo:
+                    need.setdefault(key, (float(t), float(q), which))
+        if many is not None and len(need) > 1:
+            rows = many([(t, q) for t, q, _ in need.values()])
+            for (key, (_, _, which)), row in zip(need.items(), rows):
+                evaluated[0] += 1
+                if progress is not None:
+                    progress(evaluated[0])
+                keep(key, np.maximum(row + delta[which], 1e-9))
+        return [fun(x) for x in xs]
 
     def exact(x: np.ndarray, wts: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
         f1, b1 = lamf(x[0], x[1], 0)
@@ -460,19 +500,22 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     # the scoring cells (every low-frequency one, a stride of the rest): exact per
     # coefficient from the cells' sums, and cheap (band means of λ are too coarse at low
     # frequency for ranking).
-    lams = np.array([eigen(t, q, fn=grid_transfer)[bm.score_cells] for t, q in grid])
+    lams = grid_eigen(grid)[:, bm.score_cells]
     l_sq = lams * lams
-    scored: list[tuple[float, int, int]] = []
+    chi = np.empty((len(grid), len(grid)))
     for i, li in enumerate(lams):
         # every j at once: Σ_cells (λj² P11 − 2 λj λi P12 + λi² P22) / (λj² v1 + λi² v2)
         num = l_sq * bm.score_p11 - 2.0 * lams * (li * bm.score_p12) + (li * li) * bm.score_p22
-        chi = (num / (l_sq * v[0] + (li * li) * v[1])).sum(axis=1)
-        scored.extend((float(chi[j]), i, j) for j in range(len(lams)) if j != i)
-    scored.sort()
+        chi[i] = (num / (l_sq * v[0] + (li * li) * v[1])).sum(axis=1)
+    first, second = np.nonzero(~np.eye(len(grid), dtype=bool))
+    ranked = np.lexsort((second, first, chi[first, second]))  # by chi², then i, then j
 
     from scipy.optimize import least_squares
 
     xs = PARAMETER_SCALE
+    # SciPy >= 1.16 hands the finite differences' points to one map call
+    workers = {"workers": batched} if "workers" in inspect.signature(
+        least_squares).parameters else {}
 
     def fit(x0: np.ndarray, v0: np.ndarray, rounds: int = 2, nfev: int = 40,
             bounds: tuple[np.ndarray, np.ndarray] | None = None,
@@ -490,7 +533,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
                 return exact(x, wts)[0]
 
             res = least_squares(resid, x0, bounds=(blo, bhi), x_scale=xs, diff_step=1e-4,
-                                max_nfev=nfev, method="trf", ftol=tol, xtol=tol, gtol=tol)
+                                max_nfev=nfev, method="trf", ftol=tol, xtol=tol, gtol=tol,
+                                **workers)
             _, vv_new = exact(res.x, wts)
             moved = np.max(np.abs(res.x - x0) / xs)
             x0, vv = res.x, vv_new
@@ -502,7 +546,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     # λ1/λ2, so a common change of both kernels is a long shallow valley with local minima);
     # keep the best, and the best far one for the ambiguity test below.
     starts: list[np.ndarray] = []
-    for _, i, j in scored:
+    for i, j in zip(first[ranked], second[ranked]):
         x0 = np.array([*grid[i], *grid[j]])
         # Distinct in both T: starts that differ only in q (or one T) fall into one basin.
         if all(np.min(np.abs(np.log(x0[::2] / s0[::2]))) > 0.3 for s0 in starts):

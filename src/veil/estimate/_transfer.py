@@ -16,9 +16,11 @@ eigenvalues.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-from scipy import special
+from scipy import sparse, special
 
 from .. import apsf
 from ..apsf.calibrated import glow_profile
@@ -134,16 +136,49 @@ class _Zone:
         zone's pixel centres."""
         return np.concatenate([_ZONE_RADII, self.centres])
 
-    def transfer(self, values: np.ndarray, half: float) -> tuple[np.ndarray, float]:
-        """The zone's correction at every cell and at frequency 0, for a kernel whose
-        truncation square has half-side ``half``; ``values``: the profile at
-        :meth:`radii`."""
+    def transfer(self, values: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The zone's correction at every cell and at frequency 0, one row per kernel, for
+        kernels whose truncation squares have half-sides ``half`` (n,); ``values``: the
+        profiles at :meth:`radii` (n, ·)."""
         n = _ZONE_RADII.size
-        rendered = self.average @ (_ZONE_RADII * values[:n] * self.solid)
-        point = values[n:] * self.centre_solid * self.centre_keep
-        point[0] = 0.0  # the window is 1 at the centre: the transform has nothing there
-        diff = np.where(self.reach <= half - 0.5, rendered - point, 0.0)
-        return self.cos_cells @ diff, float(self.at_zero @ diff)
+        rendered = (values[:, :n] * (_ZONE_RADII * self.solid)) @ self.average.T
+        point = values[:, n:] * (self.centre_solid * self.centre_keep)
+        point[:, 0] = 0.0  # the window is 1 at the centre: the transform has nothing there
+        diff = np.where(self.reach <= half[:, None] - 0.5, rendered - point, 0.0)
+        return diff @ self.cos_cells.T, diff @ self.at_zero
+
+
+def _interpolation(x: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                               np.ndarray]:
+    """Rows, columns and weights of linear interpolation from ``grid`` to ``x`` (as
+    ``np.interp``: held at the end values outside the grid)."""
+    k = np.clip(np.searchsorted(grid, x, side="right") - 1, 0, grid.size - 2)
+    t = np.clip((x - grid[k]) / (grid[k + 1] - grid[k]), 0.0, 1.0)
+    rows = np.arange(x.size)
+    return np.concatenate([rows, rows]), np.concatenate([k, k + 1]), np.concatenate([1 - t, t])
+
+
+def _by_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` one row at a time: every row rounds (float32) as it does alone, so a kernel
+    evaluated in a batch equals the same kernel evaluated alone (finite differences take
+    differences of the two)."""
+    return np.stack([row @ b for row in a])
+
+
+def _bessel_4_8(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``J4(x)``, ``J8(x)`` for ``x ≥ 0``: the upward recurrence from ``J0``, ``J1`` (stable,
+    to ~1e-15, where ``x`` exceeds the order), ``scipy.special.jv`` below (5x faster)."""
+    small = x < 8.0
+    safe = np.where(small, 8.0, x)
+    prev, cur = special.j0(safe), special.j1(safe)
+    out = []
+    for n in range(1, 8):
+        prev, cur = cur, (2.0 * n / safe) * cur - prev
+        if n + 1 in (4, 8):
+            part = cur.copy()
+            part[small] = special.jv(n + 1, x[small])
+            out.append(part)
+    return out[0], out[1]
 
 
 class RadialTransfer:
@@ -219,7 +254,10 @@ class RadialTransfer:
         self.r = np.concatenate(radii)
         self.weight = np.concatenate(weights)
         self.bounds = np.cumsum([0] + [r.size for r in radii])
-        self.parts = parts
+        # Each part's transform on its own grid, float32 (frequency, radius), then linear
+        # interpolation to every cell with the part's taper: one sparse map from all parts'
+        # (and the corners') grid values to the cells.
+        self.parts = [bessel for _, bessel, _ in parts]
         self.order = np.argsort(self.r, kind="stable")
         self.sorted_r = self.r[self.order]
         # The renderer's energy quadrature (veil.apsf.kernel: 1500 geometric intervals, 8
@@ -235,25 +273,40 @@ class RadialTransfer:
         self.fine_r, self.fine_w = self._ring_nodes(fine, 8)
         # The square's corners (radii between its half-side and sqrt(2) times it): angular
         # harmonics 4 and 8 of the square's indicator, transformed with J4 and J8 at the
-        # low frequencies where they matter (tapered to zero by _CORNER_BAND).
+        # low frequencies where they matter (tapered to zero by _CORNER_BAND); stored
+        # (radius, frequency), sorted by radius, so the radii beyond a half-side are rows.
         corner_top = min(_CORNER_BAND, top)
-        self.corner_grid = np.unique(np.concatenate([
+        corner_grid = np.unique(np.concatenate([
             np.geomspace(min(lo, corner_top) / 1.001, corner_top, 120),
             np.linspace(0.0, corner_top, int(min(150, max(32, 3 * self.limit * corner_top))))]))
-        arg = 2.0 * np.pi * self.corner_grid[:, None] * self.sorted_r[None, :]
-        self.corner_bessel = (special.jv(4, arg).astype(np.float32),
-                              special.jv(8, arg).astype(np.float32))
-        self.corner_taper = 1.0 - _raised_cosine((self.nu - 0.75 * corner_top)
-                                                 / (0.25 * corner_top))
+        j4, j8 = _bessel_4_8(2.0 * np.pi * self.sorted_r[:, None] * corner_grid[None, :])
+        self.corner_bessel = (j4.astype(np.float32), j8.astype(np.float32))
+        corner_taper = 1.0 - _raised_cosine((self.nu - 0.75 * corner_top) / (0.25 * corner_top))
+        rows, cols, vals, offset = [], [], [], 0
+        blocks = [(grid, taper) for grid, _, taper in parts]
+        if harmonics is not None:
+            blocks += [(corner_grid, harmonics[0] * corner_taper),
+                       (corner_grid, harmonics[1] * corner_taper)]
+        for grid, taper in blocks:
+            r_i, c_i, v_i = _interpolation(self.nu, grid)
+            rows.append(r_i)
+            cols.append(c_i + offset)
+            vals.append(v_i * taper[r_i])
+            offset += grid.size
+        self.to_cells = sparse.csr_array((np.concatenate(vals),
+                                          (np.concatenate(rows), np.concatenate(cols))),
+                                         shape=(self.nu.size, offset))
         self.window_r = 1.0 - _window(self.r)
         self.zone = None if lattice is None else _Zone(lattice[0], lattice[1], self.nu.size,
                                                        self.pixel_angle)
         # Every angle a trial kernel needs the profile at but the truncation's crossing
-        # interval, in one evaluation: the radial nodes, the energy rings, the zone.
+        # interval, in one evaluation: the radial nodes, the energy rings, the zone; then
+        # the fine nodes of the last crossing interval (the next kernel's, most often).
         pieces = [self.r, self.energy_r.ravel()] + ([] if self.zone is None
                                                     else [self.zone.radii()])
-        self.split = np.cumsum([p.size for p in pieces])[:-1]
+        self.split = np.cumsum([0] + [p.size for p in pieces])
         self.theta = np.concatenate(pieces) * self.pixel_angle
+        self.crossing = self.energy_r.shape[0] // 2
         self._memo: dict[tuple[float, float], np.ndarray] = {}
 
     def _ring_nodes(self, edges: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -264,69 +317,102 @@ class RadialTransfer:
         r = 0.5 * (b + a) + 0.5 * (b - a) * x
         return r, 0.5 * (b - a) * w * 2.0 * np.pi * r * np.sinc(r * self.pixel_angle / np.pi)
 
-    def glow(self, T: float, q: float) -> np.ndarray:
-        """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``)."""
-        profile = glow_profile(T, q)
-        values = np.split(profile(self.theta), self.split)
-        dens = values[0] * self.weight
-        if self.zone is not None:
-            dens = dens * self.window_r
-        # Truncation of the rendered kernel: the smallest square (half-side R + 1/2) holding
-        # `energy` of the profile's energy within the cone.
-        sorted_dens = dens[self.order]
-        ring = (values[1].reshape(self.energy_r.shape) * self.energy_w).sum(axis=1)
+    def _fine_theta(self, crossing: int) -> np.ndarray:
+        lo, hi = self.coarse_index[crossing], self.coarse_index[crossing + 1]
+        return self.fine_r[lo:hi].ravel() * self.pixel_angle
+
+    def _half_side(self, profile: Any, ring: np.ndarray, fine: np.ndarray) -> float:
+        """Half-side (pixels, ``R + 1/2``) of the smallest square holding ``energy`` of the
+        profile's energy within the cone; ``ring``: the coarse rings' energies, ``fine``: the
+        profile at the fine nodes of the predicted crossing interval."""
         cum = np.concatenate([[0.0], np.cumsum(ring)])
         target = self.energy * cum[-1]
         i = int(np.clip(np.searchsorted(cum, target, side="right") - 1, 0, ring.size - 1))
         lo, hi = self.coarse_index[i], self.coarse_index[i + 1]
-        sub = (profile(self.fine_r[lo:hi] * self.pixel_angle) * self.fine_w[lo:hi]).sum(axis=1)
+        if i != self.crossing:
+            fine = profile(self._fine_theta(i))
+            self.crossing = i
+        sub = (fine.reshape(hi - lo, -1) * self.fine_w[lo:hi]).sum(axis=1)
         rho = float(np.interp(target, cum[i] + np.concatenate([[0.0], np.cumsum(sub)]),
                               self.energy_edges[lo:hi + 1]))
-        half = max(0, math.ceil(min(rho, self.limit) - 0.5 - 1e-9)) + 0.5
-        out = self.r > half
-        corner = np.zeros_like(self.nu)
-        if np.any(out):
-            # Beyond the half-side h the square covers the angles [α, π/2 − α] of each
-            # quadrant, α = arccos(h / r): harmonics c0 = 1 − 4α/π, c4 = −(2/π) sin 4α,
-            # c8 = −(1/π) sin 8α of its indicator.
-            dens = dens.copy()
-            dens[out] *= np.clip(1.0 - (4.0 / np.pi) * np.arccos(half / self.r[out]), 0.0, 1.0)
-            if self.harmonics is not None:
-                start = int(np.searchsorted(self.sorted_r, half, side="right"))
-                alpha = np.arccos(half / self.sorted_r[start:])
-                d = sorted_dens[start:]
-                for (j_m, cos_m), c_m in zip(
-                        zip(self.corner_bessel, self.harmonics),
-                        (-(2.0 / np.pi) * np.sin(4 * alpha), -(1.0 / np.pi) * np.sin(8 * alpha))):
-                    part = j_m[:, start:] @ (d * c_m).astype(np.float32)
-                    corner += cos_m * np.interp(self.nu, self.corner_grid,
-                                                part.astype(np.float64))
-                corner *= self.corner_taper
-        lam = corner
-        total = 0.0
-        for k, (grid, bessel, taper) in enumerate(self.parts):
-            part = bessel @ dens[self.bounds[k]:self.bounds[k + 1]].astype(np.float32)
-            total += float(part[0])
-            lam += taper * np.interp(self.nu, grid, part.astype(np.float64))
-        if self.zone is not None:
-            near, near_total = self.zone.transfer(values[2], half)
-            lam = lam + near
-            total += near_total
-        return lam / total
+        return max(0, math.ceil(min(rho, self.limit) - 0.5 - 1e-9)) + 0.5
 
-    def memoized(self, T: float, q: float) -> np.ndarray:
-        """:meth:`__call__`, kept (float32) for the next call at the same ``(T, q)``: the
-        fit's starting grid is the same for every pair of one size."""
-        key = (float(T), float(q))
-        hit = self._memo.get(key)
-        if hit is None:
-            if len(self._memo) >= _MEMO_SIZE:
-                self._memo.clear()
-            hit = self._memo[key] = self(T, q).astype(np.float32)
-        return hit.astype(np.float64)
+    def glow_many(self, points: Sequence[tuple[float, float]]) -> np.ndarray:
+        """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``), one row per
+        ``(T, q)`` of ``points``: the profiles one by one, the transforms as matrix products
+        over all of them."""
+        n = len(points)
+        values = np.empty((n, self.theta.size))
+        half = np.empty(n)
+        s = self.split
+        for k, (T, q) in enumerate(points):
+            profile = glow_profile(T, q)
+            # One call for every angle but the crossing interval's, whose nodes are
+            # appended from the last kernel's (evaluated again if this one's differs).
+            both = profile(np.concatenate([self.theta, self._fine_theta(self.crossing)]))
+            values[k] = both[:self.theta.size]
+            ring = (both[s[1]:s[2]].reshape(self.energy_r.shape) * self.energy_w).sum(axis=1)
+            half[k] = self._half_side(profile, ring, both[self.theta.size:])
+        dens = values[:, s[0]:s[1]] * self.weight
+        if self.zone is not None:
+            dens *= self.window_r
+        # Truncation of the rendered kernel: the square of half-side h covers, beyond h, the
+        # angles [α, π/2 − α] of each quadrant, α = arccos(h / r): harmonics
+        # c0 = 1 − 4α/π, c4 = −(2/π) sin 4α, c8 = −(1/π) sin 8α of its indicator.
+        blocks = []
+        if self.harmonics is not None:
+            sorted_dens = dens[:, self.order]
+            start = int(np.searchsorted(self.sorted_r, half.min(), side="right"))
+            r_out = self.sorted_r[start:]
+            alpha = np.arccos(np.minimum(half[:, None] / r_out, 1.0))
+            beyond = np.where(r_out > half[:, None], sorted_dens[:, start:], 0.0)
+            for j_m, c_m in zip(self.corner_bessel,
+                                (-(2.0 / np.pi) * np.sin(4 * alpha),
+                                 -(1.0 / np.pi) * np.sin(8 * alpha))):
+                blocks.append(_by_rows((beyond * c_m).astype(np.float32), j_m[start:]))
+        alpha = np.arccos(np.minimum(half[:, None] / self.r, 1.0))
+        dens = np.where(self.r > half[:, None],
+                        dens * np.clip(1.0 - (4.0 / np.pi) * alpha, 0.0, 1.0), dens)
+        total = np.zeros(n)
+        for k, bessel in enumerate(self.parts):
+            part = _by_rows(dens[:, self.bounds[k]:self.bounds[k + 1]].astype(np.float32),
+                            bessel.T)
+            total += part[:, 0]
+            blocks.insert(k, part)
+        lam = (self.to_cells @ np.concatenate(blocks, axis=1).astype(np.float64).T).T
+        if self.zone is not None:
+            near, near_total = self.zone.transfer(values[:, s[2]:s[3]], half)
+            lam += near
+            total += near_total
+        return lam / total[:, None]
+
+    def glow(self, T: float, q: float) -> np.ndarray:
+        """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``)."""
+        return self.glow_many([(T, q)])[0]
+
+    def many(self, points: Sequence[tuple[float, float]]) -> np.ndarray:
+        """:meth:`__call__` at every ``(T, q)`` of ``points``, one row each."""
+        w = np.array([_direct_share(T, q) for T, q in points])[:, None]
+        return w + (1.0 - w) * self.glow_many(points)
+
+    def memoized(self, points: Sequence[tuple[float, float]]) -> np.ndarray:
+        """:meth:`many`, kept (float32) for the next call at the same ``(T, q)``: the fit's
+        starting grid is the same for every pair of one size."""
+        keys = [(float(T), float(q)) for T, q in points]
+        missing = list(dict.fromkeys(k for k in keys if k not in self._memo))
+        if len(self._memo) + len(missing) > _MEMO_SIZE:
+            self._memo.clear()
+            missing = list(dict.fromkeys(keys))
+        for key, row in zip(missing, self.many(missing) if missing else ()):
+            self._memo[key] = row.astype(np.float32)
+        return np.array([self._memo[k] for k in keys], dtype=np.float64)
 
     def __call__(self, T: float, q: float) -> np.ndarray:
         """``λ(ν)`` of the energy-conserving kernel ``w δ + (1 − w) g``."""
-        direct, scattered = apsf.energy_weights(T, q)
-        w = direct / (direct + scattered)
-        return w + (1.0 - w) * self.glow(T, q)
+        return self.many([(T, q)])[0]
+
+
+def _direct_share(T: float, q: float) -> float:
+    """``w``: the direct light's share of the kernel's energy."""
+    direct, scattered = apsf.energy_weights(T, q)
+    return direct / (direct + scattered)
