@@ -502,11 +502,12 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     # frequency for ranking).
     lams = grid_eigen(grid)[:, bm.score_cells]
     l_sq = lams * lams
+    sq_p11, lam_p12, sq_v1 = l_sq * bm.score_p11, lams * bm.score_p12, l_sq * v[0]
     chi = np.empty((len(grid), len(grid)))
     for i, li in enumerate(lams):
         # every j at once: Σ_cells (λj² P11 − 2 λj λi P12 + λi² P22) / (λj² v1 + λi² v2)
-        num = l_sq * bm.score_p11 - 2.0 * lams * (li * bm.score_p12) + (li * li) * bm.score_p22
-        chi[i] = (num / (l_sq * v[0] + (li * li) * v[1])).sum(axis=1)
+        num = sq_p11 - (2.0 * li) * lam_p12 + (li * li) * bm.score_p22
+        chi[i] = (num / (sq_v1 + (li * li) * v[1])).sum(axis=1)
     first, second = np.nonzero(~np.eye(len(grid), dtype=bool))
     ranked = np.lexsort((second, first, chi[first, second]))  # by chi², then i, then j
 

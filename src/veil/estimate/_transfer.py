@@ -107,7 +107,7 @@ class _Zone:
             cos_cells[:, p] = scale * np.bincount(labels, weights=both.ravel(),
                                                   minlength=n_cells) / np.maximum(counts, 1)
             at_zero[p] = scale * (1.0 if i == j else 2.0)
-        self.cos_cells = cos_cells
+        self.cos_cells = np.ascontiguousarray(cos_cells.T)  # (pixel, cell)
         self.at_zero = at_zero
         # Pixel averages as a linear map of r f(r) at _ZONE_RADII (linear in log r).
         sub = (np.arange(_ZONE_SUB) + 0.5) / _ZONE_SUB - 0.5
@@ -126,10 +126,14 @@ class _Zone:
             np.add.at(average[p], k + 1, t / r)
             average[p] /= r.size
         self.average = average
-        self.solid = np.sinc(_ZONE_RADII * pixel_angle / np.pi)  # sin θ / θ, as rendered
+        # r f(r) with the solid angle sin θ / θ, as rendered
+        self.sample_weight = _ZONE_RADII * np.sinc(_ZONE_RADII * pixel_angle / np.pi)
         self.centres = np.hypot(self.pairs[:, 0], self.pairs[:, 1]).astype(np.float64)
-        self.centre_solid = np.sinc(self.centres * pixel_angle / np.pi)
-        self.centre_keep = 1.0 - _window(self.centres)
+        # The transform's point values f (1 − window) at the pixel centres: nothing at the
+        # centre, where the window is 1.
+        self.centre_weight = np.sinc(self.centres * pixel_angle / np.pi) * (
+            1.0 - _window(self.centres))
+        self.centre_weight[0] = 0.0
 
     def radii(self) -> np.ndarray:
         """Where :meth:`transfer` needs the profile (pixels): its sample radii, then the
@@ -141,11 +145,10 @@ class _Zone:
         kernels whose truncation squares have half-sides ``half`` (n,); ``values``: the
         profiles at :meth:`radii` (n, ·)."""
         n = _ZONE_RADII.size
-        rendered = (values[:, :n] * (_ZONE_RADII * self.solid)) @ self.average.T
-        point = values[:, n:] * (self.centre_solid * self.centre_keep)
-        point[:, 0] = 0.0  # the window is 1 at the centre: the transform has nothing there
-        diff = np.where(self.reach <= half[:, None] - 0.5, rendered - point, 0.0)
-        return diff @ self.cos_cells.T, diff @ self.at_zero
+        rendered = (values[:, :n] * self.sample_weight) @ self.average.T
+        diff = np.where(self.reach <= half[:, None] - 0.5,
+                        rendered - values[:, n:] * self.centre_weight, 0.0)
+        return diff @ self.cos_cells, diff @ self.at_zero
 
 
 def _interpolation(x: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray,
@@ -327,7 +330,7 @@ class RadialTransfer:
         profile at the fine nodes of the predicted crossing interval."""
         cum = np.concatenate([[0.0], np.cumsum(ring)])
         target = self.energy * cum[-1]
-        i = int(np.clip(np.searchsorted(cum, target, side="right") - 1, 0, ring.size - 1))
+        i = min(max(int(np.searchsorted(cum, target, side="right")) - 1, 0), ring.size - 1)
         lo, hi = self.coarse_index[i], self.coarse_index[i + 1]
         if i != self.crossing:
             fine = profile(self._fine_theta(i))
