@@ -48,3 +48,27 @@ def test_default_settings_pair_is_fast_and_accurate():
     assert calls and calls == list(range(1, len(calls) + 1))
     assert abs(est.T1 / truth[0] - 1) < 0.02 and abs(est.T2 / truth[2] - 1) < 0.02
     assert abs(est.q1 - truth[1]) < 0.01 and abs(est.q2 - truth[3]) < 0.01
+
+
+def test_bessel_recurrence_matches_scipy():
+    from scipy import special
+
+    x = np.linspace(0.0, 60.0, 20001)
+    j4, j8 = _transfer._bessel_4_8(x)
+    assert np.abs(j4 - special.jv(4, x)).max() < 1e-13
+    assert np.abs(j8 - special.jv(8, x)).max() < 1e-13
+
+
+def test_many_equals_one_at_a_time():
+    # Batches (the start grid, the finite differences) give every kernel as alone: the
+    # float32 products row by row, only the float64 ones may round differently.
+    shape = (64, 80)
+    cells = frequency_cells(shape)
+    tr = _transfer.RadialTransfer(cells.nu, 0.004, harmonics=(cells.cos4, cells.cos8),
+                                  lattice=(cells.labels, shape))
+    points = [(0.3, 0.9), (2.0, 0.8), (2.0002, 0.8), (2.0, 0.8001), (12.0, 0.5)]
+    batch = tr.many(points)
+    alone = np.array([tr(T, q) for T, q in points])
+    np.testing.assert_allclose(batch, alone, rtol=0, atol=1e-15)
+    kept = tr.memoized(points[::-1])
+    np.testing.assert_allclose(kept, alone[::-1], rtol=0, atol=1e-6)

@@ -387,7 +387,9 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     ``model_error``: absolute accuracy of the eigenvalues ``transfer`` gives (enters the
     weights, so the standard errors cover it); ``reference(T, q)``: the exact eigenvalue of
     every coefficient (``(H, W)``), evaluated once per image at the solution to correct
-    ``transfer`` there before a final fit.
+    ``transfer`` there before a final fit. A ``transfer`` with ``many(points)`` (one row per
+    ``(T, q)``) gets the kernels of least_squares' finite differences in one call, and with
+    ``memoized(points)`` the starting grid's.
     """
     nc = 1 if a.ndim == 2 else a.shape[-1]
     g1 = dct_forward(a.astype(np.float64), -1).reshape(nc, -1)

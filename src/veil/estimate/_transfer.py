@@ -10,7 +10,9 @@ function, i.e. its Hankel transform ``Λ(ν) = 2π ∫ g(r) J0(2π ν r) r dr`` 
 radial profile (:func:`veil.apsf.calibrated.glow_profile`: single scattering plus two
 generalized Gaussians) and a few small matrix-vector products per (T, q) replace a 2-D render
 and its eigenvalues; ``tests/estimate`` checks the result against the rendered kernels' exact
-eigenvalues.
+eigenvalues. Many (T, q) are evaluated together (:meth:`RadialTransfer.many`: the start
+grid, the fit's finite differences): the profiles one by one, the rest as array operations
+over all of them, each row as it would be alone (to ~1e-16).
 """
 
 from __future__ import annotations
@@ -163,14 +165,15 @@ def _interpolation(x: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 def _by_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a @ b`` one row at a time: every row rounds (float32) as it does alone, so a kernel
-    evaluated in a batch equals the same kernel evaluated alone (finite differences take
-    differences of the two)."""
+    evaluated in a batch equals the same kernel evaluated alone to ~1e-16, not to float32's
+    1e-7 (finite differences take differences of the two)."""
     return np.stack([row @ b for row in a])
 
 
 def _bessel_4_8(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``J4(x)``, ``J8(x)`` for ``x ≥ 0``: the upward recurrence from ``J0``, ``J1`` (stable,
-    to ~1e-15, where ``x`` exceeds the order), ``scipy.special.jv`` below (5x faster)."""
+    """``J4(x)``, ``J8(x)`` for ``x ≥ 0``: the upward recurrence from ``J0``, ``J1`` where
+    ``x`` exceeds the order (stable there, to ~1e-15), ``scipy.special.jv`` (far slower, the
+    bulk of the transfer's set-up before) only below."""
     small = x < 8.0
     safe = np.where(small, 8.0, x)
     prev, cur = special.j0(safe), special.j1(safe)
