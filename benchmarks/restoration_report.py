@@ -127,10 +127,15 @@ def run(scale: int) -> tuple[list[dict], float]:
                 "color attenuation prior": restore.color_attenuation(hazy),
                 "haze-lines": restore.haze_lines(hazy),
                 "Sea-thru": restore.sea_thru(hazy, z),
-                "veil blind": restore.medium(hazy).image,
-                "veil informed": restore.medium(hazy, informed, z).image}
+                "veil blind": restore.medium(hazy).image}
+        fitted = restore.medium(hazy, informed, z)
+        outs["veil informed"] = fitted.image
+        # the model alone, without the fitted weight of its multiple-scattering terms
+        outs["veil informed, κ = 1"] = restore.medium(hazy, informed, z,
+                                                      multiple_scattering=1.0).image
         low = float(np.mean(t_true < 0.05))
         rows.append({"case": label, "t_err": t_err, "depth_err": d_err, "low_t": low,
+                     "kappa": float(fitted.multiple_scattering),
                      "results": {k: metrics(v, clear) for k, v in outs.items()}})
     return rows, time.perf_counter() - t_start
 
@@ -144,7 +149,8 @@ def table(rows: list[dict]) -> str:
                          f"{m['ssim']:.3f} | {m['de']:.2f} |")
     lines += ["", "| case | blind t MAE | blind depth-from-haze median rel. error | "
               "fraction t < 0.05 | blind − max(input, DCP, CAP, HL) PSNR / gain / SSIM | "
-              "informed − max(DCP, CAP, HL, Sea-thru) PSNR |", "|---|---:|---:|---:|---|---:|"]
+              "informed − max(DCP, CAP, HL, Sea-thru) PSNR | fitted κ |",
+              "|---|---:|---:|---:|---|---:|---:|"]
     # Blind veil is compared with the single-image priors; informed veil (given the depth)
     # with all baselines, Sea-thru (which needs the depth) included.
     blind_baselines = ("dark channel prior", "color attenuation prior", "haze-lines")
@@ -159,7 +165,7 @@ def table(rows: list[dict]) -> str:
             f"| {r['case']} | {r['t_err']:.3f} | {r['depth_err']:.2f} | {r['low_t']:.2f} | "
             f"{b['psnr'] - ref['psnr']:+.2f} / {b['gain'] - ref['gain']:+.2f} / "
             f"{b['ssim'] - ref['ssim']:+.3f} | "
-            f"{res['veil informed']['psnr'] - best:+.2f} |")
+            f"{res['veil informed']['psnr'] - best:+.2f} | {r['kappa']:.2f} |")
     return "\n".join(lines)
 
 

@@ -285,6 +285,12 @@ def test_cli_simulate_and_restore_medium(tmp_path):
     assert main(["restore", str(fog), str(out), *common]) == 0
     restored = iio.imread(out).astype(float) / 255
     assert _psnr(restored, img / 255.0) > _psnr(foggy / 255.0, img / 255.0) + 5
+    assert main(["restore", str(fog), str(out), *common, "--multiple-scattering", "0",
+                 "--overwrite"]) == 0
+    single = iio.imread(out).astype(float) / 255
+    assert _psnr(single, img / 255.0) < _psnr(restored, img / 255.0) - 3
+    assert main(["restore", str(fog), str(out), *common, "--multiple-scattering", "lots",
+                 "--overwrite"]) != 0
     assert main(["restore", str(fog), str(out), "--dark-channel", "--overwrite"]) == 0
     assert main(["simulate", "medium", str(src), str(tmp_path / "x.png"), "--medium",
                  "smog", "--depth", "3"]) != 0

@@ -177,7 +177,15 @@ def _restore_handler(image: Any, options: dict[str, Any]) -> Any:
     med = _medium_from_options(name, options)
     depth = read_depth(options.get("depth"), options["depth_scale"])
     camera = _floats(options.get("camera"), "--camera", 4)
-    return apply_to_colour(image, lambda a: rst.medium(a, med, depth, camera=camera).image)
+    kappa: Any = options.get("multiple_scattering") or "auto"
+    if kappa != "auto":
+        try:
+            kappa = float(kappa)
+        except ValueError:
+            raise VeilError(f"--multiple-scattering must be 'auto' or a number in [0, 2], "
+                            f"got {kappa!r}") from None
+    return apply_to_colour(image, lambda a: rst.medium(a, med, depth, camera=camera,
+                                                       multiple_scattering=kappa).image)
 
 
 def register(group: click.Group) -> None:
@@ -190,6 +198,11 @@ def register(group: click.Group) -> None:
     # click's decorators store their parameters last-first
     extra = [p for p in reversed(_medium_options(lambda **_: None).__click_params__)
              if p.name not in names]
+    extra.append(click.Option(
+        ["--multiple-scattering"], default="auto", show_default=True, metavar="auto|K",
+        help="With --medium: weight of the multiple-scattering terms (the glow and the veil "
+             "surfaces withhold); auto fits it to IN when --depth is given, 1 is veil's "
+             "model, 0 single scattering (Koschmieder)."))
     extra.append(click.Option(["--dark-channel"], is_flag=True,
                               help="Dehaze with the dark channel prior (He et al.)."))
     weather.restore.params.extend(extra)

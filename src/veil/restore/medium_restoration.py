@@ -187,12 +187,14 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
 
 
 #: Most pixels of the reduced image on which :func:`_fit_multiple_scattering` works.
-_FIT_PIXELS = 2 ** 17
+_FIT_PIXELS = 2 ** 16
 #: Depth bins (equal pixel counts) and the percentile of each bin's dark channel it compares.
 _FIT_BINS = 16
 #: Fewest pixels (with t > 0.05) per bin: a smaller image keeps the model (κ = 1).
 _FIT_BIN_PIXELS = 400
 _FIT_MIN_BINS = 8
+#: Most pixels per bin that the fit compares (evenly spread over the bin).
+_FIT_SAMPLES = 2048
 _FIT_PERCENTILE = 1.0
 #: Weight of "the dark floor is zero" against "the dark floor is the same at every depth".
 _FIT_ZERO_WEIGHT = 0.1
@@ -222,10 +224,10 @@ def _fit_multiple_scattering(I: np.ndarray, ell: np.ndarray, beta: np.ndarray,
     The restoration is nearly linear in κ, so ``f_κ = f_0 + κ (f_1 − f_0)`` from the two
     inversions on a reduced image (block means, at most :data:`_FIT_PIXELS` pixels) stands in
     for every trial κ. Returns 1 where there is too little to go on (fewer than
-    :data:`_FIT_MIN_BINS` bins of :data:`_FIT_BIN_PIXELS` pixels with ``t > 0.05``, or a single depth).
+    :data:`_FIT_MIN_BINS` bins of :data:`_FIT_BIN_PIXELS` pixels with ``t > 0.05``, or a
+    single depth).
     """
     from scipy import ndimage
-    from scipy.optimize import minimize_scalar
 
     h, w, _ = I.shape
     s = max(1, math.ceil(math.sqrt(h * w / _FIT_PIXELS)))
@@ -259,6 +261,10 @@ def _fit_multiple_scattering(I: np.ndarray, ell: np.ndarray, beta: np.ndarray,
     groups = [g for g in groups if g.size >= _FIT_BIN_PIXELS // 2]
     if len(groups) < _FIT_MIN_BINS:
         return 1.0
+    # Equal samples per bin, spread over each bin's pixels (raster order): one vectorized
+    # percentile per trial κ.
+    m = min(min(g.size for g in groups), _FIT_SAMPLES)
+    take = np.stack([g[np.linspace(0, g.size - 1, m).astype(np.intp)] for g in groups])
     # Noise, amplified by 1 / t, reads as a dark floor that falls with distance: local means
     # over a box as wide as the noise needs (wider boxes raise the floor of far, finely
     # textured surfaces, a bias of their own).
@@ -268,29 +274,38 @@ def _fit_multiple_scattering(I: np.ndarray, ell: np.ndarray, beta: np.ndarray,
     if box > 1:
         f0 = ndimage.uniform_filter(f0, (box, box, 1), mode="nearest")
         f1 = ndimage.uniform_filter(f1, (box, box, 1), mode="nearest")
-    base, step = f0[ok], f1[ok] - f0[ok]
+    sel = np.flatnonzero(ok.ravel())[take]  # (bins, m) pixel indices
+    base = np.moveaxis(f0.reshape(-1, f0.shape[-1])[sel], -1, 0)  # (C, bins, m)
+    step = np.moveaxis(f1.reshape(-1, f1.shape[-1])[sel], -1, 0) - base
 
-    def floors(kappa: float) -> np.ndarray:
-        dark = (base + kappa * step).min(axis=-1)
-        return np.array([np.percentile(dark[g], _FIT_PERCENTILE) for g in groups])
+    def floors(kappas: np.ndarray) -> np.ndarray:
+        # (len(kappas), bins): the dark floor of every bin for every trial κ at once
+        trial = base[None] + np.asarray(kappas, dtype=np.float64)[:, None, None, None] * step
+        dark = trial[:, 0] if trial.shape[1] == 1 else np.minimum.reduce(trial, axis=1)
+        return np.percentile(dark, _FIT_PERCENTILE, axis=-1)
 
-    def objective(kappa: float) -> float:
-        floor = floors(kappa)
-        return float(np.var(floor) + _FIT_ZERO_WEIGHT * np.mean(floor) ** 2)
+    def objective(kappas: np.ndarray) -> np.ndarray:
+        floor = floors(kappas)
+        return np.var(floor, axis=1) + _FIT_ZERO_WEIGHT * np.mean(floor, axis=1) ** 2
 
-    grid = np.linspace(*_FIT_RANGE, 41)
-    values = [objective(float(k)) for k in grid]
-    i = int(np.argmin(values))
-    lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-    best = minimize_scalar(objective, bounds=(lo, hi), method="bounded",
-                           options={"xatol": 1e-4})
-    kappa = float(best.x) if best.fun <= values[i] else float(grid[i])
+    # A coarse grid, a fine one around its best, a parabola through the fine grid's best three.
+    grid = np.linspace(*_FIT_RANGE, 21)
+    k0 = float(grid[int(np.argmin(objective(grid)))])
+    fine = np.clip(np.linspace(k0 - 0.1, k0 + 0.1, 21), *_FIT_RANGE)
+    values = objective(fine)
+    i = int(np.clip(np.argmin(values), 1, fine.size - 2))
+    y0, y1, y2 = values[i - 1:i + 2]
+    curve = y0 - 2.0 * y1 + y2
+    kappa = float(fine[int(np.argmin(values))])
+    if curve > 0 and fine[i + 1] > fine[i - 1]:
+        vertex = fine[i] + 0.5 * (fine[i + 1] - fine[i]) * (y0 - y2) / curve
+        kappa = float(np.clip(vertex, fine[i - 1], fine[i + 1]))
     # Its standard error, taking the floors' scatter about the fit as noise (a regression
     # of the floors on their slope in κ): a value within 2 of them of a model (1, then
     # single scattering, 0) is that model, which the data do not contradict.
-    slope = (floors(kappa + 0.05) - floors(kappa - 0.05)) / 0.1
+    below, scatter, above = floors(np.array([kappa - 0.05, kappa, kappa + 0.05]))
+    slope = (above - below) / 0.1
     spread = float(np.sum((slope - slope.mean()) ** 2))
-    scatter = floors(kappa)
     se = math.sqrt(float(np.sum((scatter - scatter.mean()) ** 2)) / max(len(groups) - 2, 1)
                    / max(spread, 1e-300))
     for model_kappa in (1.0, 0.0):
@@ -321,7 +336,8 @@ def medium(
     """Restore a clear image through a participating medium (SPEC §5 applications).
 
     Inverts the model of :func:`veil.simulate.medium`
-    ``I = ι (t f + G f) + L (1 − t^B) − G L`` (``G`` the layered glow):
+    ``I = ι (t f + κ G f) + L (1 − t^B) − κ G L`` (``G`` the layered glow; ``κ = 1`` is
+    veil's model, ``κ = 0`` single scattering, Koschmieder's ``I = f t + L (1 − t)``):
 
     1. **Ambient L** — ``ambient`` if given; else the medium's ``ambient``; else, with a
        depth map that has sky (inf / NaN), the median colour of the sky pixels; else the
@@ -339,6 +355,15 @@ def medium(
        between layers and corrected by ``iterations`` preconditioned Richardson steps
        against the full forward model (so depth edges are handled consistently with the
        simulation).
+    4. **How much multiple scattering** — with a depth map, ``multiple_scattering="auto"``
+       lets the image decide the weight κ of the glow and of the veil that surfaces
+       withhold: a wrong κ leaves a veil that grows (or falls) with distance, so κ is where
+       the restored image's dark floor (1 % point of its dark channel per depth bin) is the
+       same at every depth, with a weak pull towards zero (the assumptions of He et al.'s
+       dark channel prior and of Sea-thru's backscatter fit). Within two standard errors of
+       1 (veil's model) or of 0 (single scattering) it is that value. Measured
+       (``docs/restoration.md``): 0 on Koschmieder fog and Akkaynak–Treibitz water, 1 on
+       veil's own fog (also with 1–2 % noise), 0.9–1.3 on the Mitsuba renders.
 
     **Blind** (no medium, no depth, no ambient): the medium is estimated by
     :func:`veil.restore.estimate_medium` and the single-scattering inverse is blended with
@@ -377,6 +402,13 @@ def medium(
         Dark channel prior settings (see :func:`dark_channel`), used without depth.
     glow_scale : int or "auto"
         Coarse-grid factor of the glow (see :func:`veil.simulate.medium`).
+    multiple_scattering : float in [0, 2] or "auto", default "auto"
+        Weight κ of the multiple-scattering terms (step 4): 1 inverts veil's model exactly
+        (what :func:`veil.simulate.medium` renders), 0 is the single-scattering inverse
+        ``(I − L (1 − t^B)) / (ι t)``. ``"auto"`` fits it with a depth map on images with
+        at least ~3 200 pixels of ``t > 0.05``, and is 1 otherwise (smaller images, no
+        depth: the prior's transmission was derived with the model). The value used is
+        :attr:`MediumRestoration.multiple_scattering`.
     channel_axis : int or None, default -1
 
     Returns
@@ -394,11 +426,16 @@ def medium(
     Weak points: with noise, ``1/t`` amplifies it in the far field (``t0`` bounds it); the
     illumination factor ι is taken from the medium — a wrong ι scales the result; without
     depth the prior's errors (bright objects read as haze) pass into T and the glow inverse.
+    The fitted κ assumes dark pixels at every distance: a scene whose far part is uniformly
+    bright (snow, a white wall) reads as residual veil and pulls κ towards 0; pass
+    ``multiple_scattering=1`` when the data are known to follow veil's model.
 
     References
     ----------
     K. He, J. Sun, X. Tang, "Single image haze removal using dark channel prior", TPAMI 2011.
     D. Akkaynak, T. Treibitz, "A revised underwater image formation model", CVPR 2018.
+    D. Akkaynak, T. Treibitz, "Sea-thru: a method for removing water from underwater
+    images", CVPR 2019 (backscatter from the darkest pixels per depth bin).
 
     Examples
     --------
