@@ -209,6 +209,26 @@ def test_multiple_scattering_auto_akkaynak_treibitz_water(motorcycle_quarter):
     assert res.multiple_scattering == 0.0 and _psnr(res.image, img) > 60.0
 
 
+def test_opaque_pixels_fade_to_the_scene_mean_not_to_black():
+    # single-scattering fog, κ = 0: where t < t0 the inverse is f t / t0 + (1 − t / t0) μ
+    rng = np.random.default_rng(8)
+    img = ndimage.gaussian_filter(rng.random((60, 80, 3)), (1, 1, 0))
+    z = data.ramp_depth((60, 80), 2.0, 80.0)
+    fog = media.atmosphere("fog", visibility=20.0, pixel_angle=PA)
+    t = np.exp(-fog.beta[0] * z)[..., None]
+    hazy = img * t + 0.8 * (1 - t)
+    res = restore.medium(hazy, fog, z, multiple_scattering=0.0)
+    full, low = t[..., 0] >= 0.05, t[..., 0] < 0.05
+    assert low.mean() > 0.3
+    np.testing.assert_allclose(res.image[full], img[full], atol=1e-9)
+    mu = img[full].mean(axis=0)
+    expected = img * t / 0.05 + (1 - t / 0.05) * mu
+    np.testing.assert_allclose(res.image[low], expected[low], atol=1e-9)
+    # the far field is grey-ish scene colour, not black
+    deep = t[..., 0] < 0.005
+    assert np.all(np.abs(res.image[deep].mean(axis=0) - mu) < 0.03)
+
+
 def test_multiple_scattering_small_images_and_no_depth_keep_the_model():
     rng = np.random.default_rng(3)
     img = rng.random((40, 40, 3))

@@ -140,6 +140,7 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     np.subtract(I, y, out=y)
     if not glow or gain == 0.0 or not np.any(beta > 0) or np.all(sky):
         f = y / (ill * tp)
+        _fill_opaque(f, t, t0, sky)
         f[sky] = I[sky]
         return f, t
     nodes = layer_nodes(ell, layers)
@@ -182,8 +183,33 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
         # − G f added in place (the glow is linear in its sources): no full-size glow image
         G.add_stacks(r, [G.layer_stack(f[..., c]) * np.float32(-gain) for c in range(nch)])
         f += precondition(r, inplace=True)
+    # the object's light arrives as direct light and as glow: τ = t + κ S at the pixel's
+    # distance (S interpolated between the layers)
+    if np.any(t[~sky] < t0):
+        tau = t.copy()
+        for c in range(nch):
+            tau[..., c] += gain * np.interp(ell0[..., 0], nodes, G.S[:, c]).astype(work)
+        _fill_opaque(f, tau, t0, sky)
     f[sky] = I[sky]
     return f, t
+
+
+def _fill_opaque(f: np.ndarray, t: np.ndarray, t0: float, sky: np.ndarray) -> None:
+    """Where the object's light transmission ``t < t0`` (``t``: direct plus glow) the
+    division by the floor ``t0`` leaves ``f t / t0``, which fades to black as the medium
+    leaves no signal; add ``(1 − t / t0) μ``, μ the channel's mean over the pixels restored
+    in full, so such pixels fade to the scene's mean colour instead (the estimate under a
+    prior of the scene's own statistics; continuous at ``t0``). In place."""
+    for c in range(f.shape[-1]):
+        tc = t[..., c]
+        low = (tc < t0) & ~sky
+        if not low.any():
+            continue
+        full = (tc >= t0) & ~sky
+        if not full.any():
+            continue
+        mu = float(np.mean(f[..., c][full]))
+        f[..., c][low] += (1.0 - tc[low] / t0) * mu
 
 
 #: Most pixels of the reduced image on which :func:`_fit_multiple_scattering` works.
@@ -394,8 +420,10 @@ def medium(
         Richardson refinement steps (0: the layered inverse only). Noiseless, on the
         motorcycle crop of the tests: 57 dB with 0, 97 dB with 1, 127 dB with 2.
     t0 : float, default 0.05
-        Floor of t in the division (noise amplification ≤ 1/t0); pixels with t < t0 are
-        only partly restored.
+        Floor of t in the division (noise amplification ≤ 1/t0); pixels whose object light
+        (direct plus κ × glow) is below t0 are only partly restored: ``f t / t0`` plus
+        ``(1 − t / t0)`` times the channel's mean over the fully restored pixels, so they fade
+        to the scene's mean colour rather than to black.
     deconvolve : bool, default True
         Invert the glow; False removes the ambient term only (``(I − L(1 − t^B)) / (ι t)``).
     patch, omega, radius, eps
