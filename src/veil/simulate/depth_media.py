@@ -216,9 +216,13 @@ def medium(
         work = np.float64 if (precision == "double" or (
             precision == "auto" and h * w <= 2 ** 20)) else np.float32
         geometry = pinhole((h, w), med.pixel_angle, camera, med.magnification)
-        out = _medium_depth(f.astype(work, copy=False), med, p, ell, layers, scale, work,
-                            geometry)
-    np.maximum(out, 0.0, out=out)
+        # the output is written in the input's float type (integers: the working type, scaled
+        # in place by finish_output)
+        like = np.asarray(image).dtype
+        out = _medium_depth(f, med, p, ell, layers, scale, work, geometry,
+                            like if like.kind == "f" else None)
+    if p["thickness"] is not None:
+        np.maximum(out, 0.0, out=out)
     if gray:
         out = out[..., 0]
     return finish_output(out, image, channel_axis, owned=True)
@@ -238,10 +242,12 @@ def pinhole(shape: tuple[int, int], pixel_angle: float | None, camera: Any = Non
 
 def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | float,
                   layers: int, scale: int, work: type = np.float64,
-                  geometry: tuple[tuple[float, float], tuple[float, float]] | None = None
-                  ) -> np.ndarray:
-    # Memory: besides the output, only one channel's transmission and product at a time,
-    # the glow operator's per-pixel index and weight, and the coarse layer stacks.
+                  geometry: tuple[tuple[float, float], tuple[float, float]] | None = None,
+                  out_dtype: Any = None) -> np.ndarray:
+    # The coarse glow first (the layer stacks of every channel in one pass), then one pass
+    # over bands of rows: direct + veil + glow, clipped at 0, written into the output (of
+    # out_dtype, default `work`). Memory: besides the output, the glow operator's per-pixel
+    # maps and one band's temporaries.
     h, w, nch = f.shape
     beta, beta_b, amb, ill = p["beta"], p["beta_b"], p["ambient"], p["illum"]
     ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), (h, w))
@@ -257,30 +263,47 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
                               med.model, med.pixel_angle, scale, med.glow_limit,
                               surface=(*geometry, p["albedo"]))
         del e
-    ell_safe: np.ndarray = (np.where(sky, 0.0, ell_map) if any_sky else ell_map).astype(
-        work, copy=False)
-    del ell_map
-    out: np.ndarray = np.empty((h, w, nch), work)
-    spectra = None if glow_op is None else np.empty((*glow_op.coarse, nch), np.float32)
-    for c in range(nch):
-        fc = f[..., c]
-        t = np.exp(ell_safe * work(-beta[c]))  # direct transmission
-        direct = ill[c] * t
-        direct *= fc
-        t_b = t if beta_b[c] == beta[c] else np.exp(ell_safe * -beta_b[c])
-        del t
-        np.subtract(1.0, t_b, out=t_b)
-        t_b *= amb[c]
-        np.add(direct, t_b, out=out[..., c])
-        del direct, t_b
-        if glow_op is not None and spectra is not None:
-            # the glow of the contrast with the ambient; the sky emits none (weights 0)
-            src = glow_op.source(glow_op.layer_stack(fc), c, ill[c], amb[c])
-            spectra[..., c] = glow_op.channel_spectrum(src, c)
-    if any_sky:
-        out[sky] = amb  # infinitely far: only the ambient light
-    if glow_op is not None and spectra is not None:
-        glow_op.add_spectra(out, spectra, amb)
+    out: np.ndarray = np.empty((h, w, nch), work if out_dtype is None else out_dtype)
+    if glow_op is not None:
+        # the glow of the contrast with the ambient; the sky emits none (weights 0)
+        spectra = np.empty((*glow_op.coarse, nch), np.float32)
+        for c, stack in enumerate(glow_op.layer_stacks(f)):
+            spectra[..., c] = glow_op.channel_spectrum(
+                glow_op.source(stack, c, ill[c], amb[c]), c)
+        bands = glow_op.glow_bands(glow_op.spectra_to_coarse(spectra), amb)
+    else:
+        rows = max(1, LayeredGlow.BAND_PIXELS // max(w, 1))
+        bands = ((r0, min(h, r0 + rows), None) for r0 in range(0, h, rows))
+    for r0, r1, glow in bands:
+        sky_rows = sky[r0:r1] if any_sky else None
+        ell_rows = ell_map[r0:r1]
+        ell_safe = (ell_rows if sky_rows is None else np.where(sky_rows, 0.0, ell_rows)).astype(
+            work, copy=False)
+        # the channels as contiguous planes, in one pass (faster than channel by channel)
+        planes = np.empty((nch, r1 - r0, w), work)
+        planes[...] = f[r0:r1].transpose(2, 0, 1)
+        # channels of equal coefficients (grey media) share their transmission and veil
+        trans: dict[float, np.ndarray] = {}
+        veils: dict[tuple[float, float, bool], np.ndarray] = {}
+        for c in range(nch):
+            if float(beta[c]) not in trans:
+                trans[float(beta[c])] = np.exp(ell_safe * work(-beta[c]))  # direct transmission
+            t = trans[float(beta[c])]
+            direct = ill[c] * t
+            direct *= planes[c]
+            key = (float(beta_b[c]), float(amb[c]), bool(beta_b[c] == beta[c]))
+            if key not in veils:
+                t_b = t if beta_b[c] == beta[c] else np.exp(ell_safe * -beta_b[c])
+                veil = 1.0 - t_b
+                veil *= amb[c]
+                veils[key] = veil
+            band = np.add(direct, veils[key], out=np.empty(direct.shape, work))
+            if sky_rows is not None:
+                band[sky_rows] = amb[c]  # infinitely far: only the ambient light
+            if glow is not None:
+                band += glow[c]
+            np.maximum(band, 0.0, out=band)
+            out[r0:r1, :, c] = band
     return out
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from .weathering import warn_large_kernel, weather_kernel
 __all__ = ["STACK_SLICE", "LayeredGlow", "glow_eigenvalues"]
 
 #: Pixels per slice when the layer stacks are accumulated (bounds the temporary memory).
-STACK_SLICE: int = 2 ** 14
+STACK_SLICE: int = 2 ** 17
 
 
 @functools.lru_cache(maxsize=48)
@@ -88,44 +89,80 @@ class LayeredGlow:
         self.surface = False
         self._wbar: np.ndarray | None = None
         self._spread: np.ndarray | None = None
-        # Layer index k0 and fraction a of every pixel (ℓ between nodes k0 and k0 + 1);
-        # the sky goes to a dummy layer K that is dropped.
-        ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), shape)
-        finite = np.isfinite(ell_map)
-        if K == 1:
-            k0 = np.zeros(shape, np.int64)
-            a = np.zeros(shape, np.float32)
-        else:
-            # the nodes are uniform in ℓ (media.layer_nodes): the position is affine in ℓ
-            pos = np.where(finite, ell_map, nodes[0])
-            pos = pos - nodes[0]
-            pos *= (K - 1) / (nodes[-1] - nodes[0])
-            np.clip(pos, 0.0, K - 1, out=pos)
-            k0 = np.minimum(np.floor(pos).astype(np.int64), K - 2)
-            a = (pos - k0).astype(np.float32)
-        k0 = np.where(finite, k0, K)
-        a = np.where(finite, a, 0.0).astype(np.float32)
-        rows = np.arange(h) // scale
-        cols = np.arange(w) // scale
-        block = (rows[:, None] * wc + cols[None, :]).reshape(-1)
-        nb = hc * wc
-        # One bin index per pixel, block-major (block, layer k0): a band of rows touches a
-        # contiguous range of bins, and the share a of layer k0 + 1 lands in the next bin
-        # (see layer_stack), so no second index array is kept.
-        index = block * (K + 1) + k0.reshape(-1)
-        self._index = index.astype(np.int32) if (K + 1) * nb < 2 ** 31 else index
-        del index
-        self._a = a.reshape(-1)
-        self._nbins = (K + 1) * nb
-        counts = np.bincount(block, minlength=nb).astype(np.float32)
+        self._set_layers(np.broadcast_to(np.asarray(ell, dtype=np.float64), shape))
+        # pixels per block (the last row and column of blocks may be partial)
+        rows = np.minimum(scale, h - np.arange(hc) * scale)
+        cols = np.minimum(scale, w - np.arange(wc) * scale)
+        counts = (rows[:, None] * cols[None, :]).reshape(-1).astype(np.float32)
         self._inv_count = 1.0 / np.maximum(counts, 1.0)
-        self.finite = finite
         if surface is not None:
-            # the full-size temporaries go first: the surface set-up runs on the coarse grid
-            del ell_map, finite, k0, a, rows, cols, block, counts
-            if K > 1:
-                del pos
             self._set_surface(ell, q, glow_limit, *surface, flat=flat)
+
+    def _set_layers(self, ell_map: np.ndarray) -> None:
+        # Layer index k0 and fraction a of every pixel (ℓ between nodes k0 and k0 + 1), kept
+        # in a dense form: each block has a base layer m (the nearest of its pixels); a
+        # pixel in layer m (a `main` pixel) gives 1 − a to layer m and v = a to m + 1 (v is
+        # 0 elsewhere), so the block sums of the layer stacks are dense reductions. The few
+        # pixels of a block in farther layers (at depth edges, and where a layer boundary
+        # crosses the block) are listed apart; the sky is in neither. Built in bands of
+        # whole blocks, so the temporaries stay small.
+        h, w = self.shape
+        s, K = self.scale, self.T.shape[0]
+        hc, wc = self.coarse
+        hp, wp = hc * s, wc * s
+        ktype = np.int8 if K < 127 else np.int32
+        self._v = np.zeros((hp, wp), np.float32)
+        self._main = np.zeros((hp, wp), bool)
+        base = np.empty((hc, wc), ktype)
+        extras: list[tuple[np.ndarray, ...]] = []
+        self._any_sky = False
+        band = max(s, STACK_SLICE // wp // s * s)
+        for r0 in range(0, hp, band):
+            r1 = min(hp, r0 + band)
+            c0, c1 = r0 // s, r1 // s
+            ell_rows = ell_map[r0:min(r1, h)]
+            finite = np.isfinite(ell_rows)
+            if K == 1:
+                k0 = np.zeros(ell_rows.shape, ktype)
+                a = np.zeros(ell_rows.shape, np.float32)
+            else:
+                # the nodes are uniform in ℓ (media.layer_nodes): the position is affine in ℓ
+                nodes = self.nodes
+                pos = np.where(finite, ell_rows, nodes[0])
+                pos -= nodes[0]
+                pos *= (K - 1) / (nodes[-1] - nodes[0])
+                np.clip(pos, 0.0, K - 1, out=pos)
+                lower = np.floor(pos)
+                np.minimum(lower, K - 2, out=lower)
+                pos -= lower
+                a = pos.astype(np.float32)
+                k0 = lower.astype(ktype)
+            if not finite.all():
+                self._any_sky = True
+                k0[~finite] = K
+            if k0.shape != (r1 - r0, wp):
+                k0 = np.pad(k0, ((0, r1 - r0 - k0.shape[0]), (0, wp - w)), constant_values=K)
+                a = np.pad(a, ((0, r1 - r0 - a.shape[0]), (0, wp - w)))
+            # the base layer of each block: its nearest layer (K: no finite pixel)
+            m = k0[0::s].copy()
+            for i in range(1, s):
+                np.minimum(m, k0[i::s], out=m)
+            bm = m[:, 0::s].copy()
+            for j in range(1, s):
+                np.minimum(bm, m[:, j::s], out=bm)
+            base[c0:c1] = bm
+            main = (k0.reshape(c1 - c0, s, wc, s)
+                    == np.where(bm < K, bm, -1)[:, None, :, None]).reshape(r1 - r0, wp)
+            extra = np.flatnonzero(~main[:finite.shape[0], :w] & finite)
+            er, ec = extra // w, extra % w
+            extras.append((er + r0, ec, k0[er, ec], a[er, ec]))
+            a[~main] = 0.0
+            self._v[r0:r1] = a
+            self._main[r0:r1] = main
+        er, ec, ek, ea = (np.concatenate(parts) for parts in zip(*extras))
+        self._base = base.reshape(-1).astype(np.intp)
+        self._extra = (er, ec, ek.astype(np.intp) * (hc * wc) + (er // s) * wc + ec // s,
+                       ea.astype(np.float32))
 
     def _set_surface(self, ell: np.ndarray | float, q: float, glow_limit: float,
                      focal: tuple[float, float], centre: tuple[float, float],
@@ -174,56 +211,94 @@ class LayeredGlow:
             self._spread = self._cw.spread(lambda c: self.channel_eig(c, True), keys)[1]
         return self._spread
 
-    def _assemble(self, out: np.ndarray, N: np.ndarray | None,
-                  ambient: np.ndarray | None) -> None:
-        """``out +=`` the surface-weighted glow, at full resolution (in place).
+    #: Image rows per band of :meth:`glow_bands` (a multiple of the grid step is taken).
+    BAND_PIXELS = 2 ** 16
+
+    def band_rows(self) -> int:
+        """Rows per band of :meth:`glow_bands`: about :data:`BAND_PIXELS` pixels, whole coarse
+        rows."""
+        rows = max(1, self.BAND_PIXELS // max(self.shape[1], 1))
+        return max(self.scale, rows // self.scale * self.scale)
+
+    def glow_bands(self, N: np.ndarray | None, ambient: np.ndarray | None
+                   ) -> Iterator[tuple[int, int, list[np.ndarray]]]:
+        """The surface-weighted glow at full resolution, band by band.
 
         ``N`` (Hc, Wc, C) the coarse glow ``Σ_y h_y S_o(y) x(y)`` of the sources (None: 0),
         ``ambient`` (C,) the L whose withheld veil is subtracted (None: 0). A pixel with a
         surface gets ``S_d(x) · (N / D − L)`` with its own ``S_d(x)`` (the layers' weights at
         its distance, the incidence of its block), a sky pixel ``N − L D``
-        (CoarseWeights.spread); the coarse maps are interpolated bilinearly, band by band.
+        (CoarseWeights.spread); the coarse maps are interpolated bilinearly.
+
+        Yields ``(r0, r1, glow)``: rows ``r0:r1`` of the image and their glow, one
+        (r1 − r0, W) float32 array per channel.
         """
         from .. import _grid, _surface
 
         h, w = self.shape
-        C = out.shape[-1]
-        K = self.T.shape[0]
-        nb = self.coarse[0] * self.coarse[1]
+        s, K = self.scale, self.T.shape[0]
+        hc, wc = self.coarse
+        nb = hc * wc
         R, Sk = _surface.glow_terms(N, self._surface_spread(), ambient)
-        any_sky = not bool(self.finite.all())
-        tabs: list[np.ndarray] = []
-        same: list[int] = []  # channels with the same veil weights share them (grey media)
+        C = R.shape[-1]
+        R_c = [np.ascontiguousarray(R[..., c:c + 1]) for c in range(C)]
+        Sk_c = [np.ascontiguousarray(Sk[..., c:c + 1]) for c in range(C)]
+        er, ec, ebins, ea = self._extra
+        eb = 1.0 - ea
+        ar = np.arange(nb)
+        # per distinct S_d map (grey media share one): the layer m and m + 1 weights of each
+        # block (two zero layers past the last for the sky) and the weights of the extra pixels
+        tables: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        same: list[int] = []
         for c in range(C):
-            tab = np.zeros((nb, K + 1), np.float32)
-            tab[:, :K] = self.weights(c, 1).reshape(K, nb).T
-            flat = np.append(tab.reshape(-1), np.float32(0.0))
-            j = next((j for j, t in enumerate(tabs) if np.array_equal(t, flat)), len(tabs))
-            if j == len(tabs):
-                tabs.append(flat)
+            sd_map = self.weights(c, 1)
+            j = next((j for j, t in enumerate(tables) if np.array_equal(t[0], sd_map)),
+                     len(tables))
+            if j == len(tables):
+                tab = np.zeros((K + 2, nb), np.float32)
+                tab[:K] = sd_map.reshape(K, nb)
+                sd_extra = tab.reshape(-1)[ebins] * eb
+                sd_extra += tab.reshape(-1)[ebins + nb] * ea
+                tables.append((sd_map, tab[self._base, ar].reshape(hc, 1, wc, 1),
+                               tab[self._base + 1, ar].reshape(hc, 1, wc, 1), sd_extra))
             same.append(j)
-        rows = max(1, 2 ** 16 // max(w, 1))
-        rows = max(self.scale, rows // self.scale * self.scale)  # bands on coarse rows
+        rows = self.band_rows()
         for r0 in range(0, h, rows):
             r1 = min(h, r0 + rows)
-            part = slice(r0 * w, r1 * w)
-            idx = self._index[part]
-            a = self._a[part]
-            up = _grid.upsample_rows(R, self.shape, self.scale, r0, r1)
-            sky = ~self.finite[r0:r1]
-            up_sky = _grid.upsample_rows(Sk, self.shape, self.scale, r0, r1) if (
-                any_sky and sky.any()) else None
-            b = 1.0 - a
+            c0, c1 = r0 // s, -(-r1 // s)
+            v = self._v[c0 * s:c1 * s].reshape(c1 - c0, s, wc, s)
+            b = 1.0 - v
+            lo, hi = np.searchsorted(er, [r0, r1])
+            band = (slice(0, r1 - r0), slice(0, w))
             sds = []
-            for tab in tabs:
-                sd = np.take(tab, idx)
-                sd *= b
-                sd += np.take(tab, idx + 1) * a
-                sds.append(sd.reshape(r1 - r0, w))
+            for _, t0, t1, sd_extra in tables:
+                # (1 − a) t0 + a t1 on the main pixels; the extra pixels are set apart and
+                # the sky's value is replaced below
+                sd = (b * t0[c0:c1]).reshape((c1 - c0) * s, wc * s)[band]
+                sd += (v * t1[c0:c1]).reshape((c1 - c0) * s, wc * s)[band]
+                sd[er[lo:hi] - r0, ec[lo:hi]] = sd_extra[lo:hi]
+                sds.append(sd)
+            sky = None
+            if self._any_sky:
+                sky = ~self._main[r0:r1, :w]
+                sky[er[lo:hi] - r0, ec[lo:hi]] = False
+            with_sky = sky is not None and bool(sky.any())
+            glow = []
             for c in range(C):
-                g = up[..., c] * sds[same[c]]
-                if up_sky is not None:
-                    g = np.where(sky, up_sky[..., c], g)
+                # channel by channel: contiguous maps for the per-pixel products
+                g = _grid.upsample_rows(R_c[c], self.shape, s, r0, r1)[..., 0]
+                g *= sds[same[c]]
+                if with_sky:
+                    np.copyto(g, _grid.upsample_rows(Sk_c[c], self.shape, s, r0, r1)[..., 0],
+                              where=sky)
+                glow.append(g)
+            yield r0, r1, glow
+
+    def _assemble(self, out: np.ndarray, N: np.ndarray | None,
+                  ambient: np.ndarray | None) -> None:
+        """``out +=`` the surface-weighted glow of :meth:`glow_bands`, in place."""
+        for r0, r1, glow in self.glow_bands(N, ambient):
+            for c, g in enumerate(glow):
                 out[r0:r1, :, c] += g
 
     def source(self, stack: np.ndarray, c: int, gain: float = 1.0, offset: float = 0.0
@@ -265,40 +340,81 @@ class LayeredGlow:
 
         ``xc=None`` stands for an image of ones (the layer weights themselves).
 
-        Returns (K, Hc, Wc) float32. Computed in slices of :data:`STACK_SLICE` pixels, so
-        the memory beyond the operator's own arrays stays small.
+        Returns (K, Hc, Wc) float32 (see :meth:`layer_stacks`).
+        """
+        return self.layer_stacks(None if xc is None else xc[..., None], gain, offset)[0]
+
+    def layer_stacks(self, x: np.ndarray | None, gain: float = 1.0, offset: float = 0.0
+                     ) -> list[np.ndarray]:
+        """:meth:`layer_stack` of every channel of ``x`` (H, W, C), in one pass.
+
+        ``x=None``: one image of ones. The values are taken as float32 (after ``gain`` and
+        ``offset``) and summed in float64, in bands of :data:`STACK_SLICE` pixels, so the
+        memory beyond the operator's own arrays stays small. Returns C arrays (K, Hc, Wc)
+        float32.
         """
         K = self.T.shape[0]
-        h, w = self.shape
+        s = self.scale
         hc, wc = self.coarse
         nb = hc * wc
-        flat = None if xc is None else xc.reshape(-1)
-        stack = np.empty((nb, K), np.float32)  # block-major; each band fills its own blocks
-        band = max(self.scale, STACK_SLICE // w // self.scale * self.scale)  # rows per slice
-        for r0 in range(0, h, band):
-            r1 = min(h, r0 + band)
-            part = slice(r0 * w, r1 * w)
-            b0, b1 = (r0 // self.scale) * wc, -(-r1 // self.scale) * wc
-            lo, n = b0 * (K + 1), (b1 - b0) * (K + 1)
-            x = np.ones(part.stop - part.start, np.float32) if flat is None else flat[part]
+        wp = wc * s
+        C = 1 if x is None else x.shape[-1]
+        sums = np.empty((2, C, hc, wc))  # the base layer's and the next one's
+        band = max(s, STACK_SLICE // wp // s * s)  # rows per slice, whole blocks
+        for r0 in range(0, hc * s, band):
+            r1 = min(hc * s, r0 + band)
+            c0, c1 = r0 // s, r1 // s
+            main, v = self._main[r0:r1], self._v[r0:r1]
+            if x is None:
+                _block_sums(np.subtract(main, v, dtype=np.float32), s, sums[0, 0, c0:c1])
+                _block_sums(v, s, sums[1, 0, c0:c1])
+                continue
+            # x (1 − a) as x − x a, on the main pixels (0 elsewhere: v = 0 there)
+            xb = self._band_values(x, r0, r1, wp, gain, offset)  # (C, rows, Wp)
+            x0 = xb * main
+            xb *= v
+            x0 -= xb
+            _block_sums(x0, s, sums[0, :, c0:c1])
+            _block_sums(xb, s, sums[1, :, c0:c1])
+        er, ec, ebins, ea = self._extra
+        if er.size:
+            # x (1 − a) to the pixel's layer, x a to the next one (one layer of nb on)
+            ebins2 = np.concatenate([ebins, ebins + nb])
+            xe = np.ones((er.size, 1), np.float32) if x is None else x[er, ec]
             if gain != 1.0 or offset != 0.0:
-                x = gain * x - offset
-            x = x.astype(np.float32)
-            ax = self._a[part] * x
-            x -= ax
-            bins = self._index[part] - lo
-            sums = np.bincount(bins, weights=x, minlength=n)
-            if K > 1:
-                # a pixel between layers k0 and k0 + 1 gives the share a to layer k0 + 1,
-                # the next bin (the sky, in the dummy layer K, has a = 0)
-                sums[1:] += np.bincount(bins, weights=ax, minlength=n)[:-1]
-            means = sums.reshape(b1 - b0, K + 1)[:, :K] * self._inv_count[b0:b1, None]
-            stack[b0:b1] = means
-        return np.ascontiguousarray(stack.T).reshape(K, hc, wc)
+                xe = gain * xe - offset
+            xe = xe.astype(np.float32)
+            ax = ea[:, None] * xe
+            xe -= ax
+        ar = np.arange(nb)
+        out = []
+        for c in range(C):
+            stack = np.zeros((K + 2, nb))
+            stack[self._base, ar] = sums[0, c].reshape(-1)
+            stack[self._base + 1, ar] += sums[1, c].reshape(-1)
+            if er.size:
+                stack += np.bincount(ebins2, weights=np.concatenate([xe[:, c], ax[:, c]]),
+                                     minlength=(K + 2) * nb).reshape(K + 2, nb)
+            means = stack[:K] * self._inv_count[None, :]
+            out.append(means.astype(np.float32).reshape(K, hc, wc))
+        return out
+
+    def _band_values(self, x: np.ndarray, r0: int, r1: int, wp: int, gain: float,
+                     offset: float) -> np.ndarray:
+        # rows r0:r1 of x (H, W, C) as float32 after gain and offset, channels first
+        # (C, rows, Wp), zero-padded to whole blocks
+        h, w = self.shape
+        xb = x[r0:min(r1, h)]
+        if gain != 1.0 or offset != 0.0:
+            xb = gain * xb - offset
+        planes = (np.empty if xb.shape[:2] == (r1 - r0, wp) else np.zeros)(
+            (xb.shape[-1], r1 - r0, wp), np.float32)
+        planes[:, :xb.shape[0], :w] = xb.transpose(2, 0, 1)  # one pass: faster than per channel
+        return planes
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """``Σ_k S_k h_k * (W_k x)`` for ``x`` (H, W, C): each source spreads by its layer."""
-        return self.apply_stacks([self.layer_stack(x[..., c]) for c in range(x.shape[-1])])
+        return self.apply_stacks(self.layer_stacks(x))
 
     def apply_stacks(self, stacks: list[np.ndarray]) -> np.ndarray:
         """The glow from per-channel coarse layer stacks (K, Hc, Wc) (see layer_stack)."""
@@ -333,13 +449,18 @@ class LayeredGlow:
         With surface weights the glow is normalized to each pixel's own weight and the veil
         the surfaces withhold, ``ambient · S_d``, is subtracted (:meth:`_assemble`).
         """
-        from scipy import fft as sfft
-
-        coarse = sfft.idctn(spectra, type=2, axes=(0, 1), norm="ortho", workers=-1)
+        coarse = self.spectra_to_coarse(spectra)
         if self.surface:
             self._assemble(out, coarse, ambient)
             return
         _grid.upsample_add(coarse, out, self.scale)
+
+    @staticmethod
+    def spectra_to_coarse(spectra: np.ndarray) -> np.ndarray:
+        """The coarse glow (Hc, Wc, C) from its DCT-domain spectra (:meth:`channel_spectrum`)."""
+        from scipy import fft as sfft
+
+        return sfft.idctn(spectra, type=2, axes=(0, 1), norm="ortho", workers=-1)
 
     def _coarse_glow(self, stacks: list[np.ndarray]) -> np.ndarray:
         from scipy import fft as sfft
@@ -348,3 +469,17 @@ class LayeredGlow:
         for c, stack in enumerate(stacks):
             acc[..., c] = self.channel_spectrum(self.source(stack, c), c)
         return sfft.idctn(acc, type=2, axes=(0, 1), norm="ortho", workers=-1)
+
+
+def _block_sums(x: np.ndarray, s: int, out: np.ndarray) -> None:
+    """``out`` (float64) = the sums of the ``s × s`` blocks over the last two axes of ``x``
+    (both multiples of s).
+
+    Sums of strided slices: faster than a reduction over two axes of a reshape.
+    """
+    rows = x[..., 0::s, :].astype(np.float64)
+    for i in range(1, s):
+        rows += x[..., i::s, :]
+    out[...] = rows[..., 0::s]
+    for j in range(1, s):
+        out += rows[..., j::s]
