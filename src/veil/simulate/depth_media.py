@@ -271,39 +271,62 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
             spectra[..., c] = glow_op.channel_spectrum(
                 glow_op.source(stack, c, ill[c], amb[c]), c)
         bands = glow_op.glow_bands(glow_op.spectra_to_coarse(spectra), amb)
+        rows = glow_op.band_rows()
     else:
         rows = max(1, LayeredGlow.BAND_PIXELS // max(w, 1))
         bands = ((r0, min(h, r0 + rows), None) for r0 in range(0, h, rows))
+    # band-sized scratch arrays, reused from band to band (fresh ones of this size cost more
+    # than the arithmetic); channels of equal coefficients (grey media) share their
+    # transmission and veil
+    scratch: dict[Any, np.ndarray] = {}
+
+    def buffer(key: Any, dtype: Any, n: int, lead: tuple[int, ...] = ()) -> np.ndarray:
+        if key not in scratch:
+            scratch[key] = np.empty((*lead, rows, w), dtype)
+        return scratch[key][..., :n, :]
+
+    direct_type = np.result_type(ill.dtype, work)  # ι t is formed in the wider of the two
+    mixed = np.empty((rows, w, nch), work)  # a band's result, channels interleaved
     for r0, r1, glow in bands:
+        n = r1 - r0
         sky_rows = sky[r0:r1] if any_sky else None
-        ell_rows = ell_map[r0:r1]
-        ell_safe = (ell_rows if sky_rows is None else np.where(sky_rows, 0.0, ell_rows)).astype(
-            work, copy=False)
+        ell_safe = buffer("ell", work, n)
+        np.copyto(ell_safe, ell_map[r0:r1], casting="same_kind")
+        if sky_rows is not None:
+            ell_safe[sky_rows] = 0.0
         # the channels as contiguous planes, in one pass (faster than channel by channel)
-        planes = np.empty((nch, r1 - r0, w), work)
+        planes = buffer("planes", work, n, (nch,))
         planes[...] = f[r0:r1].transpose(2, 0, 1)
-        # channels of equal coefficients (grey media) share their transmission and veil
         trans: dict[float, np.ndarray] = {}
         veils: dict[tuple[float, float, bool], np.ndarray] = {}
         for c in range(nch):
             if float(beta[c]) not in trans:
-                trans[float(beta[c])] = np.exp(ell_safe * work(-beta[c]))  # direct transmission
+                # direct transmission
+                t = buffer(("t", len(trans)), work, n)
+                np.multiply(ell_safe, work(-beta[c]), out=t)
+                trans[float(beta[c])] = np.exp(t, out=t)
             t = trans[float(beta[c])]
-            direct = ill[c] * t
+            direct = np.multiply(ill[c], t, out=buffer("direct", direct_type, n))
             direct *= planes[c]
             key = (float(beta_b[c]), float(amb[c]), bool(beta_b[c] == beta[c]))
             if key not in veils:
-                t_b = t if beta_b[c] == beta[c] else np.exp(ell_safe * -beta_b[c])
-                veil = 1.0 - t_b
+                if beta_b[c] == beta[c]:
+                    t_b = t
+                else:
+                    t_b = np.multiply(ell_safe, -beta_b[c], out=buffer(
+                        ("t_b", len(veils)), np.result_type(work, beta_b.dtype), n))
+                    np.exp(t_b, out=t_b)
+                veil = np.subtract(1.0, t_b, out=buffer(("veil", len(veils)), t_b.dtype, n))
                 veil *= amb[c]
                 veils[key] = veil
-            band = np.add(direct, veils[key], out=np.empty(direct.shape, work))
+            band = np.add(direct, veils[key], out=buffer("band", work, n))
             if sky_rows is not None:
                 band[sky_rows] = amb[c]  # infinitely far: only the ambient light
             if glow is not None:
                 band += glow[c]
             np.maximum(band, 0.0, out=band)
-            out[r0:r1, :, c] = band
+            mixed[:n, :, c] = band
+        out[r0:r1] = mixed[:n]  # one contiguous pass over the output's rows
     return out
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 
@@ -111,6 +112,7 @@ class LayeredGlow:
         hc, wc = self.coarse
         hp, wp = hc * s, wc * s
         ktype = np.int8 if K < 127 else np.int32
+        self._block_col = np.arange(wp) // s  # the block column of every pixel column
         self._v = np.zeros((hp, wp), np.float32)
         self._main = np.zeros((hp, wp), bool)
         base = np.empty((hc, wc), ktype)
@@ -151,8 +153,9 @@ class LayeredGlow:
             for j in range(1, s):
                 np.minimum(bm, m[:, j::s], out=bm)
             base[c0:c1] = bm
-            main = (k0.reshape(c1 - c0, s, wc, s)
-                    == np.where(bm < K, bm, -1)[:, None, :, None]).reshape(r1 - r0, wp)
+            # the block's layer at every column (long runs for the comparison's inner loop)
+            bm_cols = np.where(bm < K, bm, -1).take(self._block_col, axis=1)
+            main = (k0.reshape(c1 - c0, s, wp) == bm_cols[:, None, :]).reshape(r1 - r0, wp)
             extra = np.flatnonzero(~main[:finite.shape[0], :w] & finite)
             er, ec = extra // w, extra % w
             extras.append((er + r0, ec, k0[er, ec], a[er, ec]))
@@ -233,21 +236,27 @@ class LayeredGlow:
         Yields ``(r0, r1, glow)``: rows ``r0:r1`` of the image and their glow, one
         (r1 − r0, W) float32 array per channel.
         """
-        from .. import _grid, _surface
+        terms = self.glow_terms(N, ambient)
+        rows = self.band_rows()
+        for r0 in range(0, self.shape[0], rows):
+            r1 = min(self.shape[0], r0 + rows)
+            yield r0, r1, self.band_glow(terms, r0, r1)
 
-        h, w = self.shape
+    def glow_terms(self, N: np.ndarray | None, ambient: np.ndarray | None) -> dict[str, Any]:
+        """The coarse maps :meth:`band_glow` interpolates (see :meth:`glow_bands`)."""
+        from .. import _surface
+
         s, K = self.scale, self.T.shape[0]
         hc, wc = self.coarse
         nb = hc * wc
         R, Sk = _surface.glow_terms(N, self._surface_spread(), ambient)
         C = R.shape[-1]
-        R_c = [np.ascontiguousarray(R[..., c:c + 1]) for c in range(C)]
-        Sk_c = [np.ascontiguousarray(Sk[..., c:c + 1]) for c in range(C)]
-        er, ec, ebins, ea = self._extra
+        _er, _ec, ebins, ea = self._extra
         eb = 1.0 - ea
         ar = np.arange(nb)
         # per distinct S_d map (grey media share one): the layer m and m + 1 weights of each
-        # block (two zero layers past the last for the sky) and the weights of the extra pixels
+        # block at every pixel column (two zero layers past the last for the sky), and the
+        # weights of the extra pixels
         tables: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         same: list[int] = []
         for c in range(C):
@@ -259,40 +268,54 @@ class LayeredGlow:
                 tab[:K] = sd_map.reshape(K, nb)
                 sd_extra = tab.reshape(-1)[ebins] * eb
                 sd_extra += tab.reshape(-1)[ebins + nb] * ea
-                tables.append((sd_map, tab[self._base, ar].reshape(hc, 1, wc, 1),
-                               tab[self._base + 1, ar].reshape(hc, 1, wc, 1), sd_extra))
+                tables.append((
+                    sd_map,
+                    tab[self._base, ar].reshape(hc, wc).take(self._block_col, axis=1),
+                    tab[self._base + 1, ar].reshape(hc, wc).take(self._block_col, axis=1),
+                    sd_extra))
             same.append(j)
-        rows = self.band_rows()
-        for r0 in range(0, h, rows):
-            r1 = min(h, r0 + rows)
-            c0, c1 = r0 // s, -(-r1 // s)
-            v = self._v[c0 * s:c1 * s].reshape(c1 - c0, s, wc, s)
-            b = 1.0 - v
-            lo, hi = np.searchsorted(er, [r0, r1])
-            band = (slice(0, r1 - r0), slice(0, w))
-            sds = []
-            for _, t0, t1, sd_extra in tables:
-                # (1 − a) t0 + a t1 on the main pixels; the extra pixels are set apart and
-                # the sky's value is replaced below
-                sd = (b * t0[c0:c1]).reshape((c1 - c0) * s, wc * s)[band]
-                sd += (v * t1[c0:c1]).reshape((c1 - c0) * s, wc * s)[band]
-                sd[er[lo:hi] - r0, ec[lo:hi]] = sd_extra[lo:hi]
-                sds.append(sd)
-            sky = None
-            if self._any_sky:
-                sky = ~self._main[r0:r1, :w]
-                sky[er[lo:hi] - r0, ec[lo:hi]] = False
-            with_sky = sky is not None and bool(sky.any())
-            glow = []
-            for c in range(C):
-                # channel by channel: contiguous maps for the per-pixel products
-                g = _grid.upsample_rows(R_c[c], self.shape, s, r0, r1)[..., 0]
-                g *= sds[same[c]]
-                if with_sky:
-                    np.copyto(g, _grid.upsample_rows(Sk_c[c], self.shape, s, r0, r1)[..., 0],
-                              where=sky)
-                glow.append(g)
-            yield r0, r1, glow
+        return {"R": [np.ascontiguousarray(R[..., c:c + 1]) for c in range(C)],
+                "sky": [np.ascontiguousarray(Sk[..., c:c + 1]) for c in range(C)],
+                "tables": tables, "same": same, "step": s}
+
+    def band_glow(self, terms: dict[str, Any], r0: int, r1: int) -> list[np.ndarray]:
+        """The glow of rows ``r0:r1`` (``r0`` on a coarse row), one (r1 − r0, W) float32
+        array per channel, from ``terms = glow_terms(N, ambient)``."""
+        from .. import _grid
+
+        w = self.shape[1]
+        s = self.scale
+        wp = self.coarse[1] * s
+        er, ec = self._extra[:2]
+        c0, c1 = r0 // s, -(-r1 // s)
+        v = self._v[c0 * s:c1 * s].reshape(c1 - c0, s, wp)
+        b = 1.0 - v
+        lo, hi = np.searchsorted(er, [r0, r1])
+        band = (slice(0, r1 - r0), slice(0, w))
+        sds = []
+        for _, t0, t1, sd_extra in terms["tables"]:
+            # (1 − a) t0 + a t1 on the main pixels; the extra pixels are set apart and the
+            # sky's value is replaced below
+            sd = (b * t0[c0:c1, None, :]).reshape((c1 - c0) * s, wp)[band]
+            sd += (v * t1[c0:c1, None, :]).reshape((c1 - c0) * s, wp)[band]
+            sd[er[lo:hi] - r0, ec[lo:hi]] = sd_extra[lo:hi]
+            sds.append(sd)
+        sky = None
+        if self._any_sky:
+            sky = ~self._main[r0:r1, :w]
+            sky[er[lo:hi] - r0, ec[lo:hi]] = False
+            if not sky.any():
+                sky = None
+        glow = []
+        for c, j in enumerate(terms["same"]):
+            # channel by channel: contiguous maps for the per-pixel products
+            g = _grid.upsample_rows(terms["R"][c], self.shape, s, r0, r1)[..., 0]
+            g *= sds[j]
+            if sky is not None:
+                np.copyto(g, _grid.upsample_rows(terms["sky"][c], self.shape, s, r0, r1)[..., 0],
+                          where=sky)
+            glow.append(g)
+        return glow
 
     def _assemble(self, out: np.ndarray, N: np.ndarray | None,
                   ambient: np.ndarray | None) -> None:
