@@ -14,7 +14,7 @@ from .._convolution import check_image, finish_output
 from .._depth import check_camera
 from .._errors import VeilError
 from .._memory import check_memory, image_bytes
-from .layers import LayeredGlow
+from .layers import LayeredGlow, in_bands
 
 __all__ = ["MEMORY_FACTOR", "medium"]
 
@@ -270,63 +270,69 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
         for c, stack in enumerate(glow_op.layer_stacks(f)):
             spectra[..., c] = glow_op.channel_spectrum(
                 glow_op.source(stack, c, ill[c], amb[c]), c)
-        bands = glow_op.glow_bands(glow_op.spectra_to_coarse(spectra), amb)
+        terms = glow_op.glow_terms(glow_op.spectra_to_coarse(spectra), amb)
         rows = glow_op.band_rows()
     else:
+        terms = None
         rows = max(1, LayeredGlow.BAND_PIXELS // max(w, 1))
-        bands = ((r0, min(h, r0 + rows), None) for r0 in range(0, h, rows))
-    # band-sized scratch arrays, reused from band to band (fresh ones of this size cost more
-    # than the arithmetic); channels of equal coefficients (grey media) share their
-    # transmission and veil
-    scratch: dict[Any, np.ndarray] = {}
-
-    def buffer(key: Any, dtype: Any, n: int, lead: tuple[int, ...] = ()) -> np.ndarray:
-        if key not in scratch:
-            scratch[key] = np.empty((*lead, rows, w), dtype)
-        return scratch[key][..., :n, :]
-
     direct_type = np.result_type(ill.dtype, work)  # ι t is formed in the wider of the two
-    mixed = np.empty((rows, w, nch), work)  # a band's result, channels interleaved
-    for r0, r1, glow in bands:
-        n = r1 - r0
-        sky_rows = sky[r0:r1] if any_sky else None
-        ell_safe = buffer("ell", work, n)
-        np.copyto(ell_safe, ell_map[r0:r1], casting="same_kind")
-        if sky_rows is not None:
-            ell_safe[sky_rows] = 0.0
-        # the channels as contiguous planes, in one pass (faster than channel by channel)
-        planes = buffer("planes", work, n, (nch,))
-        planes[...] = f[r0:r1].transpose(2, 0, 1)
-        trans: dict[float, np.ndarray] = {}
-        veils: dict[tuple[float, float, bool], np.ndarray] = {}
-        for c in range(nch):
-            if float(beta[c]) not in trans:
-                # direct transmission
-                t = buffer(("t", len(trans)), work, n)
-                np.multiply(ell_safe, work(-beta[c]), out=t)
-                trans[float(beta[c])] = np.exp(t, out=t)
-            t = trans[float(beta[c])]
-            direct = np.multiply(ill[c], t, out=buffer("direct", direct_type, n))
-            direct *= planes[c]
-            key = (float(beta_b[c]), float(amb[c]), bool(beta_b[c] == beta[c]))
-            if key not in veils:
-                if beta_b[c] == beta[c]:
-                    t_b = t
-                else:
-                    t_b = np.multiply(ell_safe, -beta_b[c], out=buffer(
-                        ("t_b", len(veils)), np.result_type(work, beta_b.dtype), n))
-                    np.exp(t_b, out=t_b)
-                veil = np.subtract(1.0, t_b, out=buffer(("veil", len(veils)), t_b.dtype, n))
-                veil *= amb[c]
-                veils[key] = veil
-            band = np.add(direct, veils[key], out=buffer("band", work, n))
+
+    def render(start: int, stop: int) -> None:
+        # Bands of rows start:stop. Band-sized scratch arrays are reused from band to band
+        # (fresh ones of this size cost more than the arithmetic); channels of equal
+        # coefficients (grey media) share their transmission and veil.
+        scratch: dict[Any, np.ndarray] = {}
+
+        def buffer(key: Any, dtype: Any, n: int, lead: tuple[int, ...] = ()) -> np.ndarray:
+            if key not in scratch:
+                scratch[key] = np.empty((*lead, rows, w), dtype)
+            return scratch[key][..., :n, :]
+
+        mixed = np.empty((rows, w, nch), work)  # a band's result, channels interleaved
+        for r0 in range(start, stop, rows):
+            r1 = min(stop, r0 + rows)
+            n = r1 - r0
+            glow = None if glow_op is None else glow_op.band_glow(terms, r0, r1)
+            sky_rows = sky[r0:r1] if any_sky else None
+            ell_safe = buffer("ell", work, n)
+            np.copyto(ell_safe, ell_map[r0:r1], casting="same_kind")
             if sky_rows is not None:
-                band[sky_rows] = amb[c]  # infinitely far: only the ambient light
-            if glow is not None:
-                band += glow[c]
-            np.maximum(band, 0.0, out=band)
-            mixed[:n, :, c] = band
-        out[r0:r1] = mixed[:n]  # one contiguous pass over the output's rows
+                ell_safe[sky_rows] = 0.0
+            # the channels as contiguous planes, in one pass (faster than channel by channel)
+            planes = buffer("planes", work, n, (nch,))
+            planes[...] = f[r0:r1].transpose(2, 0, 1)
+            trans: dict[float, np.ndarray] = {}
+            veils: dict[tuple[float, float, bool], np.ndarray] = {}
+            for c in range(nch):
+                if float(beta[c]) not in trans:
+                    # direct transmission
+                    t = buffer(("t", len(trans)), work, n)
+                    np.multiply(ell_safe, work(-beta[c]), out=t)
+                    trans[float(beta[c])] = np.exp(t, out=t)
+                t = trans[float(beta[c])]
+                direct = np.multiply(ill[c], t, out=buffer("direct", direct_type, n))
+                direct *= planes[c]
+                key = (float(beta_b[c]), float(amb[c]), bool(beta_b[c] == beta[c]))
+                if key not in veils:
+                    if beta_b[c] == beta[c]:
+                        t_b = t
+                    else:
+                        t_b = np.multiply(ell_safe, -beta_b[c], out=buffer(
+                            ("t_b", len(veils)), np.result_type(work, beta_b.dtype), n))
+                        np.exp(t_b, out=t_b)
+                    veil = np.subtract(1.0, t_b, out=buffer(("veil", len(veils)), t_b.dtype, n))
+                    veil *= amb[c]
+                    veils[key] = veil
+                band = np.add(direct, veils[key], out=buffer("band", work, n))
+                if sky_rows is not None:
+                    band[sky_rows] = amb[c]  # infinitely far: only the ambient light
+                if glow is not None:
+                    band += glow[c]
+                np.maximum(band, 0.0, out=band)
+                mixed[:n, :, c] = band
+            out[r0:r1] = mixed[:n]  # one contiguous pass over the output's rows
+
+    in_bands(render, h, rows, h * w)
     return out
 
 

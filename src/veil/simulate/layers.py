@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Iterator
-from typing import Any
+import os
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -19,10 +20,35 @@ from .._convolution import dct_eigenvalues
 from ..media import default_pixel_angle
 from .weathering import warn_large_kernel, weather_kernel
 
-__all__ = ["STACK_SLICE", "LayeredGlow", "glow_eigenvalues"]
+__all__ = ["STACK_SLICE", "THREAD_PIXELS", "LayeredGlow", "glow_eigenvalues", "in_bands"]
+
+T_result = TypeVar("T_result")
 
 #: Pixels per slice when the layer stacks are accumulated (bounds the temporary memory).
 STACK_SLICE: int = 2 ** 17
+
+#: Pixels per thread of the full-resolution passes (smaller images run in one thread).
+THREAD_PIXELS: int = 2 ** 19
+
+
+def in_bands(fn: Callable[[int, int], T_result], rows: int, step: int, pixels: int
+             ) -> list[T_result]:
+    """``fn(r0, r1)`` over consecutive row ranges covering ``0:rows``, in threads.
+
+    The ranges start on multiples of ``step``; one per thread, a thread per
+    :data:`THREAD_PIXELS` pixels up to the CPU count (NumPy releases the GIL in its loops).
+    ``fn`` must write disjoint rows: the results, in row order, are the same for any number
+    of threads.
+    """
+    n = max(1, min(os.cpu_count() or 1, pixels // THREAD_PIXELS, -(-rows // step)))
+    if n == 1:
+        return [fn(0, rows)]
+    per = -(-rows // (n * step)) * step
+    bounds = [(r0, min(rows, r0 + per)) for r0 in range(0, rows, per)]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(len(bounds)) as pool:
+        return list(pool.map(lambda b: fn(*b), bounds))
 
 
 @functools.lru_cache(maxsize=48)
@@ -116,52 +142,59 @@ class LayeredGlow:
         self._v = np.zeros((hp, wp), np.float32)
         self._main = np.zeros((hp, wp), bool)
         base = np.empty((hc, wc), ktype)
-        extras: list[tuple[np.ndarray, ...]] = []
-        self._any_sky = False
         band = max(s, STACK_SLICE // wp // s * s)
-        for r0 in range(0, hp, band):
-            r1 = min(hp, r0 + band)
-            c0, c1 = r0 // s, r1 // s
-            ell_rows = ell_map[r0:min(r1, h)]
-            finite = np.isfinite(ell_rows)
-            if K == 1:
-                k0 = np.zeros(ell_rows.shape, ktype)
-                a = np.zeros(ell_rows.shape, np.float32)
-            else:
-                # the nodes are uniform in ℓ (media.layer_nodes): the position is affine in ℓ
-                nodes = self.nodes
-                pos = np.where(finite, ell_rows, nodes[0])
-                pos -= nodes[0]
-                pos *= (K - 1) / (nodes[-1] - nodes[0])
-                np.clip(pos, 0.0, K - 1, out=pos)
-                lower = np.floor(pos)
-                np.minimum(lower, K - 2, out=lower)
-                pos -= lower
-                a = pos.astype(np.float32)
-                k0 = lower.astype(ktype)
-            if not finite.all():
-                self._any_sky = True
-                k0[~finite] = K
-            if k0.shape != (r1 - r0, wp):
-                k0 = np.pad(k0, ((0, r1 - r0 - k0.shape[0]), (0, wp - w)), constant_values=K)
-                a = np.pad(a, ((0, r1 - r0 - a.shape[0]), (0, wp - w)))
-            # the base layer of each block: its nearest layer (K: no finite pixel)
-            m = k0[0::s].copy()
-            for i in range(1, s):
-                np.minimum(m, k0[i::s], out=m)
-            bm = m[:, 0::s].copy()
-            for j in range(1, s):
-                np.minimum(bm, m[:, j::s], out=bm)
-            base[c0:c1] = bm
-            # the block's layer at every column (long runs for the comparison's inner loop)
-            bm_cols = np.where(bm < K, bm, -1).take(self._block_col, axis=1)
-            main = (k0.reshape(c1 - c0, s, wp) == bm_cols[:, None, :]).reshape(r1 - r0, wp)
-            extra = np.flatnonzero(~main[:finite.shape[0], :w] & finite)
-            er, ec = extra // w, extra % w
-            extras.append((er + r0, ec, k0[er, ec], a[er, ec]))
-            a[~main] = 0.0
-            self._v[r0:r1] = a
-            self._main[r0:r1] = main
+
+        def build(start: int, stop: int) -> tuple[bool, list[tuple[np.ndarray, ...]]]:
+            any_sky = False
+            extras: list[tuple[np.ndarray, ...]] = []
+            for r0 in range(start, stop, band):
+                r1 = min(stop, r0 + band)
+                c0, c1 = r0 // s, r1 // s
+                ell_rows = ell_map[r0:min(r1, h)]
+                finite = np.isfinite(ell_rows)
+                if K == 1:
+                    k0 = np.zeros(ell_rows.shape, ktype)
+                    a = np.zeros(ell_rows.shape, np.float32)
+                else:
+                    # the nodes are uniform in ℓ (media.layer_nodes): ℓ → position is affine
+                    nodes = self.nodes
+                    pos = np.where(finite, ell_rows, nodes[0])
+                    pos -= nodes[0]
+                    pos *= (K - 1) / (nodes[-1] - nodes[0])
+                    np.clip(pos, 0.0, K - 1, out=pos)
+                    lower = np.floor(pos)
+                    np.minimum(lower, K - 2, out=lower)
+                    pos -= lower
+                    a = pos.astype(np.float32)
+                    k0 = lower.astype(ktype)
+                if not finite.all():
+                    any_sky = True
+                    k0[~finite] = K
+                if k0.shape != (r1 - r0, wp):
+                    k0 = np.pad(k0, ((0, r1 - r0 - k0.shape[0]), (0, wp - w)), constant_values=K)
+                    a = np.pad(a, ((0, r1 - r0 - a.shape[0]), (0, wp - w)))
+                # the base layer of each block: its nearest layer (K: no finite pixel)
+                m = k0[0::s].copy()
+                for i in range(1, s):
+                    np.minimum(m, k0[i::s], out=m)
+                bm = m[:, 0::s].copy()
+                for j in range(1, s):
+                    np.minimum(bm, m[:, j::s], out=bm)
+                base[c0:c1] = bm
+                # the block's layer at every column (long runs for the comparison's inner loop)
+                bm_cols = np.where(bm < K, bm, -1).take(self._block_col, axis=1)
+                main = (k0.reshape(c1 - c0, s, wp) == bm_cols[:, None, :]).reshape(r1 - r0, wp)
+                extra = np.flatnonzero(~main[:finite.shape[0], :w] & finite)
+                er, ec = extra // w, extra % w
+                extras.append((er + r0, ec, k0[er, ec], a[er, ec]))
+                a[~main] = 0.0
+                self._v[r0:r1] = a
+                self._main[r0:r1] = main
+            return any_sky, extras
+
+        results = in_bands(build, hp, band, hp * wp)
+        self._any_sky = any(sky for sky, _ in results)
+        extras = [e for _, band_extras in results for e in band_extras]
         er, ec, ek, ea = (np.concatenate(parts) for parts in zip(*extras))
         self._base = base.reshape(-1).astype(np.intp)
         self._extra = (er, ec, ek.astype(np.intp) * (hc * wc) + (er // s) * wc + ec // s,
@@ -384,21 +417,25 @@ class LayeredGlow:
         C = 1 if x is None else x.shape[-1]
         sums = np.empty((2, C, hc, wc))  # the base layer's and the next one's
         band = max(s, STACK_SLICE // wp // s * s)  # rows per slice, whole blocks
-        for r0 in range(0, hc * s, band):
-            r1 = min(hc * s, r0 + band)
-            c0, c1 = r0 // s, r1 // s
-            main, v = self._main[r0:r1], self._v[r0:r1]
-            if x is None:
-                _block_sums(np.subtract(main, v, dtype=np.float32), s, sums[0, 0, c0:c1])
-                _block_sums(v, s, sums[1, 0, c0:c1])
-                continue
-            # x (1 − a) as x − x a, on the main pixels (0 elsewhere: v = 0 there)
-            xb = self._band_values(x, r0, r1, wp, gain, offset)  # (C, rows, Wp)
-            x0 = xb * main
-            xb *= v
-            x0 -= xb
-            _block_sums(x0, s, sums[0, :, c0:c1])
-            _block_sums(xb, s, sums[1, :, c0:c1])
+
+        def block_sums(start: int, stop: int) -> None:
+            for r0 in range(start, stop, band):
+                r1 = min(stop, r0 + band)
+                c0, c1 = r0 // s, r1 // s
+                main, v = self._main[r0:r1], self._v[r0:r1]
+                if x is None:
+                    _block_sums(np.subtract(main, v, dtype=np.float32), s, sums[0, 0, c0:c1])
+                    _block_sums(v, s, sums[1, 0, c0:c1])
+                    continue
+                # x (1 − a) as x − x a, on the main pixels (0 elsewhere: v = 0 there)
+                xb = self._band_values(x, r0, r1, wp, gain, offset)  # (C, rows, Wp)
+                x0 = xb * main
+                xb *= v
+                x0 -= xb
+                _block_sums(x0, s, sums[0, :, c0:c1])
+                _block_sums(xb, s, sums[1, :, c0:c1])
+
+        in_bands(block_sums, hc * s, band, hc * s * wp)
         er, ec, ebins, ea = self._extra
         if er.size:
             # x (1 − a) to the pixel's layer, x a to the next one (one layer of nb on)
