@@ -114,14 +114,13 @@ class LayeredGlow:
                 self._lam[k][c] = glow_eigenvalues(round(tk, 12), qk, str(model),
                                                    float(pa * scale), self.coarse)
         self.surface = False
-        self._wbar: np.ndarray | None = None
         self._spread: np.ndarray | None = None
-        self._set_layers(np.broadcast_to(np.asarray(ell, dtype=np.float64), shape))
         # pixels per block (the last row and column of blocks may be partial)
         rows = np.minimum(scale, h - np.arange(hc) * scale)
         cols = np.minimum(scale, w - np.arange(wc) * scale)
         counts = (rows[:, None] * cols[None, :]).reshape(-1).astype(np.float32)
         self._inv_count = 1.0 / np.maximum(counts, 1.0)
+        self._set_layers(np.broadcast_to(np.asarray(ell, dtype=np.float64), shape))
         if surface is not None:
             self._set_surface(ell, q, glow_limit, *surface, flat=flat)
 
@@ -142,6 +141,7 @@ class LayeredGlow:
         self._v = np.zeros((hp, wp), np.float32)
         self._main = np.zeros((hp, wp), bool)
         base = np.empty((hc, wc), ktype)
+        wsums = np.empty((2, 1, hc, wc))
         band = max(s, STACK_SLICE // wp // s * s)
 
         def build(start: int, stop: int) -> tuple[bool, list[tuple[np.ndarray, ...]]]:
@@ -190,6 +190,9 @@ class LayeredGlow:
                 a[~main] = 0.0
                 self._v[r0:r1] = a
                 self._main[r0:r1] = main
+                # the layer weights' own block sums (layer_stack(None)), while the maps are hot
+                _block_sums(np.subtract(main, a, dtype=np.float32), s, wsums[0, 0, c0:c1])
+                _block_sums(a, s, wsums[1, 0, c0:c1])
             return any_sky, extras
 
         results = in_bands(build, hp, band, hp * wp)
@@ -199,6 +202,7 @@ class LayeredGlow:
         self._base = base.reshape(-1).astype(np.intp)
         self._extra = (er, ec, ek.astype(np.intp) * (hc * wc) + (er // s) * wc + ec // s,
                        ea.astype(np.float32))
+        self._wbar = self._finish_stacks(wsums, np.ones((er.size, 1), np.float32))[0]
 
     def _set_surface(self, ell: np.ndarray | float, q: float, glow_limit: float,
                      focal: tuple[float, float], centre: tuple[float, float],
@@ -235,9 +239,8 @@ class LayeredGlow:
 
     @property
     def wbar(self) -> np.ndarray:
-        """Block means of the layer weights ``W_k``: (K, Hc, Wc) float32 (cached)."""
-        if self._wbar is None:
-            self._wbar = self.layer_stack(None)
+        """Block means of the layer weights ``W_k``: (K, Hc, Wc) float32 (built with the layer
+        maps)."""
         return self._wbar
 
     def _surface_spread(self) -> np.ndarray:
@@ -409,10 +412,8 @@ class LayeredGlow:
         memory beyond the operator's own arrays stays small. Returns C arrays (K, Hc, Wc)
         float32.
         """
-        K = self.T.shape[0]
         s = self.scale
         hc, wc = self.coarse
-        nb = hc * wc
         wp = wc * s
         C = 1 if x is None else x.shape[-1]
         sums = np.empty((2, C, hc, wc))  # the base layer's and the next one's
@@ -436,23 +437,31 @@ class LayeredGlow:
                 _block_sums(xb, s, sums[1, :, c0:c1])
 
         in_bands(block_sums, hc * s, band, hc * s * wp)
-        er, ec, ebins, ea = self._extra
-        if er.size:
+        er, ec = self._extra[:2]
+        xe = np.ones((er.size, 1), np.float32) if x is None else x[er, ec]
+        if gain != 1.0 or offset != 0.0:
+            xe = gain * xe - offset
+        return self._finish_stacks(sums, xe.astype(np.float32))
+
+    def _finish_stacks(self, sums: np.ndarray, xe: np.ndarray) -> list[np.ndarray]:
+        # The layer stacks from the block sums of the main pixels, (2, C, Hc, Wc) (their
+        # base layer's and the next one's), and the values (E, C) float32 of the extra pixels.
+        K = self.T.shape[0]
+        hc, wc = self.coarse
+        nb = hc * wc
+        _er, _ec, ebins, ea = self._extra
+        if ebins.size:
             # x (1 − a) to the pixel's layer, x a to the next one (one layer of nb on)
             ebins2 = np.concatenate([ebins, ebins + nb])
-            xe = np.ones((er.size, 1), np.float32) if x is None else x[er, ec]
-            if gain != 1.0 or offset != 0.0:
-                xe = gain * xe - offset
-            xe = xe.astype(np.float32)
             ax = ea[:, None] * xe
-            xe -= ax
+            xe = xe - ax
         ar = np.arange(nb)
         out = []
-        for c in range(C):
+        for c in range(sums.shape[1]):
             stack = np.zeros((K + 2, nb))
             stack[self._base, ar] = sums[0, c].reshape(-1)
             stack[self._base + 1, ar] += sums[1, c].reshape(-1)
-            if er.size:
+            if ebins.size:
                 stack += np.bincount(ebins2, weights=np.concatenate([xe[:, c], ax[:, c]]),
                                      minlength=(K + 2) * nb).reshape(K + 2, nb)
             means = stack[:K] * self._inv_count[None, :]
