@@ -302,6 +302,7 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
             planes = buffer("planes", work, n, (nch,))
             planes[...] = f[r0:r1].transpose(2, 0, 1)
             trans: dict[float, np.ndarray] = {}
+            lit: dict[tuple[float, float], np.ndarray] = {}
             veils: dict[tuple[float, float, bool], np.ndarray] = {}
             for c in range(nch):
                 if float(beta[c]) not in trans:
@@ -310,8 +311,11 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
                     np.multiply(ell_safe, work(-beta[c]), out=t)
                     trans[float(beta[c])] = np.exp(t, out=t)
                 t = trans[float(beta[c])]
-                direct = np.multiply(ill[c], t, out=buffer("direct", direct_type, n))
-                direct *= planes[c]
+                if (float(beta[c]), float(ill[c])) not in lit:
+                    lit[float(beta[c]), float(ill[c])] = np.multiply(
+                        ill[c], t, out=buffer(("lit", len(lit)), direct_type, n))
+                direct = np.multiply(lit[float(beta[c]), float(ill[c])], planes[c],
+                                     out=buffer("direct", direct_type, n))
                 key = (float(beta_b[c]), float(amb[c]), bool(beta_b[c] == beta[c]))
                 if key not in veils:
                     if beta_b[c] == beta[c]:

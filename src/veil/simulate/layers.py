@@ -152,22 +152,24 @@ class LayeredGlow:
                 c0, c1 = r0 // s, r1 // s
                 ell_rows = ell_map[r0:min(r1, h)]
                 finite = np.isfinite(ell_rows)
+                all_finite = bool(finite.all())
                 if K == 1:
                     k0 = np.zeros(ell_rows.shape, ktype)
-                    a = np.zeros(ell_rows.shape, np.float32)
+                    a = np.zeros(ell_rows.shape)
                 else:
                     # the nodes are uniform in ℓ (media.layer_nodes): ℓ → position is affine
                     nodes = self.nodes
-                    pos = np.where(finite, ell_rows, nodes[0])
-                    pos -= nodes[0]
+                    if all_finite:
+                        pos = ell_rows - nodes[0]
+                    else:
+                        pos = np.where(finite, ell_rows, nodes[0])
+                        pos -= nodes[0]
                     pos *= (K - 1) / (nodes[-1] - nodes[0])
                     np.clip(pos, 0.0, K - 1, out=pos)
-                    lower = np.floor(pos)
-                    np.minimum(lower, K - 2, out=lower)
-                    pos -= lower
-                    a = pos.astype(np.float32)
-                    k0 = lower.astype(ktype)
-                if not finite.all():
+                    k0 = pos.astype(ktype)  # floor: pos >= 0
+                    np.minimum(k0, K - 2, out=k0)
+                    a = np.subtract(pos, k0, out=pos)  # float64, rounded to float32 in _v
+                if not all_finite:
                     any_sky = True
                     k0[~finite] = K
                 if k0.shape != (r1 - r0, wp):
@@ -183,16 +185,19 @@ class LayeredGlow:
                 base[c0:c1] = bm
                 # the block's layer at every column (long runs for the comparison's inner loop)
                 bm_cols = np.where(bm < K, bm, -1).take(self._block_col, axis=1)
-                main = (k0.reshape(c1 - c0, s, wp) == bm_cols[:, None, :]).reshape(r1 - r0, wp)
-                extra = np.flatnonzero(~main[:finite.shape[0], :w] & finite)
+                main = self._main[r0:r1]
+                np.equal(k0.reshape(c1 - c0, s, wp), bm_cols[:, None, :],
+                         out=main.reshape(c1 - c0, s, wp))
+                v = self._v[r0:r1]
+                v[...] = a
+                not_main = ~main[:finite.shape[0], :w]
+                extra = np.flatnonzero(not_main if all_finite else not_main & finite)
                 er, ec = extra // w, extra % w
-                extras.append((er + r0, ec, k0[er, ec], a[er, ec]))
-                a[~main] = 0.0
-                self._v[r0:r1] = a
-                self._main[r0:r1] = main
+                extras.append((er + r0, ec, k0[er, ec], v[er, ec]))
+                v *= main  # v = a on the main pixels only
                 # the layer weights' own block sums (layer_stack(None)), while the maps are hot
-                _block_sums(np.subtract(main, a, dtype=np.float32), s, wsums[0, 0, c0:c1])
-                _block_sums(a, s, wsums[1, 0, c0:c1])
+                _block_sums(np.subtract(main, v, dtype=np.float32), s, wsums[0, 0, c0:c1])
+                _block_sums(v, s, wsums[1, 0, c0:c1])
             return any_sky, extras
 
         results = in_bands(build, hp, band, hp * wp)
