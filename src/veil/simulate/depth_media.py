@@ -288,11 +288,12 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
                 scratch[key] = np.empty((*lead, rows, w), dtype)
             return scratch[key][..., :n, :]
 
-        mixed = np.empty((rows, w, nch), work)  # a band's result, channels interleaved
+        mixed: np.ndarray = np.empty((rows, w, nch), work)  # a band's result, channels interleaved
         for r0 in range(start, stop, rows):
             r1 = min(stop, r0 + rows)
             n = r1 - r0
-            glow = None if glow_op is None else glow_op.band_glow(terms, r0, r1)
+            glow = None if glow_op is None or terms is None else glow_op.band_glow(
+                terms, r0, r1)
             sky_rows = sky[r0:r1] if any_sky else None
             ell_safe = buffer("ell", work, n)
             np.copyto(ell_safe, ell_map[r0:r1], casting="same_kind")

@@ -71,9 +71,11 @@ class LayeredGlow:
     pixel angle ``scale · pixel_angle`` (``None``: :func:`veil.media.default_pixel_angle` of
     the image width). ``W_k`` are hat functions in ℓ (each pixel split
     linearly between its two neighbouring layers); the masked images are block-averaged onto
-    the coarse grid in one pass (``np.bincount``), transformed together by one DCT-II per
+    the coarse grid in one pass (dense block sums for the pixels of each block's nearest
+    layer, ``np.bincount`` for the few others), transformed together by one DCT-II per
     channel, weighted by the kernels' DCT eigenvalues, summed over layers and transformed
-    back once.
+    back once. The full-resolution passes run in bands of rows, over threads for large
+    images (:func:`in_bands`).
 
     With ``surface=((fx, fy), (cx, cy), albedo)`` (depth media) the weights are those of
     :mod:`veil._surface` instead: per layer, channel and coarse pixel (the incidence of its
@@ -153,6 +155,8 @@ class LayeredGlow:
                 ell_rows = ell_map[r0:min(r1, h)]
                 finite = np.isfinite(ell_rows)
                 all_finite = bool(finite.all())
+                k0: np.ndarray
+                a: np.ndarray
                 if K == 1:
                     k0 = np.zeros(ell_rows.shape, ktype)
                     a = np.zeros(ell_rows.shape)
