@@ -211,7 +211,7 @@ class LayeredGlow:
         self._base = base.reshape(-1).astype(np.intp)
         self._extra = (er, ec, ek.astype(np.intp) * (hc * wc) + (er // s) * wc + ec // s,
                        ea.astype(np.float32))
-        self._wbar = self._finish_stacks(wsums, np.ones((er.size, 1), np.float32))[0]
+        self._wbar = self._finish_stacks(wsums, np.ones((1, er.size), np.float32))[0]
 
     def _set_surface(self, ell: np.ndarray | float, q: float, glow_limit: float,
                      focal: tuple[float, float], centre: tuple[float, float],
@@ -427,6 +427,9 @@ class LayeredGlow:
         C = 1 if x is None else x.shape[-1]
         sums = np.empty((2, C, hc, wc))  # the base layer's and the next one's
         band = max(s, STACK_SLICE // wp // s * s)  # rows per slice, whole blocks
+        er, ec = self._extra[:2]
+        # the values of the extra pixels, gathered band by band (channels first)
+        xe = np.ones((C, er.size), np.float32)
 
         def block_sums(start: int, stop: int) -> None:
             for r0 in range(start, stop, band):
@@ -439,6 +442,8 @@ class LayeredGlow:
                     continue
                 # x (1 − a) as x − x a, on the main pixels (0 elsewhere: v = 0 there)
                 xb = self._band_values(x, r0, r1, wp, gain, offset)  # (C, rows, Wp)
+                lo, hi = np.searchsorted(er, [r0, r1])
+                xe[:, lo:hi] = xb[:, er[lo:hi] - r0, ec[lo:hi]]
                 x0 = xb * main
                 xb *= v
                 x0 -= xb
@@ -446,15 +451,11 @@ class LayeredGlow:
                 _block_sums(xb, s, sums[1, :, c0:c1])
 
         in_bands(block_sums, hc * s, band, hc * s * wp)
-        er, ec = self._extra[:2]
-        xe = np.ones((er.size, 1), np.float32) if x is None else x[er, ec]
-        if gain != 1.0 or offset != 0.0:
-            xe = gain * xe - offset
-        return self._finish_stacks(sums, xe.astype(np.float32))
+        return self._finish_stacks(sums, xe)
 
     def _finish_stacks(self, sums: np.ndarray, xe: np.ndarray) -> list[np.ndarray]:
         # The layer stacks from the block sums of the main pixels, (2, C, Hc, Wc) (their
-        # base layer's and the next one's), and the values (E, C) float32 of the extra pixels.
+        # base layer's and the next one's), and the values (C, E) float32 of the extra pixels.
         K = self.T.shape[0]
         hc, wc = self.coarse
         nb = hc * wc
@@ -462,19 +463,20 @@ class LayeredGlow:
         if ebins.size:
             # x (1 − a) to the pixel's layer, x a to the next one (one layer of nb on)
             ebins2 = np.concatenate([ebins, ebins + nb])
-            ax = ea[:, None] * xe
+            ax = ea * xe
             xe = xe - ax
-        ar = np.arange(nb)
+            extra = np.concatenate([xe, ax], axis=1).astype(np.float64)
+        base = self._base * nb + np.arange(nb)  # the base layer's bins, layer-major
         out = []
         for c in range(sums.shape[1]):
-            stack = np.zeros((K + 2, nb))
-            stack[self._base, ar] = sums[0, c].reshape(-1)
-            stack[self._base + 1, ar] += sums[1, c].reshape(-1)
+            stack = np.zeros((K + 2) * nb)
+            stack[base] = sums[0, c].reshape(-1)
+            stack[base + nb] += sums[1, c].reshape(-1)
             if ebins.size:
-                stack += np.bincount(ebins2, weights=np.concatenate([xe[:, c], ax[:, c]]),
-                                     minlength=(K + 2) * nb).reshape(K + 2, nb)
-            means = stack[:K] * self._inv_count[None, :]
-            out.append(means.astype(np.float32).reshape(K, hc, wc))
+                stack += np.bincount(ebins2, weights=extra[c], minlength=(K + 2) * nb)
+            means = np.multiply(stack[:K * nb].reshape(K, nb), self._inv_count,
+                                out=np.empty((K, nb), np.float32))
+            out.append(means.reshape(K, hc, wc))
         return out
 
     def _band_values(self, x: np.ndarray, r0: int, r1: int, wp: int, gain: float,
