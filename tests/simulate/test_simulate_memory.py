@@ -28,7 +28,7 @@ def test_medium_peak_within_3_2_float64_images():
     depth[:20, :50] = np.inf  # sky too
     fog = media.preset("fog", visibility=40.0)
     simulate.medium(img, fog, depth)  # kernels and eigenvalues cached
-    # measured 3.03x with the surface weights' coarse maps (2.79x before them)
+    # measured 2.92x (the layer maps and the final pass in bands of rows)
     assert _peak(lambda: simulate.medium(img, fog, depth)) <= 3.2 * img.nbytes
 
 

@@ -172,7 +172,7 @@ def medium(
     True
     """
     med = _media.as_medium(medium)
-    # Working memory, measured (tests/simulate/test_simulate_memory.py, 600x800): 3.17x the
+    # Working memory, measured (tests/simulate/test_simulate_memory.py, 600x800): 2.92x the
     # float64 image besides the input, plus the float64 copy of a non-float64 input; checked
     # before any allocation.
     img64, is64 = image_bytes(image)
