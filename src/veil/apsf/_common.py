@@ -58,8 +58,12 @@ class GGDParams:
     @property
     def A(self) -> float:
         """Scale ``A = sqrt(σ² Γ(1/p) / Γ(3/p))`` (computed in logs, stable for small p)."""
-        p = float(self.p)
-        return float(self.sigma * math.exp(0.5 * (special.gammaln(1 / p) - special.gammaln(3 / p))))
+        return ggd_scale(float(self.p), self.sigma)
+
+
+def ggd_scale(p: float, sigma: float) -> float:
+    """:attr:`GGDParams.A` of ``(p, sigma)`` without argument checks."""
+    return float(sigma * math.exp(0.5 * (special.gammaln(1 / p) - special.gammaln(3 / p))))
 
 
 # --------------------------------------------------------------------------- validation

@@ -18,11 +18,11 @@ from __future__ import annotations
 import functools
 import math
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from .._errors import VeilError
+from ._bspline import TensorSpline
 from ._common import GL_W, GL_X, GLOW_CONE
 from .models import single_scattering
 
@@ -40,6 +40,12 @@ TAB_EDGES = np.concatenate([[0.0], np.geomspace(GLOW_CONE * 1e-7, GLOW_CONE, 80)
 TAB_THETA = (0.5 * (TAB_EDGES[1:, None] + TAB_EDGES[:-1, None])
              + 0.5 * (TAB_EDGES[1:, None] - TAB_EDGES[:-1, None]) * GL_X)
 _HALF_WIDTHS = 0.5 * (TAB_EDGES[1:] - TAB_EDGES[:-1])
+#: ``log θ`` at :data:`TAB_THETA` (flattened; read-only).
+LOG_TAB_THETA = np.log(TAB_THETA.ravel())
+LOG_TAB_THETA.flags.writeable = False
+# cone_energy as one dot product with θ · L at TAB_THETA.
+_ENERGY_WEIGHTS = (_HALF_WIDTHS[:, None] * GL_W * 2.0 * np.pi * np.sin(TAB_THETA)
+                   / TAB_THETA).ravel()
 
 
 def table_theta() -> np.ndarray:
@@ -74,8 +80,8 @@ def build_table(t_range: tuple[float, float], q_range: tuple[float, float]
 
 
 @functools.lru_cache(maxsize=2)
-def _load(path: str) -> tuple[Any, np.ndarray, tuple[float, float, float, float]]:
-    from scipy.interpolate import CubicSpline, NdBSpline, make_interp_spline
+def _load(path: str) -> tuple[TensorSpline, np.ndarray, tuple[float, float, float, float]]:
+    from scipy.interpolate import CubicSpline, make_interp_spline
 
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -88,8 +94,9 @@ def _load(path: str) -> tuple[Any, np.ndarray, tuple[float, float, float, float]
     first = make_interp_spline(log_t, values, k=3, axis=0)
     second = make_interp_spline(log_c, first.c, k=3, axis=1)
     # A BSpline keeps its interpolation axis first in .c: back to (T, q, θ) order.
-    spline = NdBSpline((first.t, second.t), np.moveaxis(second.c, 0, 1), 3)
+    coefficients = np.moveaxis(second.c, 0, 1)
     box = (float(log_t[0]), float(log_t[-1]), float(min(log_c)), float(max(log_c)))
+    spline = TensorSpline(first.t, second.t, 3, 3, coefficients, pairwise_basis=True)
     # The cubic spline in log θ from the table's angles to TAB_THETA is linear in the values:
     # one (n_tab, N_THETA) matrix instead of a spline per (T, q).
     to_tab = CubicSpline(np.log(theta), np.eye(theta.size))(np.log(TAB_THETA.ravel()))
@@ -99,17 +106,31 @@ def _load(path: str) -> tuple[Any, np.ndarray, tuple[float, float, float, float]
 @functools.lru_cache(maxsize=1024)
 def shape_at(T: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     """``(log θ, θ · L)`` of the single-scattering shape at a shape point, at
-    :data:`TAB_THETA`, scaled to unit energy within the cone by that quadrature.
+    :data:`TAB_THETA`, scaled to unit energy within the cone by that quadrature (read-only
+    arrays, shared by every caller).
 
     ``(T, q)`` must lie in the calibrated box (:func:`veil.apsf.glow_shape_point`).
     """
+    row = shapes_at([(T, q)])[0]
+    row.flags.writeable = False
+    return LOG_TAB_THETA, row
+
+
+def shapes_at(points: list[tuple[float, float]]) -> np.ndarray:
+    """``θ · L`` of :func:`shape_at` at every shape point, one row each (each row as
+    :func:`shape_at` gives it)."""
     spline, to_tab, (x_lo, x_hi, y_lo, y_hi) = _load(str(SINGLE_FILE))
-    x, y = math.log(T), math.log1p(-q)
+    xs, ys = [], []
     tol = 1e-9
-    if not (x_lo - tol <= x <= x_hi + tol and y_lo - tol <= y <= y_hi + tol):
-        raise VeilError(f"(T, q) = ({T:g}, {q:g}) lies outside the single-scattering table")
-    point = np.array([[min(max(x, x_lo), x_hi), min(max(y, y_lo), y_hi)]])
-    log_vals = np.asarray(spline(point))[0]
-    th = TAB_THETA.ravel()
-    tl = np.exp(to_tab @ log_vals)
-    return np.log(th), tl / cone_energy(tl / th)
+    for T, q in points:
+        x, y = math.log(T), math.log1p(-q)
+        if not (x_lo - tol <= x <= x_hi + tol and y_lo - tol <= y <= y_hi + tol):
+            raise VeilError(f"(T, q) = ({T:g}, {q:g}) lies outside the single-scattering "
+                            "table")
+        xs.append(x)
+        ys.append(y)
+    # The map to TAB_THETA extrapolates (the angles below the table's) with large weights of
+    # both signs: a vector at a time, as a row alone, so batches round as single points.
+    tl = np.exp(np.array([to_tab @ np.array(row) for row in spline.many(xs, ys)]))
+    tl /= np.add.reduce(tl * _ENERGY_WEIGHTS, axis=1)[:, None]
+    return tl

@@ -23,8 +23,9 @@ from __future__ import annotations
 import functools
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy import special
@@ -32,6 +33,7 @@ from scipy import special
 from .._errors import VeilError
 from .._validate import check_scalar
 from . import _single
+from ._bspline import TensorSpline
 from ._common import (
     CALIBRATION_FILE,
     GLOW_CONE,
@@ -39,6 +41,8 @@ from ._common import (
     angles,
     check_q,
     check_T,
+    ggd_scale,
+    real_array,
 )
 
 __all__ = [
@@ -55,6 +59,9 @@ __all__ = [
     "glow_weights",
     "scattered_fraction",
 ]
+
+# Rows of the calibration's coefficient table (see _load_calibration); log S per cone follows.
+_SHAPE_SPLINES = ("log_p", "log_sigma", "log_ratio", "logit_f", "logit_w")
 
 # Logit bound of the shares f and w in the table's splines (|logit| ≤ 12: within 6e-6 of 0 or
 # 1, where the glow's shape no longer depends on them).
@@ -112,19 +119,21 @@ def _load_calibration(path: str) -> dict[str, Any]:
     qg = np.asarray(data["q"], dtype=float)
     kx, ky = min(3, Tg.size - 1), min(3, qg.size - 1)
 
-    def spline(values: Any) -> RectBivariateSpline:
-        return RectBivariateSpline(np.log(Tg), qg, np.asarray(values, dtype=float),
-                                   kx=kx, ky=ky, s=0)
-
     cones = np.radians(np.asarray(data["cone_deg"], dtype=float))
     frac = np.log(np.asarray(data["fraction"], dtype=float))      # (nT, nq, ncone)
-    return {
-        "data": data, "T": Tg, "q": qg, "log_p": spline(np.log(data["p"])),
-        "log_sigma": spline(np.log(data["sigma"])),
-        "log_ratio": spline(np.log(np.asarray(data["sigma_wide"]) / np.asarray(data["sigma"]))),
-        "logit_f": spline(_logit(data["f"])), "logit_w": spline(_logit(data["w"])),
-        "cones": cones, "log_fraction": [spline(frac[:, :, i]) for i in range(cones.size)],
-    }
+    # The splines in the order of _SHAPE_SPLINES, then log S of each cone.
+    tables = [np.log(data["p"]), np.log(data["sigma"]),
+              np.log(np.asarray(data["sigma_wide"]) / np.asarray(data["sigma"])),
+              _logit(data["f"]), _logit(data["w"])] + [frac[:, :, i] for i in range(cones.size)]
+    splines = [RectBivariateSpline(np.log(Tg), qg, np.asarray(v, dtype=float), kx=kx, ky=ky,
+                                   s=0) for v in tables]
+    # Interpolating (s = 0) splines on one grid share their knots: one coefficient table,
+    # evaluated at a point for all of them at once.
+    tx, ty, _ = splines[0].tck
+    n_x, n_y = tx.size - kx - 1, ty.size - ky - 1
+    coefficients = np.stack([sp.tck[2].reshape(n_x, n_y) for sp in splines], axis=-1)
+    spline = TensorSpline(tx, ty, kx, ky, coefficients)
+    return {"data": data, "T": Tg, "q": qg, "cones": cones, "splines": spline}
 
 
 def _table() -> dict[str, Any]:
@@ -174,28 +183,61 @@ def glow_shape_point(T: float, q: float) -> tuple[float, float]:
     >>> glow_shape_point(50.0, 0.995) == (t_hi, q_hi)
     True
     """
-    T = check_scalar(T, "T", low=0.0)
-    q = check_q(q)
+    return _shape_point(check_scalar(T, "T", low=0.0), check_q(q))
+
+
+def _shape_point(T: float, q: float) -> tuple[float, float]:
+    """:func:`glow_shape_point` without argument checks."""
     (lo, hi), (qlo, qhi) = calibrated_range()
     return min(max(T, lo), hi), min(max(q, qlo), qhi)
+
+
+def _table_values(log_T: float, q: float) -> tuple[float, ...]:
+    """Every spline of the calibration table at ``(log T, q)`` (clamped to the grid)."""
+    return _table_values_many([(log_T, q)])[0]
+
+
+# The table's splines at the points ``(log T, q)`` evaluated so far (the shape and the energy
+# of one (T, q) share them); at most _CACHE_SIZE, then started again.
+_TABLE_VALUES: dict[tuple[float, float], tuple[float, ...]] = {}
+_CACHE_SIZE = 4096
+
+
+def _table_values_many(points: Sequence[tuple[float, float]]) -> list[tuple[float, ...]]:
+    """:func:`_table_values` at each point, the missing ones evaluated together."""
+    return _cached(_TABLE_VALUES, points, lambda missing: [
+        tuple(row) for row in _table()["splines"].many(*zip(*missing)).tolist()])
+
+
+def _cached(cache: dict, keys: Sequence[Any], compute: Any) -> list[Any]:
+    """``cache[k]`` for every ``k`` of ``keys``, the missing ones from one ``compute(list)``
+    (the cache holds at most _CACHE_SIZE: started again when full)."""
+    missing = list(dict.fromkeys(k for k in keys if k not in cache))
+    if len(cache) + len(missing) > _CACHE_SIZE:
+        cache.clear()
+        missing = list(dict.fromkeys(keys))
+    if missing:
+        cache.update(zip(missing, compute(missing)))
+    return [cache[k] for k in keys]
 
 
 @functools.lru_cache(maxsize=4096)
 def _shape(T: float, q: float) -> GlowShape:
     """The glow's shape at the shape point of ``(T, q)`` (no argument checks)."""
-    Ts, qs = glow_shape_point(T, q)
-    cal = _table()
-    lt = math.log(Ts)
+    Ts, qs = _shape_point(T, q)
+    return _shape_of(_table_values(math.log(Ts), qs))
 
-    def at(name: str) -> float:
-        return float(cal[name](lt, qs)[0, 0])
+
+def _shape_of(values: Sequence[float]) -> GlowShape:
+    """The glow's shape from the table's splines at its point."""
+    at = dict(zip(_SHAPE_SPLINES, values))
 
     def share(name: str) -> float:
-        return 1.0 / (1.0 + math.exp(-min(max(at(name), -_LOGIT_MAX), _LOGIT_MAX)))
+        return 1.0 / (1.0 + math.exp(-min(max(at[name], -_LOGIT_MAX), _LOGIT_MAX)))
 
-    sigma = math.exp(at("log_sigma"))
-    return GlowShape(f=share("logit_f"), w=share("logit_w"), p=math.exp(at("log_p")),
-                     sigma=sigma, sigma_wide=sigma * math.exp(max(at("log_ratio"), 0.0)))
+    sigma = math.exp(at["log_sigma"])
+    return GlowShape(f=share("logit_f"), w=share("logit_w"), p=math.exp(at["log_p"]),
+                     sigma=sigma, sigma_wide=sigma * math.exp(max(at["log_ratio"], 0.0)))
 
 
 def calibrated_shape(T: float, q: float) -> GlowShape:
@@ -249,13 +291,11 @@ def _cone_fractions(T: float, q: float) -> tuple[float, ...]:
     from the grid's first value; above the largest T log-linear in T with the grid's last
     slope, never growing.
     """
-    cal = _table()
     (lo, hi), (qlo, qhi) = calibrated_range()
     qc = min(max(q, qlo), qhi)
 
     def at(t: float) -> np.ndarray:
-        lt = math.log(t)
-        return np.array([float(np.exp(s(lt, qc)[0, 0])) for s in cal["log_fraction"]])
+        return np.exp(np.array(_table_values(math.log(t), qc)[len(_SHAPE_SPLINES):]))
 
     if T < lo:
         return tuple(at(lo) * (-math.expm1(-T) / -math.expm1(-lo)))
@@ -307,17 +347,25 @@ def scattered_fraction(T: float, q: float, *, within: float = GLOW_CONE) -> floa
     return _fraction_within(float(T), float(q), float(within))
 
 
+@functools.lru_cache(maxsize=64)
+def _table_cone(within: float) -> int:
+    """Index of the table cone ``within`` is (to 1e-12), or -1."""
+    cones = _table()["cones"]
+    k = int(np.searchsorted(cones, within))
+    return k if k < cones.size and math.isclose(cones[k], within, rel_tol=1e-12) else -1
+
+
 def _fraction_within(T: float, q: float, within: float) -> float:
     from scipy.interpolate import PchipInterpolator
 
-    cones = _table()["cones"]
-    vals = np.asarray(_cone_fractions(T, q))
-    # Energy within a cone grows from 0 at θ = 0; interpolate monotonically.
-    xs = np.concatenate([[0.0], cones])
+    vals = _cone_fractions(T, q)
+    # Energy within a cone grows from 0 at θ = 0: the running maximum of the table's values,
+    # interpolated monotonically between its cones.
+    k = _table_cone(within)
+    if k >= 0:
+        return float(max(0.0, *vals[:k + 1]))       # a table cone: its value exactly
+    xs = np.concatenate([[0.0], _table()["cones"]])
     ys = np.maximum.accumulate(np.concatenate([[0.0], vals]))
-    k = int(np.searchsorted(cones, within))
-    if k < cones.size and math.isclose(cones[k], within, rel_tol=1e-12):
-        return float(ys[k + 1])                      # a table cone: its value exactly
     return float(PchipInterpolator(xs, ys)(within))
 
 
@@ -344,7 +392,7 @@ def glow_parts(T: float, q: float) -> tuple[GlowShape, Any]:
     """
     T = check_T(T)
     q = check_q(q)
-    Ts, qs = glow_shape_point(T, q)
+    Ts, qs = _shape_point(T, q)
 
     def single(theta: Any) -> np.ndarray:
         th = np.abs(np.asarray(theta, dtype=float))
@@ -366,20 +414,138 @@ def glow_profile(T: float, q: float) -> Any:
     return _glow_profile(check_T(T), check_q(q))
 
 
+def glow_profiles(T: Any, q: Any, theta: Any) -> np.ndarray:
+    """``glow_profile(T[k], q[k])(theta)`` for every ``k``, one row each (shape
+    ``(len(T),) + theta.shape``): the batched form for callers that evaluate many ``(T, q)``
+    at the same angles (the two-image estimator's transfer). Each row is the profile
+    evaluated alone, to the last bit.
+
+    Examples
+    --------
+    >>> rows = glow_profiles([0.5, 2.0], [0.9, 0.8], [0.01, 0.3])
+    >>> rows.shape, bool(np.all(rows[1] == glow_profile(2.0, 0.8)([0.01, 0.3])))
+    ((2, 2), True)
+    """
+    Ts = real_array(T, "T", "optical thicknesses").ravel()
+    qs = real_array(q, "q", "forward-scattering parameters").ravel()
+    if Ts.size != qs.size:
+        raise VeilError(f"T and q must have the same number of values, got {Ts.size} and "
+                        f"{qs.size}")
+    if np.any(Ts <= 0.0):
+        raise VeilError(f"T={Ts.min():g} is out of range; accepted range (0, inf)")
+    outside = (qs <= 0.0) | (qs >= 1.0)
+    if np.any(outside):
+        raise VeilError(f"q={qs[outside][0]:g} is out of range; accepted range (0, 1)")
+    points = [_shape_point(t, v) for t, v in zip(Ts.tolist(), qs.tolist())]
+    return _profile_values(_glow_terms(points), angles(theta))
+
+
 @functools.lru_cache(maxsize=256)
 def _glow_profile(T: float, q: float) -> Any:
-    g, single = glow_parts(T, q)
-    A1, A2 = g.narrow.A, g.wide.A
-    c1 = g.f * (1.0 - g.w) / _cone_integral(g.p, A1, GLOW_CONE)
-    c2 = g.f * g.w / _cone_integral(g.p, A2, GLOW_CONE)
+    terms = _glow_terms([_shape_point(T, q)])
 
     def profile(theta: Any) -> np.ndarray:
-        th = np.abs(np.asarray(theta, dtype=float))
-        glow = ((1.0 - g.f) * single(th) + c1 * np.exp(-((th / A1) ** g.p))
-                + c2 * np.exp(-((th / A2) ** g.p)))
-        return np.where(th <= GLOW_CONE, glow, 0.0)
+        return _profile_values(terms, np.asarray(theta, dtype=float))[0]
 
     return profile
+
+
+class _GlowTerms(NamedTuple):
+    """The calibrated glow's profile at one shape point, in the form it is evaluated in:
+    ``L_1(θ) + exp(log_narrow − u) + exp(log_wide − wide_ratio · u)``, ``u = (θ/A)^p``,
+    ``L_1`` the single scattering's part, interpolated from ``single_theta_l / θ``."""
+
+    single_theta_l: np.ndarray   # (1 − f) θ · L_ss at TAB_THETA
+    log_narrow: float            # log of f (1 − w) over the narrow Gaussian's cone energy
+    log_wide: float              # log of f w over the wide one's
+    p: float
+    log_scale: float             # log A of the narrow Gaussian
+    wide_ratio: float            # (A / A_wide)^p
+
+
+# The terms of the shape points evaluated so far.
+_TERMS: dict[tuple[float, float], _GlowTerms] = {}
+
+
+def _glow_terms(points: Sequence[tuple[float, float]]) -> list[_GlowTerms]:
+    """The profile's terms at each shape point (no argument checks), the missing ones
+    evaluated together."""
+    return _cached(_TERMS, points, _new_terms)
+
+
+def _new_terms(points: list[tuple[float, float]]) -> list[_GlowTerms]:
+    """:func:`_glow_terms` of shape points, the array work over all of them at once (each
+    row as alone)."""
+    shapes = [_shape_of(row) for row in _table_values_many([(math.log(T), q)
+                                                            for T, q in points])]
+    scales = [(ggd_scale(g.p, g.sigma), ggd_scale(g.p, g.sigma_wide)) for g in shapes]
+    energies = _cone_integrals([g.p for g in shapes], scales, GLOW_CONE).tolist()
+    single = np.array([1.0 - g.f for g in shapes])[:, None] * _single.shapes_at(points)
+    single.flags.writeable = False
+    return [_GlowTerms(single_theta_l=row, log_narrow=_log(g.f * (1.0 - g.w) / e),
+                       log_wide=_log(g.f * g.w / e_wide), p=g.p, log_scale=math.log(a),
+                       wide_ratio=(a / a_wide) ** g.p)
+            for row, g, (a, a_wide), (e, e_wide) in zip(single, shapes, scales, energies)]
+
+
+def _log(x: float) -> float:
+    return math.log(x) if x > 0.0 else -math.inf
+
+
+# Rows _profile_values evaluates together (their temporaries stay in cache), and the fewest
+# for which it finds the single scattering's panels once for all rows rather than with
+# np.interp row by row (the same values either way).
+_CHUNK_ROWS = 8
+_GATHER_ROWS = 4
+
+
+def _profile_values(terms: list[_GlowTerms], theta: np.ndarray) -> np.ndarray:
+    """The profile of every ``terms`` at ``theta``, one row each (every operation
+    elementwise or row by row: a row does not depend on the others)."""
+    th = np.abs(theta).ravel()
+    safe = np.maximum(th, 1e-300)
+    log_th = np.log(safe)
+    nodes = _single.LOG_TAB_THETA
+    panels = None
+    if len(terms) >= _GATHER_ROWS:
+        # np.interp's rule: panel slope times offset plus the panel's left value, the end
+        # values outside.
+        x = np.clip(log_th, nodes[0], nodes[-1])
+        panel = np.searchsorted(nodes, x, side="right") - 1
+        panels = (panel, x - nodes[panel])
+    inside = th <= GLOW_CONE
+    outside = None if inside.all() else ~inside
+    out = np.empty((len(terms), th.size))
+    for start in range(0, len(terms), _CHUNK_ROWS):
+        chunk = terms[start:start + _CHUNK_ROWS]
+        rows = out[start:start + len(chunk)]
+        if panels is None:
+            for row, t in zip(rows, chunk):
+                row[:] = np.interp(log_th, nodes, t.single_theta_l)
+        else:
+            values = np.array([t.single_theta_l for t in chunk])
+            slopes = np.zeros_like(values)
+            slopes[:, :-1] = np.diff(values, axis=1) / np.diff(nodes)
+            np.multiply(slopes[:, panels[0]], panels[1], out=rows)
+            rows += values[:, panels[0]]
+        rows /= safe
+        log_scale, p, log_narrow, wide_ratio, log_wide = np.array(
+            [(t.log_scale, t.p, t.log_narrow, t.wide_ratio, t.log_wide)
+             for t in chunk]).T[:, :, None]
+        # exp(log c − (θ/A)^p) for both Gaussians, (θ/A)^p as exp(p (log θ − log A)) and
+        # the wide one's from the narrow one's: one logarithm for every row and three
+        # exponentials per row instead of two powers and two exponentials.
+        u = log_th - log_scale
+        u *= p
+        np.exp(u, out=u)
+        part = log_narrow - u
+        rows += np.exp(part, out=part)
+        u *= wide_ratio
+        np.subtract(log_wide, u, out=part)
+        rows += np.exp(part, out=part)
+        if outside is not None:
+            rows[:, outside] = 0.0
+    return out.reshape((len(terms), *theta.shape))
 
 
 def calibrated_apsf(theta: Any, T: float, q: float) -> np.ndarray:
@@ -427,21 +593,30 @@ def calibrated_apsf(theta: Any, T: float, q: float) -> np.ndarray:
     return scattered_fraction(T, q) * _glow_profile(float(T), float(q))(th)
 
 
-def _cone_integral(p: float, A: float, cone: float) -> float:
-    """∫_{θ<cone} exp(−(θ/A)^p) 2π sin θ dθ in closed form.
+# Terms of the series of _cone_integrals: k, 2k + 2, log (2k + 1)! and the sign.
+_SERIES_K = np.arange(7)
+_SERIES_ORDER = 2.0 * _SERIES_K + 2.0
+_SERIES_LOG_FACTORIAL = special.gammaln(_SERIES_ORDER)
+_SERIES_SIGN = np.where(_SERIES_K % 2 == 0, 1.0, -1.0)
+
+
+def _cone_integrals(p: Sequence[float], scales: Sequence[tuple[float, float]],
+                    cone: float) -> np.ndarray:
+    """∫_{θ<cone} exp(−(θ/A)^p) 2π sin θ dθ in closed form: ``(n, 2)``, for the two ``A``
+    of ``scales[k]`` with ``p[k]`` (each row as alone).
 
     With ``sin θ = Σ_k (−1)^k θ^{2k+1} / (2k+1)!`` each term is an incomplete gamma
     integral, ``∫_0^c θ^{2k+1} e^{−(θ/A)^p} dθ = A^{2k+2} Γ(s) P(s, (c/A)^p) / p`` with
     ``s = (2k+2)/p``; five terms reach double precision for cones up to 40° (the sixth is
     below ``c^{12}/13! < 1e-11`` of the first) and well beyond.
     """
-    k = np.arange(7)
-    s = (2.0 * k + 2.0) / p
-    log_terms = ((2.0 * k + 2.0) * math.log(A) + special.gammaln(s) - math.log(p)
-                 - special.gammaln(2.0 * k + 2.0))
-    x = (cone / A) ** p
-    terms = np.where(k % 2 == 0, 1.0, -1.0) * np.exp(log_terms) * special.gammainc(s, x)
-    return float(2.0 * math.pi * terms.sum())
+    s = _SERIES_ORDER / np.array(p)[:, None, None]                       # (n, 1, 7)
+    log_scale = np.array([[[math.log(a)] for a in pair] for pair in scales])  # (n, 2, 1)
+    log_p = np.array([math.log(v) for v in p])[:, None, None]
+    log_terms = _SERIES_ORDER * log_scale + special.gammaln(s) - log_p - _SERIES_LOG_FACTORIAL
+    x = np.array([[[(cone / a) ** v] for a in pair] for v, pair in zip(p, scales)])
+    terms = _SERIES_SIGN * np.exp(log_terms) * special.gammainc(s, x)
+    return 2.0 * math.pi * terms.sum(axis=-1)
 
 
 # --------------------------------------------------------------------------- energy rules
