@@ -101,7 +101,9 @@ class TensorSpline:
             else:
                 weight_x.append([u for u in bx for _ in by])
                 weight_y.append(by * len(bx))
-        terms = self._blocks[first_x, first_y] * np.array(weight_x)[:, :, None]
+        blocks = (self._blocks[first_x[0], first_y[0]][None] if len(first_x) == 1
+                  else self._blocks[first_x, first_y])
+        terms = blocks * np.array(weight_x)[:, :, None]
         if not self.pairwise_basis:
             terms *= np.array(weight_y)[:, :, None]
         # A reduction over a leading axis adds the terms one after another.

@@ -43,9 +43,6 @@ _HALF_WIDTHS = 0.5 * (TAB_EDGES[1:] - TAB_EDGES[:-1])
 #: ``log θ`` at :data:`TAB_THETA` (flattened; read-only).
 LOG_TAB_THETA = np.log(TAB_THETA.ravel())
 LOG_TAB_THETA.flags.writeable = False
-# cone_energy as one dot product with θ · L at TAB_THETA.
-_ENERGY_WEIGHTS = (_HALF_WIDTHS[:, None] * GL_W * 2.0 * np.pi * np.sin(TAB_THETA)
-                   / TAB_THETA).ravel()
 
 
 def table_theta() -> np.ndarray:
@@ -132,5 +129,5 @@ def shapes_at(points: list[tuple[float, float]]) -> np.ndarray:
     # The map to TAB_THETA extrapolates (the angles below the table's) with large weights of
     # both signs: a vector at a time, as a row alone, so batches round as single points.
     tl = np.exp(np.array([to_tab @ np.array(row) for row in spline.many(xs, ys)]))
-    tl /= np.add.reduce(tl * _ENERGY_WEIGHTS, axis=1)[:, None]
-    return tl
+    th = TAB_THETA.ravel()
+    return np.array([row / cone_energy(row / th) for row in tl])

@@ -211,14 +211,21 @@ def _table_values_many(points: Sequence[tuple[float, float]]) -> list[tuple[floa
 
 def _cached(cache: dict, keys: Sequence[Any], compute: Any) -> list[Any]:
     """``cache[k]`` for every ``k`` of ``keys``, the missing ones from one ``compute(list)``
-    (the cache holds at most _CACHE_SIZE: started again when full)."""
-    missing = list(dict.fromkeys(k for k in keys if k not in cache))
-    if len(cache) + len(missing) > _CACHE_SIZE:
-        cache.clear()
-        missing = list(dict.fromkeys(keys))
+    (the cache holds at most _CACHE_SIZE: started again when full; safe across threads)."""
+    found, missing = {}, []
+    for key in dict.fromkeys(keys):
+        value = cache.get(key)
+        if value is None:
+            missing.append(key)
+        else:
+            found[key] = value
     if missing:
-        cache.update(zip(missing, compute(missing)))
-    return [cache[k] for k in keys]
+        new = dict(zip(missing, compute(missing)))
+        if len(cache) + len(new) > _CACHE_SIZE:
+            cache.clear()
+        cache.update(new)
+        found.update(new)
+    return [found[key] for key in keys]
 
 
 @functools.lru_cache(maxsize=4096)
@@ -451,16 +458,17 @@ def _glow_profile(T: float, q: float) -> Any:
 
 
 class _GlowTerms(NamedTuple):
-    """The calibrated glow's profile at one shape point, in the form it is evaluated in:
-    ``L_1(θ) + exp(log_narrow − u) + exp(log_wide − wide_ratio · u)``, ``u = (θ/A)^p``,
-    ``L_1`` the single scattering's part, interpolated from ``single_theta_l / θ``."""
+    """The calibrated glow's profile at one shape point:
+    ``single · L_ss(θ) + narrow · exp(−(θ/A)^p) + wide · exp(−(θ/A_wide)^p)``, ``L_ss``
+    interpolated from ``theta_l / θ``."""
 
-    single_theta_l: np.ndarray   # (1 − f) θ · L_ss at TAB_THETA
-    log_narrow: float            # log of f (1 − w) over the narrow Gaussian's cone energy
-    log_wide: float              # log of f w over the wide one's
+    single: float               # 1 − f
+    theta_l: np.ndarray         # θ · L_ss at TAB_THETA, unit energy within the cone
+    narrow: float               # f (1 − w) over the narrow Gaussian's energy within the cone
+    wide: float                 # f w over the wide one's
     p: float
-    log_scale: float             # log A of the narrow Gaussian
-    wide_ratio: float            # (A / A_wide)^p
+    scale: float                # A of the narrow Gaussian
+    scale_wide: float
 
 
 # The terms of the shape points evaluated so far.
@@ -480,16 +488,10 @@ def _new_terms(points: list[tuple[float, float]]) -> list[_GlowTerms]:
                                                             for T, q in points])]
     scales = [(ggd_scale(g.p, g.sigma), ggd_scale(g.p, g.sigma_wide)) for g in shapes]
     energies = _cone_integrals([g.p for g in shapes], scales, GLOW_CONE).tolist()
-    single = np.array([1.0 - g.f for g in shapes])[:, None] * _single.shapes_at(points)
-    single.flags.writeable = False
-    return [_GlowTerms(single_theta_l=row, log_narrow=_log(g.f * (1.0 - g.w) / e),
-                       log_wide=_log(g.f * g.w / e_wide), p=g.p, log_scale=math.log(a),
-                       wide_ratio=(a / a_wide) ** g.p)
-            for row, g, (a, a_wide), (e, e_wide) in zip(single, shapes, scales, energies)]
-
-
-def _log(x: float) -> float:
-    return math.log(x) if x > 0.0 else -math.inf
+    return [_GlowTerms(single=1.0 - g.f, theta_l=theta_l, narrow=g.f * (1.0 - g.w) / e,
+                       wide=g.f * g.w / e_wide, p=g.p, scale=a, scale_wide=a_wide)
+            for theta_l, g, (a, a_wide), (e, e_wide)
+            in zip(_single.shapes_at(points), shapes, scales, energies)]
 
 
 # Rows _profile_values evaluates together (their temporaries stay in cache), and the fewest
@@ -521,28 +523,24 @@ def _profile_values(terms: list[_GlowTerms], theta: np.ndarray) -> np.ndarray:
         rows = out[start:start + len(chunk)]
         if panels is None:
             for row, t in zip(rows, chunk):
-                row[:] = np.interp(log_th, nodes, t.single_theta_l)
+                row[:] = np.interp(log_th, nodes, t.theta_l)
         else:
-            values = np.array([t.single_theta_l for t in chunk])
+            values = np.array([t.theta_l for t in chunk])
             slopes = np.zeros_like(values)
             slopes[:, :-1] = np.diff(values, axis=1) / np.diff(nodes)
             np.multiply(slopes[:, panels[0]], panels[1], out=rows)
             rows += values[:, panels[0]]
         rows /= safe
-        log_scale, p, log_narrow, wide_ratio, log_wide = np.array(
-            [(t.log_scale, t.p, t.log_narrow, t.wide_ratio, t.log_wide)
-             for t in chunk]).T[:, :, None]
-        # exp(log c − (θ/A)^p) for both Gaussians, (θ/A)^p as exp(p (log θ − log A)) and
-        # the wide one's from the narrow one's: one logarithm for every row and three
-        # exponentials per row instead of two powers and two exponentials.
-        u = log_th - log_scale
-        u *= p
-        np.exp(u, out=u)
-        part = log_narrow - u
-        rows += np.exp(part, out=part)
-        u *= wide_ratio
-        np.subtract(log_wide, u, out=part)
-        rows += np.exp(part, out=part)
+        single, narrow, wide, p, scale, scale_wide = np.array(
+            [t[:1] + t[2:] for t in chunk]).T[:, :, None]
+        rows *= single
+        for weight, a in ((narrow, scale), (wide, scale_wide)):
+            part = th / a
+            part **= p
+            np.negative(part, out=part)
+            np.exp(part, out=part)
+            part *= weight
+            rows += part
         if outside is not None:
             rows[:, outside] = 0.0
     return out.reshape((len(terms), *theta.shape))

@@ -7,25 +7,24 @@ eigenvalue at ``(k, l)`` is ``Σ h[m, n] cos(π k m / H) cos(π l n / W)``: up t
 (pixel integration, the square's corners), the two-dimensional Fourier transform of a radial
 function, i.e. its Hankel transform ``Λ(ν) = 2π ∫ g(r) J0(2π ν r) r dr`` at the radial frequency
 ``ν = hypot(k / 2H, l / 2W)`` (cycles per pixel). One evaluation of the calibrated glow's
-radial profile (:func:`veil.apsf.calibrated.glow_profile`: single scattering plus two
+radial profile (:func:`veil.apsf.calibrated.glow_profiles`: single scattering plus two
 generalized Gaussians) and a few small matrix-vector products per (T, q) replace a 2-D render
 and its eigenvalues; ``tests/estimate`` checks the result against the rendered kernels' exact
 eigenvalues. Many (T, q) are evaluated together (:meth:`RadialTransfer.many`: the start
-grid, the fit's finite differences): the profiles one by one, the rest as array operations
-over all of them, each row as it would be alone (to ~1e-16).
+grid, the fit's finite differences): the profiles and the rest as array operations over all
+of them, each row as it would be alone (to ~1e-16).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from scipy import sparse, special
 
 from .. import apsf
-from ..apsf.calibrated import glow_profile
+from ..apsf.calibrated import glow_profiles
 
 #: The profile is split smoothly (raised-cosine ramps between these radii, pixels) into a
 #: near part (the cusp), transformed at every frequency, and smoother parts transformed only
@@ -306,13 +305,11 @@ class RadialTransfer:
         self.zone = None if lattice is None else _Zone(lattice[0], lattice[1], self.nu.size,
                                                        self.pixel_angle)
         # Every angle a trial kernel needs the profile at but the truncation's crossing
-        # interval, in one evaluation: the radial nodes, the energy rings, the zone; then
-        # the fine nodes of the last crossing interval (the next kernel's, most often).
+        # interval, in one evaluation: the radial nodes, the energy rings, the zone.
         pieces = [self.r, self.energy_r.ravel()] + ([] if self.zone is None
                                                     else [self.zone.radii()])
         self.split = np.cumsum([0] + [p.size for p in pieces])
         self.theta = np.concatenate(pieces) * self.pixel_angle
-        self.crossing = self.energy_r.shape[0] // 2
         self._memo: dict[tuple[float, float], np.ndarray] = {}
 
     def _ring_nodes(self, edges: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -327,17 +324,19 @@ class RadialTransfer:
         lo, hi = self.coarse_index[crossing], self.coarse_index[crossing + 1]
         return self.fine_r[lo:hi].ravel() * self.pixel_angle
 
-    def _half_side(self, profile: Any, ring: np.ndarray, fine: np.ndarray) -> float:
-        """Half-side (pixels, ``R + 1/2``) of the smallest square holding ``energy`` of the
-        profile's energy within the cone; ``ring``: the coarse rings' energies, ``fine``: the
-        profile at the fine nodes of the predicted crossing interval."""
+    def _crossing(self, ring: np.ndarray) -> tuple[np.ndarray, float, int]:
+        """``(cumulative energy, target, i)``: the coarse ring ``i`` in which the profile's
+        energy within the cone reaches ``energy`` of it; ``ring``: the rings' energies."""
         cum = np.concatenate([[0.0], np.cumsum(ring)])
         target = self.energy * cum[-1]
         i = min(max(int(np.searchsorted(cum, target, side="right")) - 1, 0), ring.size - 1)
+        return cum, target, i
+
+    def _half_side(self, cum: np.ndarray, target: float, i: int, fine: np.ndarray) -> float:
+        """Half-side (pixels, ``R + 1/2``) of the smallest square holding ``energy`` of the
+        profile's energy within the cone (:meth:`_crossing`); ``fine``: the profile at the
+        fine nodes of the crossing ring."""
         lo, hi = self.coarse_index[i], self.coarse_index[i + 1]
-        if i != self.crossing:
-            fine = profile(self._fine_theta(i))
-            self.crossing = i
         sub = (fine.reshape(hi - lo, -1) * self.fine_w[lo:hi]).sum(axis=1)
         rho = float(np.interp(target, cum[i] + np.concatenate([[0.0], np.cumsum(sub)]),
                               self.energy_edges[lo:hi + 1]))
@@ -345,20 +344,22 @@ class RadialTransfer:
 
     def glow_many(self, points: Sequence[tuple[float, float]]) -> np.ndarray:
         """``Λ(ν)`` of the glow kernel alone (normalized, ``Λ(0) = 1``), one row per
-        ``(T, q)`` of ``points``: the profiles one by one, the transforms as matrix products
-        over all of them."""
+        ``(T, q)`` of ``points``: the profiles in one evaluation, the transforms as matrix
+        products over all of them."""
         n = len(points)
-        values = np.empty((n, self.theta.size))
-        half = np.empty(n)
+        Ts = np.array([T for T, _ in points], dtype=np.float64)
+        qs = np.array([q for _, q in points], dtype=np.float64)
+        values = glow_profiles(Ts, qs, self.theta)
         s = self.split
-        for k, (T, q) in enumerate(points):
-            profile = glow_profile(T, q)
-            # One call for every angle but the crossing interval's, whose nodes are
-            # appended from the last kernel's (evaluated again if this one's differs).
-            both = profile(np.concatenate([self.theta, self._fine_theta(self.crossing)]))
-            values[k] = both[:self.theta.size]
-            ring = (both[s[1]:s[2]].reshape(self.energy_r.shape) * self.energy_w).sum(axis=1)
-            half[k] = self._half_side(profile, ring, both[self.theta.size:])
+        crossings = [self._crossing((row[s[1]:s[2]].reshape(self.energy_r.shape)
+                                     * self.energy_w).sum(axis=1)) for row in values]
+        # The fine nodes of each kernel's crossing ring: one evaluation per ring.
+        half = np.empty(n)
+        for i in sorted({c[2] for c in crossings}):
+            ks = [k for k, c in enumerate(crossings) if c[2] == i]
+            fine = glow_profiles(Ts[ks], qs[ks], self._fine_theta(i))
+            for k, row in zip(ks, fine):
+                half[k] = self._half_side(*crossings[k], row)
         dens = values[:, s[0]:s[1]] * self.weight
         if self.zone is not None:
             dens *= self.window_r
