@@ -23,7 +23,7 @@ from __future__ import annotations
 import functools
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -60,7 +60,8 @@ __all__ = [
     "scattered_fraction",
 ]
 
-# Rows of the calibration's coefficient table (see _load_calibration); log S per cone follows.
+# The calibration's splines in the order of its coefficient table (see _load_calibration);
+# log S of each cone follows.
 _SHAPE_SPLINES = ("log_p", "log_sigma", "log_ratio", "logit_f", "logit_w")
 
 # Logit bound of the shares f and w in the table's splines (|logit| ≤ 12: within 6e-6 of 0 or
@@ -209,10 +210,12 @@ def _table_values_many(points: Sequence[tuple[float, float]]) -> list[tuple[floa
         tuple(row) for row in _table()["splines"].many(*zip(*missing)).tolist()])
 
 
-def _cached(cache: dict, keys: Sequence[Any], compute: Any) -> list[Any]:
+def _cached(cache: dict[Any, Any], keys: Sequence[Any],
+            compute: Callable[[list[Any]], Iterable[Any]]) -> list[Any]:
     """``cache[k]`` for every ``k`` of ``keys``, the missing ones from one ``compute(list)``
     (the cache holds at most _CACHE_SIZE: started again when full; safe across threads)."""
-    found, missing = {}, []
+    found: dict[Any, Any] = {}
+    missing: list[Any] = []
     for key in dict.fromkeys(keys):
         value = cache.get(key)
         if value is None:
@@ -532,7 +535,8 @@ def _profile_values(terms: list[_GlowTerms], theta: np.ndarray) -> np.ndarray:
             rows += values[:, panels[0]]
         rows /= safe
         single, narrow, wide, p, scale, scale_wide = np.array(
-            [t[:1] + t[2:] for t in chunk]).T[:, :, None]
+            [(t.single, t.narrow, t.wide, t.p, t.scale, t.scale_wide) for t in chunk]
+        ).T[:, :, None]
         rows *= single
         for weight, a in ((narrow, scale), (wide, scale_wide)):
             part = th / a
