@@ -40,8 +40,10 @@ TAB_EDGES = np.concatenate([[0.0], np.geomspace(GLOW_CONE * 1e-7, GLOW_CONE, 80)
 TAB_THETA = (0.5 * (TAB_EDGES[1:, None] + TAB_EDGES[:-1, None])
              + 0.5 * (TAB_EDGES[1:, None] - TAB_EDGES[:-1, None]) * GL_X)
 _HALF_WIDTHS = 0.5 * (TAB_EDGES[1:] - TAB_EDGES[:-1])
+_TAB_THETA_FLAT = TAB_THETA.ravel()
+_SIN_TAB_THETA = np.sin(TAB_THETA)
 #: ``log θ`` at :data:`TAB_THETA` (flattened; read-only).
-LOG_TAB_THETA = np.log(TAB_THETA.ravel())
+LOG_TAB_THETA = np.log(_TAB_THETA_FLAT)
 LOG_TAB_THETA.flags.writeable = False
 
 
@@ -53,7 +55,7 @@ def table_theta() -> np.ndarray:
 def cone_energy(values: np.ndarray) -> float:
     """``∫_{θ<40°} L dΩ`` of a profile given at :data:`TAB_THETA` (its Gauss–Legendre rule)."""
     return float(np.sum(_HALF_WIDTHS * ((values.reshape(TAB_THETA.shape) * 2.0 * np.pi
-                                         * np.sin(TAB_THETA)) @ GL_W)))
+                                         * _SIN_TAB_THETA) @ GL_W)))
 
 
 def exact_log_shape(T: float, q: float, theta: np.ndarray | None = None) -> np.ndarray:
@@ -128,6 +130,8 @@ def shapes_at(points: list[tuple[float, float]]) -> np.ndarray:
         ys.append(y)
     # The map to TAB_THETA extrapolates (the angles below the table's) with large weights of
     # both signs: a vector at a time, as a row alone, so batches round as single points.
-    tl = np.exp(np.array([to_tab @ np.array(row) for row in spline.many(xs, ys)]))
-    th = TAB_THETA.ravel()
-    return np.array([row / cone_energy(row / th) for row in tl])
+    out = np.empty((len(points), TAB_THETA.size))
+    for row, log_values in zip(out, spline.many(xs, ys)):
+        np.exp(to_tab @ np.array(log_values), out=row)
+        row /= cone_energy(row / _TAB_THETA_FLAT)
+    return out

@@ -305,11 +305,13 @@ class RadialTransfer:
         self.zone = None if lattice is None else _Zone(lattice[0], lattice[1], self.nu.size,
                                                        self.pixel_angle)
         # Every angle a trial kernel needs the profile at but the truncation's crossing
-        # interval, in one evaluation: the radial nodes, the energy rings, the zone.
+        # interval, in one evaluation: the radial nodes, the energy rings, the zone; then
+        # the fine nodes of the last crossing interval (the next kernel's, most often).
         pieces = [self.r, self.energy_r.ravel()] + ([] if self.zone is None
                                                     else [self.zone.radii()])
         self.split = np.cumsum([0] + [p.size for p in pieces])
         self.theta = np.concatenate(pieces) * self.pixel_angle
+        self.crossing = self.energy_r.shape[0] // 2
         self._memo: dict[tuple[float, float], np.ndarray] = {}
 
     def _ring_nodes(self, edges: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -349,17 +351,22 @@ class RadialTransfer:
         n = len(points)
         Ts = np.array([T for T, _ in points], dtype=np.float64)
         qs = np.array([q for _, q in points], dtype=np.float64)
-        values = glow_profiles(Ts, qs, self.theta)
+        # One call for every angle but the crossing ring's, whose nodes are appended from
+        # the last kernel's; the kernels crossing in another ring evaluated there after.
+        both = glow_profiles(Ts, qs, np.concatenate([self.theta,
+                                                     self._fine_theta(self.crossing)]))
+        values = both[:, :self.theta.size]
         s = self.split
         crossings = [self._crossing((row[s[1]:s[2]].reshape(self.energy_r.shape)
                                      * self.energy_w).sum(axis=1)) for row in values]
-        # The fine nodes of each kernel's crossing ring: one evaluation per ring.
         half = np.empty(n)
-        for i in sorted({c[2] for c in crossings}):
+        for i in dict.fromkeys(c[2] for c in crossings):
             ks = [k for k, c in enumerate(crossings) if c[2] == i]
-            fine = glow_profiles(Ts[ks], qs[ks], self._fine_theta(i))
+            fine = (both[ks, self.theta.size:] if i == self.crossing
+                    else glow_profiles(Ts[ks], qs[ks], self._fine_theta(i)))
             for k, row in zip(ks, fine):
                 half[k] = self._half_side(*crossings[k], row)
+        self.crossing = crossings[-1][2]
         dens = values[:, s[0]:s[1]] * self.weight
         if self.zone is not None:
             dens *= self.window_r
