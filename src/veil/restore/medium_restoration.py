@@ -213,14 +213,14 @@ def _fill_opaque(f: np.ndarray, t: np.ndarray, t0: float, sky: np.ndarray) -> No
 
 
 #: Most pixels of the reduced image on which :func:`_fit_multiple_scattering` works.
-_FIT_PIXELS = 2 ** 16
+_FIT_PIXELS = 2 ** 15
 #: Depth bins (equal pixel counts) and the percentile of each bin's dark channel it compares.
 _FIT_BINS = 16
 #: Fewest pixels (with t > 0.05) per bin: a smaller image keeps the model (κ = 1).
 _FIT_BIN_PIXELS = 400
 _FIT_MIN_BINS = 8
 #: Most pixels per bin that the fit compares (evenly spread over the bin).
-_FIT_SAMPLES = 2048
+_FIT_SAMPLES = 1024
 _FIT_PERCENTILE = 1.0
 #: Weight of "the dark floor is zero" against "the dark floor is the same at every depth".
 _FIT_ZERO_WEIGHT = 0.1
@@ -315,9 +315,9 @@ def _fit_multiple_scattering(I: np.ndarray, ell: np.ndarray, beta: np.ndarray,
         return np.var(floor, axis=1) + _FIT_ZERO_WEIGHT * np.mean(floor, axis=1) ** 2
 
     # A coarse grid, a fine one around its best, a parabola through the fine grid's best three.
-    grid = np.linspace(*_FIT_RANGE, 21)
+    grid = np.linspace(*_FIT_RANGE, 11)
     k0 = float(grid[int(np.argmin(objective(grid)))])
-    fine = np.clip(np.linspace(k0 - 0.1, k0 + 0.1, 21), *_FIT_RANGE)
+    fine = np.clip(np.linspace(k0 - 0.2, k0 + 0.2, 21), *_FIT_RANGE)
     values = objective(fine)
     i = int(np.clip(np.argmin(values), 1, fine.size - 2))
     y0, y1, y2 = values[i - 1:i + 2]
