@@ -260,17 +260,21 @@ def _fit_multiple_scattering(I: np.ndarray, ell: np.ndarray, beta: np.ndarray,
     sky = ~np.isfinite(ell)
     if s > 1:
         small = downsample(I, s)
-        sky_s = downsample(sky[..., None].astype(np.float64), s)[..., 0] > 0
-        ell_s = downsample(np.where(sky, 0.0, ell)[..., None], s)[..., 0]
-        ell_s[sky_s] = np.inf
+        # NaN marks the sky: a block with any sky pixel is sky
+        ell_s = downsample(np.where(sky, np.nan, ell).astype(np.float32)[..., None], s)[..., 0]
+        sky_s = ~np.isfinite(ell_s)
+        ell_s = np.where(sky_s, np.inf, ell_s).astype(np.float64)
         (fx, fy), (cx, cy) = geometry
         geometry = ((fx / s, fy / s), ((cx + 0.5) / s - 0.5, (cy + 0.5) / s - 0.5))
         pixel_angle = (default_pixel_angle(w) if pixel_angle is None else pixel_angle) * s
     else:
         small, sky_s, ell_s = I, sky, ell
     hs, ws = small.shape[:2]
+    # The glow on a grid twice as coarse where that keeps 64 nodes a side (it is smooth, and
+    # the fit needs its level, not its detail).
+    scale_s = max(glow_scale((hs, ws)), 2 if min(hs, ws) >= 128 else 1)
     args = (ell_s, beta, beta_b, amb, ill, q, model, pixel_angle, layers,
-            glow_scale((hs, ws)), t0, iterations, True, glow_limit, geometry, albedo)
+            scale_s, t0, iterations, True, glow_limit, geometry, albedo)
     f1, t = _invert_medium(small, *args, gain=1.0)
     f0, _ = _invert_medium(small, *args, gain=0.0)
     ok = ~sky_s & (t.mean(axis=-1) > 0.05)
@@ -577,7 +581,7 @@ def medium(
         kappa = 1.0
         if method == "depth" and deconvolve and np.any(beta > 0) and geometry is not None:
             kappa = _fit_multiple_scattering(
-                f.astype(np.float64), np.broadcast_to(ell, (h, w)), beta, beta_b, amb,
+                np.asarray(f, dtype=np.float64), np.broadcast_to(ell, (h, w)), beta, beta_b, amb,
                 p["illum"], med.q, med.model, med.pixel_angle, layers, t0, iterations,
                 glow_limit, geometry, albedo)
     out, t = _invert_medium(f, ell, beta, beta_b, amb, p["illum"], med.q, med.model,
