@@ -125,18 +125,23 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     work = np.float64 if h * w <= 2 ** 20 else np.float32
     I = I.astype(work, copy=False)
     sky = ~np.isfinite(ell)
-    ell0 = np.where(sky, 0.0, ell).astype(work)[..., None]
-    t = np.exp(ell0 * (-beta).astype(work))
-    t[sky] = 0.0
-    if np.array_equal(beta, beta_b):
-        t_b = t  # read only below
-    else:
-        t_b = np.exp(ell0 * (-beta_b).astype(work))
-        t_b[sky] = 0.0
+    ell0 = ell.astype(work)
+    ell0[sky] = 0.0
+    ell0 = ell0[..., None]
+
+    def transmission(coef: np.ndarray) -> np.ndarray:
+        # (H, W, 1) when every channel has the same coefficient (grey media): the
+        # exponential once, broadcast in the products below
+        c = np.asarray(coef, dtype=work)
+        out = np.exp(ell0 * (-c[:1] if np.all(c == c[0]) else -c))
+        out[sky] = 0.0
+        return out
+
+    t = transmission(beta)
+    t_b = t if np.array_equal(beta, beta_b) else transmission(beta_b)  # read only below
     tp = np.maximum(t, work(t0))
-    # y = I − L (1 − t_B), in the working precision without full-size temporaries
-    y = 1.0 - t_b
-    y *= np.asarray(amb, dtype=work)
+    # y = I − L (1 − t_B), in the working precision
+    y = np.multiply(1.0 - t_b, np.asarray(amb, dtype=work))
     np.subtract(I, y, out=y)
     if not glow or gain == 0.0 or not np.any(beta > 0) or np.all(sky):
         f = y / (ill * tp)
@@ -157,7 +162,8 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     G.add_ambient(y, amb)
     if gain != 1.0:
         y *= gain
-    y /= ill
+    if np.any(ill != 1.0):
+        y /= ill
     tk = np.maximum(np.exp(-nodes[:, None] * beta[None, :]), t0)[:, :, None, None]  # (K,C,1,1)
     E = G.eig  # (K, C, Hc, Wc) = S λ
     if gain != 1.0:
@@ -185,8 +191,8 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
         f += precondition(r, inplace=True)
     # the object's light arrives as direct light and as glow: τ = t + κ S at the pixel's
     # distance (S interpolated between the layers)
-    if np.any(t[~sky] < t0):
-        tau = t.copy()
+    if np.any((t < t0) & ~sky[..., None]):
+        tau = np.broadcast_to(t, f.shape).copy()
         for c in range(nch):
             tau[..., c] += gain * np.interp(ell0[..., 0], nodes, G.S[:, c]).astype(work)
         _fill_opaque(f, tau, t0, sky)
@@ -201,7 +207,7 @@ def _fill_opaque(f: np.ndarray, t: np.ndarray, t0: float, sky: np.ndarray) -> No
     in full, so such pixels fade to the scene's mean colour instead (the estimate under a
     prior of the scene's own statistics; continuous at ``t0``). In place."""
     for c in range(f.shape[-1]):
-        tc = t[..., c]
+        tc = t[..., min(c, t.shape[-1] - 1)]  # t may be one channel for all
         low = (tc < t0) & ~sky
         if not low.any():
             continue
@@ -587,9 +593,11 @@ def medium(
     out, t = _invert_medium(f, ell, beta, beta_b, amb, p["illum"], med.q, med.model,
                             med.pixel_angle, layers, scale, t0, iterations, deconvolve,
                             glow_limit, geometry, albedo, gain=kappa)
-    out = np.clip(out, 0.0, max(1.0, float(f.max())))
+    np.clip(out, 0.0, max(1.0, float(f.max())), out=out)
     res = out[..., 0] if gray else out
     res = restore_output(res, image, channel_axis)
+    if t.shape[-1] != nch:
+        t = np.broadcast_to(t, (h, w, nch)).copy()
     return MediumRestoration(image=res, ambient=np.asarray(amb, dtype=np.float64),
                              transmission=t, medium=med,
                              distance=None if method == "constant" else np.asarray(ell),
