@@ -122,10 +122,10 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
 
     h, w, nch = I.shape
     # float32 arithmetic above 2^20 pixels (as simulate.medium's precision="auto")
-    work = np.float64 if h * w <= 2 ** 20 else np.float32
+    work: type[np.floating[Any]] = np.float64 if h * w <= 2 ** 20 else np.float32
     I = I.astype(work, copy=False)
     sky = ~np.isfinite(ell)
-    ell0 = ell.astype(work)
+    ell0: np.ndarray = ell.astype(work)
     ell0[sky] = 0.0
     ell0 = ell0[..., None]
 
