@@ -227,6 +227,17 @@ def test_opaque_pixels_fade_to_the_scene_mean_not_to_black():
     # the far field is grey-ish scene colour, not black
     deep = t[..., 0] < 0.005
     assert np.all(np.abs(res.image[deep].mean(axis=0) - mu) < 0.03)
+    # μ is kept within the range the result is clipped to: a restored mean below zero (a
+    # too bright ambient) adds nothing, one above the range adds at most the range's top
+    from veil.restore.medium_restoration import _fill_opaque
+
+    tt = np.concatenate([np.full((4, 8, 1), 0.5), np.full((4, 8, 1), 0.01)])
+    no_sky = np.zeros((8, 8), bool)
+    for level, mu in ((-0.9, 0.0), (3.0, 1.0)):
+        ff = np.full((8, 8, 1), level)
+        _fill_opaque(ff, tt, 0.05, no_sky, np.full((8, 8, 1), 0.5))
+        np.testing.assert_allclose(ff[4:], level + (1 - 0.01 / 0.05) * mu)
+        np.testing.assert_allclose(ff[:4], level)
 
 
 def test_multiple_scattering_small_images_and_no_depth_keep_the_model():
@@ -239,6 +250,13 @@ def test_multiple_scattering_small_images_and_no_depth_keep_the_model():
     assert restore.medium(hazy, FOG, z, deconvolve=False).multiple_scattering == 0.0
     half = restore.medium(hazy, FOG, z, multiple_scattering=0.5)
     assert half.multiple_scattering == 0.5
+    # a subnormal weight is a weight of (almost) zero, not an overflow
+    tiny = restore.medium(hazy, FOG, z, multiple_scattering=5e-324)
+    assert np.all(np.isfinite(tiny.image))
+    np.testing.assert_allclose(tiny.image, restore.medium(hazy, FOG, z,
+                                                          multiple_scattering=0.0).image,
+                               atol=1e-9)
+    assert restore.medium(hazy).multiple_scattering == 0.0  # blind: single scattering
     for bad in (-0.1, 2.5, np.nan, "fit"):
         with pytest.raises(VeilError, match="multiple_scattering"):
             restore.medium(hazy, FOG, z, multiple_scattering=bad)

@@ -145,7 +145,7 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     np.subtract(I, y, out=y)
     if not glow or gain == 0.0 or not np.any(beta > 0) or np.all(sky):
         f = y / (ill * tp)
-        _fill_opaque(f, t, t0, sky)
+        _fill_opaque(f, t, t0, sky, I)
         f[sky] = I[sky]
         return f, t
     nodes = layer_nodes(ell, layers)
@@ -157,11 +157,7 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
                     scale, glow_limit, surface=surface, flat=geometry is None)
     wbar = G.wbar  # coarse layer weights (K, Hc, Wc)
     # G_d applied to the constant ambient (no full-size pass)
-    if gain != 1.0:
-        y /= gain  # y + gain · G_d L in place
-    G.add_ambient(y, amb)
-    if gain != 1.0:
-        y *= gain
+    G.add_ambient(y, np.asarray(amb, np.float64) * gain)  # linear in the ambient: + κ G_d L
     if np.any(ill != 1.0):
         y /= ill
     tk = np.maximum(np.exp(-nodes[:, None] * beta[None, :]), t0)[:, :, None, None]  # (K,C,1,1)
@@ -195,17 +191,20 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
         tau = np.broadcast_to(t, f.shape).copy()
         for c in range(nch):
             tau[..., c] += gain * np.interp(ell0[..., 0], nodes, G.S[:, c]).astype(work)
-        _fill_opaque(f, tau, t0, sky)
+        _fill_opaque(f, tau, t0, sky, I)
     f[sky] = I[sky]
     return f, t
 
 
-def _fill_opaque(f: np.ndarray, t: np.ndarray, t0: float, sky: np.ndarray) -> None:
+def _fill_opaque(f: np.ndarray, t: np.ndarray, t0: float, sky: np.ndarray,
+                 observed: np.ndarray) -> None:
     """Where the object's light transmission ``t < t0`` (``t``: direct plus glow) the
     division by the floor ``t0`` leaves ``f t / t0``, which fades to black as the medium
     leaves no signal; add ``(1 − t / t0) μ``, μ the channel's mean over the pixels restored
     in full, so such pixels fade to the scene's mean colour instead (the estimate under a
-    prior of the scene's own statistics; continuous at ``t0``). In place."""
+    prior of the scene's own statistics; continuous at ``t0``; μ within the range the result
+    is clipped to, ``[0, max(1, observed.max())]``). In place."""
+    upper: float | None = None
     for c in range(f.shape[-1]):
         tc = t[..., min(c, t.shape[-1] - 1)]  # t may be one channel for all
         low = (tc < t0) & ~sky
@@ -214,7 +213,9 @@ def _fill_opaque(f: np.ndarray, t: np.ndarray, t0: float, sky: np.ndarray) -> No
         full = (tc >= t0) & ~sky
         if not full.any():
             continue
-        mu = float(np.mean(f[..., c][full]))
+        if upper is None:
+            upper = max(1.0, float(observed.max()))
+        mu = min(max(float(np.mean(f[..., c][full])), 0.0), upper)
         f[..., c][low] += (1.0 - tc[low] / t0) * mu
 
 
@@ -399,7 +400,11 @@ def medium(
        dark channel prior and of Sea-thru's backscatter fit). Within two standard errors of
        1 (veil's model) or of 0 (single scattering) it is that value. Measured
        (``docs/restoration.md``): 0 on Koschmieder fog and Akkaynak–Treibitz water, 1 on
-       veil's own fog (also with 1–2 % noise), 0.9–1.3 on the Mitsuba renders.
+       veil's own fog on the motorcycle (also with 1–2 % noise) and 0.89–1.09 on five
+       bundled images, 0.9–1.3 on the Mitsuba renders. On textures without dark pixels
+       (uniform random noise) it has been off by 0.1–0.2, which costs veil's own data most
+       of its exact inversion: pass ``multiple_scattering=1`` for data known to follow
+       veil's model.
 
     **Blind** (no medium, no depth, no ambient): the medium is estimated by
     :func:`veil.restore.estimate_medium` and the single-scattering inverse is blended with
@@ -435,7 +440,8 @@ def medium(
         ``(1 − t / t0)`` times the channel's mean over the fully restored pixels, so they fade
         to the scene's mean colour rather than to black.
     deconvolve : bool, default True
-        Invert the glow; False removes the ambient term only (``(I − L(1 − t^B)) / (ι t)``).
+        Invert the glow; False removes the ambient term only (``(I − L(1 − t^B)) / (ι t)``,
+        with the fill of ``t0`` where t is below it).
     patch, omega, radius, eps
         Dark channel prior settings (see :func:`dark_channel`), used without depth.
     glow_scale : int or "auto"
@@ -443,10 +449,12 @@ def medium(
     multiple_scattering : float in [0, 2] or "auto", default "auto"
         Weight κ of the multiple-scattering terms (step 4): 1 inverts veil's model exactly
         (what :func:`veil.simulate.medium` renders), 0 is the single-scattering inverse
-        ``(I − L (1 − t^B)) / (ι t)``. ``"auto"`` fits it with a depth map on images with
-        at least ~3 200 pixels of ``t > 0.05``, and is 1 otherwise (smaller images, no
-        depth: the prior's transmission was derived with the model). The value used is
-        :attr:`MediumRestoration.multiple_scattering`.
+        ``(I − L (1 − t^B)) / (ι t)`` (with the fill of ``t0``). ``"auto"`` fits it with a
+        depth map on images with at least ~3 200 pixels of ``t > 0.05``, and is 1 otherwise
+        (smaller images, no depth: the prior's transmission was derived with the model). A
+        number is used on every path, also without depth, where the prior's transmission
+        still assumes κ = 1. The value used is :attr:`MediumRestoration.multiple_scattering`
+        (0 for the blind path, a single-scattering inverse).
     channel_axis : int or None, default -1
 
     Returns
@@ -533,7 +541,8 @@ def medium(
         return MediumRestoration(
             image=res, ambient=np.asarray(est.medium.ambient, dtype=np.float64),
             transmission=np.repeat(est.transmission[..., None], nch, axis=-1),
-            medium=est.medium, distance=est.depth, dark=est.dark, method="blind")
+            medium=est.medium, distance=est.depth, dark=est.dark, method="blind",
+            multiple_scattering=0.0)  # the blind inverse is single scattering
     z = None if depth is None else check_depth(depth, (h, w))
     # 1. Ambient.
     dark = None
