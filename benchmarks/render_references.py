@@ -424,7 +424,8 @@ def render_part(builder: Builder, part: str, spp_total: int, passes: int,
     mi = builder.mi
     spp = max(1, round(spp_total / passes))
     # The cache key holds the scene's settings, so a changed scene never reuses old passes.
-    extra = [EMIT_VERSION] if part == "object" else []
+    # Both parts that render the ground as an emitter ("emit" mode) follow its version.
+    extra = [EMIT_VERSION] if part in ("object", "object_clear") else []
     key = hashlib.sha1(json.dumps([builder.spec, SHAPE, FOV_X, builder.integrator, MAX_DEPTH,
                                    *extra], sort_keys=True).encode()).hexdigest()[:10]
     scene = None

@@ -33,6 +33,9 @@ def test_limits_clear_air_and_opaque_medium(q, mu):
     so, sd = _surface.surface_weights(np.array([0.0, 1e5]), q, mu)
     np.testing.assert_allclose(so, 0.0, atol=1e-5)
     np.testing.assert_allclose(sd, 0.0, atol=1e-5)
+    # and between the limits the surface does scatter and withhold light
+    mid_o, mid_d = _surface.surface_weights(np.array(1.0), q, mu)
+    assert float(mid_o) > 1e-3 and float(mid_d) > 1e-3
 
 
 def test_conservative_medium_withholds_what_it_sends():

@@ -29,10 +29,10 @@ front of it: the veil before it is ``L∞ (1 − e^{−T*} − Q)``, below Kosch
 Measured against the Mitsuba 3 references (``docs/fidelity.md``, nothing fitted): the veil
 before the black ground is 0.13–0.21 of Koschmieder's where the renders give 0.13–0.17
 (conservative media; row by row 0.8–1.9× the render's, too high at steep incidence, where
-multiple scattering of the shadow is ignored; 0.30–0.43 against 0.18–0.26 in absorbing
-media); the object light reaching the camera is within 2 % of the renders' on every scene
-but lamps (points, not surfaces). Weak: surfaces are planes (a finite object's medium is lit
-round its edges), and at μ = 0 exactly the shadow never fades.
+multiple scattering of the shadow is ignored; 0.30–0.43 against 0.18–0.26 in the absorbing
+smog and coastal water); the object light reaching the camera is within 2 % of the
+renders' on every scene but lamps (points, not surfaces). Weak: surfaces are planes (a
+finite object's medium is lit round its edges), and at μ = 0 exactly the shadow never fades.
 """
 
 from __future__ import annotations
@@ -202,9 +202,9 @@ class CoarseWeights:
         C = self._tabs[0].shape[2]
         return np.stack([self.weights(c, 0).mean(axis=(1, 2)) for c in range(C)], axis=1)
 
-    def spread(self, eig: Any, keys: Any = None) -> tuple[np.ndarray, np.ndarray]:
-        """``(S_d W̄, D)``, (H, W, C) float32: the block's own veil weight and its spread
-        ``D = Σ_y h_y S_d(y)`` (``eig(c)`` the kernels' unit DCT eigenvalues (K, H, W)).
+    def spread(self, eig: Any, keys: Any = None) -> np.ndarray:
+        """``D = Σ_y h_y S_d(y)``, (H, W, C) float32: the spread of the veil weight
+        (``eig(c)`` the kernels' unit DCT eigenvalues (K, H, W)).
 
         ``keys[c]``: channels with equal keys have the same kernels (grey media), computed
         once.
@@ -212,21 +212,18 @@ class CoarseWeights:
         from scipy import fft as sfft
 
         C = self._tabs[0].shape[2]
-        local = np.empty((*self.wbar.shape[1:], C), np.float32)
-        spread = np.empty_like(local)
+        spread = np.empty((*self.wbar.shape[1:], C), np.float32)
         done: dict[Any, int] = {}
         for c in range(C):
             key = (self._same[c], None if keys is None else keys[c])
             if keys is not None and key in done:
-                local[..., c] = local[..., done[key]]
                 spread[..., c] = spread[..., done[key]]
                 continue
             done[key] = c
             sd = self.weights(c, 1) * self.wbar
-            local[..., c] = sd.sum(0)
             spec = sfft.dctn(sd, type=2, axes=(1, 2), norm="ortho", workers=-1)
             spread[..., c] = np.einsum("kij,kij->ij", spec, eig(c))
-        return local, sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
+        return sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
 
 
 def glow_terms(N: np.ndarray | None, D: np.ndarray, ambient: Any = None

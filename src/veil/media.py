@@ -117,7 +117,7 @@ AMBIENT: Mapping[str, tuple[float, float, float]] = MappingProxyType({
 #: Default illumination factor per weather: 1 for every preset. The illumination is
 #: *relative* (SPEC §5): the scene's own radiance as the camera would see it in clear air is
 #: the reference, so depth 0 returns the input exactly and a thin medium brightens the image
-#: towards its veil. The physical light loss of a scene lit through the medium (0.72–0.83 of
+#: towards its veil. The physical light loss of a scene lit through the medium (0.74–0.83 of
 #: the clear-air radiance for haze and fog over a ground in the Mitsuba references) stays
 #: available as the ``illumination`` parameter.
 ILLUMINATION: Mapping[str, float] = MappingProxyType({
@@ -164,7 +164,7 @@ class Medium:
     illumination : tuple of float, default (1, 1, 1)
         Factor in (0, 2] on the scene radiance, relative to clear air: 1 (every preset)
         leaves the scene as bright as the input; below 1 the scene is lit through the medium
-        (SPEC §5; 0.72–0.83 in the Mitsuba references for haze / fog over a ground).
+        (SPEC §5; 0.74–0.83 in the Mitsuba references for haze / fog over a ground).
     model : str, default "calibrated"
         Kernel model passed to :func:`veil.apsf.kernel`.
     pixel_angle : float or None
@@ -371,7 +371,7 @@ def atmosphere(weather: str = "fog", visibility: float | None = None,
     illumination : float or sequence, optional
         Relative scene illumination in (0, 2]; default :data:`ILLUMINATION` [weather] = 1
         (depth 0 returns the image). Give the physical light loss of a scene lit through the
-        medium here when it is known (0.72–0.83 in the Mitsuba references for haze and fog
+        medium here when it is known (0.74–0.83 in the Mitsuba references for haze and fog
         over a ground, docs/fidelity.md).
     model, pixel_angle
         Glow-kernel model and pixel angle (see :class:`Medium`).

@@ -56,7 +56,6 @@ def test_layer_stacks_match_the_per_pixel_definition(K, scale):
         np.testing.assert_allclose(stacks[c], ref, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(G.wbar, _reference_stack(ell, G.nodes, np.ones((h, w)), scale),
                                rtol=1e-5, atol=1e-6)
-    np.testing.assert_array_equal(G.layer_stack(x[..., 1]), stacks[1])
 
 
 def test_thread_count_does_not_change_the_result(monkeypatch):
@@ -65,6 +64,7 @@ def test_thread_count_does_not_change_the_result(monkeypatch):
     depth = 2.0 + 30.0 * rng.random((120, 160))
     depth[:10] = np.inf
     fog = media.atmosphere("fog", visibility=20.0)
+    monkeypatch.setattr(layers.os, "cpu_count", lambda: 8)  # threads even on a 1-CPU runner
     monkeypatch.setattr(layers, "THREAD_PIXELS", 10 ** 12)
     one = simulate.medium(img, fog, depth, glow_scale=4)
     monkeypatch.setattr(layers, "THREAD_PIXELS", 1000)
@@ -72,8 +72,10 @@ def test_thread_count_does_not_change_the_result(monkeypatch):
     np.testing.assert_array_equal(one, many)
 
 
-def test_in_bands_covers_the_rows_once():
+def test_in_bands_covers_the_rows_once(monkeypatch):
+    monkeypatch.setattr(layers.os, "cpu_count", lambda: 8)
     out = layers.in_bands(lambda a, b: (a, b), 100, 8, 10 ** 9)
+    assert len(out) > 1
     assert out == sorted(out) and out[0][0] == 0 and out[-1][1] == 100
     assert all(a % 8 == 0 for a, _ in out)
     assert all(b0 == a1 for (_, b0), (a1, _) in itertools.pairwise(out))

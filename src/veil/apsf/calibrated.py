@@ -441,12 +441,7 @@ def glow_profiles(T: Any, q: Any, theta: Any) -> np.ndarray:
     if Ts.size != qs.size:
         raise VeilError(f"T and q must have the same number of values, got {Ts.size} and "
                         f"{qs.size}")
-    if np.any(Ts <= 0.0):
-        raise VeilError(f"T={Ts.min():g} is out of range; accepted range (0, inf)")
-    outside = (qs <= 0.0) | (qs >= 1.0)
-    if np.any(outside):
-        raise VeilError(f"q={qs[outside][0]:g} is out of range; accepted range (0, 1)")
-    points = [_shape_point(t, v) for t, v in zip(Ts.tolist(), qs.tolist())]
+    points = [_shape_point(check_T(t), check_q(v)) for t, v in zip(Ts.tolist(), qs.tolist())]
     return _profile_values(_glow_terms(points), angles(theta))
 
 
@@ -609,8 +604,8 @@ def _cone_integrals(p: Sequence[float], scales: Sequence[tuple[float, float]],
 
     With ``sin θ = Σ_k (−1)^k θ^{2k+1} / (2k+1)!`` each term is an incomplete gamma
     integral, ``∫_0^c θ^{2k+1} e^{−(θ/A)^p} dθ = A^{2k+2} Γ(s) P(s, (c/A)^p) / p`` with
-    ``s = (2k+2)/p``; five terms reach double precision for cones up to 40° (the sixth is
-    below ``c^{12}/13! < 1e-11`` of the first) and well beyond.
+    ``s = (2k+2)/p``; seven terms reach double precision for cones up to 40° (the eighth is
+    at most ``2 c^{14}/16! ≈ 6e-16`` of the first there) and well beyond.
     """
     s = _SERIES_ORDER / np.array(p)[:, None, None]                       # (n, 1, 7)
     log_scale = np.array([[[math.log(a)] for a in pair] for pair in scales])  # (n, 2, 1)

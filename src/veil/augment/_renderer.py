@@ -418,7 +418,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
                                          albedo, limit, (1.0 / pa, 1.0 / pa),
                                          ((W - 1) / 2.0, (H - 1) / 2.0), scale,
                                          flat=z.ndim == 0)
-        _, D = weights.spread(unit_eig, [float(b) for b in beta])
+        D = weights.spread(unit_eig, [float(b) for b in beta])
         acc = np.zeros((hc, wc, C), np.float32)
         for c in range(C):
             src = weights.weights(c, 0) * stack[..., c]

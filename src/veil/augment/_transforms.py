@@ -349,8 +349,9 @@ class _Fog(_Atmosphere):
         Brightness of the airlight (the brightest channel of the weather's sky colour,
         :data:`veil.media.AMBIENT`), image units.
     illumination : float or (float, float)
-        Factor on the scene radiance: the scene is lit through the fog (SPEC §5; 0.72–0.83
-        in the Mitsuba references for fog over a ground, lower in denser media).
+        Factor on the scene radiance: the scene is lit through the fog (SPEC §5; 0.74–0.83
+        in the Mitsuba references for haze and fog over a ground; lower in absorbing media:
+        smog 0.31, water 0.18–0.58).
     layers : int
         Depth layers of the glow (accuracy / speed; default 4 for augmentation, against 8
         in :func:`veil.simulate.medium`; see ``docs/augment.md`` for the measured error).

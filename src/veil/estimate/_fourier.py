@@ -31,7 +31,8 @@ _POLISH_PASSES = 2
 #: Largest spacing of the starting grid: a factor in T, a step in q.
 _GRID_T_STEP = 1.6
 _GRID_Q_STEP = 0.1
-#: Kernels the fit keeps (a trial point's two and its finite differences' four).
+#: Kernels the fit keeps: a trial point's two and its finite differences' four, for the
+#: current and the previous point (a step that is rejected returns to it).
 _MEMO_KERNELS = 12
 
 _BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, int]] = {}
@@ -403,10 +404,14 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     # Per-cell corrections of the transfer for image 1 and image 2 (zero until the polish).
     delta = [np.zeros(cells.count.size), np.zeros(cells.count.size)]
 
-    def eigen(t: float, q: float, which: int = 0) -> np.ndarray:
+    def tick() -> None:
+        # one kernel evaluated: the count for progress=
         evaluated[0] += 1
         if progress is not None:
             progress(evaluated[0])
+
+    def eigen(t: float, q: float, which: int = 0) -> np.ndarray:
+        tick()
         return np.maximum(transfer(t, q) + delta[which], 1e-9)
 
     def grid_eigen(points: list[tuple[float, float]]) -> np.ndarray:
@@ -417,9 +422,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             return np.array([eigen(t, q) for t, q in points])
         out = memoized(points)
         for _ in points:
-            evaluated[0] += 1
-            if progress is not None:
-                progress(evaluated[0])
+            tick()
         return np.maximum(out + delta[0], 1e-9)
 
     m = 2 * bm.nb
@@ -459,9 +462,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         if many is not None and len(need) > 1:
             rows = many([(t, q) for t, q, _ in need.values()])
             for (key, (_, _, which)), row in zip(need.items(), rows):
-                evaluated[0] += 1
-                if progress is not None:
-                    progress(evaluated[0])
+                tick()
                 keep(key, np.maximum(row + delta[which], 1e-9))
         return [fun(x) for x in xs]
 

@@ -353,8 +353,8 @@ class RadialTransfer:
         qs = np.array([q for _, q in points], dtype=np.float64)
         # One call for every angle but the crossing ring's, whose nodes are appended from
         # the last kernel's; the kernels crossing in another ring evaluated there after.
-        both = glow_profiles(Ts, qs, np.concatenate([self.theta,
-                                                     self._fine_theta(self.crossing)]))
+        guess = self.crossing  # read once: the transfer may be shared between threads
+        both = glow_profiles(Ts, qs, np.concatenate([self.theta, self._fine_theta(guess)]))
         values = both[:, :self.theta.size]
         s = self.split
         crossings = [self._crossing((row[s[1]:s[2]].reshape(self.energy_r.shape)
@@ -362,7 +362,7 @@ class RadialTransfer:
         half = np.empty(n)
         for i in dict.fromkeys(c[2] for c in crossings):
             ks = [k for k, c in enumerate(crossings) if c[2] == i]
-            fine = (both[ks, self.theta.size:] if i == self.crossing
+            fine = (both[ks, self.theta.size:] if i == guess
                     else glow_profiles(Ts[ks], qs[ks], self._fine_theta(i)))
             for k, row in zip(ks, fine):
                 half[k] = self._half_side(*crossings[k], row)

@@ -401,10 +401,10 @@ def medium(
        1 (veil's model) or of 0 (single scattering) it is that value. Measured
        (``docs/restoration.md``): 0 on Koschmieder fog and Akkaynak–Treibitz water, 1 on
        veil's own fog on the motorcycle (also with 1–2 % noise) and 0.89–1.09 on five
-       bundled images, 0.9–1.3 on the Mitsuba renders. On textures without dark pixels
-       (uniform random noise) it has been off by 0.1–0.2, which costs veil's own data most
-       of its exact inversion: pass ``multiple_scattering=1`` for data known to follow
-       veil's model.
+       bundled images, 0.94–1.28 on the Mitsuba renders (2 on coastal water, where little
+       signal is left). On textures without dark pixels (uniform random noise) it has been
+       off by 0.1–0.2, which costs veil's own data most of its exact inversion: pass
+       ``multiple_scattering=1`` for data known to follow veil's model.
 
     **Blind** (no medium, no depth, no ambient): the medium is estimated by
     :func:`veil.restore.estimate_medium` and the single-scattering inverse is blended with

@@ -65,7 +65,7 @@ def medium(
 
     - ``ι_c t_c f_c`` — the direct signal: fine detail attenuated by ``exp(−β ℓ)``, the
       scene lit through the medium (``ι``, relative to clear air: 1 in every preset, so
-      depth 0 returns the input; the physical loss, 0.72–0.83 for haze / fog in the Mitsuba
+      depth 0 returns the input; the physical loss, 0.74–0.83 for haze / fog in the Mitsuba
       references, is a parameter);
     - ``L_c (1 − t^B_c)`` — Koschmieder's veiling light (airlight; Akkaynak & Treibitz's
       backscatter term under water);

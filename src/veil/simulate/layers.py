@@ -256,7 +256,7 @@ class LayeredGlow:
         """``D = Σ_y h_y S_d(y)`` on the coarse grid, (Hc, Wc, C) (CoarseWeights.spread)."""
         if self._spread is None:
             keys = [tuple(self.T[:, c].tolist()) for c in range(self.T.shape[1])]
-            self._spread = self._cw.spread(lambda c: self.channel_eig(c, True), keys)[1]
+            self._spread = self._cw.spread(lambda c: self.channel_eig(c, True), keys)
         return self._spread
 
     #: Image rows per band of :meth:`glow_bands` (a multiple of the grid step is taken).
@@ -291,7 +291,7 @@ class LayeredGlow:
         """The coarse maps :meth:`band_glow` interpolates (see :meth:`glow_bands`)."""
         from .. import _surface
 
-        s, K = self.scale, self.T.shape[0]
+        K = self.T.shape[0]
         hc, wc = self.coarse
         nb = hc * wc
         R, Sk = _surface.glow_terms(N, self._surface_spread(), ambient)
@@ -321,7 +321,7 @@ class LayeredGlow:
             same.append(j)
         return {"R": [np.ascontiguousarray(R[..., c:c + 1]) for c in range(C)],
                 "sky": [np.ascontiguousarray(Sk[..., c:c + 1]) for c in range(C)],
-                "tables": tables, "same": same, "step": s}
+                "tables": tables, "same": same}
 
     def band_glow(self, terms: dict[str, Any], r0: int, r1: int) -> list[np.ndarray]:
         """The glow of rows ``r0:r1`` (``r0`` on a coarse row), one (r1 − r0, W) float32
@@ -375,7 +375,7 @@ class LayeredGlow:
 
         Without surface weights, ``gain · W f − offset · W`` (the weight S is in the
         eigenvalues); with them, the object's light ``gain · S_o · W f`` alone (the veil the
-        surface withholds, ``offset · S_d``, is local: :meth:`add_spectra`).
+        surface withholds, ``offset · S_d``, is local: :meth:`glow_terms`).
         """
         if self.surface:
             out = self.weights(c, 0) * stack
@@ -514,26 +514,14 @@ class LayeredGlow:
     def channel_spectrum(self, stack: np.ndarray, c: int) -> np.ndarray:
         """The coarse glow of channel ``c`` in the DCT domain, from its layer stack: (Hc, Wc).
 
-        Channel by channel, so only one stack is held at a time; :meth:`add_spectra` then
-        transforms all channels back and adds them to the image.
+        Channel by channel, so only one stack is held at a time; :meth:`spectra_to_coarse`
+        then transforms all channels back (:meth:`glow_terms` and :meth:`band_glow` add them
+        to the image).
         """
         from scipy import fft as sfft
 
         spec = sfft.dctn(stack, type=2, axes=(1, 2), norm="ortho", workers=-1)
         return np.einsum("kij,kij->ij", spec, self.channel_eig(c, unit=self.surface))
-
-    def add_spectra(self, out: np.ndarray, spectra: np.ndarray,
-                    ambient: np.ndarray | None = None) -> None:
-        """``out += upsample(IDCT(spectra))`` for coarse spectra (Hc, Wc, C) (in place).
-
-        With surface weights the glow is normalized to each pixel's own weight and the veil
-        the surfaces withhold, ``ambient · S_d``, is subtracted (:meth:`_assemble`).
-        """
-        coarse = self.spectra_to_coarse(spectra)
-        if self.surface:
-            self._assemble(out, coarse, ambient)
-            return
-        _grid.upsample_add(coarse, out, self.scale)
 
     @staticmethod
     def spectra_to_coarse(spectra: np.ndarray) -> np.ndarray:
