@@ -226,15 +226,25 @@ class CoarseWeights:
         return sfft.idctn(spread, type=2, axes=(0, 1), norm="ortho", workers=-1)
 
 
-def glow_terms(N: np.ndarray | None, D: np.ndarray, ambient: Any = None
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """``(N / D − L, N − L D)`` on the coarse grid, float32: the glow a surface pixel gets per
-    unit of its own ``S_d`` and the one a sky pixel gets (``N`` None: 0, ``ambient`` None: 0).
+#: Spread veil weight ``D`` below which a grid pixel has no surface to normalize by (its
+#: surface glow is 0).
+D_FLOOR = 1e-7
+
+
+def glow_terms(N: Any, D: Any, ambient: Any = None, xp: Any = np) -> tuple[Any, Any]:
+    """``(N / D − L, N − L D)`` on the coarse grid: the glow a surface pixel gets per unit of
+    its own ``S_d`` and the one a sky pixel gets (``N`` None: 0, ``ambient`` None: 0).
+
+    NumPy: float32 arrays. ``xp=torch``: tensors (``ambient`` broadcasting with them), for the
+    differentiable renderer.
     """
+    if xp is not np:
+        R = xp.where(D > D_FLOOR, N / xp.clamp(D, min=D_FLOOR), xp.zeros_like(N)) - ambient
+        return R, N - ambient * D
     R = np.zeros(D.shape, np.float32)
     sky = np.zeros_like(R)
     if N is not None:
-        np.divide(N, D, out=R, where=D > np.float32(1e-7))
+        np.divide(N, D, out=R, where=D > np.float32(D_FLOOR))
         sky += N
     if ambient is not None:
         amb = np.asarray(ambient, np.float32)

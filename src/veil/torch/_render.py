@@ -10,7 +10,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .. import _grid
+from .. import _grid, _surface
 from .._errors import VeilError
 from ._convolution import Spectrum, check_images, fft_convolve, float32_for_half, param
 from ._kernels import apsf_kernel, glow_kernels, scattered
@@ -278,7 +278,6 @@ class _LayeredGlow:
         The tables in (T, q, albedo) keep their gradients; the incidence cosine comes from
         the coarse distance through NumPy (geometry, not differentiated).
         """
-        from .. import _surface
 
         B, _, C = T_nodes.shape
         wbar = _block_mean(self.weights, self.scale)                     # (B, K, hc, wc)
@@ -348,8 +347,7 @@ class _LayeredGlow:
         src = torch.stack([so[:, k] * _block_mean(self.weights[:, k:k + 1] * x, s)
                            for k in range(K)], dim=1)
         N = self._spread(src)
-        tiny = 1e-7
-        R = torch.where(D > tiny, N / torch.clamp(D, min=tiny), torch.zeros_like(N)) - ambient
+        R, sky_glow = _surface.glow_terms(N, D, ambient, xp=torch)
         sd_px = None
         for k in range(K):
             m = sd[:, k]
@@ -360,7 +358,7 @@ class _LayeredGlow:
         assert sd_px is not None
         out = sd_px * _upsample(R, self.shape, s)
         if not bool(self.finite.all()):
-            sky = _upsample(N - ambient * D, self.shape, s)
+            sky = _upsample(sky_glow, self.shape, s)
             out = torch.where(self.finite, out, sky)
         return out
 
