@@ -435,6 +435,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
         cols = np.arange(W) // scale
         nb = hc * wc
         sds: dict[int, np.ndarray] = {}
+        gather: tuple[np.ndarray, np.ndarray] | None = None  # the same for every channel
         for c in range(C):
             sd_k = weights.weights(c, 1)                    # (K, hc, wc), shared when grey
             if id(sd_k) in sds:
@@ -450,9 +451,11 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
             else:
                 # the pixel's two layers (hat weights) in its block: two gathers
                 tab = np.append(sd_k.reshape(K, nb).T.reshape(-1), np.float32(0.0))
-                k0 = np.minimum(np.floor(pos).astype(np.int64), K - 2)
-                frac = (pos - k0).astype(np.float32)
-                idx = (rows[:, None] * wc + cols[None, :]) * K + k0
+                if gather is None:
+                    k0 = np.minimum(np.floor(pos).astype(np.int64), K - 2)
+                    gather = ((rows[:, None] * wc + cols[None, :]) * K + k0,
+                              (pos - k0).astype(np.float32))
+                idx, frac = gather
                 sd = np.take(tab, idx) * (1.0 - frac) + np.take(tab, idx + 1) * frac
                 sd[sky] = 0.0
             sds[id(sd_k)] = sd
