@@ -122,7 +122,7 @@ def upsample_rows(x: np.ndarray, shape: tuple[int, int], s: int, r0: int, r1: in
 
     With OpenCV, where the grid divides the image and the band starts on a coarse row,
     ``cv2.resize`` (INTER_LINEAR: the same half-pixel alignment and edge clamping) of the
-    coarse rows around the band, an order of magnitude faster.
+    coarse rows around the band (the same numbers, computed in one OpenCV call).
     """
     x = x.astype(np.float32, copy=False)
     if s == 1:

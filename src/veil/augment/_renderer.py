@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import _depth, _grid, _surface, _validate
 from .._errors import VeilError
+from .._opencv import opencv
 
 
 def _to_float32(arr: np.ndarray) -> np.ndarray:
@@ -100,7 +101,7 @@ def _check_column(z: np.ndarray) -> np.ndarray:
 
 def _block_sum_cols(x: np.ndarray, s: int) -> np.ndarray:
     H, W = x.shape[:2]
-    cv2 = _cv2()
+    cv2 = opencv()
     if cv2 is not None and W % s == 0 and x.ndim == 3 and x.shape[-1] <= 4 and s > 1:
         # INTER_AREA with an integer factor along x only: the mean of s columns
         return cv2.resize(x, (W // s, H), interpolation=cv2.INTER_AREA).reshape(
@@ -119,20 +120,11 @@ def _block_sum_rows(x: np.ndarray, s: int) -> np.ndarray:
     return x.reshape(hp // s, s, *x.shape[1:]).sum(axis=1)
 
 
-def _cv2() -> Any:
-    """OpenCV when importable (it comes with albumentations), else None."""
-    try:
-        import cv2
-    except ImportError:
-        return None
-    return cv2
-
-
 def _block_mean(x: np.ndarray, s: int, inv: np.ndarray) -> np.ndarray:
     """Mean over s×s blocks of an (H, W, C) array (partial edge blocks: present pixels)."""
     H, W = x.shape[:2]
     if H % s == 0 and W % s == 0 and x.shape[-1] <= 4:
-        cv2 = _cv2()
+        cv2 = opencv()
         if cv2 is not None:   # INTER_AREA with an integer factor is the exact block mean
             return cv2.resize(x, (W // s, H // s), interpolation=cv2.INTER_AREA).reshape(
                 H // s, W // s, -1)
@@ -146,19 +138,9 @@ def _counts(n: int, s: int) -> np.ndarray:
 
 
 def _upsample(x: np.ndarray, shape: tuple[int, int], s: int) -> np.ndarray:
-    """:func:`veil._grid.upsample` (OpenCV's INTER_LINEAR when the grid divides the image).
-
-    OpenCV's INTER_LINEAR uses the same half-pixel alignment and edge clamping as the rule of
-    :func:`veil._grid.interp_taps`, an order of magnitude faster.
-    """
-    H, W = shape
-    if s == 1:
-        return x
-    if x.shape[0] * s == H and x.shape[1] * s == W and x.shape[-1] <= 4:
-        cv2 = _cv2()
-        if cv2 is not None:
-            return cv2.resize(x, (W, H), interpolation=cv2.INTER_LINEAR).reshape(H, W, -1)
-    return _grid.upsample(x, shape, s)
+    """:func:`veil._grid.upsample` of a float32 grid, with its OpenCV fast path
+    (:func:`veil._grid.upsample_rows` over every row)."""
+    return _grid.upsample_rows(x, shape, s, 0, shape[0])
 
 
 def _coarse_glow(x: np.ndarray, T: float, q: float, pixel_angle: float,
