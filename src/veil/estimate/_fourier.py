@@ -28,9 +28,13 @@ _TOL = 1e-5
 _START_TOL = 1e-3
 #: Most corrections of the transfer against the exact operator (see fit_fourier).
 _POLISH_PASSES = 2
-#: Largest spacing of the starting grid: a factor in T, a step in q.
+#: Largest spacing of the starting grid: a factor in T, and in 1 − q (the glow's width
+#: near q = 1 is about proportional to 1 − q).
 _GRID_T_STEP = 1.6
-_GRID_Q_STEP = 0.1
+_GRID_Q_STEP = 1.35
+#: A start whose fit on the grid surrogate ends within this Δχ² (noise units) of the best
+#: is refitted exactly: it may be a second solution (the ambiguity test below).
+_RIVAL_DCHI = 50.0
 #: Kernels the fit keeps: a trial point's two and its finite differences' four, for the
 #: current and the previous point (a step that is rejected returns to it).
 _MEMO_KERNELS = 12
@@ -410,9 +414,15 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         if progress is not None:
             progress(evaluated[0])
 
+    # What the fit evaluates: the transfer, or for the starts its spline over the starting
+    # grid (`transfer.surrogate`, no kernels evaluated); the kept kernels are cleared on a
+    # switch.
+    source: list[Any] = [transfer]
+
     def eigen(t: float, q: float, which: int = 0) -> np.ndarray:
-        tick()
-        return np.maximum(transfer(t, q) + delta[which], 1e-9)
+        if source[0] is transfer:
+            tick()
+        return np.maximum(source[0](t, q) + delta[which], 1e-9)
 
     def grid_eigen(points: list[tuple[float, float]]) -> np.ndarray:
         # The starting grid is the same for every pair of a size: a transfer may keep it
@@ -447,12 +457,11 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             hit = keep(key, eigen(t, q, which))
         return hit
 
-    many = getattr(transfer, "many", None)
-
     def batched(fun: Callable[[np.ndarray], Any], points: Any) -> list[Any]:
         # least_squares' finite differences (its `workers` map): the kernels of all the
         # displaced points in one batch, then the residuals as usual (the same numbers).
         xs = list(points)
+        many = getattr(source[0], "many", None)
         need: dict[tuple[float, float, int], tuple[float, float, int]] = {}
         for x in xs:
             for which, (t, q) in ((0, x[:2]), (1, x[2:])):
@@ -462,7 +471,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         if many is not None and len(need) > 1:
             rows = many([(t, q) for t, q, _ in need.values()])
             for (key, (_, _, which)), row in zip(need.items(), rows):
-                tick()
+                if source[0] is transfer:
+                    tick()
                 keep(key, np.maximum(row + delta[which], 1e-9))
         return [fun(x) for x in xs]
 
@@ -496,21 +506,39 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     # however wide the search box: a coarser grid misses the basin of the optimum in the
     # long shallow valley of the pair's ratio (seen over the calibrated range T 0.02-20).
     n_t = int(np.clip(math.ceil(math.log(hi[0] / lo[0]) / math.log(_GRID_T_STEP)) + 1, 8, 16))
-    n_q = int(np.clip(math.ceil((hi[1] - lo[1]) / _GRID_Q_STEP) + 1, 5, 11))
-    grid = [(t, q) for t in np.geomspace(lo[0], hi[0], n_t)
-            for q in np.linspace(lo[1], hi[1], n_q)]
+    n_q = int(np.clip(math.ceil(math.log((1 - lo[1]) / (1 - hi[1])) / math.log(_GRID_Q_STEP))
+                      + 1, 5, 14))
+    grid_t = np.geomspace(lo[0], hi[0], n_t)
+    grid_q = 1.0 - np.geomspace(1.0 - lo[1], 1.0 - hi[1], n_q)
+    grid = [(t, q) for t in grid_t for q in grid_q]
+    # The surrogate's starts end a few standard errors from the exact fit: only with the
+    # polish (an exact fit from the best) below.
+    make_surrogate = getattr(transfer, "surrogate", None)
+    surrogate = (None if make_surrogate is None or reference is None
+                 else make_surrogate(grid_t, grid_q))
     # Rank the grid pairs by the profile chi² Σ (λj G1 − λi G2)² / (λj² v1 + λi² v2) over
     # the scoring cells (every low-frequency one, a stride of the rest): exact per
     # coefficient from the cells' sums, and cheap (band means of λ are too coarse at low
     # frequency for ranking).
-    lams = grid_eigen(grid)[:, bm.score_cells]
+    if surrogate is None:
+        lams = grid_eigen(grid)[:, bm.score_cells]
+    else:
+        for _ in grid:
+            tick()
+        lams = np.maximum(surrogate.table + delta[0], 1e-9)[:, bm.score_cells]
+    # float32: the ranking only orders the grid pairs (their chi² differ by far more than
+    # its rounding), at half the cost of ~50k pairs × ~400 cells.
+    lams = lams.astype(np.float32)
     l_sq = lams * lams
-    sq_p11, lam_p12, sq_v1 = l_sq * bm.score_p11, lams * bm.score_p12, l_sq * v[0]
+    sq_p11, lam_p12 = l_sq * bm.score_p11.astype(np.float32), lams * bm.score_p12.astype(
+        np.float32)
+    sq_v1, p22 = l_sq * np.float32(v[0]), bm.score_p22.astype(np.float32)
     chi = np.empty((len(grid), len(grid)))
     for i, li in enumerate(lams):
         # every j at once: Σ_cells (λj² P11 − 2 λj λi P12 + λi² P22) / (λj² v1 + λi² v2)
-        num = sq_p11 - (2.0 * li) * lam_p12 + (li * li) * bm.score_p22
-        chi[i] = (num / (sq_v1 + (li * li) * v[1])).sum(axis=1)
+        li2 = li * li
+        num = sq_p11 - (2.0 * li) * lam_p12 + li2 * p22
+        chi[i] = (num / (sq_v1 + li2 * np.float32(v[1]))).sum(axis=1)
     first, second = np.nonzero(~np.eye(len(grid), dtype=bool))
     ranked = np.lexsort((second, first, chi[first, second]))  # by chi², then i, then j
 
@@ -557,9 +585,34 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             starts.append(x0)
         if len(starts) >= _STARTS:
             break
-    # With the polish below the starts only need to find their basins (loose tolerance).
-    fits = [fit(x0, v, tol=_START_TOL if reference is not None else _TOL) for x0 in starts]
-    fits.sort(key=lambda fv: fv[0].cost)
+    if surrogate is not None:
+        # The starts run on the surrogate (converged there: it costs no kernels); the best
+        # goes on to the exact fit (the polish), rivals within reach of it are refitted on
+        # the transfer (loosely, as starts were before) for the ambiguity test.
+        source[0] = surrogate
+        fmemo.clear()
+        fits = sorted((fit(x0, v) for x0 in starts), key=lambda fv: fv[0].cost)
+        source[0] = transfer
+        fmemo.clear()
+        s_best = max(float(np.sqrt(2 * fits[0][0].cost / m)), 1.0)
+        rivals = [fit(r.x, vv, tol=_START_TOL) if 2 * (r.cost - fits[0][0].cost)
+                  / s_best**2 < _RIVAL_DCHI else (r, vv) for r, vv in fits[1:]]
+        if rivals and rivals[0][0].cost < fits[0][0].cost:
+            # a refitted rival may beat the best: compare on the transfer at one weighting
+            best = fits[0][0]
+            f1, b1 = lamf(best.x[0], best.x[1], 0)
+            f2, b2 = lamf(best.x[2], best.x[3], 1)
+            wts = bm.weights(b1, b2, fits[0][1], (f1, f2))
+            best_cost = 0.5 * float(np.sum(exact(best.x, wts)[0] ** 2))
+            rival_cost = 0.5 * float(np.sum(exact(rivals[0][0].x, wts)[0] ** 2))
+            if rival_cost < best_cost:
+                fits[0], rivals[0] = rivals[0], fits[0]
+        fits = fits[:1] + sorted(rivals, key=lambda fv: fv[0].cost)
+    else:
+        # With the polish below the starts only need to find their basins (loose tolerance).
+        fits = [fit(x0, v, tol=_START_TOL if reference is not None else _TOL)
+                for x0 in starts]
+        fits.sort(key=lambda fv: fv[0].cost)
     res, vfit_main = fits[0]
     other = fits[1][0] if len(fits) > 1 else None
     other_cost = None if other is None else float(other.cost)
@@ -594,8 +647,19 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     se = se / s_u * max(s_u, 1.0)
     se_lin = se.copy()
     if ok:
+        saved = [d.copy() for d in delta]
+        if surrogate is not None:
+            # The valley's profile fits on the surrogate, corrected to the exact operator at
+            # the solution (as the transfer is by the polish): no kernels evaluated.
+            for which, (t, q) in enumerate((res.x[:2], res.x[2:])):
+                delta[which] = lamf(t, q, which)[0] - surrogate(t, q)
+            source[0] = surrogate
+            fmemo.clear()
         se = _valley_errors(res, se, [f[0].x for f in fits[1:]], fit, exact, lamf, bm,
                             vfit_main, lo, hi, max(rms, 1.0))
+        source[0] = transfer
+        delta[:] = saved
+        fmemo.clear()
     edge = np.isclose(res.x, lo, rtol=0, atol=1e-3 * (hi - lo)) | np.isclose(
         res.x, hi, rtol=0, atol=1e-3 * (hi - lo))
     names = ("T1", "q1", "T2", "q2")

@@ -22,8 +22,10 @@ from collections.abc import Sequence
 
 import numpy as np
 from scipy import sparse, special
+from scipy.interpolate import make_interp_spline
 
 from .. import apsf
+from ..apsf._bspline import basis
 from ..apsf.calibrated import glow_profiles
 
 #: The profile is split smoothly (raised-cosine ramps between these radii, pixels) into a
@@ -48,8 +50,10 @@ _WINDOW = (2.0, 5.5)
 #: Log-spaced radii (pixels) at which ``r f(r)`` is sampled for the zone's pixel averages
 #: (linear in log r between them: the cusp ``f ~ 1/r`` is exact).
 _ZONE_RADII = np.geomspace(2e-3, 8.0, 320)
-#: Most (T, q) values :meth:`RadialTransfer.memoized` keeps (the starting grid has 176).
+#: Most (T, q) values :meth:`RadialTransfer.memoized` keeps (the starting grid has 224).
 _MEMO_SIZE = 512
+#: Most starting-grid surrogates (:class:`GridSurrogate`) a transfer keeps.
+_SURROGATES = 2
 
 
 def _panels(lo: float, hi: float, width: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -170,20 +174,35 @@ def _by_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _bessel_4_8(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``J4(x)``, ``J8(x)`` for ``x ≥ 0``: the upward recurrence from ``J0``, ``J1`` where
-    ``x`` exceeds the order (stable there, to ~1e-15), ``scipy.special.jv`` (far slower, the
-    bulk of the transfer's set-up before) only below."""
-    small = x < 8.0
-    safe = np.where(small, 8.0, x)
+    """``J4(x)``, ``J8(x)`` for ``x ≥ 0``: the upward recurrence from ``J0``, ``J1`` from
+    ``x = 4`` on (stable enough there: ≤ 6e-15 against ``scipy.special.jv``), the power
+    series (14 terms, ≤ 3e-14) below — ``jv`` itself was the bulk of the transfer's set-up."""
+    small = x < _SERIES_BELOW
+    safe = np.where(small, _SERIES_BELOW, x)
     prev, cur = special.j0(safe), special.j1(safe)
     out = []
     for n in range(1, 8):
         prev, cur = cur, (2.0 * n / safe) * cur - prev
         if n + 1 in (4, 8):
             part = cur.copy()
-            part[small] = special.jv(n + 1, x[small])
+            part[small] = _bessel_series(x[small], n + 1)
             out.append(part)
     return out[0], out[1]
+
+
+#: Below this argument :func:`_bessel_4_8` sums the power series.
+_SERIES_BELOW = 4.0
+
+
+def _bessel_series(x: np.ndarray, n: int, terms: int = 14) -> np.ndarray:
+    """``J_n(x) = Σ_k (−1)^k (x/2)^(2k+n) / (k! (k+n)!)`` (DLMF 10.2.2), for small ``x``."""
+    half = 0.5 * x
+    term = half**n / math.factorial(n)
+    out = term.copy()
+    for k in range(1, terms):
+        term = term * (-(half * half)) / (k * (k + n))
+        out += term
+    return out
 
 
 class RadialTransfer:
@@ -313,6 +332,7 @@ class RadialTransfer:
         self.theta = np.concatenate(pieces) * self.pixel_angle
         self.crossing = self.energy_r.shape[0] // 2
         self._memo: dict[tuple[float, float], np.ndarray] = {}
+        self._surrogates: dict[tuple[tuple[float, ...], tuple[float, ...]], GridSurrogate] = {}
 
     def _ring_nodes(self, edges: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray]:
         """Gauss–Legendre radii and weights (with 2πr and the solid angle's sin θ / θ) of
@@ -424,6 +444,64 @@ class RadialTransfer:
     def __call__(self, T: float, q: float) -> np.ndarray:
         """``λ(ν)`` of the energy-conserving kernel ``w δ + (1 − w) g``."""
         return self.many([(T, q)])[0]
+
+    def surrogate(self, Ts: Sequence[float], qs: Sequence[float]) -> GridSurrogate:
+        """The spline :class:`GridSurrogate` of this transfer over the grid ``Ts × qs``,
+        kept for the next pair of the same size (its table is the fit's starting grid)."""
+        key = (tuple(float(t) for t in Ts), tuple(float(q) for q in qs))
+        hit = self._surrogates.get(key)
+        if hit is None:
+            if len(self._surrogates) >= _SURROGATES:
+                self._surrogates.clear()
+            hit = self._surrogates[key] = GridSurrogate(self, key[0], key[1])
+        return hit
+
+
+class GridSurrogate:
+    """A cubic spline of a transfer over ``(ln T, −ln(1 − q))``, for the fit's starts.
+
+    The transfer's rows at the starting grid (``Ts × qs``, :meth:`RadialTransfer.memoized`)
+    are interpolated per cell by a not-a-knot tensor-product cubic; an evaluation contracts
+    the 4 × 4 coefficient block around ``(T, q)``, ~0.1 ms against ~2 ms for the transfer.
+    In ``−ln(1 − q)`` the glow's width (∝ 1 − q near 1) changes evenly along the axis. On
+    a 16 × 14 grid over T ∈ [0.02, 20], q ∈ [0.02, 0.98] (256², default pixel angle) it
+    differs from the transfer by ~1e-4 rms, at most ~3e-3 — the transfer's own accuracy
+    against the rendered operator — so a fit on it lands within a few standard errors of
+    the exact fit, which then needs a few kernel evaluations instead of hundreds (measured
+    in docs/weather.md).
+    """
+
+    def __init__(self, transfer: RadialTransfer, Ts: Sequence[float],
+                 qs: Sequence[float]) -> None:
+        Ts, qs = np.asarray(Ts, dtype=np.float64), np.asarray(qs, dtype=np.float64)
+        #: the starting grid's rows, (len(Ts) · len(qs), cells), T major
+        self.table = transfer.memoized([(t, q) for t in Ts for q in qs])
+        cube = self.table.reshape(Ts.size, qs.size, -1)
+        along_t = make_interp_spline(np.log(Ts), cube, k=3, axis=0)
+        both = make_interp_spline(-np.log1p(-qs), along_t.c, k=3, axis=1)
+        # BSpline keeps its interpolation axis first: (q, T, cell) -> (T, q, cell)
+        self.coef = np.ascontiguousarray(np.swapaxes(both.c, 0, 1))
+        self.knots_t, self.knots_q = list(along_t.t), list(both.t)
+
+    def __call__(self, T: float, q: float) -> np.ndarray:
+        """The interpolated eigenvalue of every cell at ``(T, q)``."""
+        i, bt = basis(self.knots_t, 3, math.log(T))
+        j, bq = basis(self.knots_q, 3, -math.log1p(-q))
+        # four contiguous (4, cells) blocks: twice as fast as contracting the strided block
+        return np.asarray(bt) @ np.stack([np.asarray(bq) @ self.coef[i + a, j:j + 4]
+                                          for a in range(4)])
+
+    def many(self, points: Sequence[tuple[float, float]]) -> np.ndarray:
+        """:meth:`__call__` at every ``(T, q)`` of ``points``, one row each."""
+        return np.array([self(T, q) for T, q in points])
+
+    def subset(self, cells: np.ndarray) -> GridSurrogate:
+        """The same spline at the given cells only (a copy of their coefficients)."""
+        out = object.__new__(GridSurrogate)
+        out.table = self.table[:, cells]
+        out.coef = np.ascontiguousarray(self.coef[:, :, cells])
+        out.knots_t, out.knots_q = self.knots_t, self.knots_q
+        return out
 
 
 def _direct_share(T: float, q: float) -> float:
