@@ -72,3 +72,82 @@ def test_many_equals_one_at_a_time():
     np.testing.assert_allclose(batch, alone, rtol=0, atol=1e-15)
     kept = tr.memoized(points[::-1])
     np.testing.assert_allclose(kept, alone[::-1], rtol=0, atol=1e-6)
+
+
+def _grid_surrogate(shape=(64, 80), pixel_angle=0.004):
+    cells = frequency_cells(shape)
+    tr = _transfer.RadialTransfer(cells.nu, pixel_angle, harmonics=(cells.cos4, cells.cos8),
+                                  lattice=(cells.labels, shape))
+    Ts = np.geomspace(0.02, 20.0, 16)
+    qs = 1.0 - np.geomspace(0.98, 0.02, 14)
+    return tr, cells, tr.surrogate(Ts, qs), Ts, qs
+
+
+def test_grid_surrogate_interpolates_the_transfer():
+    # Exact at the grid's nodes; between them within the spline's measured error
+    # (docstring: ~1e-4 rms, ~3e-3 at most) where the pair's information is.
+    tr, cells, sur, Ts, qs = _grid_surrogate()
+    np.testing.assert_allclose(sur(Ts[5], qs[7]), tr(Ts[5], qs[7]), rtol=0, atol=1e-6)
+    rng = np.random.default_rng(1)
+    low = cells.nu < 0.02
+    rms = []
+    for _ in range(12):
+        T, q = float(np.exp(rng.uniform(np.log(0.05), np.log(15.0)))), rng.uniform(0.3, 0.97)
+        err = sur(T, q) - tr(T, q)
+        assert np.abs(err).max() < 5e-3, (T, q)
+        rms.append(np.sqrt(np.mean(err[low] ** 2)))
+    assert np.median(rms) < 3e-4
+    assert tr.surrogate(Ts, qs) is sur  # kept for the next pair of the size
+
+
+def test_grid_surrogate_gradient_matches_finite_differences():
+    _, _, sur, _, _ = _grid_surrogate()
+    for T, q in [(0.05, 0.3), (2.0, 0.8), (15.0, 0.97)]:
+        value, grad = sur.value_grad(T, q)
+        np.testing.assert_allclose(value, sur(T, q), rtol=0, atol=1e-14)
+        h = 1e-6
+        d_t = (sur(T * (1 + h), q) - sur(T * (1 - h), q)) / (2 * T * h)
+        d_q = (sur(T, q + h) - sur(T, q - h)) / (2 * h)
+        assert np.abs(grad[0] - d_t).max() < 1e-6 * np.abs(d_t).max() + 1e-9
+        assert np.abs(grad[1] - d_q).max() < 1e-6 * np.abs(d_q).max() + 1e-9
+
+
+def test_cubic_basis_derivative_matches_scipy():
+    from scipy.interpolate import make_interp_spline
+
+    from veil.apsf._bspline import cubic_with_derivative
+
+    x = np.linspace(0.0, 3.0, 9) ** 1.5
+    spline = make_interp_spline(x, np.sin(x), k=3)
+    knots = list(spline.t)
+    for p in [0.0, 0.37, 1.9, 4.5, float(x[-1])]:
+        i, values, derivs = cubic_with_derivative(knots, p)
+        assert np.isclose(np.dot(values, spline.c[i:i + 4]), spline(p), atol=1e-13)
+        assert np.isclose(np.dot(derivs, spline.c[i:i + 4]), spline.derivative()(p),
+                          atol=1e-12)
+
+
+def test_band_model_jacobian_matches_finite_differences():
+    from veil._convolution import dct_forward
+    from veil.estimate._fourier import _BandModel
+
+    shape = (64, 80)
+    tr, cells, sur, _, _ = _grid_surrogate(shape)
+    rng = np.random.default_rng(2)
+    a, b = rng.random(shape), rng.random(shape)
+    g1 = dct_forward(a, -1).reshape(1, -1)
+    g2 = dct_forward(b, -1).reshape(1, -1)
+    bm = _BandModel(g1, g2, shape, 1e-12, None, cells, 2e-4)
+    x = np.array([2.3, 0.81, 1.4, 0.9])
+    (f1, d1), (f2, d2) = sur.value_grad(*x[:2]), sur.value_grad(*x[2:])
+    w = bm.weights(bm.lam(f1), bm.lam(f2), np.array([1e-3, 1e-3]), (f1, f2))
+
+    def fun(p):
+        return bm.resid(None, None, w, (sur(*p[:2]), sur(*p[2:])))[0]
+
+    jac = bm.resid_jacobian((f1, f2), (d1, d2), w)
+    for k, h in enumerate((1e-6, 5e-8, 1e-6, 5e-8)):
+        e = np.zeros(4)
+        e[k] = h
+        fd = (fun(x + e) - fun(x - e)) / (2 * h)
+        assert np.abs(jac[:, k] - fd).max() < 1e-4 * np.abs(fd).max(), k

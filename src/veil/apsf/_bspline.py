@@ -58,6 +58,26 @@ def _cubic(t: Sequence[float], left: int, x: float) -> list[float]:
     return [b0, b1, b2, f * (x - t_0)]
 
 
+def cubic_with_derivative(knots: Sequence[float], x: float
+                          ) -> tuple[int, list[float], list[float]]:
+    """``(first, values, derivatives)``: the 4 cubic B-splines nonzero at ``x`` (clamped as
+    in :func:`basis`) and their derivatives, ``B'_m = 3 (B_{m,2} / (t_{m+3} − t_m) −
+    B_{m+1,2} / (t_{m+4} − t_{m+1}))`` (de Boor) from the recurrence's quadratic values."""
+    last = len(knots) - 4
+    x = min(max(x, knots[3]), knots[last])
+    left = min(max(bisect.bisect_right(knots, x) - 1, 3), last - 1)
+    t_m2, t_m1, t_0, t_1, t_2, t_3 = knots[left - 2:left + 4]
+    f = 1.0 / (t_1 - t_0)
+    g0, g1 = f * (t_1 - x), f * (x - t_0)
+    f = g0 / (t_1 - t_m1)
+    h0, h1 = f * (t_1 - x), f * (x - t_m1)
+    f = g1 / (t_2 - t_0)
+    h1 += f * (t_2 - x)
+    h2 = f * (x - t_0)
+    a0, a1, a2 = 3.0 * h0 / (t_1 - t_m2), 3.0 * h1 / (t_2 - t_m1), 3.0 * h2 / (t_3 - t_0)
+    return left - 3, _cubic(knots, left, x), [-a0, a0 - a1, a1 - a2, a2]
+
+
 class TensorSpline:
     """Splines over two axes sharing their knots: ``coefficients`` ``(n_x, n_y, values)``.
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import inspect
 import math
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,9 +32,6 @@ _POLISH_PASSES = 2
 #: near q = 1 is about proportional to 1 − q).
 _GRID_T_STEP = 1.6
 _GRID_Q_STEP = 1.35
-#: A start whose fit on the grid surrogate ends within this Δχ² (noise units) of the best
-#: is refitted exactly: it may be a second solution (the ambiguity test below).
-_RIVAL_DCHI = 50.0
 #: Kernels the fit keeps: a trial point's two and its finite differences' four, for the
 #: current and the previous point (a step that is rejected returns to it).
 _MEMO_KERNELS = 12
@@ -307,10 +304,11 @@ class _BandModel:
         # W = n C^-1, as (a, b, c) of [[a, b], [b, c]]
         return self.n * c22 / det, -self.n * c12 / det, self.n * c11 / det
 
-    def resid(self, l1: np.ndarray, l2: np.ndarray, w: tuple[np.ndarray, ...],
+    def resid(self, l1: np.ndarray | None, l2: np.ndarray | None, w: tuple[np.ndarray, ...],
               full: tuple[np.ndarray, np.ndarray] | None = None
               ) -> tuple[np.ndarray, np.ndarray]:
         if full is None:  # band-mean eigenvalues (quick, for ranking grid starts)
+            assert l1 is not None and l2 is not None
             rho = l1 / l2
             d1 = self.m11 - rho * self.m12
             d2 = self.m22 - self.m12 / rho
@@ -318,20 +316,89 @@ class _BandModel:
             rk = full[0] / full[1]
             d1 = self.m11 - self._cell_sum(rk * self.cell_p12) / self.n
             d2 = self.m22 - self._cell_sum(self.cell_p12 / rk) / self.n
+        return self._project(d1, d2, w)
+
+    def _project(self, d1: np.ndarray, d2: np.ndarray, w: tuple[np.ndarray, ...],
+                 linear: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        # The weighted residuals of (d1, d2) after the noise intercepts; `linear`: of a
+        # change of d (the intercepts' change unclamped, or none when they are fixed).
         a, b, c = w
         if self.fixed is not None:
-            v = self.fixed
+            v = np.zeros(2) if linear else self.fixed
         else:  # weighted least-squares intercepts, (Σ W) v = Σ W d
             sa, sb, sc = a.sum(), b.sum(), c.sum()
             r1, r2 = (a * d1 + b * d2).sum(), (b * d1 + c * d2).sum()
             det = sa * sc - sb * sb
             v = np.array([(sc * r1 - sb * r2) / det, (sa * r2 - sb * r1) / det])
-            v = np.maximum(v, self.v_floor)
+            if not linear:
+                v = np.maximum(v, self.v_floor)
         e1, e2 = d1 - v[0], d2 - v[1]
         ra = np.sqrt(a)
         out = np.concatenate([ra * e1 + (b / ra) * e2,
                               np.sqrt(np.maximum(c - b * b / a, 0.0)) * e2])
         return out, v
+
+    def resid_jacobian(self, full: tuple[np.ndarray, np.ndarray],
+                       grads: tuple[np.ndarray, np.ndarray],
+                       w: tuple[np.ndarray, ...]) -> np.ndarray:
+        """``∂ resid / ∂ (T1, q1, T2, q2)`` (exact-cell form), from the eigenvalues'
+        derivatives ``grads`` ((2, cells) per image): the residuals are linear in the
+        statistics ``d``, which depend on the cells' ratios ``λ1/λ2`` only."""
+        rk = full[0] / full[1]
+        cols = []
+        for drk in (grads[0][0] / full[1], grads[0][1] / full[1],
+                    -rk * grads[1][0] / full[1], -rk * grads[1][1] / full[1]):
+            dd1 = -self._cell_sum(drk * self.cell_p12) / self.n
+            dd2 = self._cell_sum(drk * self.cell_p12 / (rk * rk)) / self.n
+            cols.append(self._project(dd1, dd2, w, linear=True)[0])
+        return np.stack(cols, axis=1)
+
+
+def _surrogate_fit(sur: Any, bm: _BandModel, x0: np.ndarray, v0: np.ndarray,
+                   lo: np.ndarray, hi: np.ndarray, rounds: int = 2, nfev: int = 60,
+                   tol: float = _TOL, offset: Sequence[np.ndarray] | None = None
+                   ) -> tuple[Any, np.ndarray]:
+    """``fit_fourier``'s weighted fit (iteratively reweighted, ``rounds`` at most) on the
+    grid surrogate (plus ``offset`` per image), with the Jacobian from the spline's
+    derivatives: no kernels, one evaluation per step."""
+    from scipy.optimize import least_squares
+
+    memo: dict[tuple[float, ...], tuple[np.ndarray, ...]] = {}
+
+    def at(x: np.ndarray) -> tuple[np.ndarray, ...]:
+        key = tuple(float(t) for t in x)
+        if key not in memo:
+            memo.clear()
+            f1, g1 = sur.value_grad(x[0], x[1])
+            f2, g2 = sur.value_grad(x[2], x[3])
+            if offset is not None:
+                f1, f2 = f1 + offset[0], f2 + offset[1]
+            memo[key] = (np.maximum(f1, 1e-9), g1, np.maximum(f2, 1e-9), g2)
+        return memo[key]
+
+    x0 = np.clip(x0, lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
+    vv, res = v0, None
+    for _ in range(rounds):
+        f1, _, f2, _ = at(x0)
+        wts = bm.weights(bm.lam(f1), bm.lam(f2), vv, (f1, f2))
+
+        def fun(x: np.ndarray, wts: tuple[np.ndarray, ...] = wts) -> np.ndarray:
+            f1, _, f2, _ = at(x)
+            return bm.resid(None, None, wts, (f1, f2))[0]
+
+        def jac(x: np.ndarray, wts: tuple[np.ndarray, ...] = wts) -> np.ndarray:
+            f1, g1, f2, g2 = at(x)
+            return bm.resid_jacobian((f1, f2), (g1, g2), wts)
+
+        res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=PARAMETER_SCALE,
+                            max_nfev=nfev, method="trf", ftol=tol, xtol=tol, gtol=tol)
+        f1, _, f2, _ = at(res.x)
+        vv_new = bm.resid(None, None, wts, (f1, f2))[1]
+        moved = np.max(np.abs(res.x - x0) / PARAMETER_SCALE)
+        x0, vv = res.x, vv_new
+        if moved < 1e-3:
+            break
+    return res, vv
 
 
 def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
@@ -586,28 +653,12 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         if len(starts) >= _STARTS:
             break
     if surrogate is not None:
-        # The starts run on the surrogate (converged there: it costs no kernels); the best
-        # goes on to the exact fit (the polish), rivals within reach of it are refitted on
-        # the transfer (loosely, as starts were before) for the ambiguity test.
-        source[0] = surrogate
-        fmemo.clear()
-        fits = sorted((fit(x0, v) for x0 in starts), key=lambda fv: fv[0].cost)
-        source[0] = transfer
-        fmemo.clear()
-        s_best = max(float(np.sqrt(2 * fits[0][0].cost / m)), 1.0)
-        rivals = [fit(r.x, vv, tol=_START_TOL) if 2 * (r.cost - fits[0][0].cost)
-                  / s_best**2 < _RIVAL_DCHI else (r, vv) for r, vv in fits[1:]]
-        if rivals and rivals[0][0].cost < fits[0][0].cost:
-            # a refitted rival may beat the best: compare on the transfer at one weighting
-            best = fits[0][0]
-            f1, b1 = lamf(best.x[0], best.x[1], 0)
-            f2, b2 = lamf(best.x[2], best.x[3], 1)
-            wts = bm.weights(b1, b2, fits[0][1], (f1, f2))
-            best_cost = 0.5 * float(np.sum(exact(best.x, wts)[0] ** 2))
-            rival_cost = 0.5 * float(np.sum(exact(rivals[0][0].x, wts)[0] ** 2))
-            if rival_cost < best_cost:
-                fits[0], rivals[0] = rivals[0], fits[0]
-        fits = fits[:1] + sorted(rivals, key=lambda fv: fv[0].cost)
+        # The starts converge on the surrogate (no kernels; the Jacobian from its
+        # derivatives); the best goes on to the exact fit (the polish), the others stay
+        # where the surrogate put them (the ambiguity test and the valley's errors evaluate
+        # them on the corrected transfer).
+        fits = sorted((_surrogate_fit(surrogate, bm, x0, v, lo, hi) for x0 in starts),
+                      key=lambda fv: fv[0].cost)
     else:
         # With the polish below the starts only need to find their basins (loose tolerance).
         fits = [fit(x0, v, tol=_START_TOL if reference is not None else _TOL)
@@ -625,6 +676,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         for _ in range(_POLISH_PASSES):
             start = res.x.copy()
             for which, (t, q) in enumerate((res.x[:2], res.x[2:])):
+                tick()
                 ref = np.bincount(cells.labels, weights=np.asarray(
                     reference(t, q), dtype=np.float64).ravel(), minlength=cells.count.size)
                 delta[which] = ref / np.maximum(cells.count, 1) - transfer(t, q)
@@ -647,19 +699,30 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     se = se / s_u * max(s_u, 1.0)
     se_lin = se.copy()
     if ok:
-        saved = [d.copy() for d in delta]
+        valley_fit = fit
         if surrogate is not None:
             # The valley's profile fits on the surrogate, corrected to the exact operator at
-            # the solution (as the transfer is by the polish): no kernels evaluated.
-            for which, (t, q) in enumerate((res.x[:2], res.x[2:])):
-                delta[which] = lamf(t, q, which)[0] - surrogate(t, q)
+            # the solution (as the transfer is by the polish): no kernels evaluated. Its
+            # bound is a rough one (a quadratic through two points) in any case.
+            offset = [lamf(t, q, k)[0] - surrogate(t, q)
+                      for k, (t, q) in enumerate((res.x[:2], res.x[2:]))]
+            saved = [d.copy() for d in delta]
+            delta[:] = offset
             source[0] = surrogate
             fmemo.clear()
-        se = _valley_errors(res, se, [f[0].x for f in fits[1:]], fit, exact, lamf, bm,
+
+            def valley_fit(x0: np.ndarray, v0: np.ndarray, rounds: int = 2, nfev: int = 40,
+                           bounds: tuple[np.ndarray, np.ndarray] | None = None
+                           ) -> tuple[Any, np.ndarray]:
+                b = (lo, hi) if bounds is None else bounds
+                return _surrogate_fit(surrogate, bm, x0, v0, b[0], b[1], rounds=rounds,
+                                      nfev=nfev, offset=offset)
+        se = _valley_errors(res, se, [f[0].x for f in fits[1:]], valley_fit, exact, lamf, bm,
                             vfit_main, lo, hi, max(rms, 1.0))
-        source[0] = transfer
-        delta[:] = saved
-        fmemo.clear()
+        if surrogate is not None:
+            source[0] = transfer
+            delta[:] = saved
+            fmemo.clear()
     edge = np.isclose(res.x, lo, rtol=0, atol=1e-3 * (hi - lo)) | np.isclose(
         res.x, hi, rtol=0, atol=1e-3 * (hi - lo))
     names = ("T1", "q1", "T2", "q2")

@@ -25,7 +25,7 @@ from scipy import sparse, special
 from scipy.interpolate import make_interp_spline
 
 from .. import apsf
-from ..apsf._bspline import basis
+from ..apsf._bspline import basis, cubic_with_derivative
 from ..apsf.calibrated import glow_profiles
 
 #: The profile is split smoothly (raised-cosine ramps between these radii, pixels) into a
@@ -474,9 +474,10 @@ class GridSurrogate:
     def __init__(self, transfer: RadialTransfer, Ts: Sequence[float],
                  qs: Sequence[float]) -> None:
         Ts, qs = np.asarray(Ts, dtype=np.float64), np.asarray(qs, dtype=np.float64)
-        #: the starting grid's rows, (len(Ts) · len(qs), cells), T major
-        self.table = transfer.memoized([(t, q) for t in Ts for q in qs])
-        cube = self.table.reshape(Ts.size, qs.size, -1)
+        #: the starting grid's rows, (len(Ts) · len(qs), cells), T major (float32: they
+        #: rank the grid)
+        self.table = transfer.many([(t, q) for t in Ts for q in qs]).astype(np.float32)
+        cube = self.table.astype(np.float64).reshape(Ts.size, qs.size, -1)
         along_t = make_interp_spline(np.log(Ts), cube, k=3, axis=0)
         both = make_interp_spline(-np.log1p(-qs), along_t.c, k=3, axis=1)
         # BSpline keeps its interpolation axis first: (q, T, cell) -> (T, q, cell)
@@ -487,9 +488,15 @@ class GridSurrogate:
         """The interpolated eigenvalue of every cell at ``(T, q)``."""
         i, bt = basis(self.knots_t, 3, math.log(T))
         j, bq = basis(self.knots_q, 3, -math.log1p(-q))
-        # four contiguous (4, cells) blocks: twice as fast as contracting the strided block
-        return np.asarray(bt) @ np.stack([np.asarray(bq) @ self.coef[i + a, j:j + 4]
-                                          for a in range(4)])
+        return np.asarray(bt) @ np.matmul(np.asarray(bq), self.coef[i:i + 4, j:j + 4])
+
+    def value_grad(self, T: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+        """The value at every cell and its derivatives ``(∂/∂T, ∂/∂q)``, ``(2, cells)``."""
+        i, bt, dt = cubic_with_derivative(self.knots_t, math.log(T))
+        j, bq, dq = cubic_with_derivative(self.knots_q, -math.log1p(-q))
+        weights = np.stack([np.outer(bt, bq), np.outer(dt, bq), np.outer(bt, dq)])
+        value, d_x, d_u = weights.reshape(3, 16) @ self.coef[i:i + 4, j:j + 4].reshape(16, -1)
+        return value, np.stack([d_x / T, d_u / (1.0 - q)])
 
     def many(self, points: Sequence[tuple[float, float]]) -> np.ndarray:
         """:meth:`__call__` at every ``(T, q)`` of ``points``, one row each."""
