@@ -28,10 +28,14 @@ _TOL = 1e-5
 _START_TOL = 1e-3
 #: Most corrections of the transfer against the exact operator (see fit_fourier).
 _POLISH_PASSES = 2
-#: Largest spacing of the starting grid: a factor in T, and in 1 − q (the glow's width
-#: near q = 1 is about proportional to 1 − q).
+#: Largest spacing of the starting grid: a factor in T, a step in q.
 _GRID_T_STEP = 1.6
-_GRID_Q_STEP = 1.35
+_GRID_Q_STEP = 0.1
+#: The surrogate's grid (:meth:`RadialTransfer.surrogate`): the starting grid's T, and a
+#: factor in 1 − q (the glow's width near q = 1 is about proportional to 1 − q). Ranking
+#: the starts on this grid instead of the linear one lost basins (measured: 84 % of the
+#: parameters within 2 SE against 91 %, 64 pairs at 256²).
+_SURROGATE_Q_STEP = 1.35
 #: Kernels the fit keeps: a trial point's two and its finite differences' four, for the
 #: current and the previous point (a step that is rejected returns to it).
 _MEMO_KERNELS = 12
@@ -573,16 +577,17 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     # however wide the search box: a coarser grid misses the basin of the optimum in the
     # long shallow valley of the pair's ratio (seen over the calibrated range T 0.02-20).
     n_t = int(np.clip(math.ceil(math.log(hi[0] / lo[0]) / math.log(_GRID_T_STEP)) + 1, 8, 16))
-    n_q = int(np.clip(math.ceil(math.log((1 - lo[1]) / (1 - hi[1])) / math.log(_GRID_Q_STEP))
-                      + 1, 5, 14))
+    n_q = int(np.clip(math.ceil((hi[1] - lo[1]) / _GRID_Q_STEP) + 1, 5, 11))
     grid_t = np.geomspace(lo[0], hi[0], n_t)
-    grid_q = 1.0 - np.geomspace(1.0 - lo[1], 1.0 - hi[1], n_q)
-    grid = [(t, q) for t in grid_t for q in grid_q]
+    grid = [(t, q) for t in grid_t for q in np.linspace(lo[1], hi[1], n_q)]
     # The surrogate's starts end a few standard errors from the exact fit: only with the
     # polish (an exact fit from the best) below.
     make_surrogate = getattr(transfer, "surrogate", None)
-    surrogate = (None if make_surrogate is None or reference is None
-                 else make_surrogate(grid_t, grid_q))
+    surrogate = None
+    if make_surrogate is not None and reference is not None:
+        n_u = int(np.clip(math.ceil(math.log((1 - lo[1]) / (1 - hi[1]))
+                                    / math.log(_SURROGATE_Q_STEP)) + 1, 5, 14))
+        surrogate = make_surrogate(grid_t, 1.0 - np.geomspace(1.0 - lo[1], 1.0 - hi[1], n_u))
     # Rank the grid pairs by the profile chi² Σ (λj G1 − λi G2)² / (λj² v1 + λi² v2) over
     # the scoring cells (every low-frequency one, a stride of the rest): exact per
     # coefficient from the cells' sums, and cheap (band means of λ are too coarse at low
@@ -590,9 +595,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     if surrogate is None:
         lams = grid_eigen(grid)[:, bm.score_cells]
     else:
-        for _ in grid:
-            tick()
-        lams = np.maximum(surrogate.table + delta[0], 1e-9)[:, bm.score_cells]
+        lams = np.maximum(surrogate.subset(bm.score_cells).many(grid), 1e-9)
     # float32: the ranking only orders the grid pairs (their chi² differ by far more than
     # its rounding), at half the cost of ~50k pairs × ~400 cells.
     lams = lams.astype(np.float32)

@@ -447,7 +447,7 @@ class RadialTransfer:
 
     def surrogate(self, Ts: Sequence[float], qs: Sequence[float]) -> GridSurrogate:
         """The spline :class:`GridSurrogate` of this transfer over the grid ``Ts × qs``,
-        kept for the next pair of the same size (its table is the fit's starting grid)."""
+        kept for the next pair of the same size."""
         key = (tuple(float(t) for t in Ts), tuple(float(q) for q in qs))
         hit = self._surrogates.get(key)
         if hit is None:
@@ -460,24 +460,24 @@ class RadialTransfer:
 class GridSurrogate:
     """A cubic spline of a transfer over ``(ln T, −ln(1 − q))``, for the fit's starts.
 
-    The transfer's rows at the starting grid (``Ts × qs``, :meth:`RadialTransfer.memoized`)
-    are interpolated per cell by a not-a-knot tensor-product cubic; an evaluation contracts
-    the 4 × 4 coefficient block around ``(T, q)``, ~0.1 ms against ~2 ms for the transfer.
-    In ``−ln(1 − q)`` the glow's width (∝ 1 − q near 1) changes evenly along the axis. On
-    a 16 × 14 grid over T ∈ [0.02, 20], q ∈ [0.02, 0.98] (256², default pixel angle) it
-    differs from the transfer by ~1e-4 rms, at most ~3e-3 — the transfer's own accuracy
-    against the rendered operator — so a fit on it lands within a few standard errors of
-    the exact fit, which then needs a few kernel evaluations instead of hundreds (measured
-    in docs/weather.md).
+    The transfer's rows on a grid ``Ts × qs`` (one batch of :meth:`RadialTransfer.many`)
+    are interpolated per cell by a not-a-knot tensor-product cubic (de Boor, *A Practical
+    Guide to Splines*, 2001); an evaluation contracts the 4 × 4 coefficient block around
+    ``(T, q)``, ~0.1 ms against ~2 ms for the transfer, and :meth:`value_grad` adds the
+    derivatives for an analytic Jacobian. In ``−ln(1 − q)`` the glow's width (∝ 1 − q near
+    1) changes evenly along the axis. On a 16 × 14 grid over T ∈ [0.02, 20], q ∈ [0.02,
+    0.98] (256², default pixel angle) it differs from the transfer by ~1e-4 rms, at most
+    ~3e-3 — the transfer's own accuracy against the rendered operator.
+
+    Weak point: that error can move or erase a shallow local minimum of the pair's flat
+    valley, so ``from_pair`` only starts its fits here; the solution is refitted on the
+    transfer corrected to the exact operator (the polish).
     """
 
     def __init__(self, transfer: RadialTransfer, Ts: Sequence[float],
                  qs: Sequence[float]) -> None:
         Ts, qs = np.asarray(Ts, dtype=np.float64), np.asarray(qs, dtype=np.float64)
-        #: the starting grid's rows, (len(Ts) · len(qs), cells), T major (float32: they
-        #: rank the grid)
-        self.table = transfer.many([(t, q) for t in Ts for q in qs]).astype(np.float32)
-        cube = self.table.astype(np.float64).reshape(Ts.size, qs.size, -1)
+        cube = transfer.many([(t, q) for t in Ts for q in qs]).reshape(Ts.size, qs.size, -1)
         along_t = make_interp_spline(np.log(Ts), cube, k=3, axis=0)
         both = make_interp_spline(-np.log1p(-qs), along_t.c, k=3, axis=1)
         # BSpline keeps its interpolation axis first: (q, T, cell) -> (T, q, cell)
@@ -505,7 +505,6 @@ class GridSurrogate:
     def subset(self, cells: np.ndarray) -> GridSurrogate:
         """The same spline at the given cells only (a copy of their coefficients)."""
         out = object.__new__(GridSurrogate)
-        out.table = self.table[:, cells]
         out.coef = np.ascontiguousarray(self.coef[:, :, cells])
         out.knots_t, out.knots_q = self.knots_t, self.knots_q
         return out
