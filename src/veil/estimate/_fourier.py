@@ -323,24 +323,29 @@ class _BandModel:
         return self._project(d1, d2, w)
 
     def _project(self, d1: np.ndarray, d2: np.ndarray, w: tuple[np.ndarray, ...],
-                 linear: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                 linear: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         # The weighted residuals of (d1, d2) after the noise intercepts; `linear`: of a
-        # change of d (the intercepts' change unclamped, or none when they are fixed).
+        # change of d, with the intercepts' change kept where this mask is true (where
+        # they are not clamped at the floor; none when they are fixed).
         a, b, c = w
         if self.fixed is not None:
-            v = np.zeros(2) if linear else self.fixed
+            v = np.zeros(2) if linear is not None else self.fixed
         else:  # weighted least-squares intercepts, (Σ W) v = Σ W d
-            sa, sb, sc = a.sum(), b.sum(), c.sum()
-            r1, r2 = (a * d1 + b * d2).sum(), (b * d1 + c * d2).sum()
-            det = sa * sc - sb * sb
-            v = np.array([(sc * r1 - sb * r2) / det, (sa * r2 - sb * r1) / det])
-            if not linear:
-                v = np.maximum(v, self.v_floor)
+            v = self._intercepts(d1, d2, w)
+            v = v * linear if linear is not None else np.maximum(v, self.v_floor)
         e1, e2 = d1 - v[0], d2 - v[1]
         ra = np.sqrt(a)
         out = np.concatenate([ra * e1 + (b / ra) * e2,
                               np.sqrt(np.maximum(c - b * b / a, 0.0)) * e2])
         return out, v
+
+    @staticmethod
+    def _intercepts(d1: np.ndarray, d2: np.ndarray, w: tuple[np.ndarray, ...]) -> np.ndarray:
+        a, b, c = w
+        sa, sb, sc = a.sum(), b.sum(), c.sum()
+        r1, r2 = (a * d1 + b * d2).sum(), (b * d1 + c * d2).sum()
+        det = sa * sc - sb * sb
+        return np.array([(sc * r1 - sb * r2) / det, (sa * r2 - sb * r1) / det])
 
     def resid_jacobian(self, full: tuple[np.ndarray, np.ndarray],
                        grads: tuple[np.ndarray, np.ndarray],
@@ -349,12 +354,16 @@ class _BandModel:
         derivatives ``grads`` ((2, cells) per image): the residuals are linear in the
         statistics ``d``, which depend on the cells' ratios ``λ1/λ2`` only."""
         rk = full[0] / full[1]
+        d1 = self.m11 - self._cell_sum(rk * self.cell_p12) / self.n
+        d2 = self.m22 - self._cell_sum(self.cell_p12 / rk) / self.n
+        # an intercept clamped at the floor does not move (the residuals' kink)
+        free = self._intercepts(d1, d2, w) > self.v_floor
         cols = []
         for drk in (grads[0][0] / full[1], grads[0][1] / full[1],
                     -rk * grads[1][0] / full[1], -rk * grads[1][1] / full[1]):
             dd1 = -self._cell_sum(drk * self.cell_p12) / self.n
             dd2 = self._cell_sum(drk * self.cell_p12 / (rk * rk)) / self.n
-            cols.append(self._project(dd1, dd2, w, linear=True)[0])
+            cols.append(self._project(dd1, dd2, w, linear=free)[0])
         return np.stack(cols, axis=1)
 
 
@@ -702,25 +711,18 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     se = se / s_u * max(s_u, 1.0)
     se_lin = se.copy()
     if ok:
-        valley_fit = fit
         if surrogate is not None:
             # The valley's profile fits on the surrogate, corrected to the exact operator at
-            # the solution (as the transfer is by the polish): no kernels evaluated. Its
-            # bound is a rough one (a quadratic through two points) in any case.
+            # the solution (as the transfer is by the polish): no kernels evaluated. They
+            # keep finite differences: with the analytic Jacobian they stalled at the kinks
+            # of the clamped noise intercepts and left the errors unwidened (measured).
             offset = [lamf(t, q, k)[0] - surrogate(t, q)
                       for k, (t, q) in enumerate((res.x[:2], res.x[2:]))]
             saved = [d.copy() for d in delta]
             delta[:] = offset
             source[0] = surrogate
             fmemo.clear()
-
-            def valley_fit(x0: np.ndarray, v0: np.ndarray, rounds: int = 2, nfev: int = 40,
-                           bounds: tuple[np.ndarray, np.ndarray] | None = None
-                           ) -> tuple[Any, np.ndarray]:
-                b = (lo, hi) if bounds is None else bounds
-                return _surrogate_fit(surrogate, bm, x0, v0, b[0], b[1], rounds=rounds,
-                                      nfev=nfev, offset=offset)
-        se = _valley_errors(res, se, [f[0].x for f in fits[1:]], valley_fit, exact, lamf, bm,
+        se = _valley_errors(res, se, [f[0].x for f in fits[1:]], fit, exact, lamf, bm,
                             vfit_main, lo, hi, max(rms, 1.0))
         if surrogate is not None:
             source[0] = transfer

@@ -207,10 +207,17 @@ def from_pair(
     ``(σ1² + R_b² σ2²) / Σ_b G2²`` (bands with power below 4× the noise are dropped) and
     :func:`scipy.optimize.least_squares` fits ``(T1, q1, T2, q2)`` within the ranges from a
     few starts. With the default calibrated radial kernel the eigenvalues come from the
-    glow's radial profile (no 2-D renders while searching) and the solution is polished
-    against the exact operator of :func:`veil.simulate.weather`
-    (:func:`veil.simulate.weather_eigenvalues`); the transfer is kept for the next pair of
-    the same size. ``docs/weather.md`` has the accuracy, coverage and timings.
+    glow's radial profile (no 2-D renders while searching), the starts converge on a cubic
+    spline of them over ``(ln T, −ln(1 − q))`` (analytic Jacobian, no kernel evaluations)
+    and the best is polished against the exact operator of :func:`veil.simulate.weather`
+    (:func:`veil.simulate.weather_eigenvalues`); the transfer and its spline are kept for
+    the next pair of the same size. ``docs/weather.md`` has the accuracy, coverage and
+    timings.
+
+    Warning: the pair nearly fixes only ``λ1/λ2``, and along the flat valley of a common
+    change of both kernels the objective can have a shallow local minimum; a few benchmark
+    pairs (3 of 64 at 256²) end in one several standard errors from the truth and are still
+    reported as determined.
 
     ``method="mellin"``: the thesis's variant, which assumes ``M(f * h) = M(f) M(h)``
     (thesis eq. 1.3) and fits ``M(g1)(s, v) / M(g2)(s, v) = M(h1)(s, v) / M(h2)(s, v)``
@@ -259,7 +266,8 @@ def from_pair(
         Refuse pairs whose normalized cross-correlation is below this.
     progress : callable, optional
         ``progress(n)`` is called after each kernel evaluation with the number done so far
-        (a few hundred per fit; e.g. to drive a progress bar).
+        (tens per fit with the default model, hundreds for rendered kernels; e.g. to drive a
+        progress bar).
 
     Returns
     -------
