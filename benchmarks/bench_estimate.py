@@ -7,7 +7,8 @@ Pairs: bundled images resized to ``size``², each weathered twice by
 Reports wall and CPU seconds per pair (median; and the first pair of each size alone: it
 builds the size's transfer and start grid, which later pairs of that size reuse), median
 |ΔT|/T, median |Δq|, the fraction of parameters within 2 standard errors of the truth, and
-the fraction determined.
+the fraction determined (the coverage also among determined pairs only: an undetermined
+pair's infinite errors cover any truth).
 
     python benchmarks/bench_estimate.py [--sizes 256,1024] [--pairs 4] [--seed 0]
 """
@@ -50,10 +51,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     print("| size | pairs | wall s (median) | CPU s (median) | first pair wall s | "
-          "median abs(dT)/T | median abs(dq) | within 2 SE | determined |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "median abs(dT)/T | median abs(dq) | within 2 SE | within 2 SE (determined) | "
+          "determined |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for size in (int(s) for s in args.sizes.split(",")):
         walls, cpus, dts, dqs, within, det = [], [], [], [], [], []
+        within_det: list[bool] = []
         for name, truth, g1, g2 in pairs(size, args.pairs, args.seed):
             t0, c0 = time.perf_counter(), time.process_time()
             e = estimate.from_pair(g1, g2)
@@ -64,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
             dts += list(np.abs(est[::2] - truth[::2]) / truth[::2])
             dqs += list(np.abs(est[1::2] - truth[1::2]))
             within += list(np.abs(est - truth) <= 2 * se)
+            if e.determined:  # an undetermined pair's infinite errors always "cover"
+                within_det += list(np.abs(est - truth) <= 2 * se)
             det.append(e.determined)
             z = (est - truth) / se
             print(f"  {size} {name}: truth {np.round(truth, 3)} estimate {np.round(est, 3)} "
@@ -71,7 +76,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"z {np.round(z, 1)} {walls[-1]:.2f} s {e.reason[:50]}", flush=True)
         print(f"| {size}² | {len(walls)} | {np.median(walls):.2f} | {np.median(cpus):.2f} | "
               f"{walls[0]:.2f} | {np.median(dts):.2%} | {np.median(dqs):.4f} | "
-              f"{np.mean(within):.0%} | {np.mean(det):.0%} |", flush=True)
+              f"{np.mean(within):.0%} | "
+              f"{np.mean(within_det) if within_det else float('nan'):.0%} | "
+              f"{np.mean(det):.0%} |", flush=True)
     return 0
 
 

@@ -132,7 +132,7 @@ def test_band_model_jacobian_matches_finite_differences():
     from veil.estimate._fourier import _BandModel
 
     shape = (64, 80)
-    tr, cells, sur, _, _ = _grid_surrogate(shape)
+    _, cells, sur, _, _ = _grid_surrogate(shape)
     rng = np.random.default_rng(2)
     a, b = rng.random(shape), rng.random(shape)
     g1 = dct_forward(a, -1).reshape(1, -1)

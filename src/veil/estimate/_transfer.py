@@ -476,10 +476,12 @@ class GridSurrogate:
 
     def __init__(self, transfer: RadialTransfer, Ts: Sequence[float],
                  qs: Sequence[float]) -> None:
-        Ts, qs = np.asarray(Ts, dtype=np.float64), np.asarray(qs, dtype=np.float64)
-        cube = transfer.many([(t, q) for t in Ts for q in qs]).reshape(Ts.size, qs.size, -1)
-        along_t = make_interp_spline(np.log(Ts), cube, k=3, axis=0)
-        both = make_interp_spline(-np.log1p(-qs), along_t.c, k=3, axis=1)
+        t_nodes = np.asarray(Ts, dtype=np.float64)
+        q_nodes = np.asarray(qs, dtype=np.float64)
+        cube = transfer.many([(t, q) for t in t_nodes for q in q_nodes]).reshape(
+            t_nodes.size, q_nodes.size, -1)
+        along_t = make_interp_spline(np.log(t_nodes), cube, k=3, axis=0)
+        both = make_interp_spline(-np.log1p(-q_nodes), along_t.c, k=3, axis=1)
         # BSpline keeps its interpolation axis first: (q, T, cell) -> (T, q, cell)
         self.coef = np.ascontiguousarray(np.swapaxes(both.c, 0, 1))
         self.knots_t, self.knots_q = list(along_t.t), list(both.t)
