@@ -10,7 +10,7 @@ from __future__ import annotations
 import inspect
 import math
 from collections import OrderedDict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +34,7 @@ _GRID_Q_STEP = 0.1
 #: The surrogate's grid (:meth:`RadialTransfer.surrogate`): the starting grid's T, and a
 #: factor in 1 − q (the glow's width near q = 1 is about proportional to 1 − q). Ranking
 #: the starts on this grid instead of the linear one lost basins (measured: 84 % of the
-#: parameters within 2 SE against 91 %, 64 pairs at 256²).
+#: parameters within 2 SE against 88–91 %, 64 pairs at 256²).
 _SURROGATE_Q_STEP = 1.35
 #: Kernels the fit keeps: a trial point's two and its finite differences' four, for the
 #: current and the previous point (a step that is rejected returns to it).
@@ -369,11 +369,10 @@ class _BandModel:
 
 def _surrogate_fit(sur: Any, bm: _BandModel, x0: np.ndarray, v0: np.ndarray,
                    lo: np.ndarray, hi: np.ndarray, rounds: int = 2, nfev: int = 60,
-                   tol: float = _TOL, offset: Sequence[np.ndarray] | None = None
-                   ) -> tuple[Any, np.ndarray]:
+                   tol: float = _TOL) -> tuple[Any, np.ndarray]:
     """``fit_fourier``'s weighted fit (iteratively reweighted, ``rounds`` at most) on the
-    grid surrogate (plus ``offset`` per image), with the Jacobian from the spline's
-    derivatives: no kernels, one evaluation per step."""
+    grid surrogate, with the Jacobian from the spline's derivatives: no kernels, one
+    evaluation per step."""
     from scipy.optimize import least_squares
 
     memo: dict[tuple[float, ...], tuple[np.ndarray, ...]] = {}
@@ -384,8 +383,6 @@ def _surrogate_fit(sur: Any, bm: _BandModel, x0: np.ndarray, v0: np.ndarray,
             memo.clear()
             f1, g1 = sur.value_grad(x[0], x[1])
             f2, g2 = sur.value_grad(x[2], x[3])
-            if offset is not None:
-                f1, f2 = f1 + offset[0], f2 + offset[1]
             memo[key] = (np.maximum(f1, 1e-9), g1, np.maximum(f2, 1e-9), g2)
         return memo[key]
 
@@ -494,9 +491,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         if progress is not None:
             progress(evaluated[0])
 
-    # What the fit evaluates: the transfer, or for the starts its spline over the starting
-    # grid (`transfer.surrogate`, no kernels evaluated); the kept kernels are cleared on a
-    # switch.
+    # What `fit` evaluates: the transfer, or for the valley's profile fits its spline
+    # (`transfer.surrogate`, no kernels evaluated); the kept kernels are cleared on a switch.
     source: list[Any] = [transfer]
 
     def eigen(t: float, q: float, which: int = 0) -> np.ndarray:
@@ -667,8 +663,8 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     if surrogate is not None:
         # The starts converge on the surrogate (no kernels; the Jacobian from its
         # derivatives); the best goes on to the exact fit (the polish), the others stay
-        # where the surrogate put them (the ambiguity test and the valley's errors evaluate
-        # them on the corrected transfer).
+        # where the surrogate put them (the ambiguity test evaluates them on the corrected
+        # transfer, the valley's errors on the corrected spline).
         fits = sorted((_surrogate_fit(surrogate, bm, x0, v, lo, hi) for x0 in starts),
                       key=lambda fv: fv[0].cost)
     else:
