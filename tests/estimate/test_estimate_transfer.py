@@ -70,8 +70,6 @@ def test_many_equals_one_at_a_time():
     batch = tr.many(points)
     alone = np.array([tr(T, q) for T, q in points])
     np.testing.assert_allclose(batch, alone, rtol=0, atol=1e-15)
-    kept = tr.memoized(points[::-1])
-    np.testing.assert_allclose(kept, alone[::-1], rtol=0, atol=1e-6)
 
 
 def _grid_surrogate(shape=(64, 80), pixel_angle=0.004):

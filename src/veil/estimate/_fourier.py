@@ -470,8 +470,9 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     weights, so the standard errors cover it); ``reference(T, q)``: the exact eigenvalue of
     every coefficient (``(H, W)``), evaluated once per image at the solution to correct
     ``transfer`` there before a final fit. A ``transfer`` with ``many(points)`` (one row per
-    ``(T, q)``) gets the kernels of least_squares' finite differences in one call, and with
-    ``memoized(points)`` the starting grid's.
+    ``(T, q)``) gets the kernels of least_squares' finite differences and of the starting
+    grid in one call each; with ``surrogate(Ts, qs)`` (and ``reference``) the starts run on
+    that spline of it (:class:`~veil.estimate._transfer.GridSurrogate`).
     """
     nc = 1 if a.ndim == 2 else a.shape[-1]
     g1 = dct_forward(a.astype(np.float64), -1).reshape(nc, -1)
@@ -501,12 +502,11 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         return np.maximum(source[0](t, q) + delta[which], 1e-9)
 
     def grid_eigen(points: list[tuple[float, float]]) -> np.ndarray:
-        # The starting grid is the same for every pair of a size: a transfer may keep it
-        # (and evaluate many kernels at once).
-        memoized = getattr(transfer, "memoized", None)
-        if memoized is None:
+        # the starting grid's kernels, in one call where the transfer batches them
+        many = getattr(transfer, "many", None)
+        if many is None:
             return np.array([eigen(t, q) for t, q in points])
-        out = memoized(points)
+        out = many(points)
         for _ in points:
             tick()
         return np.maximum(out + delta[0], 1e-9)

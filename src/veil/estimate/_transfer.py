@@ -10,9 +10,10 @@ function, i.e. its Hankel transform ``Λ(ν) = 2π ∫ g(r) J0(2π ν r) r dr`` 
 radial profile (:func:`veil.apsf.calibrated.glow_profiles`: single scattering plus two
 generalized Gaussians) and a few small matrix-vector products per (T, q) replace a 2-D render
 and its eigenvalues; ``tests/estimate`` checks the result against the rendered kernels' exact
-eigenvalues. Many (T, q) are evaluated together (:meth:`RadialTransfer.many`: the start
-grid, the fit's finite differences): the profiles and the rest as array operations over all
-of them, each row as it would be alone (to ~1e-16).
+eigenvalues. Many (T, q) are evaluated together (:meth:`RadialTransfer.many`: the nodes of
+:class:`GridSurrogate`, the spline the fit's starts run on, and the polish's finite
+differences): the profiles and the rest as array operations over all of them, each row as it
+would be alone (to ~1e-16).
 """
 
 from __future__ import annotations
@@ -50,8 +51,6 @@ _WINDOW = (2.0, 5.5)
 #: Log-spaced radii (pixels) at which ``r f(r)`` is sampled for the zone's pixel averages
 #: (linear in log r between them: the cusp ``f ~ 1/r`` is exact).
 _ZONE_RADII = np.geomspace(2e-3, 8.0, 320)
-#: Most (T, q) values :meth:`RadialTransfer.memoized` keeps (the starting grid has 224).
-_MEMO_SIZE = 512
 #: Most starting-grid surrogates (:class:`GridSurrogate`) a transfer keeps.
 _SURROGATES = 2
 
@@ -331,7 +330,6 @@ class RadialTransfer:
         self.split = np.cumsum([0] + [p.size for p in pieces])
         self.theta = np.concatenate(pieces) * self.pixel_angle
         self.crossing = self.energy_r.shape[0] // 2
-        self._memo: dict[tuple[float, float], np.ndarray] = {}
         self._surrogates: dict[tuple[tuple[float, ...], tuple[float, ...]], GridSurrogate] = {}
 
     def _ring_nodes(self, edges: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -428,18 +426,6 @@ class RadialTransfer:
         """:meth:`__call__` at every ``(T, q)`` of ``points``, one row each."""
         w = np.array([_direct_share(T, q) for T, q in points])[:, None]
         return w + (1.0 - w) * self.glow_many(points)
-
-    def memoized(self, points: Sequence[tuple[float, float]]) -> np.ndarray:
-        """:meth:`many`, kept (float32) for the next call at the same ``(T, q)``: the fit's
-        starting grid is the same for every pair of one size."""
-        keys = [(float(T), float(q)) for T, q in points]
-        missing = list(dict.fromkeys(k for k in keys if k not in self._memo))
-        if len(self._memo) + len(missing) > _MEMO_SIZE:
-            self._memo.clear()
-            missing = list(dict.fromkeys(keys))
-        for key, row in zip(missing, self.many(missing) if missing else ()):
-            self._memo[key] = row.astype(np.float32)
-        return np.array([self._memo[k] for k in keys], dtype=np.float64)
 
     def __call__(self, T: float, q: float) -> np.ndarray:
         """``λ(ν)`` of the energy-conserving kernel ``w δ + (1 − w) g``."""

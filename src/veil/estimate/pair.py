@@ -128,7 +128,8 @@ def _kernel_fn(model: Any, pixel_angle: float | None, pixel_scale: float | None,
 @functools.lru_cache(maxsize=2)
 def _radial_model(shape: tuple[int, int], pixel_angle: float) -> tuple[RadialTransfer, Cells]:
     # Kept for the next pair of the same size (a video, a batch): the transfer's tables
-    # and its start-grid values (memoized) are a fixed cost of every new size.
+    # and its spline over the starting box (RadialTransfer.surrogate) are a fixed cost of
+    # every new size.
     cells = frequency_cells(shape)
     return RadialTransfer(cells.nu, pixel_angle, harmonics=(cells.cos4, cells.cos8),
                           lattice=(cells.labels, shape)), cells
