@@ -10,7 +10,7 @@ builds the size's transfer and start grid, which later pairs of that size reuse)
 the fraction determined (the coverage also among determined pairs only: an undetermined
 pair's infinite errors cover any truth).
 
-    python benchmarks/bench_estimate.py [--sizes 256,1024] [--pairs 4] [--seed 0]
+    python benchmarks/bench_estimate.py [--sizes 256,1024] [--pairs 4] [--seed 0] [--square]
 """
 
 from __future__ import annotations
@@ -26,8 +26,13 @@ from veil import estimate, experiments, simulate
 IMAGES = ("camera", "astronaut", "coffee", "moon", "coins", "chelsea", "rocket", "clock")
 
 
-def pairs(size: int, n: int, seed: int):
+def pairs(size: int, n: int, seed: int, square: bool = False):
     imgs = experiments.bundled_images(IMAGES, size=size)
+    if square:  # every image size × size (the issue's 256², 1024²): one shape per size
+        from skimage import transform
+
+        imgs = {k: transform.resize(v, (size, size), anti_aliasing=True)
+                for k, v in imgs.items()}
     names = list(imgs)
     rng = np.random.default_rng([seed, size])
     for i in range(n):
@@ -48,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="256,1024")
     ap.add_argument("--pairs", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--square", action="store_true",
+                    help="resize every image to size × size (one shape: later pairs reuse "
+                         "the first pair's transfer and spline)")
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     print("| size | pairs | wall s (median) | CPU s (median) | first pair wall s | "
@@ -57,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     for size in (int(s) for s in args.sizes.split(",")):
         walls, cpus, dts, dqs, within, det = [], [], [], [], [], []
         within_det: list[bool] = []
-        for name, truth, g1, g2 in pairs(size, args.pairs, args.seed):
+        for name, truth, g1, g2 in pairs(size, args.pairs, args.seed, args.square):
             t0, c0 = time.perf_counter(), time.process_time()
             e = estimate.from_pair(g1, g2)
             walls.append(time.perf_counter() - t0)
