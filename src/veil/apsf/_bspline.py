@@ -21,11 +21,9 @@ def basis(knots: Sequence[float], degree: int, x: float) -> tuple[int, list[floa
 
     ``knots`` must have a non-empty base interval (every spline an interpolation builds).
     """
-    last = len(knots) - degree - 1
-    x = min(max(x, knots[degree]), knots[last])
-    left = min(max(bisect.bisect_right(knots, x) - 1, degree), last - 1)
+    left, x = _interval(knots, degree, x)
     if degree == 3:
-        return left - 3, _cubic(knots, left, x)
+        return left - 3, _cubic(knots, left, x, _quadratic(knots, left, x))
     values = [1.0]
     for j in range(1, degree + 1):
         grown = [0.0] * (j + 1)
@@ -38,16 +36,31 @@ def basis(knots: Sequence[float], degree: int, x: float) -> tuple[int, list[floa
     return left - degree, values
 
 
-def _cubic(t: Sequence[float], left: int, x: float) -> list[float]:
-    """The recurrence of :func:`basis` for ``degree = 3``, unrolled (the same operations)."""
-    t_m2, t_m1, t_0, t_1, t_2, t_3 = t[left - 2:left + 4]
+def _interval(knots: Sequence[float], degree: int, x: float) -> tuple[int, float]:
+    """``(left, x)``: the knot interval holding ``x``, clamped to the base interval."""
+    last = len(knots) - degree - 1
+    x = min(max(x, knots[degree]), knots[last])
+    return min(max(bisect.bisect_right(knots, x) - 1, degree), last - 1), x
+
+
+def _quadratic(t: Sequence[float], left: int, x: float) -> tuple[float, float, float]:
+    """The recurrence of :func:`basis` up to degree 2 (unrolled, the same operations): the
+    quadratic B-splines ``left − 2 … left`` at ``x``."""
+    t_m1, t_0, t_1, t_2 = t[left - 1:left + 3]
     f = 1.0 / (t_1 - t_0)
     g0, g1 = f * (t_1 - x), f * (x - t_0)
     f = g0 / (t_1 - t_m1)
     h0, h1 = f * (t_1 - x), f * (x - t_m1)
     f = g1 / (t_2 - t_0)
     h1 += f * (t_2 - x)
-    h2 = f * (x - t_0)
+    return h0, h1, f * (x - t_0)
+
+
+def _cubic(t: Sequence[float], left: int, x: float, quadratic: tuple[float, float, float]
+           ) -> list[float]:
+    """The recurrence's last step for ``degree = 3`` from its quadratic values."""
+    t_m2, t_m1, t_0, t_1, t_2, t_3 = t[left - 2:left + 4]
+    h0, h1, h2 = quadratic
     f = h0 / (t_1 - t_m2)
     b0, b1 = f * (t_1 - x), f * (x - t_m2)
     f = h1 / (t_2 - t_m1)
@@ -63,19 +76,12 @@ def cubic_with_derivative(knots: Sequence[float], x: float
     """``(first, values, derivatives)``: the 4 cubic B-splines nonzero at ``x`` (clamped as
     in :func:`basis`) and their derivatives, ``B'_m = 3 (B_{m,2} / (t_{m+3} − t_m) −
     B_{m+1,2} / (t_{m+4} − t_{m+1}))`` (de Boor) from the recurrence's quadratic values."""
-    last = len(knots) - 4
-    x = min(max(x, knots[3]), knots[last])
-    left = min(max(bisect.bisect_right(knots, x) - 1, 3), last - 1)
+    left, x = _interval(knots, 3, x)
+    quad = _quadratic(knots, left, x)
+    h0, h1, h2 = quad
     t_m2, t_m1, t_0, t_1, t_2, t_3 = knots[left - 2:left + 4]
-    f = 1.0 / (t_1 - t_0)
-    g0, g1 = f * (t_1 - x), f * (x - t_0)
-    f = g0 / (t_1 - t_m1)
-    h0, h1 = f * (t_1 - x), f * (x - t_m1)
-    f = g1 / (t_2 - t_0)
-    h1 += f * (t_2 - x)
-    h2 = f * (x - t_0)
     a0, a1, a2 = 3.0 * h0 / (t_1 - t_m2), 3.0 * h1 / (t_2 - t_m1), 3.0 * h2 / (t_3 - t_0)
-    return left - 3, _cubic(knots, left, x), [-a0, a0 - a1, a1 - a2, a2]
+    return left - 3, _cubic(knots, left, x, quad), [-a0, a0 - a1, a1 - a2, a2]
 
 
 class TensorSpline:
