@@ -116,26 +116,67 @@ MODELS: dict[str, Callable[[dict[str, Any]], Model]] = {
 # ---------------------------------------------------------------------------------------------
 # fitting and scoring
 
-def fit(model: Model, target: np.ndarray, horizon: np.ndarray | None
-        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+#: A jump of the log distance between 4-neighbours above which both pixels count as "on a
+#: depth edge" (their footprints may hold two surfaces, or a surface and the sky).
+EDGE_LOG_JUMP = 0.1
+
+
+def depth_edges(ell: np.ndarray) -> np.ndarray:
+    """Pixels on a depth discontinuity: next to the sky, or where ln ℓ bends sharply.
+
+    The renders' radiance is the mean over each pixel's footprint (box filter), their
+    distance that of the ray through its centre: where the footprint straddles an edge the
+    pixel's light comes partly from a surface its distance does not describe (a lamp that
+    covers a third of a pixel whose centre sees the sky). No model given one distance per
+    pixel can be right there. An edge is a surface pixel with a sky 4-neighbour (and that
+    neighbour), or one where the second difference of ln ℓ along a row or a column exceeds
+    EDGE_LOG_JUMP (with both neighbours that share the jump); a plane seen at a grazing
+    angle bends ln ℓ only gently, except in the last rows before its horizon.
+    """
+    finite = np.isfinite(ell)
+    lg = np.log(np.where(finite, ell, 1.0))
+    edge = np.zeros(ell.shape, bool)
+    for axis in (0, 1):
+        n = ell.shape[axis]
+        lo = [slice(None)] * 2
+        hi = [slice(None)] * 2
+        lo[axis], hi[axis] = slice(0, n - 1), slice(1, n)
+        sky_step = finite[tuple(lo)] != finite[tuple(hi)]
+        edge[tuple(lo)] |= sky_step
+        edge[tuple(hi)] |= sky_step
+        three = [[slice(None)] * 2 for _ in range(3)]
+        for k in range(3):
+            three[k][axis] = slice(k, n - 2 + k)
+        d2 = np.abs(np.diff(lg, n=2, axis=axis)) > EDGE_LOG_JUMP
+        d2 &= finite[tuple(three[0])] & finite[tuple(three[1])] & finite[tuple(three[2])]
+        for k in range(3):
+            edge[tuple(three[k])] |= d2
+    return edge
+
+
+def fit(model: Model, target: np.ndarray, horizon: np.ndarray | None,
+        mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least-squares (ι, L) per channel — or ι alone with L = horizon — and the prediction.
 
     Starts from the linear solution (every model here is affine in ι and L up to clipping at
     0) and refines it on the model itself, so a model that is not affine is still fitted.
+    ``mask`` (H, W): fit on those pixels only.
     """
     nch = target.shape[-1]
+    keep = np.ones(target.shape[:-1], bool) if mask is None else np.asarray(mask, bool)
     one, zero = np.ones(nch), np.zeros(nch)
     a = model(one, zero)  # the ι term
     b = model(one, one) - a  # the L term
     ill0, amb0 = np.empty(nch), np.empty(nch)
     for c in range(nch):
+        ac, bc, tc = a[..., c][keep], b[..., c][keep], target[..., c][keep]
         if horizon is None:
-            m = np.stack([a[..., c].ravel(), b[..., c].ravel()], 1)
-            (ill0[c], amb0[c]), *_ = np.linalg.lstsq(m, target[..., c].ravel(), rcond=None)
+            m = np.stack([ac, bc], 1)
+            (ill0[c], amb0[c]), *_ = np.linalg.lstsq(m, tc, rcond=None)
         else:
             amb0[c] = horizon[c]
-            r = target[..., c] - horizon[c] * b[..., c]
-            ill0[c] = float(np.sum(a[..., c] * r) / max(np.sum(a[..., c] ** 2), 1e-30))
+            r = tc - horizon[c] * bc
+            ill0[c] = float(np.sum(ac * r) / max(np.sum(ac ** 2), 1e-30))
     ill0 = np.clip(ill0, 1e-3, 2.0)  # veil.media.Medium accepts illumination in (0, 2]
     amb0 = np.clip(amb0, 0.0, None)
 
@@ -151,7 +192,7 @@ def fit(model: Model, target: np.ndarray, horizon: np.ndarray | None
         x0, lo, hi = ill0, np.full(nch, 1e-3), np.full(nch, 2.0)
 
     def residual(x: np.ndarray) -> np.ndarray:
-        return (model(*unpack(x)) - target).ravel()
+        return (model(*unpack(x)) - target)[keep].ravel()
 
     x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
     sol = least_squares(residual, x0, bounds=(lo, hi), x_scale=0.1, diff_step=1e-4,
@@ -160,10 +201,12 @@ def fit(model: Model, target: np.ndarray, horizon: np.ndarray | None
     return ill, amb, model(ill, amb)
 
 
-def scores(pred: np.ndarray, ref: dict[str, Any]) -> dict[str, float]:
+def scores(pred: np.ndarray, ref: dict[str, Any], mask: np.ndarray | None = None
+           ) -> dict[str, float]:
     """ρ = RMS(model − render) / RMS(stderr); χ = RMS((model − render) / stderr)."""
-    err = np.maximum(ref["hazy_stderr"], STDERR_FLOOR)
-    res = pred - ref["hazy"]
+    keep = np.ones(pred.shape[:-1], bool) if mask is None else mask
+    err = np.maximum(ref["hazy_stderr"], STDERR_FLOOR)[keep]
+    res = (pred - ref["hazy"])[keep]
     rho = float(np.sqrt(np.mean(res ** 2) / np.mean(err ** 2)))
     chi = float(np.sqrt(np.mean((res / err) ** 2)))
     return {"rho": rho, "chi": chi}
@@ -270,7 +313,9 @@ def evaluate(path: Path) -> dict[str, Any]:
     row: dict[str, Any] = {"name": path.stem, "desc": desc, "L_inf": L_inf,
                            "noise": float(np.sqrt(np.mean(ref["hazy_stderr"] ** 2))
                                           / ref["hazy"].mean()),
-                           "physics": physics(ref), "fits": {}}
+                           "physics": physics(ref), "fits": {}, "fits_single": {}}
+    single = ~depth_edges(ref["distance"])
+    row["edge_share"] = float(1.0 - single.mean())
     preds = {}
     for mname, make in MODELS.items():
         t0 = time.perf_counter()
@@ -280,6 +325,9 @@ def evaluate(path: Path) -> dict[str, Any]:
             row["fits"][(mname, fname)] = {"ill": ill, "amb": amb, **scores(pred, ref),
                                            "trend": distance_trend(pred, ref)}
             preds[f"{mname} ({fname})"] = pred
+            # the same fit on the pixels off depth edges (one surface per footprint)
+            ill, amb, pred = fit(model, ref["hazy"], horizon, mask=single)
+            row["fits_single"][(mname, fname)] = scores(pred, ref, single)
         row.setdefault("seconds", {})[mname] = time.perf_counter() - t0
     order = ["veil (a)", "veil (b)", "Koschmieder (a)", "single scattering (a)"]
     row["figure"] = figure(path.stem, ref, {k: preds[k] for k in order})
@@ -367,6 +415,27 @@ def write(rows: list[dict[str, Any]]) -> str:
         cells = [f"{r['fits'][(m, f)]['rho']:.1f} ({r['fits'][(m, f)]['chi']:.1f})"
                  for f in ("a", "b") for m in models]
         lines.append(f"| {r['name']} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "The same fits on the pixels off depth edges only (`depth_edges`: a surface pixel",
+        "next to the sky and that sky pixel, or three pixels in a row or column where the",
+        f"second difference of ln ℓ exceeds {EDGE_LOG_JUMP:g} — a plane at a grazing angle",
+        "bends ln ℓ gently, except in the last rows before its horizon). A",
+        "render's pixel is the mean radiance over its footprint, its distance that of the",
+        "centre ray, so at an edge a pixel's light comes partly from a surface its distance",
+        "does not describe — a lamp covering a third of a pixel whose centre sees the sky is",
+        "40 times brighter than the sky the model is told is there. *edges*: the share of",
+        "pixels left out.",
+        "",
+        "| scene | edges | " + " | ".join(f"{m} (a)" for m in models) + " | " + " | ".join(
+            f"{m} (b)" for m in models) + " |",
+        "| --- " * (2 + 2 * len(models)) + "|",
+    ]
+    for r in rows:
+        cells = [f"{r['fits_single'][(m, f)]['rho']:.1f} ({r['fits_single'][(m, f)]['chi']:.1f})"
+                 for f in ("a", "b") for m in models]
+        lines.append(f"| {r['name']} | {100 * r['edge_share']:.0f} % | " + " | ".join(cells)
+                     + " |")
     n = len(rows)
     va = [r["fits"][("veil", "a")]["rho"] for r in rows]
     vb = [r["fits"][("veil", "b")]["rho"] for r in rows]
@@ -383,6 +452,9 @@ def write(rows: list[dict[str, Any]]) -> str:
         "- never worse than Koschmieder with the same fit: "
         f"(a) {sum(v <= k for v, k in zip(va, ka))} of {n}, "
         f"(b) {sum(v <= k for v, k in zip(vb, kb))} of {n}.",
+        "- off depth edges: fit (a) ρ ≤ 2 on "
+        f"{sum(r['fits_single'][('veil', 'a')]['rho'] <= 2 for r in rows)} of {n}, fit (b)"
+        f" ρ ≤ 3 on {sum(r['fits_single'][('veil', 'b')]['rho'] <= 3 for r in rows)} of {n}.",
         "",
         "veil's `Medium` " + ("takes the single-scattering albedo: it is given." if takes_albedo
                               else "has no single-scattering albedo yet: the renders' albedo "

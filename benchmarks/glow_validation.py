@@ -11,9 +11,15 @@ Two independent sources of night glow:
    angle ``sin θ / θ``), integrated over each pixel's area by supersampling, plus the
    unscattered ``exp(−T)`` in the light's pixel, a constant background and Gaussian noise.
    The light is cut off at the frame (no mirrored glow), as in a camera.
-2. **Rendered.** ``benchmarks/references/night_lamps.npz``: a Mitsuba 3 render (72 × 96, 40°
-   lens) of five spherical lamps (radius 0.2 m) at 10–42 m in a homogeneous HG medium over a
-   textured ground, lit by a dim sky. The true optical thickness of each lamp is
+2. **Rendered point lamps.** ``benchmarks/references/glow/*.npz``
+   (``benchmarks/render_glow.py``): Mitsuba 3 renders (``volpath``, every order) of the light
+   one small lamp (radius 0.4 of a pixel's footprint, hidden from the camera rays) scatters
+   in an unbounded homogeneous HG medium, 120 × 160 pixels through a pinhole whose central
+   pixel angle is ``from_glow``'s default; the unscattered ``exp(−T)`` (exact) is added in the
+   lamp's pixel, scaled to the same flux, background and noise as the Monte Carlo images.
+3. **Rendered night scene.** ``benchmarks/references/night_lamps.npz``: a Mitsuba 3 render
+   (72 × 96, 40° lens) of five spherical lamps (radius 0.2 m) at 10–42 m in a homogeneous
+   HG medium over a textured ground, lit by a dim sky. The true optical thickness of each lamp is
    ``sigma_t × distance(camera, lamp centre)`` and ``q`` is the medium's HG ``g``.
 
 ``from_glow`` runs with its default settings (lights found automatically, default pixel angle,
@@ -46,6 +52,7 @@ from veil.media import default_pixel_angle
 
 ROOT = Path(__file__).resolve().parents[1]
 NIGHT = ROOT / "benchmarks" / "references" / "night_lamps.npz"
+GLOW = ROOT / "benchmarks" / "references" / "glow"
 
 #: Oracle bins (degrees): fine near the cusp (the default pixel is 0.375° at 160 px).
 MC_BINS_DEG = (0, 0.25, 0.5, 0.75, 1, 1.5, 2, 3, 4, 5, 6.5, 8, 10, 12.5, 15, 18, 22, 26, 30,
@@ -144,6 +151,97 @@ def monte_carlo_night(T: float, q: float, photons: int, seed: int,
 
 
 # ---------------------------------------------------------------------------------------------
+# the rendered point lamps
+
+def glow_render(path: Path, seed: int) -> tuple[np.ndarray, dict[str, Any]]:
+    """A noisy night image of one rendered lamp (as :func:`monte_carlo_night` builds one)."""
+    with np.load(path) as z:
+        scattered = z["scattered"].astype(np.float64)
+        scene = json.loads(str(z["scene"]))
+    img = scattered * scene["flux_scale"]
+    r, c = scene["lamp_pixel"]
+    img[r, c] += math.exp(-scene["T"])  # the unscattered light: exact, in the lamp's pixel
+    rng = np.random.default_rng(seed + 11)
+    return BACKGROUND + FLUX * img + rng.normal(0.0, NOISE, img.shape), scene
+
+
+def glow_render_rows(seed: int) -> list[dict[str, Any]]:
+    rows = []
+    for path in sorted(GLOW.glob("*.npz")):
+        img, scene = glow_render(path, seed)
+        T, g = float(scene["T"]), float(scene["g"])
+        lamp = tuple(scene["lamp_pixel"])
+        t0 = time.perf_counter()
+        est = estimate.from_glow(img)
+        found = [tuple(p) for p in est.lights.tolist()]
+        rows.append(_row(f"Mitsuba lamp T={T:g} g={g:g} ({scene['spp']} spp), defaults"
+                         + ("" if found == [lamp] else f" (lights found: {found})"),
+                         T, g, est, time.perf_counter() - t0))
+        if found != [lamp]:
+            t0 = time.perf_counter()
+            est = estimate.from_glow(img, lights=[lamp])
+            rows.append(_row(f"Mitsuba lamp T={T:g} g={g:g}, lamp given", T, g, est,
+                             time.perf_counter() - t0))
+    return rows
+
+
+#: Rings (pixels from the lamp) of the kernel comparison; beyond 30 px (11°) the pinhole's
+#: projection differs from the equidistant grid of veil's kernel by more than 2 %.
+RINGS_PX = ((0.5, 1.5), (1.5, 3.0), (3.0, 6.0), (6.0, 12.0), (12.0, 20.0), (20.0, 30.0))
+
+
+def kernel_rows() -> list[dict[str, Any]]:
+    """veil's calibrated kernel (``simulate.glow``) against each rendered lamp, ring by ring.
+
+    The model is rendered on a canvas padded by 200 px (so no mirrored glow returns) with the
+    render's pixel angle; both are the light per unit unscattered ``e^{−T}`` convention.
+    """
+    from veil import simulate
+
+    rows = []
+    for path in sorted(GLOW.glob("*.npz")):
+        with np.load(path) as z:
+            scat = z["scattered"].astype(np.float64)
+            err = z["scattered_stderr"].astype(np.float64)
+            scene = json.loads(str(z["scene"]))
+        scat, err = scat * scene["flux_scale"], err * scene["flux_scale"]
+        r0, c0 = scene["lamp_pixel"]
+        pad = 200
+        canvas = np.zeros((scat.shape[0] + 2 * pad, scat.shape[1] + 2 * pad))
+        at = (r0 + pad, c0 + pad)
+        canvas[at] = 1.0
+        model = np.asarray(simulate.glow(canvas, scene["T"], scene["g"], lights=[at],
+                                         pixel_angle=scene["pixel_angle"],
+                                         channel_axis=None))[pad:-pad, pad:-pad]
+        own = model[r0, c0] - math.exp(-scene["T"])  # the light scattered into its own pixel
+        yy, xx = np.mgrid[0:scat.shape[0], 0:scat.shape[1]]
+        rr = np.hypot(yy - r0, xx - c0)
+        ratios, errs = [], []
+        for a, b in RINGS_PX:
+            m = (rr >= a) & (rr < b)
+            ratios.append(float(model[m].mean() / scat[m].mean()))
+            errs.append(float(np.sqrt(np.sum(err[m] ** 2)) / m.sum() / scat[m].mean()))
+        window = rr < RINGS_PX[-1][1]
+        window[r0, c0] = False
+        total = float(model[window].sum() / scat[window].sum())
+        rows.append(dict(T=scene["T"], g=scene["g"], spp=scene["spp"], own=own,
+                         own_render=float(scat[r0, c0]), own_err=float(err[r0, c0]),
+                         ratios=ratios, errs=errs, total=total))
+    return rows
+
+
+def kernel_markdown(rows: list[dict[str, Any]]) -> str:
+    head = " | ".join(f"{a:g}–{b:g} px" for a, b in RINGS_PX)
+    lines = [f"| T | g | own pixel: veil / render | {head} | all within 30 px |",
+             "|---:|---:|---|" + "---:|" * len(RINGS_PX) + "---:|"]
+    for r in rows:
+        cells = " | ".join(f"{q:.3f} ± {e:.3f}" for q, e in zip(r["ratios"], r["errs"]))
+        lines.append(f"| {r['T']:g} | {r['g']:g} | {r['own']:.4f} / {r['own_render']:.4f} ± "
+                     f"{r['own_err']:.4f} | {cells} | {r['total']:.3f} |")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
 # the reference render
 
 def night_reference() -> tuple[np.ndarray, dict[str, Any], list[tuple[float, float, float]]]:
@@ -198,7 +296,10 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def run(quick: bool, photons: int, seed: int) -> list[dict[str, Any]]:
+def run(quick: bool, photons: int, seed: int, renders_only: bool = False
+        ) -> list[dict[str, Any]]:
+    if renders_only:
+        return glow_render_rows(seed)
     rows = []
     cases = QUICK_CASES if quick else FULL_CASES
     h, w = SHAPE
@@ -219,6 +320,7 @@ def run(quick: bool, photons: int, seed: int) -> list[dict[str, Any]]:
                              time.perf_counter() - t0))
         print(f"  {name}: oracle {mc_s:.1f} s, from_glow {rows[-1]['seconds']:.1f} s",
               file=sys.stderr)
+    rows += glow_render_rows(seed)
     gray, scene, lamps = night_reference()
     g, pa_true = float(scene["g"]), float(scene["pixel_angle"])
     sigma = float(np.mean(scene["sigma_t"]))
@@ -254,16 +356,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--photons", type=int, default=None,
                     help="photons per oracle run (default 40000, 12000 with --quick)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--renders", action="store_true",
+                    help="only the rendered point lamps (benchmarks/references/glow)")
     args = ap.parse_args(argv)
     photons = args.photons or (12_000 if args.quick else 40_000)
     t0 = time.perf_counter()
-    rows = run(args.quick, photons, args.seed)
+    rows = run(args.quick, photons, args.seed, args.renders)
     h, w = SHAPE
     print(f"Monte Carlo: {h} × {w} image, pixel angle {default_pixel_angle(w):.5f} rad "
           f"(from_glow's default), flux {FLUX:g}, background {BACKGROUND:g}, noise σ "
           f"{NOISE:g}, {photons} photons per oracle run (backward + forward), seed "
           f"{args.seed}. from_glow with default settings unless stated.\n")
     print(markdown(rows))
+    krows = kernel_rows()
+    if krows:
+        print("\nveil's kernel (simulate.glow, calibrated, the render's pixel angle) over the "
+              "rendered lamps' scattered light, ring by ring (± the render's standard error):\n")
+        print(kernel_markdown(krows))
     n_mc = sum(r["case"].startswith("MC") for r in rows)
     n_ok, n_ok_mc = sum(r["meets"] for r in rows), sum(r["meets"] for r in rows[:n_mc])
     print(f"\n{n_ok} of {len(rows)} cases meet the target ({n_ok_mc}"

@@ -428,6 +428,9 @@ add("media", "as_medium", {"medium": "fog"},
     extra={"medium=bogus": {"medium": "bogus"}, "medium=int": {"medium": 3}})
 add("media", "default_pixel_angle", {"width": 64},
     scalars={"width": POS_INT, "fov": [NAN, INF, 0.0, -1.0, 4.0, "x"]})
+add("media", "veil_radiance", {"ambient": (0.8, 0.8, 0.8), "illumination": 0.7},
+    scalars={"ambient": [NAN, -1.0, "x", (INF, 1.0, 1.0)],
+             "illumination": [NAN, 0.0, -1.0, 2.5, "x", (1.0, 1.0)]})
 add("media", "layer_nodes", {"ell": DEPTH, "layers": 3}, scalars={"layers": POS_INT})
 add("media", "ray_length", {"depth": DEPTH, "shape": (16, 16), "camera": (20, 20, 8, 8)},
     scalars={"depth": [-1.0, "x", None, np.ones((3, 3))],

@@ -50,6 +50,7 @@ __all__ = [
     "misty_glass",
     "preset",
     "ray_length",
+    "veil_radiance",
     "water",
 ]
 
@@ -159,12 +160,16 @@ class Medium:
     q : float, default 0.875
         Henyey–Greenstein forward-scattering parameter in (0, 1) of the glow kernel.
     ambient : tuple of float or None, default (0.8, 0.8, 0.8)
-        Ambient (airlight / veiling-light) colour in image units (≥ 0). ``None`` is allowed
-        only for ``kind="lens"``: the veiling glare then takes the image's mean colour.
+        Horizon radiance L∞ of the medium alone (the airlight / veiling-light colour of an
+        infinitely deep view) in image units (≥ 0). ``None`` is allowed only for
+        ``kind="lens"``: the veiling glare then takes the image's mean colour.
     illumination : tuple of float, default (1, 1, 1)
-        Factor in (0, 2] on the scene radiance, relative to clear air: 1 (every preset)
-        leaves the scene as bright as the input; below 1 the scene is lit through the medium
-        (SPEC §5; 0.74–0.83 in the Mitsuba references for haze / fog over a ground).
+        ι in (0, 2]: the light that reaches the scene through the medium, relative to clear
+        air. 1 (every preset) leaves the scene as bright as the input; below 1 the scene is
+        lit through the medium (SPEC §5; 0.57–0.83 in the Mitsuba references over a
+        ground). The medium around the scene is lit by the same light, so a volumetric
+        medium's own light — the veil and the sky seen through it — is ``ι · ambient``
+        (:func:`veil_radiance`); thin layers and lenses keep ``ambient``.
     model : str, default "calibrated"
         Kernel model passed to :func:`veil.apsf.kernel`.
     pixel_angle : float or None
@@ -297,7 +302,10 @@ class Medium:
         """The per-channel fields broadcast to an image of ``n`` channels (gray: the mean).
 
         Returns a dict of float arrays of length ``n`` (or None where the field is None):
-        ``beta``, ``beta_b`` (backscatter), ``ambient``, ``illum``, ``albedo``, ``thickness``.
+        ``beta``, ``beta_b`` (backscatter), ``ambient``, ``illum``, ``albedo``, ``thickness``
+        and ``veil``: the radiance of the medium's own light around the scene,
+        :func:`veil_radiance` (``ambient × illumination`` for a volumetric medium, the
+        ``ambient`` of a thin layer or a lens).
 
         Raises
         ------
@@ -316,12 +324,14 @@ class Medium:
                 return np.array([a.mean()])
             raise VeilError(f"medium.{name} has {a.size} channels but the image has {n}; use "
                             f"a medium with {n} channels (or 1)")
+        amb, ill = per(self.ambient, "ambient"), per(self.illumination, "illumination")
+        volumetric = self.thickness is None and self.kind != "lens"
         return {"beta": per(self.beta, "beta"),
                 "beta_b": per(self.beta_backscatter, "beta_backscatter"),
-                "ambient": per(self.ambient, "ambient"),
-                "illum": per(self.illumination, "illumination"),
+                "ambient": amb, "illum": ill,
                 "albedo": per(self.albedo, "albedo"),
-                "thickness": per(self.thickness, "thickness")}
+                "thickness": per(self.thickness, "thickness"),
+                "veil": veil_radiance(amb, ill) if volumetric and amb is not None else amb}
 
     def replace(self, **changes: Any) -> Medium:
         """A copy with some fields changed (validated again)."""
@@ -330,6 +340,73 @@ class Medium:
         except TypeError as exc:
             raise VeilError(f"unknown Medium field in {sorted(changes)}; fields are "
                             f"{[f.name for f in dataclasses.fields(self)]}") from exc
+
+
+def veil_radiance(ambient: Any, illumination: Any) -> Any:
+    """The radiance of a volumetric medium's own light around the scene: ``ambient × ι``.
+
+    ``ambient`` is the horizon radiance L∞ of the medium alone (no scene); ``illumination``
+    ι the light that reaches the scene through the medium, relative to clear air. The
+    medium in front of and above the scene is lit by the same light field as the scene
+    itself, so its own light — the veil before the surfaces and the sky seen through it —
+    is ``ι L∞``: where a dark ground absorbs a share of the light of a medium that is thin
+    in transport terms (``(1 − q) β`` times its extent), both the scene (ι < 1) and the
+    medium near it are darker than the medium alone. In a two-stream picture of a layer
+    over a ground the downwelling flux at the ground is ι of the sky's, and the horizon
+    near the ground is of that order. Every renderer (NumPy, augment, torch) and the
+    informed restoration take the veil's radiance from here; thin layers (misty glass) and
+    lenses keep ``ambient`` (they are not what lights the scene).
+
+    Measured on the Mitsuba references (docs/fidelity.md, fit (b): L = L∞ given, ι
+    fitted): the open sky above a textured ground at 9–13° elevation renders at
+    0.47–0.56 of L∞ with the scene lit at ι ≈ 0.7, which this rule reproduces (ρ 7.7 →
+    3.3); in front of the ground in haze and fog the render's veil lies between L∞ and
+    ι L∞ (ρ 1.1–1.5 → 1.2–2.0). Weak: the field is taken as uniform — it recovers
+    towards L∞ with height above the ground, which the rule ignores.
+
+    Parameters
+    ----------
+    ambient : float, array_like or torch.Tensor
+        Horizon radiance L∞ (≥ 0), per channel.
+    illumination : float, array_like or torch.Tensor
+        ι in (0, 2], broadcasting with ``ambient``.
+
+    Returns
+    -------
+    float, ndarray or torch.Tensor
+        ``ambient × illumination`` (tensors are not checked: the differentiable renderer
+        validates its parameters itself).
+
+    Raises
+    ------
+    VeilError
+        Non-finite or negative ambient, illumination outside (0, 2], shapes that do not
+        broadcast.
+
+    Examples
+    --------
+    >>> veil_radiance(0.9, 0.5)
+    0.45
+    >>> veil_radiance((0.8, 0.85, 0.9), 0.5).tolist()
+    [0.4, 0.425, 0.45]
+    """
+    if type(ambient).__module__.startswith("torch") or type(
+            illumination).__module__.startswith("torch"):
+        return ambient * illumination
+    scalar = all(isinstance(v, (int, float, np.integer, np.floating))
+                 and not isinstance(v, bool) for v in (ambient, illumination))
+    try:
+        a = np.asarray(ambient, dtype=np.float64)
+        i = np.asarray(illumination, dtype=np.float64)
+        out = a * i
+    except (TypeError, ValueError) as exc:
+        raise VeilError(f"ambient and illumination must be numbers or arrays that broadcast, "
+                        f"got {ambient!r} and {illumination!r} ({exc})") from None
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise VeilError(f"ambient must be finite and >= 0, got {ambient!r}")
+    if not np.all(np.isfinite(i)) or np.any(i <= 0) or np.any(i > 2):
+        raise VeilError(f"illumination must lie in (0, 2], got {illumination!r}")
+    return float(out) if scalar else out
 
 
 def _koschmieder(visibility: float, epsilon: float) -> float:
@@ -446,10 +523,12 @@ def water(jerlov: str = "II", depth_of_view: float | None = None, *, flat_port: 
         A flat port magnifies by n_water / n_air ≈ 1.333 (objects look about 4/3 larger and
         25 % closer); :func:`veil.simulate.medium` zooms the image by that factor.
     ambient : float or sequence, optional
-        Veiling-light colour B∞ (≥ 0). Default: the single-scattering veiling light
-        ``B∞_c ∝ b_c / c_c`` with a wavelength-flat scattering coefficient b, i.e.
-        ``0.6 · min(K) / K_c`` (a blue-green for ocean, a green-brown for coastal water),
-        dimmed by ``exp(-K_c · scene_depth)``.
+        Veiling-light colour B∞ (≥ 0) of the water lit by the light at the surface. Default:
+        the single-scattering veiling light ``B∞_c ∝ b_c / c_c`` with a wavelength-flat
+        scattering coefficient b, i.e. ``0.6 · min(K) / K_c`` (a blue-green for ocean, a
+        green-brown for coastal water). At ``scene_depth`` the water around the scene is
+        lit by the same downwelling light as the scene, so the veil in the image is
+        ``exp(-K_c · scene_depth) · B∞`` (:func:`veil_radiance`).
     backscatter : float or sequence, optional
         The backscatter coefficient β^B of Akkaynak & Treibitz: ``None`` gives β^B = β^D
         (classical model); a scalar multiplies β^D; a sequence gives β^B per channel (m⁻¹).
@@ -506,7 +585,9 @@ def water(jerlov: str = "II", depth_of_view: float | None = None, *, flat_port: 
     light = tuple(math.exp(-k * sd) for k in kd)
     if ambient is None:
         kmin = min(kd)
-        ambient = tuple(0.6 * kmin / k * e for k, e in zip(kd, light))
+        # the water's light at the scene's depth is dimmed as the scene is: Medium applies
+        # the illumination to it (veil_radiance), so B∞ here is the undimmed one
+        ambient = tuple(0.6 * kmin / k for k in kd)
     dist = None if depth_of_view is None else check_scalar(depth_of_view, "depth_of_view",
                                                             low=0.0)
     return Medium(beta=kd, beta_backscatter=bb, q=q, ambient=ambient, illumination=light,

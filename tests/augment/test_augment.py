@@ -282,8 +282,10 @@ def test_fast_false_is_the_reference():
     out = t1(image=IMG)["image"]
     prm = t1.params
     m = media.atmosphere("fog", visibility=prm["visibility"], wavelength_exponent=0.0,
+                         # the airlight in the image is ι L∞ (media.veil_radiance)
                          ambient=tuple(np.asarray(media.AMBIENT["fog"]) /
-                                       max(media.AMBIENT["fog"]) * prm["ambient"]),
+                                       max(media.AMBIENT["fog"]) * prm["ambient"]
+                                       / prm["illumination"]),
                          q=prm["q"], illumination=(prm["illumination"],) * 3,
                          pixel_angle=math.radians(60.0) / IMG.shape[1])
     ref = simulate.medium(IMG.astype(np.float32) / 255, m, prm["distance"], layers=4)

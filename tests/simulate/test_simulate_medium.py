@@ -35,32 +35,41 @@ def test_zero_extinction_uint8_roundtrip():
 
 
 @pytest.mark.parametrize("bad", [np.inf, np.nan])
-def test_infinite_depth_gives_the_ambient(bad):
+def test_infinite_depth_gives_the_veil_radiance(bad):
+    # the sky through the medium: the horizon radiance, lit as the scene is (ι L∞)
     img = _rng_image((18, 22, 3))
+    sky = np.multiply(FOG.ambient, FOG.illumination)
+    np.testing.assert_allclose(media.veil_radiance(np.array(FOG.ambient),
+                                                   np.array(FOG.illumination)), sky)
     out = simulate.medium(img, FOG, np.full((18, 22), bad))
-    np.testing.assert_allclose(out, np.broadcast_to(FOG.ambient, img.shape), atol=1e-12)
+    np.testing.assert_allclose(out, np.broadcast_to(sky, img.shape), atol=1e-12)
     np.testing.assert_allclose(simulate.medium(img, FOG, np.inf),
+                               np.broadcast_to(sky, img.shape), atol=1e-12)
+    lit = FOG.replace(illumination=(1.0, 1.0, 1.0))  # every preset: the ambient itself
+    np.testing.assert_allclose(simulate.medium(img, lit, np.inf),
                                np.broadcast_to(FOG.ambient, img.shape), atol=1e-12)
 
 
 @given(seed=st.integers(0, 2**16))
 @settings(max_examples=5, deadline=None)
 def test_a_scene_as_bright_as_the_ambient_is_invisible(seed):
-    # ι f = L everywhere: the direct, veil and glow terms cancel exactly, for any depth map.
+    # f = L everywhere (the scene as bright as the horizon, both lit at ι): the direct, veil
+    # and glow terms cancel exactly, for any depth map, and the image is ι L.
     rng = np.random.default_rng(seed)
     depth = rng.random((24, 20)) * 40.0
     depth[rng.random((24, 20)) < 0.1] = np.inf
-    f = np.broadcast_to(np.asarray(FOG.ambient) / np.asarray(FOG.illumination), (24, 20, 3))
+    f = np.broadcast_to(np.asarray(FOG.ambient), (24, 20, 3))
     out = simulate.medium(f, FOG, depth, layers=4)
-    np.testing.assert_allclose(out, np.broadcast_to(FOG.ambient, f.shape), atol=1e-5)
+    lit = np.multiply(FOG.ambient, FOG.illumination)
+    np.testing.assert_allclose(out, np.broadcast_to(lit, f.shape), atol=1e-5)
 
 
 def test_far_field_tends_to_the_ambient_and_near_field_to_the_scene():
     img = _rng_image((24, 24, 3), 5)
     near = simulate.medium(img, FOG, 1e-3)
     np.testing.assert_allclose(near, 0.8 * img, atol=1e-3)  # only the illumination
-    far = simulate.medium(img, FOG, 400.0)  # T = 32
-    assert np.abs(far - np.asarray(FOG.ambient)).max() < 0.05
+    far = simulate.medium(img, FOG, 400.0)  # T = 32: the veil's radiance ι L∞
+    assert np.abs(far - np.multiply(FOG.ambient, FOG.illumination)).max() < 0.05
 
 
 def test_open_ocean_water_loses_red_first():
@@ -85,6 +94,7 @@ def _reference(img, z, med):
     from veil import _surface
 
     ill, amb, beta = (np.asarray(v) for v in (med.illumination, med.ambient, med.beta))
+    amb = media.veil_radiance(amb, ill)
     h, w = z.shape
     mu = _surface.incidence_cosine(z, (1 / med.pixel_angle,) * 2, ((w - 1) / 2, (h - 1) / 2))
     T = z * beta[0]  # grey medium: one kernel per distance

@@ -310,7 +310,7 @@ def _fast_medium(image: Any, medium: Any, depth: Any, layers: int, glow_scale: i
     H, W, C = f.shape
     prm = medium.per_channel(C)
     beta, beta_b, amb, ill = (np.asarray(prm[k], dtype=np.float32)
-                              for k in ("beta", "beta_b", "ambient", "illum"))
+                              for k in ("beta", "beta_b", "veil", "illum"))
     if depth is None:
         if medium.distance is None:
             raise VeilError("depth is required (metres: a scalar or an (H, W) map)")

@@ -299,13 +299,16 @@ class _Atmosphere(_VeilMixin):
         from .. import media
 
         colour = np.asarray(media.AMBIENT[self._weather], dtype=np.float64)
+        # `ambient` is the airlight as it shows in the image; the medium's own light is lit
+        # as the scene is (media.veil_radiance: ι L∞), so its horizon radiance is ambient / ι
+        level = params["ambient"] / params["illumination"]
         if channels == 1:
             wavelengths: Sequence[float] = (550e-9,)
-            ambient = (params["ambient"],)
+            ambient = (level,)
         else:
             wavelengths = media.RGB_WAVELENGTHS
             # the sampled level is the brightest channel of the class's sky colour
-            ambient = tuple(colour / colour.max() * params["ambient"])
+            ambient = tuple(colour / colour.max() * level)
         return media.atmosphere(self._weather, visibility=params["visibility"],
                                 wavelength_exponent=params["wavelength_exponent"],
                                 ambient=ambient, q=params["q"],
@@ -346,8 +349,9 @@ class _Fog(_Atmosphere):
     wavelength_exponent : float or (float, float)
         Ångström exponent γ (fog droplets are grey: 0).
     ambient : float or (float, float)
-        Brightness of the airlight (the brightest channel of the weather's sky colour,
-        :data:`veil.media.AMBIENT`), image units.
+        Brightness of the airlight as it shows in the image (the brightest channel of the
+        weather's sky colour, :data:`veil.media.AMBIENT`), image units: the medium's
+        horizon radiance is ``ambient / illumination`` (:func:`veil.media.veil_radiance`).
     illumination : float or (float, float)
         Factor on the scene radiance: the scene is lit through the fog (SPEC §5; 0.74–0.83
         in the Mitsuba references for haze and fog over a ground; lower in absorbing media:

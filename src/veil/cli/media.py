@@ -123,9 +123,12 @@ def _medium_options(fn: Any) -> Any:
                      help="Optical thickness of the misty glass."),
         click.option("--blur", type=float, default=None, help="Spread of the lens (T)."),
         click.option("--ambient", default=None, metavar="R,G,B",
-                     help="Ambient colour in [0, 1] (one value or R,G,B)."),
+                     help="Horizon radiance of the medium alone, in [0, 1] (one value or "
+                          "R,G,B)."),
         click.option("--illumination", default=None, metavar="R,G,B",
-                     help="Scene illumination factor (one value or R,G,B)."),
+                     help="Light reaching the scene relative to clear air, in (0, 2] (one "
+                          "value or R,G,B); the medium's own light is lit alike: the veil and "
+                          "sky show ambient × illumination."),
         click.option("--depth", default=None, metavar="DEPTH",
                      help="Depth in metres: a number, a .npy array or an image file."),
         click.option("--depth-scale", type=float, default=1.0, show_default=True,

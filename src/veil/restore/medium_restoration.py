@@ -553,7 +553,7 @@ def medium(
     if ambient is not None:
         amb = check_ambient(ambient, nch)
     elif known_ambient:
-        amb = p["ambient"]
+        amb = p["veil"]  # the veil's radiance: ambient × illumination (media.veil_radiance)
     else:
         sky = None if z is None else ~np.isfinite(np.broadcast_to(z, (h, w)))
         if sky is not None and sky.any():

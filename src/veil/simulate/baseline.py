@@ -78,7 +78,7 @@ def single_scattering(
     L; ``t`` after guided filtering can leave halos where depth and image edges disagree.
     Against the Mitsuba 3 references (``docs/fidelity.md``) its residual is 1.4–4.1× the
     render noise with ι and L fitted, 4.0–26.6× with L the horizon radiance (veil's medium:
-    1.1–4.5 and 1.1–7.7).
+    1.1–4.5 and 1.1–4.5; 1.1–2.4 and 1.1–3.0 off depth edges).
 
     References
     ----------

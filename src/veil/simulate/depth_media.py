@@ -54,7 +54,9 @@ def medium(
     Per colour channel c, with ℓ the distance along the ray (metres), the direct optical
     thickness ``T_c = β_c ℓ``, ``t_c = exp(−T_c)``, the backscatter transmission
     ``t^B_c = exp(−β^B_c ℓ)``, the glow kernel ``h_{T_c, q}`` of :mod:`veil.apsf` (unit
-    energy), illumination ``ι_c``, ambient ``L_c`` (the horizon radiance) and the *surface
+    energy), illumination ``ι_c``, the veil's radiance ``L_c = ι_c L∞_c``
+    (:func:`veil.media.veil_radiance`; ``L∞`` is ``medium.ambient``, the horizon radiance of
+    the medium alone — the medium around the scene is lit as the scene is) and the *surface
     weights* ``S^o_c, S^d_c`` of each pixel's surface (below):
 
     .. math::
@@ -140,16 +142,19 @@ def medium(
     is not modelled. Weak points: the kernel's *shape* ignores the albedo (only its weight
     follows it); the surfaces are taken as planes (finite objects, whose medium is lit
     round their edges, get too dark a veil: the far wall of the Mitsuba "objects" scene);
-    the sky shows ``L`` exactly (a sky seen through fog over a dark ground is darker than
-    the medium alone: 0.56 of it in that scene); ι and L are constant over the image; the
+    the medium's light is taken as uniform, ``ι L∞`` (it recovers towards ``L∞`` with
+    height above a dark ground; the renders' veil in front of the ground lies between the
+    two); ι and L are constant over the image; the
     flat-port magnification zooms about the principal point without modelling refraction's
     distortion.
 
     Measured against nine Mitsuba 3 references (``docs/fidelity.md``; ρ = residual RMS over
     the render's noise, 1 is perfect): with ι and L fitted per channel ρ = 1.1–1.4 on haze,
     fog, dense fog, smog and two waters (Koschmieder 1.2–2.8), 2.7 on objects before a far
-    wall with open sky, 4.5 on the night lamps; with L set to the horizon radiance and only
-    ι fitted, 1.1–2.7 on the first six (Koschmieder 8.1–26.7), 7.7 and 4.5 on the others.
+    wall with open sky, 4.5 on the night lamps (1.2 off the depth edges, where lamps cover
+    part of pixels whose centre ray sees the sky); with L set to the horizon radiance and
+    only ι fitted, 1.2–2.3 on the first six (Koschmieder 8.1–26.7), 3.3 on the objects and
+    sky (7.7 before the veil followed ι) and 4.5 (1.2 off edges) on the lamps.
 
     References
     ----------
@@ -249,7 +254,7 @@ def _medium_depth(f: np.ndarray, med: Any, p: dict[str, Any], ell: np.ndarray | 
     # out_dtype, default `work`). Memory: besides the output, the glow operator's per-pixel
     # maps and one band's temporaries.
     h, w, nch = f.shape
-    beta, beta_b, amb, ill = p["beta"], p["beta_b"], p["ambient"], p["illum"]
+    beta, beta_b, amb, ill = p["beta"], p["beta_b"], p["veil"], p["illum"]
     ell_map = np.broadcast_to(np.asarray(ell, dtype=np.float64), (h, w))
     sky = ~np.isfinite(ell_map)
     any_sky = bool(sky.any())

@@ -12,6 +12,7 @@ import torch.nn.functional as F
 
 from .. import _grid, _surface
 from .._errors import VeilError
+from ..media import veil_radiance
 from ._convolution import Spectrum, check_images, fft_convolve, float32_for_half, param
 from ._kernels import apsf_kernel, glow_kernels, scattered
 
@@ -527,7 +528,8 @@ def medium(images: torch.Tensor, depth: Any = None, *, beta: Any = 0.0, q: Any =
         return out.clamp_min(0.0)
     if lens:
         raise VeilError("lens=True needs thickness= (the lens spread as an optical thickness)")
-    amb = param(ambient, "ambient", images, low=0.0)[..., None, None]
+    # the medium's own light is lit as the scene is (veil.media.veil_radiance)
+    amb = veil_radiance(param(ambient, "ambient", images, low=0.0)[..., None, None], ill4)
     bt = param(beta, "beta", images, low=0.0)
     bb = bt if beta_backscatter is None else param(beta_backscatter, "beta_backscatter",
                                                     images, low=0.0)
