@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -93,6 +94,48 @@ def find_lights(gray: np.ndarray, threshold: float = 0.95,
     return np.array([pos[i] for i in order], dtype=np.intp).reshape(-1, 2)
 
 
+def _signal_noise(resid: np.ndarray, glow_part: np.ndarray, near: np.ndarray,
+                  sigma: float) -> np.ndarray | None:
+    """Per-pixel noise ``sqrt(σ² + k s)`` where the residual's roughness grows with the glow.
+
+    The noise is read off the residual's pixel-to-pixel roughness (the residual minus the
+    mean of its four neighbours: a smooth misfit of the model cancels there, noise does not;
+    variance ``1.25 σ²`` for white noise) in eight bins of the fitted glow ``s``, as robust
+    (MAD) standard deviations, and a Poisson–Gaussian variance ``σ² + k s`` (k ≥ 0) is fitted
+    to the bins. ``None`` where the noise does not grow with the glow (σ at the brightest
+    bin below 1.5 × the background's σ): the constant σ stands.
+    """
+    h, w = near.shape
+    img = np.full((h, w), np.nan)
+    img[near] = resid
+    pad = np.pad(img, 1, constant_values=np.nan)
+    nb = (pad[:-2, 1:-1] + pad[2:, 1:-1] + pad[1:-1, :-2] + pad[1:-1, 2:]) / 4.0
+    rough = (img - nb)[near]
+    ok = np.isfinite(rough)
+    if ok.sum() < 200:
+        return None
+    s = np.maximum(glow_part, 0.0)
+    edges = np.quantile(s[ok], np.linspace(0.0, 1.0, 9))
+    level, var = [], []
+    for a, b in itertools.pairwise(edges):
+        m = ok & (s >= a) & (s <= b)
+        if m.sum() < 20:
+            continue
+        mad = np.median(np.abs(rough[m] - np.median(rough[m])))
+        level.append(float(np.mean(s[m])))
+        var.append((1.4826 * mad) ** 2 / 1.25)
+    if len(level) < 3:
+        return None
+    lv, vv = np.asarray(level), np.asarray(var)
+    # least squares of var = σ0² + k·s with σ0² ≥ σ², k ≥ 0 (the image's σ stays the floor)
+    k = max(float(np.sum((lv - lv.mean()) * (vv - vv.mean()))
+                  / max(np.sum((lv - lv.mean()) ** 2), 1e-300)), 0.0)
+    s0 = max(float(vv.mean() - k * lv.mean()), sigma * sigma)
+    if s0 + k * lv.max() < (1.5 * sigma) ** 2:
+        return None
+    return np.sqrt(s0 + k * s)
+
+
 def from_glow(
     image: Any,
     lights: Any = None,
@@ -142,7 +185,12 @@ def from_glow(
     T_range, q_range : (float, float), optional
         Search ranges; default the calibrated range of :mod:`veil.apsf`.
     noise : float, optional
-        Noise σ (float units); ``None``: :func:`veil.restore.estimate_noise`.
+        Noise σ (float units), the same at every pixel. ``None``: read off the image
+        (:func:`veil.restore.estimate_noise`), and where the fit's residual shows noise that
+        grows with the glow — a camera's shot noise, a renderer's sampling noise near a
+        lamp — a Poisson–Gaussian ``σ_i² = σ² + k s_i`` of the fitted glow ``s_i`` (k from
+        the residual's pixel-to-pixel roughness, in which a smooth misfit cancels), then
+        one more fit weighted by it; the standard errors and ``residual`` follow it.
     borders : {"cut", "reflect"}
         ``"cut"`` (default): the frame cuts the glow off, as in a camera image (the model's
         glow is rendered on a padded canvas so that no mirrored glow reaches the fitted
@@ -165,6 +213,10 @@ def from_glow(
     under the glow biases q); saturated lights (8-bit images) lose the direct fraction,
     which biases T high; the lights must be points (a lamp wider than a pixel reads as a
     glow).
+
+    Measured on Mitsuba 3 renders of a small lamp in an unbounded medium (T = 0.5–4,
+    g = 0.8–0.95, ``benchmarks/glow_validation.py``, docs/weather.md): |ΔT|/T 0.7–2.4 %,
+    |Δq| ≤ 0.009 with the defaults.
 
     References
     ----------
@@ -258,10 +310,16 @@ def from_glow(
             cols_.append(spread[frame][near])
         return np.stack(cols_, axis=1)
 
+    # Per-pixel noise σ_i: the image's noise (read off its background) at first; where the
+    # fit's residual shows noise that grows with the glow (a camera's shot noise, a render's
+    # sampling noise near a lamp), a Poisson–Gaussian model σ_i² = σ² + k·s_i of the fitted
+    # glow s_i, and one more fit with those weights (_signal_noise).
+    scale = np.full(data.shape, sigma)
+
     def solve(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        A = basis(float(x[0]), float(x[1]))
-        coef = np.linalg.lstsq(A, data, rcond=None)[0]
-        return (A @ coef - data) / sigma, coef
+        A = basis(float(x[0]), float(x[1])) / scale[:, None]
+        coef = np.linalg.lstsq(A, data / scale, rcond=None)[0]
+        return A @ coef - data / scale, coef
 
     lo, hi = np.array([t_lo, q_lo]), np.array([t_hi, q_hi])
     # The start grid is geometric in T and in 1 − q (the glow's shape changes fastest as
@@ -277,6 +335,15 @@ def from_glow(
                                   x_scale=np.array([1.0, 0.05]), diff_step=1e-4, max_nfev=60))
     res = min(fits, key=lambda fit: float(fit.cost))
     resid, coef = solve(res.x)
+    if noise is None:
+        glow_part = basis(float(res.x[0]), float(res.x[1]))[:, 1:] @ coef[1:]
+        per_pixel = _signal_noise(resid * sigma, glow_part, near, sigma)
+        if per_pixel is not None:
+            scale = per_pixel
+            x0 = np.clip(res.x, lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
+            res = least_squares(lambda x: solve(x)[0], x0, bounds=(lo, hi),
+                                x_scale=np.array([1.0, 0.05]), diff_step=1e-4, max_nfev=60)
+            resid, coef = solve(res.x)
     m = resid.size
     s = float(np.sqrt(np.sum(resid**2) / max(m - 2 - coef.size, 1)))
     jac = np.asarray(res.jac)
