@@ -97,7 +97,8 @@ def as_float_image(
         if arr.dtype.kind == "i" and arr.min() < 0:
             raise VeilError(f"{name} has negative values in a signed integer array; "
                             "integer images must be non-negative intensities")
-        out = arr.astype(dtype) / float(info.max)
+        # one pass (the cast happens inside the ufunc): the same values as astype, then /
+        out = np.divide(arr, float(info.max), dtype=dtype)
     else:
         check_finite(arr, name)
         out = arr.astype(dtype, copy=False)
