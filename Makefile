@@ -54,6 +54,7 @@ $(MITSUBA_VENV)/bin/python:
 references: $(MITSUBA_VENV)/bin/python
 	test -e $(LIBLLVM) || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19)
 	DRJIT_LIBLLVM_PATH=$(LIBLLVM) nice -n 10 $(MITSUBA_VENV)/bin/python benchmarks/render_references.py
+	DRJIT_LIBLLVM_PATH=$(LIBLLVM) nice -n 10 $(MITSUBA_VENV)/bin/python benchmarks/render_glow.py
 
 fidelity: $(STAMP)-test
 	$(BIN)/python benchmarks/fidelity_report.py
