@@ -226,6 +226,15 @@ def distance_trend(pred: np.ndarray, ref: dict[str, Any]) -> list[tuple[str, flo
     return out
 
 
+def render_illumination(ref: dict[str, Any]) -> float:
+    """The scene's illumination ι in a render: ``hazy ≈ path + ι · object`` (least squares
+    over the pixels that see a surface; interactions of the two included in ι)."""
+    m = np.isfinite(ref["distance"])
+    rest = (ref["hazy"] - ref["path"])[m].ravel()
+    o = ref["object"][m].ravel()
+    return float(np.sum(o * rest) / max(np.sum(o * o), 1e-30))
+
+
 def physics(ref: dict[str, Any]) -> dict[str, float]:
     """What the render's parts say about the image formation (means over non-sky pixels)."""
     ell, desc = ref["distance"], ref["scene"]
@@ -238,10 +247,7 @@ def physics(ref: dict[str, Any]) -> dict[str, float]:
     m = finite
     airlight = float(path[m].mean() / max((L_inf * (1 - t))[m].mean(), 1e-12))
     glow_gain = float(obj[m].mean() / max((obj_clear * t)[m].mean(), 1e-12))
-    # Illumination: hazy = path + ι_eff · object (+ interactions), fitted over the frame.
-    rest = (ref["hazy"] - path)[m].ravel()
-    o = obj[m].ravel()
-    ill = float(np.sum(o * rest) / max(np.sum(o * o), 1e-30))
+    ill = render_illumination(ref)
     # veil's veil in front of the same black scene with L = L∞ (the model's shadowing of the
     # medium by the scene), against the render's path radiance
     med = media.Medium(ambient=tuple(L_inf), **_medium_kwargs(desc))

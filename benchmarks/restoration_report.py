@@ -72,18 +72,18 @@ def motorcycle_cases(scale: int):
         t = np.exp(-beta * z)[..., None]
         informed = media.atmosphere("fog", visibility=V, ambient=SKY, pixel_angle=pa)
         yield (f"classical fog, V = {V:g} m ({name})", img, img * t + L * (1 - t), z, t[..., 0],
-               informed)
+               informed, None)
     for name, k in zip(("thin", "medium", "dense"), WATER_SCALES):
         td = np.exp(-k * WATER_BD * z[..., None])
         tb = np.exp(-k * WATER_BB * z[..., None])
         informed = media.Medium(beta=tuple(k * WATER_BD), beta_backscatter=tuple(k * WATER_BB),
                                 q=0.9, ambient=tuple(WATER_B), pixel_angle=pa, kind="water")
         yield (f"underwater A–T, ×{k:g} ({name})", img, img * td + WATER_B * (1 - tb), z,
-               td.mean(-1), informed)
+               td.mean(-1), informed, None)
     for name, V in zip(("thin", "medium", "dense"), VISIBILITIES):
         fog = media.atmosphere("fog", visibility=V, pixel_angle=pa)
         yield (f"veil model, fog V = {V:g} m ({name})", img, simulate.medium(img, fog, z), z,
-               np.exp(-fog.beta[1] * z), fog)
+               np.exp(-fog.beta[1] * z), fog, None)
 
 
 def mitsuba_cases():
@@ -110,14 +110,20 @@ def mitsuba_cases():
                 albedo=tuple(float(a) for a in scene["albedo"]))
         t_true = np.exp(-np.where(np.isfinite(dist), dist, np.inf)[..., None] * sig).mean(-1)
         label = "/".join(f"{v:g}" for v in sig) if np.ptp(sig) > 0 else f"{sig[0]:g}"
+        # the scene's illumination as the render's parts give it (docs/fidelity.md), for a
+        # user who knows it too
+        from fidelity_report import load, render_illumination
+
+        lit = render_illumination(load(path))
         yield (f"Mitsuba {scene['name']} (σ_t = {label} m⁻¹)", clear, hazy, dist, t_true,
-               informed)
+               informed, lit)
 
 
 def run(scale: int) -> tuple[list[dict], float]:
     rows = []
     t_start = time.perf_counter()
-    for label, clear, hazy, z, t_true, informed in [*motorcycle_cases(scale), *mitsuba_cases()]:
+    for label, clear, hazy, z, t_true, informed, lit in [*motorcycle_cases(scale),
+                                                         *mitsuba_cases()]:
         est = restore.estimate_medium(hazy, z)
         t_err = float(np.mean(np.abs(est.transmission - t_true)))
         ok = (t_true > 0.05) & np.isfinite(z)
@@ -133,6 +139,10 @@ def run(scale: int) -> tuple[list[dict], float]:
         # the model alone, without the fitted weight of its multiple-scattering terms
         outs["veil informed, κ = 1"] = restore.medium(hazy, informed, z,
                                                       multiple_scattering=1.0).image
+        if lit is not None:
+            # the medium and the scene's illumination ι (which the default leaves at 1)
+            lit_medium = informed.replace(illumination=(min(max(lit, 1e-3), 2.0),) * 3)
+            outs["veil informed, ι given"] = restore.medium(hazy, lit_medium, z).image
         low = float(np.mean(t_true < 0.05))
         rows.append({"case": label, "t_err": t_err, "depth_err": d_err, "low_t": low,
                      "kappa": float(fitted.multiple_scattering),
@@ -149,8 +159,9 @@ def table(rows: list[dict]) -> str:
                          f"{m['ssim']:.3f} | {m['de']:.2f} |")
     lines += ["", "| case | blind t MAE | blind depth-from-haze median rel. error | "
               "fraction t < 0.05 | blind − max(input, DCP, CAP, HL) PSNR / gain / SSIM | "
-              "informed − max(DCP, CAP, HL, Sea-thru) PSNR | fitted κ |",
-              "|---|---:|---:|---:|---|---:|---:|"]
+              "informed − max(DCP, CAP, HL, Sea-thru) PSNR | informed, ι given − the same "
+              "| fitted κ |",
+              "|---|---:|---:|---:|---|---:|---:|---:|"]
     # Blind veil is compared with the single-image priors; informed veil (given the depth)
     # with all baselines, Sea-thru (which needs the depth) included.
     blind_baselines = ("dark channel prior", "color attenuation prior", "haze-lines")
@@ -165,7 +176,10 @@ def table(rows: list[dict]) -> str:
             f"| {r['case']} | {r['t_err']:.3f} | {r['depth_err']:.2f} | {r['low_t']:.2f} | "
             f"{b['psnr'] - ref['psnr']:+.2f} / {b['gain'] - ref['gain']:+.2f} / "
             f"{b['ssim'] - ref['ssim']:+.3f} | "
-            f"{res['veil informed']['psnr'] - best:+.2f} | {r['kappa']:.2f} |")
+            f"{res['veil informed']['psnr'] - best:+.2f} | "
+            + (f"{res['veil informed, ι given']['psnr'] - best:+.2f}"
+               if "veil informed, ι given" in res else "")
+            + f" | {r['kappa']:.2f} |")
     return "\n".join(lines)
 
 
