@@ -505,7 +505,9 @@ def write(rows: list[dict[str, Any]]) -> str:
         "  where the scene shadows the medium;",
         "- *veil's ratio* = the same for veil's model (`simulate.medium` of a black scene with",
         "  L = L∞, the physics given: its shadowing of the medium by the scene, nothing fitted),",
-        "  and *path ρ* its RMS error over the path render's noise;",
+        "  and *path ρ* its RMS error over the path render's noise; *× ι*: the same ratio with",
+        "  the render's illumination given, as the model's medium light follows it",
+        "  (`media.veil_radiance`: ι × veil's ratio);",
         "- *glow gain* = mean(object) / mean(t · object_clear): the objects' light that reaches",
         "  the camera, direct and scattered, against its direct transmission, and *veil's gain*",
         "  the same for `simulate.medium` of `object_clear` with ambient 0 (the physics given);",
@@ -523,14 +525,15 @@ def write(rows: list[dict[str, Any]]) -> str:
         "it must be in a conservative medium). The glow gains of the old renders (1.04–1.49),",
         "which had set veil's former cap `glow_limit = 1.4`, were too low.",
         "",
-        "| scene | mean t | L∞ (mean) | airlight ratio | veil's ratio | path ρ | glow gain "
-        "| veil's gain | illumination |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| scene | mean t | L∞ (mean) | airlight ratio | veil's ratio | × ι | path ρ | "
+        "glow gain | veil's gain | illumination |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
         p = r["physics"]
         lines.append(f"| {r['name']} | {p['t_mean']:.2f} | {p['L_inf']:.3f} | "
                      f"{p['airlight_ratio']:.2f} | {p['veil_airlight_ratio']:.2f} | "
+                     f"{p['veil_airlight_ratio'] * p['illumination']:.2f} | "
                      f"{p['path_rho']:.1f} | {p['glow_gain']:.2f} | "
                      f"{p['veil_glow_gain']:.2f} | {p['illumination']:.2f} |")
     lines += ["", "## Residual maps", "",
