@@ -376,7 +376,8 @@ def medium(
     ``I = ι (t f + κ G f) + L (1 − t^B) − κ G L`` (``G`` the layered glow; ``κ = 1`` is
     veil's model, ``κ = 0`` single scattering, Koschmieder's ``I = f t + L (1 − t)``):
 
-    1. **Ambient L** — ``ambient`` if given; else the medium's ``ambient``; else, with a
+    1. **Ambient L** (the veil's radiance in the image) — ``ambient`` if given; else the
+       medium's, ``illumination × ambient`` (:func:`veil.media.veil_radiance`); else, with a
        depth map that has sky (inf / NaN), the median colour of the sky pixels; else the
        most opaque pixels: the brightest input pixel among the brightest 0.1 % of the dark
        channel (He et al.).
@@ -428,7 +429,8 @@ def medium(
     camera : (fx, fy, cx, cy), optional
         Intrinsics for the distance along the ray.
     ambient : float, sequence or "estimate", optional
-        The ambient colour; "estimate" ignores the medium's.
+        The veil's radiance as it shows in the image (the sky seen through the medium),
+        used as given; "estimate" ignores the medium's.
     layers : int, default 8
         Depth layers of the glow operator (as in :func:`veil.simulate.medium`).
     iterations : int, default 1
