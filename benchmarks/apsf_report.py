@@ -300,9 +300,10 @@ def main() -> int:
     add("- Beyond 40° nothing is validated; the kernel is cut at the 40° cone. Beyond the "
         "grid (T > 20, q > 0.98, q < 0.02) the shape is the nearest node's, not validated.")
     add("- Cross-checked against an independent physically based renderer: Mitsuba 3 renders "
-        "of a small lamp in an unbounded medium (T = 0.5–4, g = 0.8–0.95; "
+        "of a small lamp in an unbounded medium (T = 0.5–4, g = 0.7–0.95; "
         "`benchmarks/render_glow.py`, table in docs/weather.md) agree with the calibrated "
-        "kernel within 2–6 % ring by ring from 0.6° to 11°, the first ring (the eight "
+        "kernel within 2–6 % ring by ring from 0.6° to 11° (8 % in one ring at g = 0.7, "
+        "within that render's noise), the first ring (the eight "
         "neighbours) 4–9 % low for T ≤ 2 (3 % high at T = 4).")
     add("")
     add("## Speed (`benchmarks/bench_apsf.py`)")

@@ -214,9 +214,10 @@ def from_glow(
     which biases T high; the lights must be points (a lamp wider than a pixel reads as a
     glow).
 
-    Measured on Mitsuba 3 renders of a small lamp in an unbounded medium (T = 0.5–4,
-    g = 0.8–0.95, ``benchmarks/glow_validation.py``, docs/weather.md): |ΔT|/T 0.7–2.4 %,
-    |Δq| ≤ 0.009 with the defaults.
+    Measured on Mitsuba 3 renders of a small lamp in an unbounded medium
+    (``benchmarks/glow_validation.py``, docs/weather.md), with the defaults: |ΔT|/T
+    0.7–2.4 %, |Δq| ≤ 0.009 for T = 0.5–4, g = 0.8–0.95; a broad halo (T = 2, g = 0.7)
+    misses q by 0.039 (ΔT 9 %).
 
     References
     ----------
