@@ -35,6 +35,10 @@ from typing import Any
 
 import numpy as np
 
+# the suite's render settings, one home: path depth capped only at 100 000 events, Russian
+# roulette off
+from render_references import MAX_DEPTH, RR_OFF
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "references" / "glow"
 SHAPE = (120, 160)  # (H, W): the Monte Carlo validation's frame
@@ -46,8 +50,6 @@ DISTANCE = 20.0  # metres from the camera to the lamp's centre
 LAMP_FRACTION = 0.4  # the lamp's radius over one pixel's footprint at DISTANCE
 MARGIN = 12.0  # mean free paths of medium beyond the camera
 PASSES = 8
-MAX_DEPTH = 100_000
-RR_OFF = 1_000_000_000
 
 # (T, g, spp): T = σ_t × DISTANCE.
 CASES: dict[str, tuple[float, float, int]] = {

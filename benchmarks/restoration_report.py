@@ -87,6 +87,8 @@ def motorcycle_cases(scale: int):
 
 
 def mitsuba_cases():
+    from fidelity_report import load, render_illumination
+
     for path in sorted((ROOT / "benchmarks" / "references").glob("*.npz")):
         d = np.load(path, allow_pickle=False)
         scene = json.loads(str(d["scene"]))
@@ -112,8 +114,6 @@ def mitsuba_cases():
         label = "/".join(f"{v:g}" for v in sig) if np.ptp(sig) > 0 else f"{sig[0]:g}"
         # the scene's illumination as the render's parts give it (docs/fidelity.md), for a
         # user who knows it too
-        from fidelity_report import load, render_illumination
-
         lit = render_illumination(load(path))
         yield (f"Mitsuba {scene['name']} (σ_t = {label} m⁻¹)", clear, hazy, dist, t_true,
                informed, lit)

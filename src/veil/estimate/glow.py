@@ -337,7 +337,8 @@ def from_glow(
     res = min(fits, key=lambda fit: float(fit.cost))
     resid, coef = solve(res.x)
     if noise is None:
-        glow_part = basis(float(res.x[0]), float(res.x[1]))[:, 1:] @ coef[1:]
+        # the fitted glow: the model (data + residual) less its background
+        glow_part = data + resid * sigma - coef[0] * background
         per_pixel = _signal_noise(resid * sigma, glow_part, near, sigma)
         if per_pixel is not None:
             scale = per_pixel
