@@ -90,6 +90,26 @@ def test_regression_uint8_and_40db_noise_estimated(scene128, kind):
         assert 0 < se < np.inf and abs(val - t) < 5 * se + 1e-3
 
 
+def test_q_standard_errors_cover_noise_draws_default_settings():
+    # Near q = 0.9 the residual is far from linear in q and the fit used to stop short in
+    # the valley, with q's linear SE ~30x too small: truth 8-10 SE away in two of these
+    # four noise draws (chelsea 128 px, default settings). The q profile fits widen it and
+    # the refit from a better profile point moves the estimate towards the truth.
+    f = transform.resize(data.chelsea() / 255.0, (128, 128), anti_aliasing=True)
+    truth = np.array([4.8, 0.885, 5.6, 0.904])
+    c1 = simulate.weather(f, 4.8, 0.885, precision="double")
+    c2 = simulate.weather(f, 5.6, 0.904, precision="double")
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        g1 = np.clip(c1 + rng.normal(0, c1.std() / 100, c1.shape), 0, None)
+        g2 = np.clip(c2 + rng.normal(0, c2.std() / 100, c2.shape), 0, None)
+        est = estimate.from_pair(g1, g2)
+        assert est.determined, est.reason
+        value = np.array([est.T1, est.q1, est.T2, est.q2])
+        se = np.array([est.T1_se, est.q1_se, est.T2_se, est.q2_se])
+        assert np.all(np.abs(value - truth) < 3.5 * se), (seed, (value - truth) / se)
+
+
 def test_identical_conditions_are_undetermined(scene):
     rng = np.random.default_rng(4)
     g = simulate.weather(scene, 2.0, 0.9, pixel_angle=PA)

@@ -39,6 +39,11 @@ _SURROGATE_Q_STEP = 1.35
 #: Kernels the fit keeps: a trial point's two and its finite differences' four, for the
 #: current and the previous point (a step that is rejected returns to it).
 _MEMO_KERNELS = 12
+#: The valley's profile fits in q hold q1 at these fractions of ``1 − q1`` from the solution
+#: (the second only where the first is beyond 5 σ; :func:`_valley_errors`); refits from a
+#: better profile point, at most this many.
+_Q_PROBES = (0.03, 0.01)
+_VALLEY_WALKS = 2
 
 _BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, int]] = {}
 
@@ -413,16 +418,31 @@ def _surrogate_fit(sur: Any, bm: _BandModel, x0: np.ndarray, v0: np.ndarray,
 
 def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
                    exact: Any, lamf: Any, bm: _BandModel, v: np.ndarray, lo: np.ndarray,
-                   hi: np.ndarray, s: float) -> np.ndarray:
-    """Standard errors that also cover the shallow valley of the fit.
+                   hi: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """Standard errors that also cover the shallow valley of the fit, and a better point
+    of it when one is found.
 
     The pair nearly fixes only ``λ1/λ2``, so a common change of both kernels is a curved,
     flat-bottomed valley where the linearized ``(JᵀJ)⁻¹`` is far too small (measured: truths
-    at Δχ² ≈ 5 lay 6 linear SE away). Two profile fits hold T1 at ±15 % and refit the other
-    three (they follow the curved valley); every solution found (these and the other
-    starts'), at Δχ² = D (all under the weights at the best fit) and offset d, bounds the
-    error from below by ``|d| / sqrt(max(D, 1))`` (a quadratic through both points).
+    at Δχ² ≈ 5 lay 6 linear SE away; for q near 0.9, 30 linear SE). Profile fits hold T1 at
+    ±15 %, and q1 at ±3 % of ``1 − q1`` (the scatter of q over noise draws at 40 dB; ±1 %
+    where that point lies beyond 5 σ), and refit the other three (they follow the curved
+    valley). Every profile point, and every other start's solution within Δχ² < 25, at
+    Δχ² = D (all under the weights at the best fit) and offset d, bounds the error from
+    below by ``|d| / sqrt(max(D, 1))`` (a quadratic through both points; a lower bound too
+    where the wall rises faster, as it does in q). The profile point that fits better than
+    the solution by more than one unit of χ² (the fit stopped short in the valley, where the
+    residual is far from linear in q) is
+    returned as the second value, for a refit from there.
     """
+    f1, b1 = lamf(res.x[0], res.x[1], 0)
+    f2, b2 = lamf(res.x[2], res.x[3], 1)
+    wts = bm.weights(b1, b2, v, (f1, f2))
+    c0 = float(np.sum(exact(res.x, wts)[0] ** 2))
+
+    def dchi(x: np.ndarray) -> float:
+        return (float(np.sum(exact(x, wts)[0] ** 2)) - c0) / (s * s)
+
     probes = []
     for f in (1.15, 1 / 1.15):
         t1 = float(np.clip(res.x[0] * f, lo[0], hi[0]))
@@ -433,18 +453,37 @@ def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
         x0 = res.x.copy()
         x0[0] = t1
         x0[2] = float(np.clip(res.x[2] * f, lo[2], hi[2]))  # the valley moves both T
-        probes.append(fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x)
-    f1, b1 = lamf(res.x[0], res.x[1], 0)
-    f2, b2 = lamf(res.x[2], res.x[3], 1)
-    wts = bm.weights(b1, b2, v, (f1, f2))
-    c0 = float(np.sum(exact(res.x, wts)[0] ** 2))
+        x = fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x
+        probes.append((x, dchi(x)))
+    for sign in (1.0, -1.0):
+        for frac in _Q_PROBES:
+            # the wall in q is steep (the residual far from linear): where the first
+            # profile point lies beyond 5 σ, a nearer one says more
+            q1 = float(np.clip(res.x[1] + sign * frac * (1.0 - res.x[1]), lo[1], hi[1]))
+            if abs(q1 - res.x[1]) < 1e-5:
+                break
+            blo, bhi = lo.copy(), hi.copy()
+            blo[1], bhi[1] = q1 - 1e-7, q1 + 1e-7
+            x0 = res.x.copy()
+            x0[1] = q1
+            # the valley moves both q by about the same fraction of 1 − q
+            x0[3] = float(np.clip(res.x[3] + sign * frac * (1.0 - res.x[3]), lo[3], hi[3]))
+            x = fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x
+            probes.append((x, dchi(x)))
+            if probes[-1][1] < 25.0:
+                break
     out = se.copy()
-    for x in [*others, *probes]:
-        d = np.abs(np.asarray(x) - res.x)
-        dchi = (float(np.sum(exact(x, wts)[0] ** 2)) - c0) / (s * s)
-        if dchi < 25.0:  # beyond 5 σ the point says nothing about the valley
-            out = np.maximum(out, d / np.sqrt(max(dchi, 1.0)))
-    return out
+    for x in others:
+        dc = dchi(x)
+        if dc < 25.0:  # beyond 5 σ another basin says nothing about the valley
+            out = np.maximum(out, np.abs(np.asarray(x) - res.x) / np.sqrt(max(dc, 1.0)))
+    better, best = None, -1.0
+    for x, dc in probes:
+        # a profile point is near, on a wall at least as steep as the quadratic
+        out = np.maximum(out, np.abs(x - res.x) / np.sqrt(max(dc, 1.0)))
+        if dc < best:
+            better, best = np.asarray(x, dtype=np.float64), dc
+    return out, better
 
 
 def kernel_transfer(kfn: Callable[[float, float], np.ndarray], shape: tuple[int, int]
@@ -692,38 +731,60 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             res, vfit_main = fit(res.x, vfit_main)
             if np.max(np.abs(res.x - start) / xs) < 0.01:
                 break
-        if other is not None:
-            f1, b1 = lamf(res.x[0], res.x[1], 0)
-            f2, b2 = lamf(res.x[2], res.x[3], 1)
-            wts_main = bm.weights(b1, b2, vfit_main, (f1, f2))
-            other_cost = 0.5 * float(np.sum(exact(other.x, wts_main)[0] ** 2))
-            res_cost = 0.5 * float(np.sum(exact(res.x, wts_main)[0] ** 2))
-            other_cost += float(res.cost) - res_cost  # on the scale of res.cost
-    rms = float(np.sqrt(2 * res.cost / m))
-    se, ok, reason = uncertainty(res, m)
-    # uncertainty() scales by the residual variance s²; keep s² ≥ 1 (never claim better than
-    # the noise model allows) and inflate it when s > 1 (excess scatter: model error).
-    s_u = float(np.sqrt(max(2.0 * res.cost / max(m - 4, 1), 1e-300)))
-    se = se / s_u * max(s_u, 1.0)
-    se_lin = se.copy()
-    if ok:
-        if surrogate is not None:
-            # The valley's profile fits on the surrogate, corrected to the exact operator at
-            # the solution (as the transfer is by the polish): no kernels evaluated. They
-            # keep finite differences: with the analytic Jacobian they stalled at the kinks
-            # of the clamped noise intercepts and left the errors unwidened (measured).
-            offset = [lamf(t, q, k)[0] - surrogate(t, q)
-                      for k, (t, q) in enumerate((res.x[:2], res.x[2:]))]
-            saved = [d.copy() for d in delta]
-            delta[:] = offset
-            source[0] = surrogate
-            fmemo.clear()
-        se = _valley_errors(res, se, [f[0].x for f in fits[1:]], fit, exact, lamf, bm,
-                            vfit_main, lo, hi, max(rms, 1.0))
-        if surrogate is not None:
-            source[0] = transfer
-            delta[:] = saved
-            fmemo.clear()
+    # Quantization error of smooth images is not white (flat areas keep one level), so a
+    # quantized pair leaves more scatter; the standard errors are inflated by it anyway.
+    rms_max = 10.0 if v_floor > 0 else 3.0
+    for walk in range(_VALLEY_WALKS + 1):
+        rms = float(np.sqrt(2 * res.cost / m))
+        se, ok, reason = uncertainty(res, m)
+        # uncertainty() scales by the residual variance s²; keep s² ≥ 1 (never claim better
+        # than the noise model allows) and inflate it when s > 1 (excess scatter: model
+        # error).
+        s_u = float(np.sqrt(max(2.0 * res.cost / max(m - 4, 1), 1e-300)))
+        se = se / s_u * max(s_u, 1.0)
+        se_lin = se.copy()
+        better = None
+        if ok:
+            if surrogate is not None:
+                # The valley's profile fits on the surrogate, corrected to the exact
+                # operator at the solution (as the transfer is by the polish): no kernels
+                # evaluated. They keep finite differences: with the analytic Jacobian they
+                # stalled at the kinks of the clamped noise intercepts and left the errors
+                # unwidened (measured).
+                offset = [lamf(t, q, k)[0] - surrogate(t, q)
+                          for k, (t, q) in enumerate((res.x[:2], res.x[2:]))]
+                saved = [d.copy() for d in delta]
+                delta[:] = offset
+                source[0] = surrogate
+                fmemo.clear()
+            se, better = _valley_errors(res, se, [f[0].x for f in fits[1:]], fit, exact,
+                                        lamf, bm, vfit_main, lo, hi, max(rms, 1.0))
+            if surrogate is not None:
+                source[0] = transfer
+                delta[:] = saved
+                fmemo.clear()
+        if better is None or walk == _VALLEY_WALKS or rms > rms_max:
+            break
+        # The fit stopped short in the valley (the residual is far from linear in q there,
+        # and the steps shrink): refit from the better profile point, and keep the refit
+        # only where the exact operator agrees that it fits better (the profile ran on the
+        # spline).
+        f1, b1 = lamf(res.x[0], res.x[1], 0)
+        f2, b2 = lamf(res.x[2], res.x[3], 1)
+        wts = bm.weights(b1, b2, vfit_main, (f1, f2))
+        c_now = float(np.sum(exact(res.x, wts)[0] ** 2))
+        new, v_new = fit(better, vfit_main, rounds=1, nfev=20)
+        if float(np.sum(exact(new.x, wts)[0] ** 2)) > c_now - max(rms, 1.0) ** 2:
+            break
+        res, vfit_main = new, v_new
+    if reference is not None and other is not None:
+        # the other basin's cost under the weights at the solution, on the scale of res.cost
+        f1, b1 = lamf(res.x[0], res.x[1], 0)
+        f2, b2 = lamf(res.x[2], res.x[3], 1)
+        wts_main = bm.weights(b1, b2, vfit_main, (f1, f2))
+        other_cost = 0.5 * float(np.sum(exact(other.x, wts_main)[0] ** 2))
+        res_cost = 0.5 * float(np.sum(exact(res.x, wts_main)[0] ** 2))
+        other_cost += float(res.cost) - res_cost
     edge = np.isclose(res.x, lo, rtol=0, atol=1e-3 * (hi - lo)) | np.isclose(
         res.x, hi, rtol=0, atol=1e-3 * (hi - lo))
     names = ("T1", "q1", "T2", "q2")
@@ -738,9 +799,6 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             alt_txt = ", ".join(f"{v:.3g}" for v in other.x)
             ok, reason = False, (f"ambiguous: a second solution ({alt_txt}) fits nearly as "
                                  f"well (chi2 difference {dchi:.2g} < 9)")
-    # Quantization error of smooth images is not white (flat areas keep one level), so a
-    # quantized pair leaves more scatter; the standard errors are inflated by it anyway.
-    rms_max = 10.0 if v_floor > 0 else 3.0
     if ok and rms > rms_max:
         ok, reason = False, (f"poor fit (RMS residual {rms:.3g} noise units, about 1 "
                              "expected): the kernel model does not explain the pair — check "

@@ -231,7 +231,10 @@ def from_pair(
     same the ratio is 1 for every ``(T, q)`` (nothing is determined); when the
     ratio is insensitive to some combination of the parameters the Jacobian is (nearly)
     singular. Both are reported with ``determined=False`` and a ``reason``; standard errors
-    come from the Jacobian, ``cov = s² (JᵀJ)⁻¹``.
+    come from the Jacobian, ``cov = s² (JᵀJ)⁻¹``, widened along the valley by profile fits
+    that hold T1 (±15 %) and q1 (±3 % or ±1 % of ``1 − q1``) and refit the rest (measured
+    with default settings at 40 dB: the truth within 2 SE for 93 % of the parameters of 64
+    pairs at 256², 90 % at 1024²).
 
     Parameters
     ----------
