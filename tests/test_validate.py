@@ -151,3 +151,36 @@ def test_public_api_refuses_channel_first():
         simulate.weather(np.zeros((3, 48, 64)), 1.0, 0.9, pixel_angle=0.05)
     out = simulate.weather(np.zeros((3, 48, 64)), 1.0, 0.9, pixel_angle=0.05, channel_axis=0)
     assert out.shape == (3, 48, 64)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int32, bool, np.float32,
+                                   np.float64])
+def test_as_float_image_axes_one_pass_matches_transpose(dtype):
+    # the channel-first copy made during the conversion holds the same values
+    rng = np.random.default_rng(0)
+    raw = (rng.random((5, 7, 3)) * (1.5 if dtype is bool else 200)).astype(dtype)
+    plain = as_float_image(raw, dtype=np.float32)
+    moved = as_float_image(raw, dtype=np.float32, axes=(2, 0, 1))
+    assert moved.flags.c_contiguous and moved.shape == (3, 5, 7)
+    np.testing.assert_array_equal(moved, plain.transpose(2, 0, 1))
+    with pytest.raises(VeilError, match="permutation"):
+        as_float_image(raw, axes=(0, 1))
+
+
+def test_check_image_channel_first_copy():
+    from veil._convolution import check_image
+
+    rng = np.random.default_rng(1)
+    img = (rng.random((6, 8, 3)) * 255).astype(np.uint8)
+    for axis, arr in ((-1, img), (0, np.moveaxis(img, -1, 0)), (2, img)):
+        fast = check_image(arr, axis, dtype=np.float32, channel_first_copy=True)
+        ref = check_image(arr, axis, dtype=np.float32)
+        np.testing.assert_array_equal(fast, ref)
+        assert np.moveaxis(fast, -1, 0).flags.c_contiguous
+    # the same refusals as the plain path
+    with pytest.raises(VeilError, match="channel-first"):
+        check_image(np.zeros((3, 40, 50)), -1, channel_first_copy=True)
+    with pytest.raises(VeilError, match="channel_axis"):
+        check_image(np.zeros((6, 8, 3)), None, channel_first_copy=True)
+    gray = rng.random((6, 8))
+    np.testing.assert_array_equal(check_image(gray, -1, channel_first_copy=True), gray)

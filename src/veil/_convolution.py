@@ -37,9 +37,11 @@ __all__ = [
     "finish_output",
     "from_channels",
     "is_symmetric",
+    "owns_copy",
     "separable_factors",
     "split_eigenvalues",
     "split_kernel",
+    "split_key",
     "split_lambda",
     "split_taper",
     "work_dtype",
@@ -202,14 +204,26 @@ def from_channels(stack: np.ndarray, ndim: int) -> np.ndarray:
     return stack[0] if ndim == 2 else np.moveaxis(stack, 0, -1)
 
 
-def dct_forward(arr: np.ndarray, workers: int) -> np.ndarray:
-    """Orthonormal 2-D DCT-II of every channel of an (H, W) or (H, W, C) image: (C, H, W)."""
+def owns_copy(arr: np.ndarray, image: Any) -> bool:
+    """Whether ``arr`` (checked from ``image``) shares no memory with the caller's image,
+    so it may serve as scratch (``dct_forward(..., scratch=True)``)."""
+    if isinstance(image, (list, tuple)):
+        return True
+    return not np.may_share_memory(arr, np.asarray(image))
+
+
+def dct_forward(arr: np.ndarray, workers: int, *, scratch: bool = False) -> np.ndarray:
+    """Orthonormal 2-D DCT-II of every channel of an (H, W) or (H, W, C) image: (C, H, W).
+
+    ``scratch=True``: ``arr`` is the caller's working copy and may be overwritten.
+    """
     from scipy import fft as sfft
 
     x = np.ascontiguousarray(as_channels(arr))
-    # Overwrite only a private copy, never the caller's array (a view shares its memory).
+    # Overwrite only a private copy, never the caller's array (a view shares its memory);
+    # transforming in place also spares a fresh full-size output (its page faults).
     return sfft.dctn(x, type=2, axes=(-2, -1), norm="ortho", workers=workers,
-                     overwrite_x=not np.may_share_memory(x, arr))
+                     overwrite_x=scratch or not np.may_share_memory(x, arr))
 
 
 def dct_inverse(spec: np.ndarray, ndim: int, workers: int) -> np.ndarray:
@@ -320,8 +334,24 @@ def convolve_array(arr: np.ndarray, kernel: np.ndarray, *, method: str = "auto",
 
 
 def check_image(image: Any, channel_axis: int | None, name: str = "image",
-                dtype: type = np.float64) -> np.ndarray:
-    """A gray (H, W) or channels-last (H, W, C) float image (integers scaled to [0, 1])."""
+                dtype: type = np.float64, *, channel_first_copy: bool = False) -> np.ndarray:
+    """A gray (H, W) or channels-last (H, W, C) float image (integers scaled to [0, 1]).
+
+    ``channel_first_copy=True``: a colour result is a channels-last view of a C-contiguous
+    (C, H, W) array (what the transforms read, :func:`as_channels`, without a second copy),
+    made in the conversion's one pass (the input itself where it already is one).
+    """
+    if channel_first_copy:
+        raw = _validate.as_array(image, name)
+        if raw.ndim == 3 and channel_axis is not None:
+            _validate.check_int(channel_axis, "channel_axis", minimum=-3, maximum=2)
+            ax = int(channel_axis) % 3
+            if channel_axis == -1:
+                _validate.check_channels_last(raw, name)
+            axes = (ax, *(a for a in range(3) if a != ax))
+            arr = _validate.as_float_image(raw, name, min_ndim=2, max_ndim=3, dtype=dtype,
+                                           axes=axes)
+            return np.moveaxis(arr, 0, -1)
     arr = _validate.as_float_image(image, name, min_ndim=2, max_ndim=3, dtype=dtype)
     if channel_axis is not None:
         # Checked for gray images too: a wrong value is a mistake even where it is unused.
@@ -534,17 +564,31 @@ def split_eigenvalues(near: np.ndarray, far: np.ndarray, scale: int,
     return lam
 
 
+def split_key(near: np.ndarray, far: np.ndarray) -> tuple:
+    """The cache key of a split kernel's parts (for :func:`split_lambda`'s ``key``)."""
+    return (*_kernel_key(near), *_kernel_key(far))
+
+
 def split_lambda(near: np.ndarray, far: np.ndarray, scale: int, shape: tuple[int, int],
-                 dtype: Any) -> np.ndarray:
-    """Cached :func:`split_eigenvalues` in ``dtype`` (read-only)."""
-    key = ("split", *_kernel_key(near), *_kernel_key(far), int(scale), tuple(shape),
-           np.dtype(dtype).str)
+                 dtype: Any, key: tuple | None = None) -> np.ndarray:
+    """Cached :func:`split_eigenvalues` in ``dtype`` (read-only).
+
+    ``key``: :func:`split_key` of the parts, where the caller keeps it with them (hashing
+    the parts costs a few ms a call at 1080p).
+    """
+    key = ("split", *(split_key(near, far) if key is None else key), int(scale),
+           tuple(shape), np.dtype(dtype).str)
     return _cached_spectrum(
         key, lambda: split_eigenvalues(near, far, scale, shape).astype(dtype))
 
 
-def convolve_eigen(arr: np.ndarray, lam: np.ndarray, workers: int) -> np.ndarray:
-    """Apply DCT eigenvalues ``lam`` (H, W) to every channel of a float image (reflect)."""
-    spec = dct_forward(arr.astype(lam.dtype, copy=False), workers)
+def convolve_eigen(arr: np.ndarray, lam: np.ndarray, workers: int, *,
+                   scratch: bool = False) -> np.ndarray:
+    """Apply DCT eigenvalues ``lam`` (H, W) to every channel of a float image (reflect).
+
+    ``scratch=True``: ``arr`` may be overwritten (see :func:`dct_forward`).
+    """
+    work = arr.astype(lam.dtype, copy=False)
+    spec = dct_forward(work, workers, scratch=scratch and work.dtype == arr.dtype)
     spec *= lam
     return dct_inverse(spec, arr.ndim, workers)

@@ -67,11 +67,14 @@ def as_float_image(
     max_ndim: int | None = None,
     dtype: type = np.float64,
     allow_constant: bool = True,
+    axes: tuple[int, ...] | None = None,
 ) -> np.ndarray:
     """Validate an image (or batch) and return it as a float array.
 
     Integer inputs are scaled to [0, 1] (uint8 / 255, uint16 / 65535, other integer types
     by their maximum); booleans become 0 / 1; floating inputs are used as given (SPEC §0).
+    ``axes``: the result is ``transpose(axes)`` of that, C-contiguous, made in the same pass
+    (a channel-first copy for the transforms without a second full-size pass).
 
     Raises
     ------
@@ -90,18 +93,27 @@ def as_float_image(
     if arr.size == 0:
         raise VeilError(f"{name} is empty (shape {arr.shape}); every axis needs length >= 1")
     out: np.ndarray
+    if axes is not None:
+        if sorted(axes) != list(range(arr.ndim)):
+            raise VeilError(f"axes {axes!r} is not a permutation of {arr.ndim} axes")
+        view = arr.transpose(axes)
     if arr.dtype.kind == "b":
-        out = arr.astype(dtype)
+        out = arr.astype(dtype) if axes is None else view.astype(dtype, order="C")
     elif arr.dtype.kind in "iu":
         info = np.iinfo(arr.dtype)
         if arr.dtype.kind == "i" and arr.min() < 0:
             raise VeilError(f"{name} has negative values in a signed integer array; "
                             "integer images must be non-negative intensities")
         # one pass (the cast happens inside the ufunc): the same values as astype, then /
-        out = np.divide(arr, float(info.max), dtype=dtype)
+        if axes is None:
+            out = np.divide(arr, float(info.max), dtype=dtype)
+        else:
+            out = np.empty(view.shape, dtype=dtype)
+            np.divide(view, float(info.max), out=out, dtype=dtype)
     else:
         check_finite(arr, name)
-        out = arr.astype(dtype, copy=False)
+        out = arr.astype(dtype, copy=False) if axes is None else \
+            np.ascontiguousarray(view, dtype=dtype)
     if not allow_constant and out.size > 0 and np.ptp(out) == 0:
         raise VeilError(f"{name} is constant (every value {out.flat[0]!r}); "
                         "this operation needs an image with some variation")

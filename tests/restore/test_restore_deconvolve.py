@@ -128,3 +128,18 @@ def test_richardson_lucy_on_dct_eigenvalues_matches_the_kernel(scene):
     b, n_b = _richardson_lucy(g, ("eigen", lam), 20, 0.0, np.dtype(np.float64), 1)
     assert n_a == n_b == 20
     np.testing.assert_allclose(a, b, atol=1e-10)
+
+
+def test_deconvolve_never_overwrites_the_callers_array():
+    # a float image whose memory is already channel-first is used without a copy: the DCT
+    # must not run in place on it (nor on a plain channels-last one)
+    rng = np.random.default_rng(21)
+    k = simulate.weather_kernel(2.0, 0.9, pixel_angle=0.02)
+    for img in (np.moveaxis(rng.random((3, 40, 48)), 0, -1), rng.random((40, 48, 3))):
+        kept = img.copy()
+        out = restore.deconvolve(img, k)
+        np.testing.assert_array_equal(img, kept)
+        np.testing.assert_array_equal(out, restore.deconvolve(kept.copy(), k))
+        unw = restore.unweather(img, 2.0, 0.9, pixel_angle=0.02)
+        np.testing.assert_array_equal(img, kept)
+        assert unw.shape == img.shape

@@ -152,6 +152,26 @@ def test_weather_keeps_dtype_and_mean(dtype):
     assert np.abs(out.astype(float) - img.astype(float)).max() / scale > 0.01  # it did blur
 
 
+def test_weather_never_overwrites_the_callers_array():
+    # A float image whose memory already is channel-first (a view, e.g. an earlier
+    # weather() output) is converted without a copy: the transform must not run in place.
+    from veil.simulate import weathering
+
+    rng = np.random.default_rng(12)
+    img = np.moveaxis(rng.random((3, 64, 80)).astype(np.float32), 0, -1)
+    kept = img.copy()
+    kind, _ = weathering._weather_operator(2.0, 0.9, img.shape, np.float32,
+                                           model="calibrated", pixel_angle=0.002,
+                                           pixel_scale=None, form="radial", energy=0.995,
+                                           max_size=None, method="auto", glow_scale=2)
+    assert kind == "eigen"
+    out = simulate.weather(img, 2.0, 0.9, pixel_angle=0.002, glow_scale=2)
+    np.testing.assert_array_equal(img, kept)
+    np.testing.assert_array_equal(
+        out, simulate.weather(np.ascontiguousarray(img), 2.0, 0.9, pixel_angle=0.002,
+                              glow_scale=2))
+
+
 def test_weather_colour_is_per_channel():
     rng = np.random.default_rng(5)
     img = rng.random((30, 34, 3))
@@ -271,7 +291,7 @@ def test_no_kernel_size_error_up_to_8k():
         parts = weathering._split_kernels(2.0, 0.875, "calibrated", 1 / pa, "radial", 0.995,
                                           s, None)
         assert parts is not None
-        near, far = parts
+        near, far, _ = parts
         assert near.shape[0] <= 16 * s + 1 and far.shape[0] <= apsf.MAX_KERNEL_SIZE
         assert np.isclose(near.sum() + far.sum(), 1.0, atol=1e-12)
     # a long strip runs end to end (its coarse factor comes from the kernel, not the area)

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from .._convolution import (
     finish_output,
     from_channels,
     is_symmetric,
+    owns_copy,
     work_dtype,
 )
 from .._errors import VeilError
@@ -110,6 +112,27 @@ def _radial_bins(shape: tuple[int, int]) -> tuple[np.ndarray, int]:
     return out
 
 
+#: Per-bin counts and mean λ² of cached (read-only) eigenvalue arrays, by identity.
+_LAM_BIN_CACHE: dict[int, tuple[Any, np.ndarray, np.ndarray]] = {}
+
+
+def _lam_bins(lam: np.ndarray, flat: np.ndarray, nb: int) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients per radial bin and the bin means of ``λ²`` (kept for a read-only ``lam``:
+    the spectrum cache hands the same array to every call)."""
+    hit = _LAM_BIN_CACHE.get(id(lam))
+    if hit is not None and hit[0]() is lam and hit[1].size == nb:
+        return hit[1], hit[2]
+    counts = np.bincount(flat, minlength=nb).astype(np.float64)
+    counts[counts == 0] = 1.0
+    lam2 = np.bincount(flat, weights=(lam.astype(np.float64) ** 2).ravel(), minlength=nb) / counts
+    lam2 = np.maximum(lam2, 1e-300)
+    if not lam.flags.writeable:
+        if len(_LAM_BIN_CACHE) > 8:
+            _LAM_BIN_CACHE.clear()
+        _LAM_BIN_CACHE[id(lam)] = (weakref.ref(lam), counts, lam2)
+    return counts, lam2
+
+
 def _wiener_gain(spec: np.ndarray, lam: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """Per-coefficient Wiener filter from the observed power (no hand tuning).
 
@@ -119,18 +142,22 @@ def _wiener_gain(spec: np.ndarray, lam: np.ndarray, sigma: np.ndarray) -> np.nda
     """
     idx, nb = _radial_bins(lam.shape)
     flat = idx.ravel()
-    counts = np.bincount(flat, minlength=nb).astype(np.float64)
-    counts[counts == 0] = 1.0
-    lam2 = np.bincount(flat, weights=(lam.astype(np.float64) ** 2).ravel(), minlength=nb) / counts
-    lam2 = np.maximum(lam2, 1e-300)
+    counts, lam2 = _lam_bins(lam, flat, nb)
     gains = np.empty(spec.shape, dtype=spec.dtype)
+    den = np.empty(lam.shape, dtype=spec.dtype)
+    lam_sq = lam * lam
     for c in range(spec.shape[0]):
         pw = np.bincount(flat, weights=(spec[c].astype(np.float64) ** 2).ravel(),
                          minlength=nb) / counts
         s2 = float(sigma[c]) ** 2
-        sf = np.maximum(pw - s2, 0.0) / lam2
-        sf_px = sf[idx].astype(spec.dtype)
-        gains[c] = lam * sf_px / (lam * lam * sf_px + spec.dtype.type(s2))
+        sf = (np.maximum(pw - s2, 0.0) / lam2).astype(spec.dtype)
+        # W = λ S_f / (λ² S_f + σ²) without full-size temporaries (same operations)
+        sf_px = gains[c]
+        np.take(sf, idx, out=sf_px)
+        np.multiply(lam_sq, sf_px, out=den)
+        den += spec.dtype.type(s2)
+        sf_px *= lam
+        np.divide(sf_px, den, out=sf_px)
     return gains
 
 
@@ -270,7 +297,7 @@ def deconvolve(
     True
     """
     dtype = np.dtype(work_dtype(image, precision))
-    arr = check_image(image, channel_axis, dtype=dtype.type)
+    arr = check_image(image, channel_axis, dtype=dtype.type, channel_first_copy=True)
     k = check_kernel(kernel)
     return _deconvolve(image, arr, ("kernel", k), dtype, method=method, balance=balance,
                        noise=noise, iterations=iterations, channel_axis=channel_axis,
@@ -305,7 +332,8 @@ def _deconvolve(image: Any, arr: np.ndarray, operator: tuple[str, np.ndarray],
     if kind == "eigen" or is_symmetric(k):
         lam = k.astype(dtype, copy=False) if kind == "eigen" else dct_lambda(k, arr.shape[:2],
                                                                              dtype)
-        spec = dct_forward(arr, workers)
+        # the converted copy is the transform's scratch (never the caller's own array)
+        spec = dct_forward(arr, workers, scratch=owns_copy(arr, image))
         back = lambda s: dct_inverse(s, arr.ndim, workers)  # noqa: E731
         real = True
     else:
@@ -360,8 +388,12 @@ def _deconvolve(image: Any, arr: np.ndarray, operator: tuple[str, np.ndarray],
                 spec if real else np.abs(spec), np.abs(lam), reg)
         lam_c = lam if real else np.conj(lam)
         gain = lam_c / (np.abs(lam) ** 2 + alpha * reg**2)
-    spec = spec * gain.astype(spec.dtype if real else np.complex128, copy=False)
-    out = back(spec.astype(dtype) if real else spec)
+    if real:
+        # in place: the spectrum is this call's own (no full-size copies)
+        spec *= gain.astype(spec.dtype, copy=False)
+        out = back(spec.astype(dtype, copy=False))
+    else:
+        out = back(spec * gain.astype(np.complex128, copy=False))
     return finish_output(out.astype(dtype, copy=False), image, channel_axis)
 
 
@@ -428,7 +460,7 @@ def unweather(
     True
     """
     dtype = np.dtype(work_dtype(image, precision))
-    arr = check_image(image, channel_axis, dtype=dtype.type)
+    arr = check_image(image, channel_axis, dtype=dtype.type, channel_first_copy=True)
     lam = weather_eigenvalues(T, q, arr.shape[:2], model=model, pixel_angle=pixel_angle,
                               pixel_scale=pixel_scale, form=form, energy=energy,
                               max_size=max_size, glow_scale=glow_scale,

@@ -17,7 +17,9 @@ from .._convolution import (
     convolve_eigen,
     dct_lambda,
     finish_output,
+    owns_copy,
     split_kernel,
+    split_key,
     split_lambda,
     work_dtype,
 )
@@ -88,8 +90,9 @@ LARGE_KERNEL_RATIO: float = 8.0
 @functools.lru_cache(maxsize=32)
 def _split_kernels(T: float, q: float, model: str, pixels_per_unit: float, form: str,
                    energy: float, scale: int, max_size: int | None
-                   ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Near (full resolution) and far (coarse) parts of the image-formation kernel.
+                   ) -> tuple[np.ndarray, np.ndarray, tuple] | None:
+    """Near (full resolution) and far (coarse) parts of the image-formation kernel, and
+    their spectrum cache key (:func:`veil._convolution.split_key`, kept with them).
 
     None when the kernel fits within the near part anyway (the full kernel is small).
     """
@@ -116,7 +119,7 @@ def _split_kernels(T: float, q: float, model: str, pixels_per_unit: float, form:
     far = (1.0 - w) * far
     for part in (near, far):
         part.setflags(write=False)
-    return near, far
+    return near, far, split_key(near, far)
 
 
 def _pixels_per_unit(model: str, pixel_angle: float | None, pixel_scale: float | None,
@@ -174,9 +177,9 @@ def _weather_operator(T: float, q: float, shape: tuple[int, ...], dtype: type, *
                            energy=energy, include_direct=True, max_size=max_size)
         warn_large_kernel(k.shape[0], shape)
         return "kernel", k
-    near, far = parts
+    near, far, key = parts
     warn_large_kernel(far.shape[0] * scale, shape)
-    return "eigen", split_lambda(near, far, scale, (shape[0], shape[1]), dtype)
+    return "eigen", split_lambda(near, far, scale, (shape[0], shape[1]), dtype, key)
 
 
 def weather_eigenvalues(T: float, q: float, shape: tuple[int, int], *,
@@ -216,10 +219,10 @@ def weather_eigenvalues(T: float, q: float, shape: tuple[int, int], *,
 
 
 def _apply_operator(arr: np.ndarray, op: tuple[str, np.ndarray], method: str, dtype: type,
-                    workers: int) -> np.ndarray:
+                    workers: int, scratch: bool = False) -> np.ndarray:
     kind, value = op
     if kind == "eigen":
-        return convolve_eigen(arr, value, workers)
+        return convolve_eigen(arr, value, workers, scratch=scratch)
     return convolve_array(arr, value, method=method, mode="reflect",
                           precision="double" if dtype == np.float64 else "single",
                           workers=workers)
@@ -329,12 +332,13 @@ def weather(
     """
     dtype = work_dtype(image, precision)
     _check_memory(image)
-    arr = check_image(image, channel_axis, dtype=dtype)
+    arr = check_image(image, channel_axis, dtype=dtype, channel_first_copy=True)
     op = _weather_operator(T, q, arr.shape, dtype, model=model, pixel_angle=pixel_angle,
                            pixel_scale=pixel_scale, form=form, energy=energy,
                            max_size=max_size, method=method, glow_scale=glow_scale)
     workers = _validate.check_int(workers, "workers")
-    out = _apply_operator(arr, op, method, dtype, workers)
+    # the converted copy is the transform's scratch (never the caller's own array)
+    out = _apply_operator(arr, op, method, dtype, workers, owns_copy(arr, image))
     return finish_output(out, image, channel_axis, owned=True)
 
 
