@@ -47,8 +47,11 @@ def check_depth(depth: Any, shape: tuple[int, int], name: str = "depth") -> np.n
                         f"got shape {arr.shape}")
     if arr.size == 0:
         raise VeilError(f"{name} is empty")
-    if np.any(arr < 0) or np.any(arr == -np.inf):
+    if np.any(arr < 0):  # -inf included
         raise VeilError(f"{name} has negative values (min {np.nanmin(arr):g}); depth is a "
                         "distance in metres, >= 0 (use inf or NaN for sky)")
-    arr = np.where(np.isnan(arr), np.inf, arr)
-    return float(arr) if arr.ndim == 0 else arr
+    if arr.ndim == 0:
+        return float("inf") if np.isnan(arr) else float(arr)
+    # arr is this call's own copy (astype above): NaN (sky) becomes inf in place
+    np.copyto(arr, np.inf, where=np.isnan(arr))
+    return arr

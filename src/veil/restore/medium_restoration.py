@@ -188,9 +188,14 @@ def _invert_medium(I: np.ndarray, ell: np.ndarray, beta: np.ndarray, beta_b: np.
     # the object's light arrives as direct light and as glow: τ = t + κ S at the pixel's
     # distance (S interpolated between the layers)
     if np.any((t < t0) & ~sky[..., None]):
-        tau = np.broadcast_to(t, f.shape).copy()
-        for c in range(nch):
-            tau[..., c] += gain * np.interp(ell0[..., 0], nodes, G.S[:, c]).astype(work)
+        S = np.asarray(G.S)
+        if t.shape[-1] == 1 and np.all(S == S[:, :1]):
+            # grey: one interpolation over the image for every channel
+            tau = t + (gain * np.interp(ell0[..., 0], nodes, S[:, 0]).astype(work))[..., None]
+        else:
+            tau = np.broadcast_to(t, f.shape).copy()
+            for c in range(nch):
+                tau[..., c] += gain * np.interp(ell0[..., 0], nodes, S[:, c]).astype(work)
         _fill_opaque(f, tau, t0, sky, I)
     f[sky] = I[sky]
     return f, t
