@@ -110,6 +110,27 @@ def test_q_standard_errors_cover_noise_draws_default_settings():
         assert np.all(np.abs(value - truth) < 3.5 * se), (seed, (value - truth) / se)
 
 
+def test_wide_glow_with_negative_eigenvalues_is_fitted():
+    # Heavy, broad scattering (T = 5.6, q = 0.73) has a transfer that crosses zero (DCT
+    # eigenvalues down to -0.037 here). The fit used to clamp eigenvalues to a positive
+    # floor, and could not explain the pair even searched around the truth (RMS residual
+    # 816 noise units there); the band statistics hold for either sign.
+    assert simulate.weather_eigenvalues(5.6, 0.73, (128, 128)).min() < -0.03
+    f = transform.resize(data.astronaut() / 255.0, (128, 128), anti_aliasing=True)
+    truth = np.array([3.8, 0.82, 5.6, 0.73])
+    rng = np.random.default_rng(2)
+    g1 = simulate.weather(f, 3.8, 0.82, precision="double")
+    g2 = simulate.weather(f, 5.6, 0.73, precision="double")
+    g1 = np.clip(g1 + rng.normal(0, g1.std() / 100, g1.shape), 0, None)
+    g2 = np.clip(g2 + rng.normal(0, g2.std() / 100, g2.shape), 0, None)
+    est = estimate.from_pair(g1, g2, T_range=(3.0, 7.0), q_range=(0.65, 0.9))
+    assert est.determined, est.reason
+    assert est.residual < 2.0
+    value = np.array([est.T1, est.q1, est.T2, est.q2])
+    np.testing.assert_allclose(value[::2], truth[::2], rtol=0.05)
+    np.testing.assert_allclose(value[1::2], truth[1::2], atol=0.02)
+
+
 def test_identical_conditions_are_undetermined(scene):
     rng = np.random.default_rng(4)
     g = simulate.weather(scene, 2.0, 0.9, pixel_angle=PA)

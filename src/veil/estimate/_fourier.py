@@ -48,6 +48,22 @@ _VALLEY_WALKS = 2
 _BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, int]] = {}
 
 
+def _nonzero(lam: np.ndarray, eps: float = 1e-9) -> np.ndarray:
+    """Eigenvalues kept at least ``eps`` from zero, their sign kept.
+
+    A wide glow's transfer crosses zero (the kernel of heavy, broad scattering, e.g.
+    T = 5.6, q = 0.73 at 1 mrad/px, has eigenvalues down to −0.04): the band statistics are
+    exact for either sign, but clamping to a positive floor made those cells' ratios
+    ``λ1/λ2`` huge and left a fit that could not explain a noiseless pair of its own model
+    (RMS residual 4.7e3 noise units at the truth; measured).
+    """
+    lam = np.asarray(lam, dtype=np.float64)
+    small = np.abs(lam) < eps
+    if not small.any():
+        return lam
+    return np.where(small, np.where(lam < 0, -eps, eps), lam)
+
+
 def _bands(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, int]:
     """Radial bands of DCT frequency ``ρ = hypot(k/H, l/W)`` (label 0: DC, dropped).
 
@@ -388,7 +404,7 @@ def _surrogate_fit(sur: Any, bm: _BandModel, x0: np.ndarray, v0: np.ndarray,
             memo.clear()
             f1, g1 = sur.value_grad(x[0], x[1])
             f2, g2 = sur.value_grad(x[2], x[3])
-            memo[key] = (np.maximum(f1, 1e-9), g1, np.maximum(f2, 1e-9), g2)
+            memo[key] = (_nonzero(f1), g1, _nonzero(f2), g2)
         return memo[key]
 
     x0 = np.clip(x0, lo + 1e-6 * (hi - lo), hi - 1e-6 * (hi - lo))
@@ -538,7 +554,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     def eigen(t: float, q: float, which: int = 0) -> np.ndarray:
         if source[0] is transfer:
             tick()
-        return np.maximum(source[0](t, q) + delta[which], 1e-9)
+        return _nonzero(source[0](t, q) + delta[which])
 
     def grid_eigen(points: list[tuple[float, float]]) -> np.ndarray:
         # the starting grid's kernels, in one call where the transfer batches them
@@ -548,7 +564,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         out = many(points)
         for _ in points:
             tick()
-        return np.maximum(out + delta[0], 1e-9)
+        return _nonzero(out + delta[0])
 
     m = 2 * bm.nb
     fmemo: OrderedDict[tuple[float, float, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
@@ -558,7 +574,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         return float(t), float(q), which if delta[which].any() else -1
 
     def keep(key: tuple[float, float, int], full: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        hit = fmemo[key] = (full, np.maximum(bm.lam(full), 1e-9))
+        hit = fmemo[key] = (full, _nonzero(bm.lam(full)))
         while len(fmemo) > _MEMO_KERNELS:
             fmemo.popitem(last=False)
         return hit
@@ -588,7 +604,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             for (key, (_, _, which)), row in zip(need.items(), rows):
                 if source[0] is transfer:
                     tick()
-                keep(key, np.maximum(row + delta[which], 1e-9))
+                keep(key, _nonzero(row + delta[which]))
         return [fun(x) for x in xs]
 
     def exact(x: np.ndarray, wts: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -639,7 +655,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     if surrogate is None:
         lams = grid_eigen(grid)[:, bm.score_cells]
     else:
-        lams = np.maximum(surrogate.subset(bm.score_cells).many(grid), 1e-9)
+        lams = _nonzero(surrogate.subset(bm.score_cells).many(grid))
     # float32: the ranking only orders the grid pairs (their chi² differ by far more than
     # its rounding), at half the cost of ~50k pairs × ~400 cells.
     lams = lams.astype(np.float32)
