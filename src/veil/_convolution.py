@@ -26,6 +26,7 @@ __all__ = [
     "as_channels",
     "channel_values",
     "check_image",
+    "check_image_scratch",
     "check_kernel",
     "convolve",
     "convolve_array",
@@ -37,7 +38,6 @@ __all__ = [
     "finish_output",
     "from_channels",
     "is_symmetric",
-    "owns_copy",
     "separable_factors",
     "split_eigenvalues",
     "split_kernel",
@@ -204,14 +204,6 @@ def from_channels(stack: np.ndarray, ndim: int) -> np.ndarray:
     return stack[0] if ndim == 2 else np.moveaxis(stack, 0, -1)
 
 
-def owns_copy(arr: np.ndarray, image: Any) -> bool:
-    """Whether ``arr`` (checked from ``image``) shares no memory with the caller's image,
-    so it may serve as scratch (``dct_forward(..., scratch=True)``)."""
-    if isinstance(image, (list, tuple)):
-        return True
-    return not np.may_share_memory(arr, np.asarray(image))
-
-
 def dct_forward(arr: np.ndarray, workers: int, *, scratch: bool = False) -> np.ndarray:
     """Orthonormal 2-D DCT-II of every channel of an (H, W) or (H, W, C) image: (C, H, W).
 
@@ -331,6 +323,19 @@ def convolve_array(arr: np.ndarray, kernel: np.ndarray, *, method: str = "auto",
                             "both axes; use method='fft' for this kernel/mode")
         return _conv_dct(arr, kernel, dtype, workers)
     return _conv_fft(arr, kernel, mode, dtype, workers)
+
+
+def check_image_scratch(image: Any, channel_axis: int | None, name: str = "image",
+                        dtype: type = np.float64) -> tuple[np.ndarray, bool]:
+    """:func:`check_image` with ``channel_first_copy=True``, and whether the result may
+    serve as the transforms' scratch (``dct_forward(..., scratch=True)``): writeable and
+    sharing no memory with the caller's image (decided against the one conversion of
+    ``image``, so array-likes are not converted twice)."""
+    raw = _validate.as_array(image, name)
+    arr = check_image(raw, channel_axis, name, dtype, channel_first_copy=True)
+    fresh = isinstance(image, (list, tuple))  # np.asarray built raw itself
+    owned = bool(arr.flags.writeable) and (fresh or not np.may_share_memory(arr, raw))
+    return arr, owned
 
 
 def check_image(image: Any, channel_axis: int | None, name: str = "image",

@@ -143,3 +143,30 @@ def test_deconvolve_never_overwrites_the_callers_array():
         unw = restore.unweather(img, 2.0, 0.9, pixel_angle=0.02)
         np.testing.assert_array_equal(img, kept)
         assert unw.shape == img.shape
+
+
+def test_read_only_array_likes_are_accepted():
+    # an object whose __array__ hands out a fresh read-only array each time (a PIL "F"
+    # image does) must not be taken for a scratch copy the DCT may overwrite
+    class ReadOnly:
+        def __init__(self, a):
+            self.a = a
+
+        def __array__(self, dtype=None, copy=None):
+            b = self.a.copy()
+            b.setflags(write=False)
+            return b
+
+    rng = np.random.default_rng(22)
+    img = rng.random((3, 40, 48))
+    k = simulate.weather_kernel(2.0, 0.9, pixel_angle=0.02)
+    ref = np.moveaxis(img, 0, -1)
+    np.testing.assert_array_equal(restore.deconvolve(ReadOnly(img), k, channel_axis=0),
+                                  np.moveaxis(restore.deconvolve(ref, k), -1, 0))
+    np.testing.assert_array_equal(
+        restore.unweather(ReadOnly(img), 2.0, 0.9, pixel_angle=0.02, channel_axis=0),
+        np.moveaxis(restore.unweather(ref, 2.0, 0.9, pixel_angle=0.02), -1, 0))
+    np.testing.assert_array_equal(
+        simulate.weather(ReadOnly(img), 2.0, 0.9, pixel_angle=0.002, glow_scale=2,
+                         channel_axis=0),
+        np.moveaxis(simulate.weather(ref, 2.0, 0.9, pixel_angle=0.002, glow_scale=2), -1, 0))

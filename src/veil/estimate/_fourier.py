@@ -495,6 +495,8 @@ def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
             out = np.maximum(out, np.abs(np.asarray(x) - res.x) / np.sqrt(max(dc, 1.0)))
     better, best = None, -1.0
     for x, dc in probes:
+        if not np.isfinite(dc):
+            continue
         # a profile point is near, on a wall at least as steep as the quadratic
         out = np.maximum(out, np.abs(x - res.x) / np.sqrt(max(dc, 1.0)))
         if dc < best:

@@ -16,6 +16,7 @@ from .. import _validate
 from .._convolution import (
     as_channels,
     check_image,
+    check_image_scratch,
     check_kernel,
     convolve_array,
     convolve_eigen,
@@ -25,7 +26,6 @@ from .._convolution import (
     finish_output,
     from_channels,
     is_symmetric,
-    owns_copy,
     work_dtype,
 )
 from .._errors import VeilError
@@ -297,16 +297,26 @@ def deconvolve(
     True
     """
     dtype = np.dtype(work_dtype(image, precision))
-    arr = check_image(image, channel_axis, dtype=dtype.type, channel_first_copy=True)
+    arr, owned = _checked(image, channel_axis, dtype, method)
     k = check_kernel(kernel)
     return _deconvolve(image, arr, ("kernel", k), dtype, method=method, balance=balance,
                        noise=noise, iterations=iterations, channel_axis=channel_axis,
-                       workers=workers)
+                       workers=workers, owned=owned)
+
+
+def _checked(image: Any, channel_axis: int | None, dtype: np.dtype, method: str
+             ) -> tuple[np.ndarray, bool]:
+    """The checked image and whether it may serve as the DCT's scratch. Richardson–Lucy keeps
+    the channels-last layout: its means (the early stop) sum in memory order."""
+    if isinstance(method, str) and method == "richardson_lucy":
+        return check_image(image, channel_axis, dtype=dtype.type), False
+    return check_image_scratch(image, channel_axis, dtype=dtype.type)
 
 
 def _deconvolve(image: Any, arr: np.ndarray, operator: tuple[str, np.ndarray],
                 dtype: np.dtype, *, method: str, balance: float | None, noise: float | None,
-                iterations: int, channel_axis: int | None, workers: int) -> np.ndarray:
+                iterations: int, channel_axis: int | None, workers: int,
+                owned: bool = False) -> np.ndarray:
     """:func:`deconvolve` of the checked image ``arr`` by ``("kernel", k)`` or by a
     symmetric operator's DCT eigenvalues ``("eigen", λ)`` (:func:`unweather`'s split
     kernel)."""
@@ -333,7 +343,7 @@ def _deconvolve(image: Any, arr: np.ndarray, operator: tuple[str, np.ndarray],
         lam = k.astype(dtype, copy=False) if kind == "eigen" else dct_lambda(k, arr.shape[:2],
                                                                              dtype)
         # the converted copy is the transform's scratch (never the caller's own array)
-        spec = dct_forward(arr, workers, scratch=owns_copy(arr, image))
+        spec = dct_forward(arr, workers, scratch=owned)
         back = lambda s: dct_inverse(s, arr.ndim, workers)  # noqa: E731
         real = True
     else:
@@ -460,13 +470,13 @@ def unweather(
     True
     """
     dtype = np.dtype(work_dtype(image, precision))
-    arr = check_image(image, channel_axis, dtype=dtype.type, channel_first_copy=True)
+    arr, owned = _checked(image, channel_axis, dtype, method)
     lam = weather_eigenvalues(T, q, arr.shape[:2], model=model, pixel_angle=pixel_angle,
                               pixel_scale=pixel_scale, form=form, energy=energy,
                               max_size=max_size, glow_scale=glow_scale,
                               precision="double" if dtype == np.float64 else "single")
     return _deconvolve(image, arr, ("eigen", lam), dtype, method=method, balance=balance,
                        noise=noise, iterations=iterations, channel_axis=channel_axis,
-                       workers=workers)
+                       workers=workers, owned=owned)
 
 

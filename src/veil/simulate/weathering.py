@@ -13,11 +13,11 @@ from .. import _grid, _validate
 from .._convolution import (
     CONVOLVE_METHODS,
     check_image,
+    check_image_scratch,
     convolve_array,
     convolve_eigen,
     dct_lambda,
     finish_output,
-    owns_copy,
     split_kernel,
     split_key,
     split_lambda,
@@ -332,13 +332,13 @@ def weather(
     """
     dtype = work_dtype(image, precision)
     _check_memory(image)
-    arr = check_image(image, channel_axis, dtype=dtype, channel_first_copy=True)
+    arr, owned = check_image_scratch(image, channel_axis, dtype=dtype)
     op = _weather_operator(T, q, arr.shape, dtype, model=model, pixel_angle=pixel_angle,
                            pixel_scale=pixel_scale, form=form, energy=energy,
                            max_size=max_size, method=method, glow_scale=glow_scale)
     workers = _validate.check_int(workers, "workers")
     # the converted copy is the transform's scratch (never the caller's own array)
-    out = _apply_operator(arr, op, method, dtype, workers, owns_copy(arr, image))
+    out = _apply_operator(arr, op, method, dtype, workers, owned)
     return finish_output(out, image, channel_axis, owned=True)
 
 
