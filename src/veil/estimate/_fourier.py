@@ -58,6 +58,8 @@ def _nonzero(lam: np.ndarray, eps: float = 1e-9) -> np.ndarray:
     (RMS residual 4.7e3 noise units at the truth; measured).
     """
     lam = np.asarray(lam, dtype=np.float64)
+    if lam.size and lam.min() >= eps:  # the common case, one reduction
+        return lam
     small = np.abs(lam) < eps
     if not small.any():
         return lam
