@@ -349,13 +349,10 @@ def check_image(image: Any, channel_axis: int | None, name: str = "image",
     if channel_first_copy:
         raw = _validate.as_array(image, name)
         if raw.ndim == 3 and channel_axis is not None:
-            _validate.check_int(channel_axis, "channel_axis", minimum=-3, maximum=2)
-            ax = int(channel_axis) % 3
-            if channel_axis == -1:
-                _validate.check_channels_last(raw, name)
-            axes = (ax, *(a for a in range(3) if a != ax))
-            arr = _validate.as_float_image(raw, name, min_ndim=2, max_ndim=3, dtype=dtype,
-                                           axes=axes)
+            # the channel-axis rule of the plain path (a view), then one converting pass
+            hwc = _validate.channels_last(raw, channel_axis, name)
+            arr = _validate.as_float_image(hwc, name, min_ndim=2, max_ndim=3, dtype=dtype,
+                                           axes=(2, 0, 1))
             return np.moveaxis(arr, 0, -1)
     arr = _validate.as_float_image(image, name, min_ndim=2, max_ndim=3, dtype=dtype)
     if channel_axis is not None:
@@ -594,6 +591,7 @@ def convolve_eigen(arr: np.ndarray, lam: np.ndarray, workers: int, *,
     ``scratch=True``: ``arr`` may be overwritten (see :func:`dct_forward`).
     """
     work = arr.astype(lam.dtype, copy=False)
-    spec = dct_forward(work, workers, scratch=scratch and work.dtype == arr.dtype)
+    # a cast is a fresh copy, scratch as well
+    spec = dct_forward(work, workers, scratch=scratch or work is not arr)
     spec *= lam
     return dct_inverse(spec, arr.ndim, workers)

@@ -435,7 +435,7 @@ def _surrogate_fit(sur: Any, bm: _BandModel, x0: np.ndarray, v0: np.ndarray,
 
 
 def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
-                   exact: Any, lamf: Any, bm: _BandModel, v: np.ndarray, lo: np.ndarray,
+                   exact: Any, weights_at: Any, v: np.ndarray, lo: np.ndarray,
                    hi: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray | None]:
     """Standard errors that also cover the shallow valley of the fit, and a better point
     of it when one is found.
@@ -453,26 +453,28 @@ def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
     residual is far from linear in q) is
     returned as the second value, for a refit from there.
     """
-    f1, b1 = lamf(res.x[0], res.x[1], 0)
-    f2, b2 = lamf(res.x[2], res.x[3], 1)
-    wts = bm.weights(b1, b2, v, (f1, f2))
+    wts = weights_at(res.x, v)
     c0 = float(np.sum(exact(res.x, wts)[0] ** 2))
 
     def dchi(x: np.ndarray) -> float:
         return (float(np.sum(exact(x, wts)[0] ** 2)) - c0) / (s * s)
 
+    def profile(k: int, held: float, j: int, partner: float, width: float
+                ) -> tuple[np.ndarray, float]:
+        # parameter k held at `held` (within ±width), the valley's partner j started at
+        # `partner`, the other three refitted
+        blo, bhi = lo.copy(), hi.copy()
+        blo[k], bhi[k] = held - width, held + width
+        x0 = res.x.copy()
+        x0[k], x0[j] = held, float(np.clip(partner, lo[j], hi[j]))
+        x = fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x
+        return x, dchi(x)
+
     probes = []
     for f in (1.15, 1 / 1.15):
         t1 = float(np.clip(res.x[0] * f, lo[0], hi[0]))
-        if abs(t1 - res.x[0]) < 1e-3:
-            continue
-        blo, bhi = lo.copy(), hi.copy()
-        blo[0], bhi[0] = t1 - 1e-6, t1 + 1e-6
-        x0 = res.x.copy()
-        x0[0] = t1
-        x0[2] = float(np.clip(res.x[2] * f, lo[2], hi[2]))  # the valley moves both T
-        x = fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x
-        probes.append((x, dchi(x)))
+        if abs(t1 - res.x[0]) >= 1e-3:
+            probes.append(profile(0, t1, 2, res.x[2] * f, 1e-6))  # the valley moves both T
     for sign in (1.0, -1.0):
         for frac in _Q_PROBES:
             # the wall in q is steep (the residual far from linear): where the first
@@ -480,14 +482,8 @@ def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
             q1 = float(np.clip(res.x[1] + sign * frac * (1.0 - res.x[1]), lo[1], hi[1]))
             if abs(q1 - res.x[1]) < 1e-5:
                 break
-            blo, bhi = lo.copy(), hi.copy()
-            blo[1], bhi[1] = q1 - 1e-7, q1 + 1e-7
-            x0 = res.x.copy()
-            x0[1] = q1
             # the valley moves both q by about the same fraction of 1 − q
-            x0[3] = float(np.clip(res.x[3] + sign * frac * (1.0 - res.x[3]), lo[3], hi[3]))
-            x = fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x
-            probes.append((x, dchi(x)))
+            probes.append(profile(1, q1, 3, res.x[3] + sign * frac * (1.0 - res.x[3]), 1e-7))
             if probes[-1][1] < 25.0:
                 break
     out = se.copy()
@@ -592,6 +588,12 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             hit = keep(key, eigen(t, q, which))
         return hit
 
+    def weights_at(x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, ...]:
+        # the band model's weights at the kernel pair x with noise variances v
+        f1, b1 = lamf(x[0], x[1], 0)
+        f2, b2 = lamf(x[2], x[3], 1)
+        return bm.weights(b1, b2, v, (f1, f2))
+
     def batched(fun: Callable[[np.ndarray], Any], points: Any) -> list[Any]:
         # least_squares' finite differences (its `workers` map): the kernels of all the
         # displaced points in one batch, then the residuals as usual (the same numbers).
@@ -691,9 +693,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         vv = v0
         res: Any = None
         for _ in range(rounds):
-            f1, b1 = lamf(x0[0], x0[1], 0)
-            f2, b2 = lamf(x0[2], x0[3], 1)
-            wts = bm.weights(b1, b2, vv, (f1, f2))
+            wts = weights_at(x0, vv)
 
             def resid(x: np.ndarray, wts: tuple[np.ndarray, ...] = wts) -> np.ndarray:
                 return exact(x, wts)[0]
@@ -778,7 +778,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
                 source[0] = surrogate
                 fmemo.clear()
             se, better = _valley_errors(res, se, [f[0].x for f in fits[1:]], fit, exact,
-                                        lamf, bm, vfit_main, lo, hi, max(rms, 1.0))
+                                        weights_at, vfit_main, lo, hi, max(rms, 1.0))
             if surrogate is not None:
                 source[0] = transfer
                 delta[:] = saved
@@ -789,9 +789,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         # and the steps shrink): refit from the better profile point, and keep the refit
         # only where the exact operator agrees that it fits better (the profile ran on the
         # spline).
-        f1, b1 = lamf(res.x[0], res.x[1], 0)
-        f2, b2 = lamf(res.x[2], res.x[3], 1)
-        wts = bm.weights(b1, b2, vfit_main, (f1, f2))
+        wts = weights_at(res.x, vfit_main)
         c_now = float(np.sum(exact(res.x, wts)[0] ** 2))
         new, v_new = fit(better, vfit_main, rounds=1, nfev=20)
         if float(np.sum(exact(new.x, wts)[0] ** 2)) > c_now - max(rms, 1.0) ** 2:
@@ -799,9 +797,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         res, vfit_main = new, v_new
     if reference is not None and other is not None:
         # the other basin's cost under the weights at the solution, on the scale of res.cost
-        f1, b1 = lamf(res.x[0], res.x[1], 0)
-        f2, b2 = lamf(res.x[2], res.x[3], 1)
-        wts_main = bm.weights(b1, b2, vfit_main, (f1, f2))
+        wts_main = weights_at(res.x, vfit_main)
         other_cost = 0.5 * float(np.sum(exact(other.x, wts_main)[0] ** 2))
         res_cost = 0.5 * float(np.sum(exact(res.x, wts_main)[0] ** 2))
         other_cost += float(res.cost) - res_cost
