@@ -125,7 +125,8 @@ def test_cubic_basis_derivative_matches_scipy():
                           atol=1e-12)
 
 
-def test_band_model_jacobian_matches_finite_differences():
+@pytest.mark.parametrize("ratio", [False, True])
+def test_band_model_jacobian_matches_finite_differences(ratio):
     from veil._convolution import dct_forward
     from veil.estimate._fourier import _BandModel
 
@@ -138,14 +139,44 @@ def test_band_model_jacobian_matches_finite_differences():
     bm = _BandModel(g1, g2, shape, 1e-12, None, cells, 2e-4)
     x = np.array([2.3, 0.81, 1.4, 0.9])
     (f1, d1), (f2, d2) = sur.value_grad(*x[:2]), sur.value_grad(*x[2:])
-    w = bm.weights(bm.lam(f1), bm.lam(f2), np.array([1e-3, 1e-3]), (f1, f2))
+    w = bm.weights(bm.lam(f1), bm.lam(f2), np.array([1e-3, 1e-3]), (f1, f2), ratio=ratio)
 
     def fun(p):
-        return bm.resid(None, None, w, (sur(*p[:2]), sur(*p[2:])))[0]
+        return bm.resid(None, None, w, (sur(*p[:2]), sur(*p[2:])), ratio=ratio)[0]
 
-    jac = bm.resid_jacobian((f1, f2), (d1, d2), w)
+    jac = bm.resid_jacobian((f1, f2), (d1, d2), w, ratio=ratio)
     for k, h in enumerate((1e-6, 5e-8, 1e-6, 5e-8)):
         e = np.zeros(4)
         e[k] = h
         fd = (fun(x + e) - fun(x - e)) / (2 * h)
         assert np.abs(jac[:, k] - fd).max() < 1e-4 * np.abs(fd).max(), k
+
+
+def test_band_statistics_stay_calibrated_where_eigenvalues_cross_zero():
+    """At the truth, the fit's statistics are χ²-distributed (about 1 per statistic) even
+    where a wide glow's eigenvalues cross zero; the plain ratio statistics are not there
+    (their pole at λ = 0 made heavy-fog pairs end in wrong basins)."""
+    from veil.estimate._fourier import _BandModel, coefficient_cells
+    from veil.simulate import weather_eigenvalues
+
+    shape = (128, 128)
+    cells = coefficient_cells(shape)  # one cell per coefficient: the model is exact
+    lam1 = np.asarray(weather_eigenvalues(5.6, 0.73, shape, precision="double")).ravel()
+    lam2 = np.asarray(weather_eigenvalues(3.0, 0.85, shape, precision="double")).ravel()
+    assert lam1.min() < -0.01  # the wide glow's transfer crosses zero
+    rng = np.random.default_rng(5)
+    ky, kx = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
+    scene = rng.normal(size=(3, lam1.size)) / (1.0 + np.hypot(ky, kx).ravel())
+    v1, v2 = 1e-8, 4e-8
+    g1 = lam1 * scene + rng.normal(0, np.sqrt(v1), scene.shape)
+    g2 = lam2 * scene + rng.normal(0, np.sqrt(v2), scene.shape)
+    bm = _BandModel(g1, g2, shape, 1e-14, None, cells)
+    chi = {}
+    for ratio in (False, True):
+        v = np.array([v1, v2])
+        for _ in range(2):
+            w = bm.weights(bm.lam(lam1), bm.lam(lam2), v, (lam1, lam2), ratio=ratio)
+            r, v = bm.resid(None, None, w, (lam1, lam2), ratio=ratio)
+        chi[ratio] = float(np.mean(r ** 2))
+    assert 0.5 < chi[False] < 1.6, chi
+    assert chi[True] > 2.5 * chi[False], chi  # 3.7 against 0.99 (seed 5)

@@ -44,6 +44,11 @@ _MEMO_KERNELS = 12
 #: better profile point, at most this many.
 _Q_PROBES = (0.03, 0.01)
 _VALLEY_WALKS = 2
+#: Factors of T1 (and T2) at which the valley is probed when the fit explains the pair
+#: markedly worse than the noise (see fit_fourier).
+_VALLEY_REACH = (0.5, 0.7, 1.5, 2.2, 3.2)
+#: Eigenvalue scale below which a cell's ratio statistic is tamed (:meth:`_BandModel._scaled`).
+_TAU = 0.02
 
 _BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, int]] = {}
 
@@ -219,9 +224,12 @@ class _BandModel:
     ``Var d1 = ((λ1² s + v1)(v1 + ρ² v2) + v1²) / n_b``,
     ``Var d2 = ((λ2² s + v2)(v2 + v1 / ρ²) + v2²) / n_b``,
     ``Cov = (v1 v2 − λ1 λ2 s (v1 / ρ + ρ v2)) / n_b``, ``s`` the scene power ``m12 / (λ1 λ2)``.
-    The noise variances are intercepts, solved in closed form for every trial kernel pair
-    (variable projection), so they need no separate estimate; the weights are refreshed
-    between rounds (iteratively reweighted least squares). Eigenvalues are given per
+    With every cell's own eigenvalues (the fit), each cell's ratio statistic is weighed by
+    ``λ² / (λ² + τ²)`` (:meth:`_scaled`): the ratio's pole where a wide glow's eigenvalue
+    crosses zero is gone, and the covariances follow the weights. The noise variances are
+    intercepts, solved in closed form for every trial kernel pair (variable projection), so
+    they need no separate estimate; the weights are refreshed between rounds (iteratively
+    reweighted least squares). Eigenvalues are given per
     :class:`Cells` (one per coefficient, or one per radial frequency).
     """
 
@@ -245,6 +253,9 @@ class _BandModel:
         self.cell_band = cells.band
         self.cell_count = cells.count
         self.cell_p12 = np.bincount(cells.labels, weights=p12, minlength=cells.count.size)
+        self.cell_p11 = np.bincount(cells.labels, weights=p11, minlength=cells.count.size)
+        self.cell_p22 = np.bincount(cells.labels, weights=p22, minlength=cells.count.size)
+        self.cell_n = cells.count * nc  # samples (coefficients × channels) per cell
         self.v_floor = v_floor
         # Per-cell sums of G1², G2², G1 G2 over their coefficients and channels (every
         # coefficient of a cell shares its eigenvalue): the starting grid's ranking statistic
@@ -291,9 +302,12 @@ class _BandModel:
         return self._coefficient_mean(full)
 
     def weights(self, l1: np.ndarray, l2: np.ndarray, v: np.ndarray,
-                full: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
+                full: tuple[np.ndarray, np.ndarray] | None = None,
+                ratio: bool = False) -> tuple[np.ndarray, ...]:
         v1, v2 = max(v[0], self.v_floor), max(v[1], self.v_floor)
-        if full is None:
+        if full is not None and ratio:
+            c11, c22, c12 = self._ratio_covariance(l1, l2, v1, v2, full)
+        elif full is None:
             rho = l1 / l2
             s = np.maximum(self.m12 / (l1 * l2), 0.0)
             c11 = (l1 * l1 * s + v1) * (v1 + rho * rho * v2) + v1 * v1
@@ -302,48 +316,139 @@ class _BandModel:
         else:
             # Per cell with its own λ1, λ2: the band's covariance keeps the spread of the
             # ratio inside the band (it is far from rank one at low frequency).
+            # Per-sample covariances: means over the band's coefficients (every channel of a
+            # coefficient shares its eigenvalue). The exact statistics are the λ²-weighted
+            # ones of ``_scaled`` (no ratio of eigenvalues: a wide glow's cross zero); per
+            # sample of a cell,
+            # u1 = λ2² (G1² − ρ G1 G2) / ⟨λ2²⟩ and u2 = λ1² (G2² − G1 G2 / ρ) / ⟨λ1²⟩,
+            # ⟨·⟩ the band's mean over its coefficients. Their covariances are the ratio
+            # statistics' (class docstring) times λ2⁴, λ1⁴ and λ1² λ2², written without ρ.
             # The scene power enters per band (F² ≈ m12 / (λ1 λ2) of the band), not per
             # coefficient: weights built from each coefficient's own G² follow the noise of
-            # the statistics they weight, which biased T and q low at 30 dB (measured).
-            # Per-sample covariances: means over the band's coefficients (every channel of a
-            # coefficient shares its eigenvalue).
-            rk = full[0] / full[1]
+            # the statistics they weight, which biased T and q low at 30 dB (measured); it is
+            # the band's least-squares F² from G1 G2 = λ1 λ2 F², finite for any sign of λ.
             mean = self._coefficient_mean
-            sk = np.concatenate([[0.0], np.maximum(self.m12 / (l1 * l2), 0.0)])[self.cell_band]
             k1, k2 = full[0], full[1]
-            c11 = mean((k1 * k1 * sk + v1) * (v1 + rk * rk * v2)) + v1 * v1
-            c22 = mean((k2 * k2 * sk + v2) * (v2 + v1 / (rk * rk))) + v2 * v2
-            c12 = v1 * v2 - mean(k1 * k2 * sk * (v1 / rk + rk * v2))
-            c11 = np.maximum(c11, v1 * v1)
-            c22 = np.maximum(c22, v2 * v2)
+            s1, s2 = k1 * k1, k2 * k2
+            s12 = s1 * s2
+            tau2 = _TAU * _TAU
+            e1, e2 = 1.0 / (s1 + tau2), 1.0 / (s2 + tau2)
+            power = self._cell_sum(k1 * k2 * self.cell_p12) / np.maximum(
+                self._cell_sum(self.cell_n * s12), 1e-300)
+            sk = np.concatenate([[0.0], np.maximum(power, 0.0)])[self.cell_band]
+            m1 = np.maximum(mean(s1 * e1), 1e-300)  # ⟨w1⟩, ⟨w2⟩
+            m2 = np.maximum(mean(s2 * e2), 1e-300)
+            mix = s2 * v1 + s1 * v2
+            c11 = mean((s2 * (s1 * sk + v1) * mix + s2 * s2 * (v1 * v1)) * (e2 * e2)) / (m2 * m2)
+            c22 = mean((s1 * (s2 * sk + v2) * mix + s1 * s1 * (v2 * v2)) * (e1 * e1)) / (m1 * m1)
+            c12 = mean(s12 * (v1 * v2 - sk * mix) * (e1 * e2)) / (m1 * m2)
+            c11 = np.maximum(c11, 1e-12 * v1 * v1)
+            c22 = np.maximum(c22, 1e-12 * v2 * v2)
             if self.model_error > 0:
-                # Eigenvalues known to ±ε only: the ratio ρ = λ1/λ2 errs by
-                # δρ = ρ ε sqrt(1/λ1² + 1/λ2²) in every coefficient of a band alike, a
-                # systematic error of d1 (−m12 δρ) and d2 (m12 δρ / ρ²) that does not average
-                # down over the band's n samples (per-sample variance n δd²).
-                rho = l1 / l2
-                drho2 = (self.model_error * rho) ** 2 * (1.0 / (l1 * l1) + 1.0 / (l2 * l2))
-                sys2 = self.n * self.m12 * self.m12 * drho2
-                c11 = c11 + sys2
-                c22 = c22 + sys2 / rho**4
-                c12 = c12 - sys2 / (rho * rho)
+                # Eigenvalues known to ±ε only, alike over a band (unit errors δ1, δ2 of
+                # image 1's and 2's): each statistic errs systematically, the ratio's error
+                # weighed as the statistic is, δd1 = ε s (⟨λ1² λ2 e2⟩ δ2 − ⟨λ1 λ2² e2⟩ δ1)
+                # / ⟨w2⟩, δd2 = ε s (⟨λ1 λ2² e1⟩ δ1 − ⟨λ1² λ2 e1⟩ δ2) / ⟨w1⟩ (e_i =
+                # 1 / (λ_i² + τ²)); it does not average down over the band's n samples
+                # (per-sample variance n δd²).
+                s_b = np.maximum(power, 0.0)
+                x112, x122 = k1 * k1 * k2, k1 * k2 * k2
+                A, B = mean(x122 * e2) * s_b, mean(x112 * e2) * s_b
+                A1, B1 = mean(x112 * e1) * s_b, mean(x122 * e1) * s_b
+                eps2 = self.n * self.model_error ** 2
+                c11 = c11 + eps2 * (A * A + B * B) / (m2 * m2)
+                c22 = c22 + eps2 * (A1 * A1 + B1 * B1) / (m1 * m1)
+                c12 = c12 - eps2 * (A * B1 + B * A1) / (m1 * m2)
         det = np.maximum(c11 * c22 - c12 * c12, 1e-12 * c11 * c22)
         # W = n C^-1, as (a, b, c) of [[a, b], [b, c]]
         return self.n * c22 / det, -self.n * c12 / det, self.n * c11 / det
 
+    def _ratio_covariance(self, l1: np.ndarray, l2: np.ndarray, v1: float, v2: float,
+                          full: tuple[np.ndarray, np.ndarray]
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per-sample covariances of the ratio statistics ``m11 − ρ m12``, ``m22 − m12 / ρ``
+        (class docstring) with every cell's own ratio: the starts' statistic (see
+        :meth:`resid`). The scene power enters per band (F² ≈ m12 / (λ1 λ2) of the band),
+        not per coefficient: weights built from each coefficient's own G² follow the noise
+        of the statistics they weight, which biased T and q low at 30 dB (measured)."""
+        rk = full[0] / full[1]
+        mean = self._coefficient_mean
+        sk = np.concatenate([[0.0], np.maximum(self.m12 / (l1 * l2), 0.0)])[self.cell_band]
+        k1, k2 = full[0], full[1]
+        c11 = mean((k1 * k1 * sk + v1) * (v1 + rk * rk * v2)) + v1 * v1
+        c22 = mean((k2 * k2 * sk + v2) * (v2 + v1 / (rk * rk))) + v2 * v2
+        c12 = v1 * v2 - mean(k1 * k2 * sk * (v1 / rk + rk * v2))
+        c11 = np.maximum(c11, v1 * v1)
+        c22 = np.maximum(c22, v2 * v2)
+        if self.model_error > 0:
+            # Eigenvalues known to ±ε only: the ratio ρ = λ1/λ2 errs by
+            # δρ = ρ ε sqrt(1/λ1² + 1/λ2²) in every coefficient of a band alike, a
+            # systematic error of d1 (−m12 δρ) and d2 (m12 δρ / ρ²) that does not average
+            # down over the band's n samples (per-sample variance n δd²).
+            rho = l1 / l2
+            drho2 = (self.model_error * rho) ** 2 * (1.0 / (l1 * l1) + 1.0 / (l2 * l2))
+            sys2 = self.n * self.m12 * self.m12 * drho2
+            c11 = c11 + sys2
+            c22 = c22 + sys2 / rho**4
+            c12 = c12 - sys2 / (rho * rho)
+        return c11, c22, c12
+
     def resid(self, l1: np.ndarray | None, l2: np.ndarray | None, w: tuple[np.ndarray, ...],
-              full: tuple[np.ndarray, np.ndarray] | None = None
+              full: tuple[np.ndarray, np.ndarray] | None = None, ratio: bool = False
               ) -> tuple[np.ndarray, np.ndarray]:
-        if full is None:  # band-mean eigenvalues (quick, for ranking grid starts)
+        """Weighted residuals and noise intercepts. ``full``: every cell's own eigenvalues
+        (exact, whatever the width of the bands), in the ratio-free statistics of
+        :meth:`_scaled`, or with ``ratio`` in the ratio statistics (the surrogate's starts:
+        where eigenvalues are tiny, heavy fog, the spline's absolute error of ~1e-4 makes
+        the ratio-free ones look good far from the truth, measured; the ratio statistics'
+        poles there push the starts away instead). Without ``full``: band means, ratio
+        statistics (quick)."""
+        if full is None:
             assert l1 is not None and l2 is not None
             rho = l1 / l2
             d1 = self.m11 - rho * self.m12
             d2 = self.m22 - self.m12 / rho
-        else:  # every cell's own ratio: exact, whatever the width of the bands
+        elif ratio:
             rk = full[0] / full[1]
             d1 = self.m11 - self._cell_sum(rk * self.cell_p12) / self.n
             d2 = self.m22 - self._cell_sum(self.cell_p12 / rk) / self.n
+        else:
+            d1, d2 = self._scaled(full)
         return self._project(d1, d2, w)
+
+    def _cell_weights(self, full: tuple[np.ndarray, np.ndarray]
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per cell ``(α2, β2, α1, β1)`` = ``(λ2², λ1 λ2) / (λ2² + τ²)`` and
+        ``(λ1², λ1 λ2) / (λ1² + τ²)``, τ = :data:`_TAU` (see :meth:`_scaled`)."""
+        k1, k2 = full
+        tau2 = _TAU * _TAU
+        e1, e2 = 1.0 / (k1 * k1 + tau2), 1.0 / (k2 * k2 + tau2)
+        x = k1 * k2
+        return k2 * k2 * e2, x * e2, k1 * k1 * e1, x * e1
+
+    def _scaled(self, full: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """The band statistics with every cell's ratio tamed where its eigenvalue is small.
+
+        ``d1 = Σ w2 (P11 − ρ P12) / Σ n w2`` and ``d2 = Σ w1 (P22 − P12 / ρ) / Σ n w1`` over
+        a band's cells (``P`` the cells' sums of ``G1²``, ``G2²``, ``G1 G2``, ``n`` their
+        samples, ``ρ = λ1 / λ2``), with ``w_i = λ_i² / (λ_i² + τ²)``: any weights that
+        depend on the eigenvalues alone keep the expectations ``(v1, v2)`` and the scene
+        cancelling, and these remove the ratio's pole (``w2 ρ = λ1 λ2 / (λ2² + τ²)``). A
+        wide glow's eigenvalues cross zero (heavy fog): with the plain ratio
+        (``w = 1``) those cells dominated the statistic (χ² per statistic 190–910 at the
+        truth of 1024² heavy-fog pairs, exact eigenvalues; 0.8–0.9 with the weights) and
+        fits ended in wrong basins. Where ``|λ| ≫ τ`` (most cells) the weights are 1 and
+        the statistics the ratio ones; fully λ²-weighted ones (τ → ∞) weighed the lowest
+        bands' brightest cells most, which the band's single scene power in the
+        covariance does not describe (χ² 240 per statistic 2 % from the truth, measured).
+        """
+        a2, b2, a1, b1 = self._cell_weights(full)
+        x12 = self.cell_p12
+        d1 = self._cell_sum(a2 * self.cell_p11 - b2 * x12) / np.maximum(
+            self._cell_sum(self.cell_n * a2), 1e-300)
+        d2 = self._cell_sum(a1 * self.cell_p22 - b1 * x12) / np.maximum(
+            self._cell_sum(self.cell_n * a1), 1e-300)
+        return d1, d2
 
     def _project(self, d1: np.ndarray, d2: np.ndarray, w: tuple[np.ndarray, ...],
                  linear: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -372,10 +477,49 @@ class _BandModel:
 
     def resid_jacobian(self, full: tuple[np.ndarray, np.ndarray],
                        grads: tuple[np.ndarray, np.ndarray],
-                       w: tuple[np.ndarray, ...]) -> np.ndarray:
+                       w: tuple[np.ndarray, ...], ratio: bool = False) -> np.ndarray:
         """``∂ resid / ∂ (T1, q1, T2, q2)`` (exact-cell form), from the eigenvalues'
         derivatives ``grads`` ((2, cells) per image): the residuals are linear in the
-        statistics ``d``, which depend on the cells' ratios ``λ1/λ2`` only."""
+        statistics ``d`` of :meth:`_scaled` (with ``ratio``, of the ratio statistics)."""
+        if ratio:
+            return self._ratio_jacobian(full, grads, w)
+        k1, k2 = full
+        d1, d2 = self._scaled(full)
+        a2, _, a1, _ = self._cell_weights(full)
+        tau2 = _TAU * _TAU
+        e1, e2 = 1.0 / (k1 * k1 + tau2), 1.0 / (k2 * k2 + tau2)
+        n = self.cell_n
+        den1 = np.maximum(self._cell_sum(n * a2), 1e-300)
+        den2 = np.maximum(self._cell_sum(n * a1), 1e-300)
+        # an intercept clamped at the floor does not move (the residuals' kink)
+        free = self._intercepts(d1, d2, w) > self.v_floor
+        p11, p22, p12 = self.cell_p11, self.cell_p22, self.cell_p12
+        # derivatives of the cells' weights (see _cell_weights) by their own eigenvalue
+        da2 = 2.0 * k2 * tau2 * e2 * e2          # ∂α2/∂λ2
+        db2_2 = k1 * (tau2 - k2 * k2) * e2 * e2  # ∂β2/∂λ2
+        db2_1 = k2 * e2                          # ∂β2/∂λ1
+        da1 = 2.0 * k1 * tau2 * e1 * e1
+        db1_1 = k2 * (tau2 - k1 * k1) * e1 * e1
+        db1_2 = k1 * e1
+        cols = []
+        for which, dk in ((0, grads[0][0]), (0, grads[0][1]), (1, grads[1][0]),
+                          (1, grads[1][1])):
+            if which == 0:  # λ1 moves
+                dd1 = -self._cell_sum(db2_1 * dk * p12) / den1
+                dd2 = (self._cell_sum(dk * (da1 * p22 - db1_1 * p12))
+                       - d2 * self._cell_sum(n * da1 * dk)) / den2
+            else:  # λ2 moves
+                dd1 = (self._cell_sum(dk * (da2 * p11 - db2_2 * p12))
+                       - d1 * self._cell_sum(n * da2 * dk)) / den1
+                dd2 = -self._cell_sum(db1_2 * dk * p12) / den2
+            cols.append(self._project(dd1, dd2, w, linear=free)[0])
+        return np.stack(cols, axis=1)
+
+
+    def _ratio_jacobian(self, full: tuple[np.ndarray, np.ndarray],
+                        grads: tuple[np.ndarray, np.ndarray],
+                        w: tuple[np.ndarray, ...]) -> np.ndarray:
+        # the ratio statistics depend on the cells' ratios λ1/λ2 only
         rk = full[0] / full[1]
         d1 = self.m11 - self._cell_sum(rk * self.cell_p12) / self.n
         d2 = self.m22 - self._cell_sum(self.cell_p12 / rk) / self.n
@@ -392,10 +536,11 @@ class _BandModel:
 
 def _surrogate_fit(sur: Any, bm: _BandModel, x0: np.ndarray, v0: np.ndarray,
                    lo: np.ndarray, hi: np.ndarray, rounds: int = 2, nfev: int = 60,
-                   tol: float = _TOL) -> tuple[Any, np.ndarray]:
+                   tol: float = _TOL, ratio: bool = False) -> tuple[Any, np.ndarray]:
     """``fit_fourier``'s weighted fit (iteratively reweighted, ``rounds`` at most) on the
     grid surrogate, with the Jacobian from the spline's derivatives: no kernels, one
-    evaluation per step."""
+    evaluation per step. ``ratio``: in the ratio statistics (see :meth:`_BandModel.resid`).
+    """
     from scipy.optimize import least_squares
 
     memo: dict[tuple[float, ...], tuple[np.ndarray, ...]] = {}
@@ -413,20 +558,20 @@ def _surrogate_fit(sur: Any, bm: _BandModel, x0: np.ndarray, v0: np.ndarray,
     vv, res = v0, None
     for _ in range(rounds):
         f1, _, f2, _ = at(x0)
-        wts = bm.weights(bm.lam(f1), bm.lam(f2), vv, (f1, f2))
+        wts = bm.weights(bm.lam(f1), bm.lam(f2), vv, (f1, f2), ratio=ratio)
 
         def fun(x: np.ndarray, wts: tuple[np.ndarray, ...] = wts) -> np.ndarray:
             f1, _, f2, _ = at(x)
-            return bm.resid(None, None, wts, (f1, f2))[0]
+            return bm.resid(None, None, wts, (f1, f2), ratio=ratio)[0]
 
         def jac(x: np.ndarray, wts: tuple[np.ndarray, ...] = wts) -> np.ndarray:
             f1, g1, f2, g2 = at(x)
-            return bm.resid_jacobian((f1, f2), (g1, g2), wts)
+            return bm.resid_jacobian((f1, f2), (g1, g2), wts, ratio=ratio)
 
         res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=PARAMETER_SCALE,
                             max_nfev=nfev, method="trf", ftol=tol, xtol=tol, gtol=tol)
         f1, _, f2, _ = at(res.x)
-        vv_new = bm.resid(None, None, wts, (f1, f2))[1]
+        vv_new = bm.resid(None, None, wts, (f1, f2), ratio=ratio)[1]
         moved = np.max(np.abs(res.x - x0) / PARAMETER_SCALE)
         x0, vv = res.x, vv_new
         if moved < 1e-3:
@@ -724,8 +869,16 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         # derivatives); the best goes on to the exact fit (the polish), the others stay
         # where the surrogate put them (the ambiguity test evaluates them on the corrected
         # transfer, the valley's errors on the corrected spline).
-        fits = sorted((_surrogate_fit(surrogate, bm, x0, v, lo, hi) for x0 in starts),
-                      key=lambda fv: fv[0].cost)
+        # The starts in the tamed statistics, and where the best of them explains the pair
+        # worse than noise would (χ² more than 5 σ above its expectation), again in the
+        # plain ratio ones: on the spline each finds basins the other misses (measured at
+        # 1024²: 77 % and 84 % of 64 pairs determined, different ones); the polish below
+        # sorts them out on the exact operator.
+        fits = [_surrogate_fit(surrogate, bm, x0, v, lo, hi) for x0 in starts]
+        if min(2.0 * f.cost for f, _ in fits) > m + 5.0 * math.sqrt(2.0 * m):
+            fits += [_surrogate_fit(surrogate, bm, x0, v, lo, hi, ratio=True)
+                     for x0 in starts]
+        fits.sort(key=lambda fv: fv[0].cost)
     else:
         # With the polish below the starts only need to find their basins (loose tolerance).
         fits = [fit(x0, v, tol=_START_TOL if reference is not None else _TOL)
@@ -734,12 +887,12 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
     res, vfit_main = fits[0]
     other = fits[1][0] if len(fits) > 1 else None
     other_cost = None if other is None else float(other.cost)
-    if reference is not None:
-        # Polish: the transfer's small, smooth error (~1e-4, coherent over the low bands)
-        # would bias the solution along the valley by several standard errors. Correct
-        # each image's transfer by its difference from the exact operator at the solution
-        # (one evaluation each), then refit from there.
-        # A second pass when the first moved the solution (the correction is local).
+    def polish(res: Any, v: np.ndarray) -> tuple[Any, np.ndarray]:
+        # The transfer's small, smooth error (~1e-4, coherent over the low bands) would
+        # bias the solution along the valley by several standard errors. Correct each
+        # image's transfer by its difference from the exact operator at the solution (one
+        # evaluation each), then refit from there. A second pass when the first moved the
+        # solution (the correction is local).
         for _ in range(_POLISH_PASSES):
             start = res.x.copy()
             for which, (t, q) in enumerate((res.x[:2], res.x[2:])):
@@ -748,12 +901,77 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
                     reference(t, q), dtype=np.float64).ravel(), minlength=cells.count.size)
                 delta[which] = ref / np.maximum(cells.count, 1) - transfer(t, q)
             fmemo.clear()
-            res, vfit_main = fit(res.x, vfit_main)
+            res, v = fit(res.x, v)
             if np.max(np.abs(res.x - start) / xs) < 0.01:
                 break
+        return res, v
+
+    def chi_here(x: np.ndarray, v: np.ndarray) -> float:
+        # χ² at x under its own weights (the transfer as corrected now)
+        return float(np.sum(exact(x, weights_at(x, v))[0] ** 2))
+
     # Quantization error of smooth images is not white (flat areas keep one level), so a
     # quantized pair leaves more scatter; the standard errors are inflated by it anyway.
     rms_max = 10.0 if v_floor > 0 else 3.0
+    if reference is not None:
+        res, vfit_main = polish(res, vfit_main)
+        # Other starts' solutions are polished too where they fit better on the corrected
+        # operator, or where this one fits poorly (the spline ranked the basins), and the
+        # best at its own corrected operator is kept: pairs in heavy fog left the truth in
+        # another basin (measured at 1024²).
+        c_main = chi_here(res.x, vfit_main)
+        wts_main = weights_at(res.x, vfit_main)
+        scale = max(float(np.sqrt(2 * res.cost / m)), 1.0) ** 2
+        poor = scale > rms_max ** 2
+        tried: list[np.ndarray] = [res.x]
+        for cand, v_cand in fits[1:]:
+            if any(np.max(np.abs(cand.x - x) / xs) < 0.05 for x in tried):
+                continue  # the same basin
+            if not poor and float(np.sum(exact(cand.x, wts_main)[0] ** 2)) >= c_main - scale:
+                continue
+            tried.append(cand.x)
+            saved = [d.copy() for d in delta]
+            new, v_new = polish(cand, v_cand)
+            c_new = chi_here(new.x, v_new)
+            if c_new < c_main - scale:
+                other, res, vfit_main, c_main = res, new, v_new, c_new
+                scale = max(float(np.sqrt(2 * res.cost / m)), 1.0) ** 2
+                wts_main = weights_at(res.x, vfit_main)
+                if scale <= rms_max ** 2:
+                    break
+                continue
+            delta[:] = saved
+            fmemo.clear()
+        if c_main > m + 5.0 * math.sqrt(2.0 * m) and scale <= rms_max ** 2:
+            # The fit explains the pair markedly worse than noise would (χ² more than 5 σ
+            # above its expectation) but not poorly enough to be flagged: the solution may
+            # lie far along the curved valley, where a common change of both T keeps the
+            # ratio (a 128² pair at T = 4.8 / 5.6 ended at T = 1.4 / 2.4, χ² 480 against
+            # 230 at the truth, measured). Profile points with T1 (and T2 alike) scaled by
+            # these factors, the rest refitted, and a polished refit from the best one.
+            best_x, best_c = None, c_main - scale
+            for f in _VALLEY_REACH:
+                t1 = float(np.clip(res.x[0] * f, lo[0], hi[0]))
+                if abs(math.log(t1 / res.x[0])) < 0.1:
+                    continue
+                blo, bhi = lo.copy(), hi.copy()
+                blo[0], bhi[0] = t1 - 1e-6, t1 + 1e-6
+                x0 = res.x.copy()
+                x0[0], x0[2] = t1, float(np.clip(res.x[2] * f, lo[2], hi[2]))
+                x = fit(x0, vfit_main, rounds=1, nfev=20, bounds=(blo, bhi))[0].x
+                c = float(np.sum(exact(x, wts_main)[0] ** 2))
+                if c < best_c:
+                    best_x, best_c = x, c
+            if best_x is not None:
+                saved = [d.copy() for d in delta]
+                start = fit(best_x, vfit_main, rounds=1, nfev=20)[0]
+                new, v_new = polish(start, vfit_main)
+                c_new = chi_here(new.x, v_new)
+                if c_new < c_main - scale:
+                    other, res, vfit_main, c_main = res, new, v_new, c_new
+                else:
+                    delta[:] = saved
+                    fmemo.clear()
     for walk in range(_VALLEY_WALKS + 1):
         rms = float(np.sqrt(2 * res.cost / m))
         se, ok, reason = uncertainty(res, m)
