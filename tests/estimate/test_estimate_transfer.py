@@ -8,7 +8,8 @@ import pytest
 
 from veil import estimate, simulate
 from veil.estimate import _transfer
-from veil.estimate._fourier import _eigenvalues, frequency_cells
+from veil.estimate._bandmodel import frequency_cells
+from veil.estimate._fourier import _eigenvalues
 
 
 @pytest.mark.parametrize("pixel_angle", [0.004, 0.0025])
@@ -128,7 +129,7 @@ def test_cubic_basis_derivative_matches_scipy():
 @pytest.mark.parametrize("ratio", [False, True])
 def test_band_model_jacobian_matches_finite_differences(ratio):
     from veil._convolution import dct_forward
-    from veil.estimate._fourier import _BandModel
+    from veil.estimate._bandmodel import _BandModel
 
     shape = (64, 80)
     _, cells, sur, _, _ = _grid_surrogate(shape)
@@ -156,7 +157,7 @@ def test_band_statistics_stay_calibrated_where_eigenvalues_cross_zero():
     """At the truth, the fit's statistics are χ²-distributed (about 1 per statistic) even
     where a wide glow's eigenvalues cross zero; the plain ratio statistics are not there
     (their pole at λ = 0 made heavy-fog pairs end in wrong basins)."""
-    from veil.estimate._fourier import _BandModel, coefficient_cells
+    from veil.estimate._bandmodel import _BandModel, coefficient_cells
     from veil.simulate import weather_eigenvalues
 
     shape = (128, 128)

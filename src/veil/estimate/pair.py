@@ -20,14 +20,9 @@ from ..media import default_pixel_angle
 from ..moments import mellin_transform
 from ..restore import estimate_noise
 from ..simulate import weather_eigenvalues, weather_kernel
+from ._bandmodel import Cells, coefficient_cells, frequency_cells
 from ._fitting import PARAMETER_SCALE, FitResult, uncertainty
-from ._fourier import (
-    Cells,
-    coefficient_cells,
-    fit_fourier,
-    frequency_cells,
-    kernel_transfer,
-)
+from ._fourier import fit_fourier, kernel_transfer
 from ._transfer import RadialTransfer
 
 #: Glow radii (pixels) up to which the Fourier fit renders the 2-D kernels.
