@@ -39,10 +39,11 @@ _SURROGATE_Q_STEP = 1.35
 #: Kernels the fit keeps: a trial point's two and its finite differences' four, for the
 #: current and the previous point (a step that is rejected returns to it).
 _MEMO_KERNELS = 12
-#: The valley's profile fits in q hold q1 at these fractions of ``1 − q1`` from the solution
-#: (the second only where the first is beyond 5 σ; :func:`_valley_errors`); refits from a
-#: better profile point, at most this many.
-_Q_PROBES = (0.03, 0.01)
+#: The valley's profile fits in q hold q1 at these fractions of ``1 − q1`` from the solution,
+#: in T T1 at these relative steps (each only where the one before is beyond 5 σ;
+#: :func:`_valley_errors`); refits from a better profile point, at most this many.
+_Q_PROBES = (0.03, 0.01, 0.003)
+_T_PROBES = (0.15, 0.03, 0.01)
 _VALLEY_WALKS = 2
 #: Factors of T1 (and T2) at which the valley is probed when the fit explains the pair
 #: markedly worse than the noise (see fit_fourier).
@@ -153,13 +154,16 @@ def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
     The pair nearly fixes only ``λ1/λ2``, so a common change of both kernels is a curved,
     flat-bottomed valley where the linearized ``(JᵀJ)⁻¹`` is far too small (measured: truths
     at Δχ² ≈ 5 lay 6 linear SE away; for q near 0.9, 30 linear SE). Profile fits hold T1 at
-    ±15 %, and q1 at ±3 % of ``1 − q1`` (the scatter of q over noise draws at 40 dB; ±1 %
-    where that point lies beyond 5 σ), and refit the other three (they follow the curved
-    valley). Every profile point, and every other start's solution within Δχ² < 25, at
-    Δχ² = D (all under the weights at the best fit) and offset d, bounds the error from
-    below by ``|d| / sqrt(max(D, 1))`` (a quadratic through both points; a lower bound too
-    where the wall rises faster, as it does in q). The profile point that fits better than
-    the solution by more than one unit of χ² (the fit stopped short in the valley, where the
+    ±15 % (±3 %, ±1 % where the farther point lies beyond 5 σ), and q1 at ±3 % of ``1 − q1``
+    (the scatter of q over noise draws at 40 dB; ±1 %, ±0.3 % the same way), and refit the
+    other three (they follow the curved valley). The nearer points matter where the wall
+    is steeper than a quadratic: at 1024² the ±15 % points alone left the errors 1.9–2.2×
+    smaller than the scatter over noise draws (one pair, 8 draws; 1.1–1.3× with them).
+    Every profile point, and every other start's solution within Δχ² < 25, at Δχ² = D (all
+    under the weights at the best fit) and offset d, bounds the error from below by
+    ``|d| / sqrt(max(D, 1))`` (a quadratic through both points; a lower bound too where the
+    wall rises faster, as it does in q). The profile point that fits better than the
+    solution by more than one unit of χ² (the fit stopped short in the valley, where the
     residual is far from linear in q) is
     returned as the second value, for a refit from there.
     """
@@ -181,10 +185,15 @@ def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
         return x, dchi(x)
 
     probes = []
-    for f in (1.15, 1 / 1.15):
-        t1 = float(np.clip(res.x[0] * f, lo[0], hi[0]))
-        if abs(t1 - res.x[0]) >= 1e-3:
+    for sign in (1.0, -1.0):
+        for step in _T_PROBES:
+            f = (1.0 + step) ** sign
+            t1 = float(np.clip(res.x[0] * f, lo[0], hi[0]))
+            if abs(t1 - res.x[0]) < 1e-3:
+                break
             probes.append(profile(0, t1, 2, res.x[2] * f, 1e-6))  # the valley moves both T
+            if probes[-1][1] < 25.0:
+                break
     for sign in (1.0, -1.0):
         for frac in _Q_PROBES:
             # the wall in q is steep (the residual far from linear): where the first

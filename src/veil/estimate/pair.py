@@ -227,13 +227,13 @@ def from_pair(
     ratio is insensitive to some combination of the parameters the Jacobian is (nearly)
     singular. Both are reported with ``determined=False`` and a ``reason``; standard errors
     come from the Jacobian, ``cov = s² (JᵀJ)⁻¹``, widened along the valley by profile fits
-    that hold T1 (±15 %) and q1 (±3 % or ±1 % of ``1 − q1``) and refit the rest (measured
-    with default settings at 40 dB on 64 square pairs each, T in [1.2, 6]: the truth within
-    2 SE for 96 % of the parameters at 256², 87 % at 1024², where the errors are about 1.3×
-    too small; 98 % of the pairs determined at both sizes). A wide glow's eigenvalues cross
-    zero (heavy fog); the band statistics weigh each cell's ratio by ``λ² / (λ² + τ²)`` so
-    they keep no pole there, and other starts' basins are polished too where the best one
-    fits worse than the noise allows.
+    that hold T1 (±15 %, nearer where that point is beyond 5 σ) and q1 (±3 % of ``1 − q1``,
+    nearer the same way) and refit the rest (measured with default settings at 40 dB on 64
+    square pairs each, T in [1.2, 6]: the truth within 2 SE for 97 % of the parameters at
+    256² and at 1024²; 98 % of the pairs determined). A wide glow's eigenvalues cross zero
+    (heavy fog); the band statistics weigh each cell's ratio by ``λ² / (λ² + τ²)`` so they
+    keep no pole there, and other starts' basins are polished too where the best one fits
+    worse than the noise allows.
 
     Parameters
     ----------
