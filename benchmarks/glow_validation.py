@@ -65,6 +65,16 @@ T_TARGET, Q_TARGET = 0.10, 0.03
 
 FULL_CASES = [(T, q) for T in (0.5, 1.0, 2.0, 4.0, 8.0) for q in (0.6, 0.8, 0.9, 0.97)]
 QUICK_CASES = [(0.5, 0.9), (2.0, 0.8), (4.0, 0.97), (8.0, 0.6)]
+#: Broad halos (q <= 0.6, or T >= 8) get this many times the photons: their light is spread
+#: over many bins far out, and at 40 000 photons the oracle's own noise decided the fit (T = 2,
+#: q = 0.6 met the target on 4 of 5 oracle seeds and failed on the table's, 19 % off in T;
+#: with 160 000 photons it met; so did T = 8 at q = 0.6 and 0.9, which had failed).
+BROAD_PHOTONS = 4
+
+
+def case_photons(T: float, q: float, photons: int) -> int:
+    """Photons per oracle run for the case ``(T, q)`` (see :data:`BROAD_PHOTONS`)."""
+    return photons * BROAD_PHOTONS if (q <= 0.6 or T >= 8.0) else photons
 
 
 # ---------------------------------------------------------------------------------------------
@@ -308,7 +318,8 @@ def run(quick: bool, photons: int, seed: int, renders_only: bool = False
                               ("MC, light 8 px below the top edge", 2.0, 0.9, (8.0, w // 2))]
     todo = [(f"MC T={T:g} q={q:g}", T, q, None) for T, q in cases] + extra
     for k, (name, T, q, centre) in enumerate(todo):
-        img, mc_s = monte_carlo_night(T, q, photons, seed + 10 * k, centre)
+        img, mc_s = monte_carlo_night(T, q, case_photons(T, q, photons), seed + 10 * k,
+                                      centre)
         t0 = time.perf_counter()
         est = estimate.from_glow(img)
         rows.append(_row(name, T, q, est, time.perf_counter() - t0))
@@ -365,7 +376,8 @@ def main(argv: list[str] | None = None) -> int:
     h, w = SHAPE
     print(f"Monte Carlo: {h} × {w} image, pixel angle {default_pixel_angle(w):.5f} rad "
           f"(from_glow's default), flux {FLUX:g}, background {BACKGROUND:g}, noise σ "
-          f"{NOISE:g}, {photons} photons per oracle run (backward + forward), seed "
+          f"{NOISE:g}, {photons} photons per oracle run (backward + forward; "
+          f"{BROAD_PHOTONS}× for q ≤ 0.6 or T ≥ 8), seed "
           f"{args.seed}. from_glow with default settings unless stated.\n")
     print(markdown(rows))
     krows = kernel_rows()

@@ -178,8 +178,9 @@ def from_glow(
         Radians per pixel; ``None``: :func:`veil.media.default_pixel_angle` of the width.
     radius : int, optional
         Pixels around each light used in the fit; default half the smaller side (at most
-        128): broad halos need the room (against Monte Carlo glow, 18 of 23 cases within
-        10 % in T and 0.03 in q with it, 13 with a quarter of the side).
+        128): broad halos need the room (against Monte Carlo glow, 21 of 23 cases within
+        10 % in T and 0.03 in q with it, docs/weather.md; 13 of 23 with a quarter of the
+        side, against a noisier oracle).
     threshold : float
         Light detection threshold (fraction of the peak), in (0, 1].
     T_range, q_range : (float, float), optional
