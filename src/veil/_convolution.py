@@ -354,6 +354,7 @@ def check_image(image: Any, channel_axis: int | None, name: str = "image",
             arr = _validate.as_float_image(hwc, name, min_ndim=2, max_ndim=3, dtype=dtype,
                                            axes=(2, 0, 1))
             return np.moveaxis(arr, 0, -1)
+        image = raw  # converted once: an array-like is not converted again below
     arr = _validate.as_float_image(image, name, min_ndim=2, max_ndim=3, dtype=dtype)
     if channel_axis is not None:
         # Checked for gray images too: a wrong value is a mistake even where it is unused.

@@ -50,7 +50,6 @@ _VALLEY_WALKS = 2
 _VALLEY_REACH = (0.5, 0.7, 1.5, 2.2, 3.2)
 
 
-
 def _nonzero(lam: np.ndarray, eps: float = 1e-9) -> np.ndarray:
     """Eigenvalues kept at least ``eps`` from zero, their sign kept.
 
@@ -145,6 +144,17 @@ def _surrogate_fit(sur: Any, bm: _BandModel, x0: np.ndarray, v0: np.ndarray,
     return res, vv
 
 
+def _profile_point(fit: Any, x: np.ndarray, k: int, held: float, j: int, partner: float,
+                   width: float, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """A profile fit from ``x``: parameter ``k`` held at ``held`` (within ±``width``), the
+    valley's partner ``j`` started at ``partner``, the other three refitted."""
+    blo, bhi = lo.copy(), hi.copy()
+    blo[k], bhi[k] = held - width, held + width
+    x0 = x.copy()
+    x0[k], x0[j] = held, float(np.clip(partner, lo[j], hi[j]))
+    return fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x
+
+
 def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
                    exact: Any, weights_at: Any, v: np.ndarray, lo: np.ndarray,
                    hi: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray | None]:
@@ -175,13 +185,7 @@ def _valley_errors(res: Any, se: np.ndarray, others: list[np.ndarray], fit: Any,
 
     def profile(k: int, held: float, j: int, partner: float, width: float
                 ) -> tuple[np.ndarray, float]:
-        # parameter k held at `held` (within ±width), the valley's partner j started at
-        # `partner`, the other three refitted
-        blo, bhi = lo.copy(), hi.copy()
-        blo[k], bhi[k] = held - width, held + width
-        x0 = res.x.copy()
-        x0[k], x0[j] = held, float(np.clip(partner, lo[j], hi[j]))
-        x = fit(x0, v, rounds=1, nfev=20, bounds=(blo, bhi))[0].x
+        x = _profile_point(fit, res.x, k, held, j, partner, width, v, lo, hi)
         return x, dchi(x)
 
     probes = []
@@ -286,6 +290,11 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         return _nonzero(out + delta[0])
 
     m = 2 * bm.nb
+
+    def excess(chi2: float) -> bool:
+        # χ² more than 5 σ above its expectation: the pair is explained worse than noise
+        return chi2 > m + 5.0 * math.sqrt(2.0 * m)
+
     fmemo: OrderedDict[tuple[float, float, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
     def memo_key(t: float, q: float, which: int) -> tuple[float, float, int]:
@@ -449,7 +458,7 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         # 1024²: 77 % and 84 % of 64 pairs determined, different ones); the polish below
         # sorts them out on the exact operator.
         fits = [_surrogate_fit(surrogate, bm, x0, v, lo, hi) for x0 in starts]
-        if min(2.0 * f.cost for f, _ in fits) > m + 5.0 * math.sqrt(2.0 * m):
+        if excess(min(2.0 * f.cost for f, _ in fits)):
             fits += [_surrogate_fit(surrogate, bm, x0, v, lo, hi, ratio=True)
                      for x0 in starts]
         fits.sort(key=lambda fv: fv[0].cost)
@@ -485,6 +494,19 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
         # χ² at x under its own weights (the transfer as corrected now)
         return float(np.sum(exact(x, weights_at(x, v))[0] ** 2))
 
+    def other_basin(start: Any, v: np.ndarray, c_main: float, scale: float
+                    ) -> tuple[Any, np.ndarray, float] | None:
+        # `start` polished; kept (returned with its χ²) where it fits better than c_main by
+        # more than `scale` at its own corrected operator, else the corrections restored
+        saved = [d.copy() for d in delta]
+        new, v_new = polish(start, v)
+        c_new = chi_here(new.x, v_new)
+        if c_new < c_main - scale:
+            return new, v_new, c_new
+        delta[:] = saved
+        fmemo.clear()
+        return None
+
     # Quantization error of smooth images is not white (flat areas keep one level), so a
     # quantized pair leaves more scatter; the standard errors are inflated by it anyway.
     rms_max = 10.0 if v_floor > 0 else 3.0
@@ -505,19 +527,14 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
             if not poor and float(np.sum(exact(cand.x, wts_main)[0] ** 2)) >= c_main - scale:
                 continue
             tried.append(cand.x)
-            saved = [d.copy() for d in delta]
-            new, v_new = polish(cand, v_cand)
-            c_new = chi_here(new.x, v_new)
-            if c_new < c_main - scale:
-                other, res, vfit_main, c_main = res, new, v_new, c_new
+            kept = other_basin(cand, v_cand, c_main, scale)
+            if kept is not None:
+                other, (res, vfit_main, c_main) = res, kept
                 scale = max(float(np.sqrt(2 * res.cost / m)), 1.0) ** 2
                 wts_main = weights_at(res.x, vfit_main)
                 if scale <= rms_max ** 2:
                     break
-                continue
-            delta[:] = saved
-            fmemo.clear()
-        if c_main > m + 5.0 * math.sqrt(2.0 * m) and scale <= rms_max ** 2:
+        if excess(c_main) and scale <= rms_max ** 2:
             # The fit explains the pair markedly worse than noise would (χ² more than 5 σ
             # above its expectation) but not poorly enough to be flagged: the solution may
             # lie far along the curved valley, where a common change of both T keeps the
@@ -529,24 +546,16 @@ def fit_fourier(a: np.ndarray, b: np.ndarray, transfer: Callable[[float, float],
                 t1 = float(np.clip(res.x[0] * f, lo[0], hi[0]))
                 if abs(math.log(t1 / res.x[0])) < 0.1:
                     continue
-                blo, bhi = lo.copy(), hi.copy()
-                blo[0], bhi[0] = t1 - 1e-6, t1 + 1e-6
-                x0 = res.x.copy()
-                x0[0], x0[2] = t1, float(np.clip(res.x[2] * f, lo[2], hi[2]))
-                x = fit(x0, vfit_main, rounds=1, nfev=20, bounds=(blo, bhi))[0].x
+                x = _profile_point(fit, res.x, 0, t1, 2, res.x[2] * f, 1e-6, vfit_main, lo,
+                                   hi)
                 c = float(np.sum(exact(x, wts_main)[0] ** 2))
                 if c < best_c:
                     best_x, best_c = x, c
             if best_x is not None:
-                saved = [d.copy() for d in delta]
                 start = fit(best_x, vfit_main, rounds=1, nfev=20)[0]
-                new, v_new = polish(start, vfit_main)
-                c_new = chi_here(new.x, v_new)
-                if c_new < c_main - scale:
-                    other, res, vfit_main, c_main = res, new, v_new, c_new
-                else:
-                    delta[:] = saved
-                    fmemo.clear()
+                kept = other_basin(start, vfit_main, c_main, scale)
+                if kept is not None:
+                    other, (res, vfit_main, c_main) = res, kept
     for walk in range(_VALLEY_WALKS + 1):
         rms = float(np.sqrt(2 * res.cost / m))
         se, ok, reason = uncertainty(res, m)
